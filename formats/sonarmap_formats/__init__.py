@@ -1,0 +1,1 @@
+"""Built-in file formats of sonarmap, one module each, registered by entry point."""

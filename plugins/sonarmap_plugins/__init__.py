@@ -1,0 +1,1 @@
+"""Built-in map-building methods of sonarmap, one module each, registered by entry point."""

@@ -1,0 +1,5 @@
+"""``python -m sonarmap``: the command line."""
+
+from sonarmap.cli import main
+
+raise SystemExit(main())

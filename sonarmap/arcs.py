@@ -1,0 +1,590 @@
+"""Stage 1 of the pipeline: arcs, the ultrasonic arc map (UAM).
+
+A monostatic echo of path ``L`` puts the reflector on the circle of radius
+``L / 2`` about the transducer; a bistatic echo puts it on the ellipse whose
+foci are the transmitter ``T`` and the receiver ``R`` and whose major axis is
+``L`` (paper section 2, Fig. 1). Both are one curve family, written in polar
+form about the transmitter::
+
+    rho(phi) = b**2 / (a - f * cos(phi - alpha)),   P(phi) = T + rho(phi) * (cos phi, sin phi)
+
+with ``a = L / 2``, ``f = |R - T| / 2``, ``b**2 = a**2 - f**2`` and ``alpha`` the
+direction of ``R - T``. A circle is the case ``f = 0``. Every point satisfies
+``|P - T| + |P - R| = L`` exactly.
+
+An arc is the part of its curve inside the beam: ``phi`` within
+``heading_T +/- half_beamwidth`` and, for ellipses, the bearing of ``P`` from
+``R`` within ``heading_R +/- half_beamwidth`` too. Because both foci lie inside
+the ellipse, the bearing from ``R`` grows monotonically with ``phi``, so the
+common part is one interval ``[phi_lo, phi_hi]``, found in closed form.
+
+:class:`ArcSet` holds the analytic parameters in arrays (the single source of
+truth); shapely geometry and an ``STRtree`` are built lazily and cached, for
+indexing, export and plotting.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, overload
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from sonarmap.errors import ReadingsError
+from sonarmap.readings import Readings, wrap_angle
+
+__all__ = [
+    "Arc",
+    "ArcKind",
+    "ArcSamples",
+    "ArcSet",
+    "ArcStats",
+    "arcs_from_readings",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Default resolution of the shapely LineString approximation, in metres.
+DEFAULT_GEOMETRY_RESOLUTION = 0.005
+
+
+class ArcKind(IntEnum):
+    """The curve an arc lies on."""
+
+    CIRCLE = 0
+    ELLIPSE = 1
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ArcStats:
+    """What happened to each reading on the way to arcs.
+
+    Attributes
+    ----------
+    readings : int
+        Readings considered.
+    arcs : int
+        Arcs made.
+    no_echo, too_close, invalid, out_of_limits : int
+        Readings with no position (REP 117: ``+inf``, ``-inf``, ``NaN``, finite
+        but outside ``[min_range, max_range]``).
+    degenerate : int
+        Bistatic readings whose path is not longer than the focal distance.
+    no_common_beam : int
+        Bistatic readings whose ellipse has no part inside both beams.
+    """
+
+    readings: int = 0
+    arcs: int = 0
+    no_echo: int = 0
+    too_close: int = 0
+    invalid: int = 0
+    out_of_limits: int = 0
+    degenerate: int = 0
+    no_common_beam: int = 0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ArcSamples:
+    """Points sampled along arcs.
+
+    Attributes
+    ----------
+    points : numpy.ndarray, shape (K, 2)
+        Sample positions, in metres.
+    arc : numpy.ndarray of int64, shape (K,)
+        Index of the arc each sample lies on; samples of one arc are
+        contiguous and ordered by increasing ``phi``.
+    phi : numpy.ndarray, shape (K,)
+        Polar angle of each sample about its arc's transmitter, in radians.
+    """
+
+    points: FloatArray
+    arc: IntArray
+    phi: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class Arc:
+    """Scalar view of one arc of an :class:`ArcSet` (``arcs[i]``)."""
+
+    index: int
+    kind: ArcKind
+    tx_xy: tuple[float, float]
+    rx_xy: tuple[float, float]
+    path: float
+    phi_lo: float
+    phi_hi: float
+    source: int
+
+    @property
+    def radius(self) -> float:
+        """Radius of a circular arc (``path / 2``), in metres."""
+        return self.path / 2.0
+
+
+def _as(a: ArrayLike, dtype: Any, shape: tuple[int, ...], name: str) -> NDArray[Any]:
+    arr = np.array(a, dtype=dtype, copy=True)
+    if arr.shape != shape:
+        raise ReadingsError(f"ArcSet.{name} must have shape {shape}, got {arr.shape}")
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class ArcSet:
+    """A set of circular and elliptical arcs in analytic form.
+
+    Attributes
+    ----------
+    kind : numpy.ndarray of int8, shape (M,)
+        :class:`ArcKind` of each arc.
+    tx_xy, rx_xy : numpy.ndarray, shape (M, 2)
+        Transmitter and receiver positions (the foci), in metres. Equal for circles.
+    path : numpy.ndarray, shape (M,)
+        Total acoustic path (the major axis), in metres; a circle's radius is ``path / 2``.
+    phi_lo, phi_hi : numpy.ndarray, shape (M,)
+        Angular interval of the arc about the transmitter, in radians;
+        ``phi_lo`` is in (-pi, pi] and ``phi_lo <= phi_hi < phi_lo + pi``.
+    tx_heading, rx_heading : numpy.ndarray, shape (M,)
+        World headings of the transmitter and receiver, in radians.
+    tx, rx : numpy.ndarray of int64, shape (M,)
+        Transducer indices (``-1`` when unknown).
+    source : numpy.ndarray of int64, shape (M,)
+        Index of the reading each arc came from (``-1`` for hand-made arcs).
+    stats : ArcStats
+        Counts of readings that did not become arcs, and why.
+    """
+
+    kind: NDArray[np.int8]
+    tx_xy: FloatArray
+    rx_xy: FloatArray
+    path: FloatArray
+    phi_lo: FloatArray
+    phi_hi: FloatArray
+    tx_heading: FloatArray
+    rx_heading: FloatArray
+    tx: IntArray
+    rx: IntArray
+    source: IntArray
+    stats: ArcStats = field(default_factory=ArcStats)
+    _cache: dict[Any, Any] = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.path).reshape(-1).shape[0]
+        object.__setattr__(self, "kind", _as(self.kind, np.int8, (m,), "kind"))
+        for name in ("tx_xy", "rx_xy"):
+            object.__setattr__(self, name, _as(getattr(self, name), np.float64, (m, 2), name))
+        for name in ("path", "phi_lo", "phi_hi", "tx_heading", "rx_heading"):
+            object.__setattr__(self, name, _as(getattr(self, name), np.float64, (m,), name))
+        for name in ("tx", "rx", "source"):
+            object.__setattr__(self, name, _as(getattr(self, name), np.int64, (m,), name))
+        for name in ("tx_xy", "rx_xy", "path", "phi_lo", "phi_hi"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ReadingsError(f"ArcSet.{name} must be finite")
+        if np.any(self.phi_hi < self.phi_lo) or np.any(self.phi_hi - self.phi_lo >= math.pi):
+            raise ReadingsError("ArcSet needs phi_lo <= phi_hi < phi_lo + pi")
+        focal = np.linalg.norm(self.rx_xy - self.tx_xy, axis=1)
+        if np.any(self.path <= focal):
+            raise ReadingsError("ArcSet.path must exceed the focal distance |rx_xy - tx_xy|")
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_arrays(
+        cls,
+        *,
+        tx_xy: ArrayLike,
+        path: ArrayLike,
+        phi_lo: ArrayLike,
+        phi_hi: ArrayLike,
+        rx_xy: ArrayLike | None = None,
+        tx_heading: ArrayLike | None = None,
+        rx_heading: ArrayLike | None = None,
+        source: ArrayLike | None = None,
+    ) -> ArcSet:
+        """Hand-made arcs, e.g. for tests and examples.
+
+        Parameters
+        ----------
+        tx_xy : array_like, shape (M, 2)
+            Transmitter positions (circle centres), in metres.
+        path : array_like, shape (M,)
+            Total paths, in metres (twice the radius for circles).
+        phi_lo, phi_hi : array_like, shape (M,)
+            Angular intervals about the transmitter, in radians.
+        rx_xy : array_like, shape (M, 2), optional
+            Receiver positions; circles where omitted or equal to ``tx_xy``.
+        tx_heading, rx_heading : array_like, optional
+            Headings; the middle of the interval where omitted.
+        source : array_like of int, optional
+            Reading indices; ``-1`` where omitted.
+        """
+        txy = np.asarray(tx_xy, dtype=np.float64).reshape(-1, 2)
+        m = txy.shape[0]
+        rxy = txy if rx_xy is None else np.asarray(rx_xy, dtype=np.float64).reshape(-1, 2)
+        lo = wrap_angle(np.asarray(phi_lo, dtype=np.float64).reshape(m))
+        hi = lo + (np.asarray(phi_hi, dtype=np.float64).reshape(m) - np.asarray(phi_lo).reshape(m))
+        mid = (lo + hi) / 2.0
+        kind = np.where(np.all(np.isclose(rxy, txy, rtol=0, atol=0), axis=1), 0, 1)
+        return cls(
+            kind=kind,
+            tx_xy=txy,
+            rx_xy=rxy,
+            path=np.asarray(path, dtype=np.float64).reshape(m),
+            phi_lo=lo,
+            phi_hi=hi,
+            tx_heading=wrap_angle(mid) if tx_heading is None else tx_heading,
+            rx_heading=wrap_angle(mid) if rx_heading is None else rx_heading,
+            tx=np.full(m, -1),
+            rx=np.full(m, -1),
+            source=np.full(m, -1) if source is None else source,
+            stats=ArcStats(readings=m, arcs=m),
+        )
+
+    # ------------------------------------------------------------------ container protocol
+    def __len__(self) -> int:
+        return int(self.path.shape[0])
+
+    @overload
+    def __getitem__(self, index: int) -> Arc: ...
+    @overload
+    def __getitem__(self, index: slice | ArrayLike) -> ArcSet: ...
+    def __getitem__(self, index: Any) -> Arc | ArcSet:
+        if isinstance(index, int | np.integer):
+            i = int(index)
+            if not -len(self) <= i < len(self):
+                raise IndexError(f"arc index {i} out of range for {len(self)} arcs")
+            i %= len(self)
+            return Arc(
+                index=i,
+                kind=ArcKind(int(self.kind[i])),
+                tx_xy=(float(self.tx_xy[i, 0]), float(self.tx_xy[i, 1])),
+                rx_xy=(float(self.rx_xy[i, 0]), float(self.rx_xy[i, 1])),
+                path=float(self.path[i]),
+                phi_lo=float(self.phi_lo[i]),
+                phi_hi=float(self.phi_hi[i]),
+                source=int(self.source[i]),
+            )
+        return self.take(index)
+
+    def take(self, index: slice | ArrayLike) -> ArcSet:
+        """A subset of the arcs (integer index, slice or boolean mask), as a new ArcSet."""
+        idx = np.arange(len(self))[index] if isinstance(index, slice) else np.asarray(index)
+        names = (
+            "kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi",
+            "tx_heading", "rx_heading", "tx", "rx", "source",
+        )  # fmt: skip
+        return ArcSet(**{n: np.asarray(getattr(self, n))[idx] for n in names}, stats=self.stats)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ArcSet):
+            return NotImplemented
+        names = (
+            "kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi",
+            "tx_heading", "rx_heading", "tx", "rx", "source",
+        )  # fmt: skip
+        return self.stats == other.stats and all(
+            np.array_equal(getattr(self, n), getattr(other, n)) for n in names
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    # ------------------------------------------------------------------ derived parameters
+    @property
+    def semi_major(self) -> FloatArray:
+        """``a = path / 2``, in metres."""
+        return np.asarray(self.path / 2.0)
+
+    @property
+    def focal_half(self) -> FloatArray:
+        """``f = |R - T| / 2``, in metres (0 for circles)."""
+        return np.asarray(np.linalg.norm(self.rx_xy - self.tx_xy, axis=1) / 2.0)
+
+    @property
+    def semi_minor_sq(self) -> FloatArray:
+        """``b**2 = a**2 - f**2``, in square metres."""
+        a, f = self.semi_major, self.focal_half
+        return np.asarray((a - f) * (a + f))
+
+    @property
+    def axis_angle(self) -> FloatArray:
+        """``alpha``, the direction of ``R - T`` (0 for circles), in radians."""
+        d = self.rx_xy - self.tx_xy
+        return np.asarray(np.arctan2(d[:, 1], d[:, 0]))
+
+    @property
+    def phi_mid(self) -> FloatArray:
+        """Middle of each arc's angular interval, in radians."""
+        return np.asarray((self.phi_lo + self.phi_hi) / 2.0)
+
+    # ------------------------------------------------------------------ evaluation
+    def _index(self, index: ArrayLike | None, n: int) -> IntArray:
+        if index is None:
+            if n != len(self):
+                raise ValueError("give index= when phi does not have one value per arc")
+            return np.arange(len(self))
+        return np.broadcast_to(np.asarray(index, dtype=np.int64), (n,))
+
+    def radius_at(self, phi: ArrayLike, index: ArrayLike | None = None) -> FloatArray:
+        """Distance from the transmitter to the curve at polar angles ``phi``.
+
+        Parameters
+        ----------
+        phi : array_like, shape (K,)
+            Polar angles about the transmitter, in radians.
+        index : array_like of int, shape (K,), optional
+            Arc of each angle; one angle per arc when omitted.
+
+        Returns
+        -------
+        numpy.ndarray, shape (K,)
+            ``rho = b**2 / (a - f cos(phi - alpha))``, in metres.
+        """
+        ph = np.asarray(phi, dtype=np.float64).reshape(-1)
+        i = self._index(index, ph.shape[0])
+        a, f = self.semi_major[i], self.focal_half[i]
+        return np.asarray((a - f) * (a + f) / (a - f * np.cos(ph - self.axis_angle[i])))
+
+    def points_at(self, phi: ArrayLike, index: ArrayLike | None = None) -> FloatArray:
+        """Curve points at polar angles ``phi`` about the transmitter, shape (K, 2), metres."""
+        ph = np.asarray(phi, dtype=np.float64).reshape(-1)
+        i = self._index(index, ph.shape[0])
+        rho = self.radius_at(ph, i)
+        return self.tx_xy[i] + rho[:, None] * np.column_stack([np.cos(ph), np.sin(ph)])
+
+    def tangents_at(self, phi: ArrayLike, index: ArrayLike | None = None) -> FloatArray:
+        """Unit tangents (direction of increasing ``phi``) at polar angles ``phi``, shape (K, 2)."""
+        ph = np.asarray(phi, dtype=np.float64).reshape(-1)
+        i = self._index(index, ph.shape[0])
+        rho = self.radius_at(ph, i)
+        drho = -(rho**2) * self.focal_half[i] * np.sin(ph - self.axis_angle[i])
+        drho = drho / self.semi_minor_sq[i]
+        c, s = np.cos(ph), np.sin(ph)
+        t = np.column_stack([drho * c - rho * s, drho * s + rho * c])
+        return np.asarray(t / np.linalg.norm(t, axis=1, keepdims=True))
+
+    def midpoints(self) -> FloatArray:
+        """The point in the middle of each arc's interval, shape (M, 2), metres.
+
+        For a circular arc this is the point on the line of sight at the
+        measured range (the point-marking mark, paper section 3.1).
+        """
+        return self.points_at(self.phi_mid)
+
+    def contains_angle(self, phi: ArrayLike, index: ArrayLike | None = None) -> NDArray[np.bool_]:
+        """True where polar angle ``phi`` (about the transmitter) lies inside the arc's interval."""
+        ph = np.asarray(phi, dtype=np.float64).reshape(-1)
+        i = self._index(index, ph.shape[0])
+        rel = wrap_angle(ph - self.phi_lo[i])
+        rel = np.where(rel < -1e-12, rel + 2.0 * np.pi, np.maximum(rel, 0.0))
+        return np.asarray(rel <= (self.phi_hi[i] - self.phi_lo[i]) + 1e-12)
+
+    def _speed_bound(self) -> FloatArray:
+        """Upper bound of ``|dP/dphi|`` over each arc, in metres per radian."""
+        a, f, b2 = self.semi_major, self.focal_half, self.semi_minor_sq
+        rho_max = np.maximum(self.radius_at(self.phi_lo), self.radius_at(self.phi_hi))
+        # rho is maximal at phi = alpha; include it when inside the interval.
+        inside = self.contains_angle(self.axis_angle)
+        rho_max = np.where(inside, b2 / (a - f), rho_max)
+        return np.asarray(rho_max * np.sqrt(1.0 + (rho_max * f / b2) ** 2))
+
+    def lengths(self) -> FloatArray:
+        """Arc lengths, in metres (numerical, relative error below 1e-6)."""
+        if len(self) == 0:
+            return np.zeros(0)
+        n = 64
+        u = np.linspace(0.0, 1.0, n + 1)
+        span = self.phi_hi - self.phi_lo
+        ph = self.phi_lo[:, None] + span[:, None] * u[None, :]
+        idx = np.repeat(np.arange(len(self)), n + 1)
+        pts = self.points_at(ph.reshape(-1), idx).reshape(len(self), n + 1, 2)
+        return np.asarray(np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1))
+
+    def sample(self, spacing: float, *, index: ArrayLike | None = None) -> ArcSamples:
+        """Points along the arcs, at most ``spacing`` apart along each arc, end points included.
+
+        Parameters
+        ----------
+        spacing : float
+            Largest distance between consecutive samples of one arc, in metres.
+        index : array_like of int, optional
+            Sample only these arcs (default all).
+
+        Returns
+        -------
+        ArcSamples
+            Samples grouped by arc, each arc's in order of increasing ``phi``.
+        """
+        if not spacing > 0:
+            raise ValueError(f"spacing must be positive, got {spacing!r}")
+        sel = np.arange(len(self)) if index is None else np.asarray(index, dtype=np.int64)
+        span = (self.phi_hi - self.phi_lo)[sel]
+        bound = self._speed_bound()[sel]
+        n = np.maximum(np.ceil(span * bound / spacing).astype(np.int64), 1)
+        counts = n + 1
+        arc = np.repeat(sel, counts)
+        starts = np.cumsum(counts) - counts
+        local = np.arange(int(counts.sum())) - np.repeat(starts, counts)
+        phi = self.phi_lo[arc] + local * np.repeat(span / n, counts)
+        return ArcSamples(points=self.points_at(phi, arc), arc=arc, phi=phi)
+
+    def path_residual(self, points: ArrayLike, index: ArrayLike) -> FloatArray:
+        """``|P - T| + |P - R| - path`` for points ``P`` claimed to lie on arcs ``index``, metres."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        i = np.broadcast_to(np.asarray(index, dtype=np.int64), (p.shape[0],))
+        d = np.linalg.norm(p - self.tx_xy[i], axis=1) + np.linalg.norm(p - self.rx_xy[i], axis=1)
+        return np.asarray(d - self.path[i])
+
+    def angle_of(self, points: ArrayLike, index: ArrayLike) -> FloatArray:
+        """Polar angle of points about the transmitters of arcs ``index``, in radians."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        i = np.broadcast_to(np.asarray(index, dtype=np.int64), (p.shape[0],))
+        d = p - self.tx_xy[i]
+        return np.asarray(np.arctan2(d[:, 1], d[:, 0]))
+
+    # ------------------------------------------------------------------ shapely views
+    def geometry(self, resolution: float = DEFAULT_GEOMETRY_RESOLUTION) -> NDArray[np.object_]:
+        """Shapely ``LineString`` approximations of the arcs (cached per resolution).
+
+        Parameters
+        ----------
+        resolution : float
+            Largest distance between consecutive vertices, in metres.
+
+        Returns
+        -------
+        numpy.ndarray of shapely.LineString, shape (M,)
+        """
+        key = ("geometry", float(resolution))
+        if key not in self._cache:
+            if len(self) == 0:
+                self._cache[key] = np.empty(0, dtype=object)
+            else:
+                s = self.sample(resolution)
+                self._cache[key] = shapely.linestrings(s.points, indices=s.arc)
+        return np.asarray(self._cache[key])
+
+    def tree(self, resolution: float = DEFAULT_GEOMETRY_RESOLUTION) -> shapely.STRtree:
+        """An ``STRtree`` over :meth:`geometry` (cached per resolution)."""
+        key = ("tree", float(resolution))
+        if key not in self._cache:
+            self._cache[key] = shapely.STRtree(self.geometry(resolution))
+        return self._cache[key]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of all arcs, in metres (NaN when empty)."""
+        if len(self) == 0:
+            return (math.nan, math.nan, math.nan, math.nan)
+        p = self.sample(0.01).points
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _bistatic_interval(
+    t_xy: FloatArray,
+    r_xy: FloatArray,
+    path: FloatArray,
+    psi_t: FloatArray,
+    psi_r: FloatArray,
+    half_beam: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Transmitter-angle interval of the ellipse part inside both beams.
+
+    Returns ``(lo, hi)`` relative to ``psi_t`` (radians); empty where ``lo > hi``.
+    R's two beam-edge rays are intersected with the ellipse (polar form about R,
+    whose axis points from R to T) and converted to bearings from T.
+    """
+    a = path / 2.0
+    d = r_xy - t_xy
+    f = np.linalg.norm(d, axis=1) / 2.0
+    b2 = (a - f) * (a + f)
+    alpha_r = np.arctan2(-d[:, 1], -d[:, 0])  # axis direction seen from R: towards T
+    bounds = []
+    for edge in (-half_beam, half_beam):
+        chi = psi_r + edge
+        rho = b2 / (a - f * np.cos(chi - alpha_r))
+        q = r_xy + rho[:, None] * np.column_stack([np.cos(chi), np.sin(chi)])
+        dq = q - t_xy
+        bounds.append(wrap_angle(np.arctan2(dq[:, 1], dq[:, 0]) - psi_t))
+    lo = np.maximum(-half_beam, bounds[0])
+    hi = np.minimum(half_beam, bounds[1])
+    return np.asarray(lo), np.asarray(hi)
+
+
+def arcs_from_readings(readings: Readings, *, half_beamwidth: float | None = None) -> ArcSet:
+    """Turn readings into arcs: the ultrasonic arc map (paper section 2).
+
+    Monostatic valid readings become circular arcs centred on the transducer,
+    radius ``path / 2``, spanning ``heading +/- half_beamwidth``. Bistatic valid
+    readings become elliptical arcs with foci at the transmitter and receiver
+    and major axis ``path``, limited to the part inside both beams. Readings
+    without a position (REP 117 ``+/-inf``, ``NaN``, out of limits), bistatic
+    readings whose path does not exceed the focal distance and ellipses with no
+    part in both beams give no arc; they are counted in :attr:`ArcSet.stats`.
+
+    Parameters
+    ----------
+    readings : Readings
+        The readings.
+    half_beamwidth : float, optional
+        Half-angle of the arcs, in radians; the transducer's nominal value by default.
+
+    Returns
+    -------
+    ArcSet
+        One arc per usable reading, in reading order; ``source`` indexes ``readings``.
+    """
+    hb = readings.sensors.half_beamwidth if half_beamwidth is None else float(half_beamwidth)
+    if not 0 < hb < math.pi / 2:
+        raise ReadingsError(f"half_beamwidth must be in (0, pi/2), got {hb!r}")
+    status = readings.status_counts()
+    valid = readings.valid
+    t_xy = readings.tx_pose[:, :2]
+    r_xy = readings.rx_pose[:, :2]
+    focal = np.linalg.norm(r_xy - t_xy, axis=1)
+    bistatic = ~readings.monostatic
+    with np.errstate(invalid="ignore"):
+        degenerate = valid & bistatic & ~(readings.path > focal)
+    cand = np.flatnonzero(valid & ~degenerate)
+    psi_t = readings.tx_pose[cand, 2]
+    psi_r = readings.rx_pose[cand, 2]
+    lo = np.full(cand.shape[0], -hb)
+    hi = np.full(cand.shape[0], hb)
+    bi = bistatic[cand]
+    if np.any(bi):
+        blo, bhi = _bistatic_interval(
+            t_xy[cand[bi]], r_xy[cand[bi]], readings.path[cand[bi]], psi_t[bi], psi_r[bi], hb
+        )
+        lo[bi], hi[bi] = blo, bhi
+    keep = lo <= hi
+    sel = cand[keep]
+    stats = ArcStats(
+        readings=len(readings),
+        arcs=int(sel.shape[0]),
+        no_echo=status["no_echo"],
+        too_close=status["too_close"],
+        invalid=status["invalid"],
+        out_of_limits=status["out_of_limits"],
+        degenerate=int(degenerate.sum()),
+        no_common_beam=int((~keep).sum()),
+    )
+    return ArcSet(
+        kind=bistatic[sel].astype(np.int8),
+        tx_xy=t_xy[sel],
+        rx_xy=r_xy[sel],
+        path=readings.path[sel],
+        phi_lo=wrap_angle(psi_t[keep] + lo[keep]),
+        phi_hi=wrap_angle(psi_t[keep] + lo[keep]) + (hi[keep] - lo[keep]),
+        tx_heading=psi_t[keep],
+        rx_heading=psi_r[keep],
+        tx=readings.tx[sel],
+        rx=readings.rx[sel],
+        source=sel,
+        stats=stats,
+    )

@@ -1,0 +1,502 @@
+"""Stage 0 of the pipeline: the raw echoes.
+
+:class:`SensorArray` describes the transducers (their mounts in the robot frame
+and the transducer model); :class:`Readings` holds one row per received echo
+(or non-echo) as a struct of arrays.
+
+Conventions
+-----------
+Lengths are in metres, angles in radians counter-clockwise from +x, wrapped to
+(-pi, pi]. A reading's ``path`` is the total acoustic path transmitter ->
+reflector -> receiver; ``range = path / 2`` is the monostatic-equivalent range.
+Missing echoes follow REP 117: ``+inf`` means nothing detected within the
+maximum range, ``-inf`` means an object too close to measure, ``NaN`` an invalid
+measurement. None of them ever becomes an arc.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sonarmap.errors import ReadingsError
+
+__all__ = [
+    "ARRAY_PRESETS",
+    "TRANSDUCER_PRESETS",
+    "Readings",
+    "SensorArray",
+    "TransducerModel",
+    "wrap_angle",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Wrap angles to (-pi, pi].
+
+    Parameters
+    ----------
+    angle : array_like
+        Angles in radians.
+
+    Returns
+    -------
+    numpy.ndarray
+        The same angles in (-pi, pi], as float64.
+    """
+    a = np.asarray(angle, dtype=np.float64)
+    wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return np.asarray(wrapped, dtype=np.float64)
+
+
+def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    a = np.array(a, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TransducerModel:
+    """The acoustic model of one kind of transducer.
+
+    Attributes
+    ----------
+    name : str
+        Preset name, e.g. ``"polaroid-6500"``.
+    half_beamwidth : float
+        Half-angle of the nominal beam, in radians; arcs span ``heading +/- half_beamwidth``.
+    min_range : float
+        Shortest measurable range, in metres (echoes nearer are blanked).
+    max_range : float
+        Longest measurable range, in metres.
+    frequency : float
+        Carrier frequency, in hertz (used by amplitude models only).
+    aperture_radius : float
+        Radius of the transducer face, in metres (used by amplitude models only).
+    """
+
+    name: str = "custom"
+    half_beamwidth: float
+    min_range: float
+    max_range: float
+    frequency: float = 49.4e3
+    aperture_radius: float = 0.02
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.half_beamwidth < math.pi / 2):
+            raise ReadingsError(
+                f"half_beamwidth must be in (0, 90) degrees, got {math.degrees(self.half_beamwidth)!r}"
+            )
+        if not (0.0 <= self.min_range < self.max_range) or not math.isfinite(self.max_range):
+            raise ReadingsError(
+                f"need 0 <= min_range < max_range < inf, got {self.min_range!r}, {self.max_range!r}"
+            )
+
+    @classmethod
+    def preset(cls, name: str, **overrides: float) -> TransducerModel:
+        """Return a named transducer model, optionally with some fields overridden.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`TRANSDUCER_PRESETS`.
+        **overrides : float
+            ``half_beamwidth`` (rad), ``min_range`` or ``max_range`` (m), ...
+        """
+        try:
+            base = TRANSDUCER_PRESETS[name]
+        except KeyError:
+            known = ", ".join(sorted(TRANSDUCER_PRESETS))
+            raise ReadingsError(f"unknown transducer preset {name!r}; choose from: {known}") from None
+        fields = {
+            "name": base.name,
+            "half_beamwidth": base.half_beamwidth,
+            "min_range": base.min_range,
+            "max_range": base.max_range,
+            "frequency": base.frequency,
+            "aperture_radius": base.aperture_radius,
+        }
+        unknown = set(overrides) - set(fields)
+        if unknown:
+            raise ReadingsError(f"unknown transducer field(s): {', '.join(sorted(unknown))}")
+        fields.update(overrides)
+        return cls(**fields)  # type: ignore[arg-type]
+
+
+#: Transducer presets. ``polaroid-6500``: the Polaroid 6500 series ranging module
+#: of the Nomad 200's Sensus 200 (25 degree beam, 0.15-10.7 m, paper section 4.1).
+TRANSDUCER_PRESETS: dict[str, TransducerModel] = {
+    "polaroid-6500": TransducerModel(
+        name="polaroid-6500",
+        half_beamwidth=math.radians(12.5),
+        min_range=0.15,
+        max_range=10.7,
+        frequency=49.4e3,
+        aperture_radius=0.02,
+    ),
+}
+
+_NOMAD_RING_RADIUS = 0.2305  # m, Nomad 200 sonar ring (research/algorithms.md 1.4)
+
+
+def _ring(indices: Sequence[int]) -> FloatArray:
+    step = 2.0 * math.pi / 16
+    rows = [
+        (
+            _NOMAD_RING_RADIUS * math.cos(k * step),
+            _NOMAD_RING_RADIUS * math.sin(k * step),
+            float(wrap_angle(k * step)),
+        )
+        for k in indices
+    ]
+    return np.asarray(rows, dtype=np.float64)
+
+
+#: Array presets: robot-frame mounts ``(x, y, heading)`` of the Nomad 200 ring of
+#: 16 (sensor 0 forward, numbered counter-clockwise, 22.5 degrees apart on a
+#: 0.2305 m ring) and its front 3 (sensors 15, 0, 1) and front 5 (14, 15, 0, 1, 2),
+#: listed clockwise to counter-clockwise.
+ARRAY_PRESETS: dict[str, FloatArray] = {
+    "nomad200-ring16": _ring(range(16)),
+    "nomad200-front3": _ring([15, 0, 1]),
+    "nomad200-front5": _ring([14, 15, 0, 1, 2]),
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class SensorArray:
+    """The transducers of a robot and their shared acoustic model.
+
+    Attributes
+    ----------
+    mounts : numpy.ndarray, shape (n, 3)
+        Robot-frame ``(x, y, heading)`` of each transducer, in metres and radians.
+    transducer : TransducerModel
+        The model all transducers share.
+    name : str
+        Preset name or ``"custom"``.
+    """
+
+    mounts: FloatArray
+    transducer: TransducerModel = field(default_factory=lambda: TRANSDUCER_PRESETS["polaroid-6500"])
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.mounts, dtype=np.float64)
+        if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] < 1:
+            raise ReadingsError(f"mounts must have shape (n, 3) with n >= 1, got {m.shape}")
+        if not np.all(np.isfinite(m)):
+            raise ReadingsError("mounts must be finite")
+        m = m.copy()
+        m[:, 2] = wrap_angle(m[:, 2])
+        object.__setattr__(self, "mounts", _frozen(m))
+
+    @classmethod
+    def preset(
+        cls, name: str, *, transducer: TransducerModel | str = "polaroid-6500"
+    ) -> SensorArray:
+        """Return a named array (see :data:`ARRAY_PRESETS`).
+
+        Parameters
+        ----------
+        name : str
+            ``nomad200-ring16``, ``nomad200-front3`` or ``nomad200-front5``.
+        transducer : TransducerModel or str
+            The transducer model, or the name of a transducer preset.
+        """
+        try:
+            mounts = ARRAY_PRESETS[name]
+        except KeyError:
+            known = ", ".join(sorted(ARRAY_PRESETS))
+            raise ReadingsError(f"unknown array preset {name!r}; choose from: {known}") from None
+        model = TransducerModel.preset(transducer) if isinstance(transducer, str) else transducer
+        return cls(mounts=mounts, transducer=model, name=name)
+
+    def __len__(self) -> int:
+        return int(self.mounts.shape[0])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SensorArray):
+            return NotImplemented
+        return (
+            self.name == other.name
+            and self.transducer == other.transducer
+            and np.array_equal(self.mounts, other.mounts)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def half_beamwidth(self) -> float:
+        """Half beamwidth of every transducer, in radians."""
+        return self.transducer.half_beamwidth
+
+    @property
+    def min_range(self) -> float:
+        """Minimum range, in metres."""
+        return self.transducer.min_range
+
+    @property
+    def max_range(self) -> float:
+        """Maximum range, in metres."""
+        return self.transducer.max_range
+
+    def world_poses(self, pose: ArrayLike, index: ArrayLike) -> FloatArray:
+        """World poses of transducers at given robot poses.
+
+        Parameters
+        ----------
+        pose : array_like, shape (N, 3)
+            Robot ``(x, y, theta)`` in the world, metres and radians.
+        index : array_like of int, shape (N,)
+            Transducer index for each row.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 3)
+            World ``(x, y, heading)`` of each transducer.
+        """
+        p = np.asarray(pose, dtype=np.float64).reshape(-1, 3)
+        k = np.asarray(index, dtype=np.int64).reshape(-1)
+        if np.any((k < 0) | (k >= len(self))):
+            raise ReadingsError(f"transducer index out of range 0..{len(self) - 1}")
+        m = self.mounts[k]
+        c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+        out = np.empty((p.shape[0], 3))
+        out[:, 0] = p[:, 0] + c * m[:, 0] - s * m[:, 1]
+        out[:, 1] = p[:, 1] + s * m[:, 0] + c * m[:, 1]
+        out[:, 2] = wrap_angle(p[:, 2] + m[:, 2])
+        return out
+
+
+_FIELDS = ("t", "tx", "rx", "pose", "tx_pose", "rx_pose", "path", "doi")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Readings:
+    """Sonar readings as a struct of arrays, one row per received echo or non-echo.
+
+    Attributes
+    ----------
+    sensors : SensorArray
+        The array the readings came from.
+    t : numpy.ndarray, shape (N,)
+        Firing time, in seconds.
+    tx, rx : numpy.ndarray of int64, shape (N,)
+        Transmitting and receiving transducer indices; monostatic rows have ``tx == rx``.
+    pose : numpy.ndarray, shape (N, 3)
+        Robot ``(x, y, theta)`` at firing, metres and radians.
+    tx_pose, rx_pose : numpy.ndarray, shape (N, 3)
+        World ``(x, y, heading)`` of the transmitter and the receiver.
+    path : numpy.ndarray, shape (N,)
+        Total acoustic path transmitter -> reflector -> receiver, in metres.
+        ``+inf``: no echo within the maximum range; ``-inf``: too close to
+        measure; ``NaN``: invalid (REP 117). Finite values must be >= 0.
+    doi : numpy.ndarray, shape (N,)
+        Direction of interest at firing, in radians; ``NaN`` where unknown.
+
+    Notes
+    -----
+    Use :meth:`from_robot` to derive ``tx_pose``/``rx_pose`` from the mounts.
+    Construction validates every shape and value and says exactly what is wrong.
+    """
+
+    sensors: SensorArray
+    t: FloatArray
+    tx: IntArray
+    rx: IntArray
+    pose: FloatArray
+    tx_pose: FloatArray
+    rx_pose: FloatArray
+    path: FloatArray
+    doi: FloatArray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=np.float64)
+        if t.ndim != 1:
+            raise ReadingsError(f"t must be 1-D, got shape {t.shape}")
+        n = t.shape[0]
+        n_sensors = len(self.sensors)
+        arrays: dict[str, NDArray[Any]] = {"t": t}
+        for name in ("tx", "rx"):
+            raw = np.asarray(getattr(self, name))
+            if raw.shape != (n,):
+                raise ReadingsError(f"{name} must have shape ({n},), got {raw.shape}")
+            if raw.dtype.kind == "f":
+                if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
+                    raise ReadingsError(f"{name} must hold integer transducer indices")
+            elif raw.dtype.kind not in "iu" and n:
+                raise ReadingsError(f"{name} must hold integer transducer indices, got {raw.dtype}")
+            idx = raw.astype(np.int64)
+            bad = np.flatnonzero((idx < 0) | (idx >= n_sensors))
+            if bad.size:
+                raise ReadingsError(
+                    f"{name}[{bad[0]}] = {idx[bad[0]]} is not a transducer index "
+                    f"(the array has {n_sensors})"
+                )
+            arrays[name] = idx
+        for name in ("pose", "tx_pose", "rx_pose"):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.shape != (n, 3):
+                raise ReadingsError(f"{name} must have shape ({n}, 3), got {a.shape}")
+            bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+            if bad.size:
+                raise ReadingsError(f"{name}[{bad[0]}] is not finite: {a[bad[0]].tolist()}")
+            a = a.copy()
+            a[:, 2] = wrap_angle(a[:, 2])
+            arrays[name] = a
+        for name in ("path", "doi"):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.shape != (n,):
+                raise ReadingsError(f"{name} must have shape ({n},), got {a.shape}")
+            arrays[name] = a
+        if not np.all(np.isfinite(t)):
+            raise ReadingsError(f"t[{int(np.flatnonzero(~np.isfinite(t))[0])}] is not finite")
+        neg = np.flatnonzero(np.isfinite(arrays["path"]) & (arrays["path"] < 0))
+        if neg.size:
+            raise ReadingsError(
+                f"path[{neg[0]}] = {arrays['path'][neg[0]]!r} is negative "
+                "(use -inf for 'too close', +inf for 'no echo', NaN for 'invalid')"
+            )
+        if np.any(np.isinf(arrays["doi"])):
+            raise ReadingsError("doi must be finite or NaN")
+        arrays["doi"] = np.where(np.isnan(arrays["doi"]), np.nan, wrap_angle(arrays["doi"]))
+        for name, a in arrays.items():
+            object.__setattr__(self, name, _frozen(a))
+
+    @classmethod
+    def from_robot(
+        cls,
+        *,
+        sensors: SensorArray,
+        t: ArrayLike,
+        tx: ArrayLike,
+        rx: ArrayLike,
+        pose: ArrayLike,
+        path: ArrayLike,
+        doi: ArrayLike | None = None,
+    ) -> Readings:
+        """Build readings from robot poses, deriving transducer poses from the mounts.
+
+        Parameters
+        ----------
+        sensors : SensorArray
+        t, tx, rx, pose, path
+            As the attributes of the same names.
+        doi : array_like, optional
+            Directions of interest; all ``NaN`` when omitted.
+        """
+        p = np.asarray(pose, dtype=np.float64)
+        n = np.asarray(t).reshape(-1).shape[0]
+        if p.shape != (n, 3):
+            raise ReadingsError(f"pose must have shape ({n}, 3), got {p.shape}")
+        txi, rxi = np.asarray(tx), np.asarray(rx)
+        for name, idx in (("tx", txi), ("rx", rxi)):
+            if idx.shape != (n,):
+                raise ReadingsError(f"{name} must have shape ({n},), got {idx.shape}")
+            if n and (idx.min() < 0 or idx.max() >= len(sensors)):
+                raise ReadingsError(f"{name} holds an index outside 0..{len(sensors) - 1}")
+        return cls(
+            sensors=sensors,
+            t=np.asarray(t, dtype=np.float64),
+            tx=txi,
+            rx=rxi,
+            pose=p,
+            tx_pose=sensors.world_poses(p, txi),
+            rx_pose=sensors.world_poses(p, rxi),
+            path=np.asarray(path, dtype=np.float64),
+            doi=np.full(n, np.nan) if doi is None else np.asarray(doi, dtype=np.float64),
+        )
+
+    @classmethod
+    def empty(cls, sensors: SensorArray) -> Readings:
+        """Readings with no rows."""
+        z = np.zeros(0)
+        z3 = np.zeros((0, 3))
+        zi = np.zeros(0, dtype=np.int64)
+        return cls(
+            sensors=sensors, t=z, tx=zi, rx=zi, pose=z3, tx_pose=z3, rx_pose=z3, path=z, doi=z
+        )
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Readings):
+            return NotImplemented
+        return self.sensors == other.sensors and all(
+            np.array_equal(getattr(self, f), getattr(other, f), equal_nan=True) for f in _FIELDS
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def range(self) -> FloatArray:
+        """Monostatic-equivalent range ``path / 2``, in metres."""
+        return np.asarray(self.path / 2.0)
+
+    @property
+    def monostatic(self) -> NDArray[np.bool_]:
+        """True where the transmitter also received (``tx == rx``)."""
+        return np.asarray(self.tx == self.rx)
+
+    @property
+    def valid(self) -> NDArray[np.bool_]:
+        """True where the reading is a usable echo (REP 117).
+
+        A reading is valid when its path is finite and its monostatic-equivalent
+        range lies in ``[min_range, max_range]``. Everything else (``+/-inf``,
+        ``NaN``, finite values outside the limits) carries no position.
+        """
+        r = self.range
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r >= self.sensors.min_range) & (r <= self.sensors.max_range)
+        return np.asarray(ok)
+
+    def status_counts(self) -> dict[str, int]:
+        """Count readings by REP 117 status.
+
+        Returns
+        -------
+        dict
+            ``valid``, ``no_echo`` (+inf), ``too_close`` (-inf), ``invalid`` (NaN)
+            and ``out_of_limits`` (finite but outside ``[min_range, max_range]``).
+        """
+        p = self.path
+        valid = self.valid
+        finite = np.isfinite(p)
+        return {
+            "valid": int(valid.sum()),
+            "no_echo": int(np.sum(np.isposinf(p))),
+            "too_close": int(np.sum(np.isneginf(p))),
+            "invalid": int(np.sum(np.isnan(p))),
+            "out_of_limits": int(np.sum(finite & ~valid)),
+        }
+
+    def take(self, index: ArrayLike) -> Readings:
+        """Rows selected by an integer index or boolean mask, as new readings."""
+        idx = np.asarray(index)
+        return Readings(
+            sensors=self.sensors, **{f: np.asarray(getattr(self, f))[idx] for f in _FIELDS}
+        )
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Readings]) -> Readings:
+        """Stack readings from the same sensor array row-wise."""
+        if not parts:
+            raise ReadingsError("nothing to concatenate")
+        first = parts[0].sensors
+        if any(p.sensors != first for p in parts[1:]):
+            raise ReadingsError("cannot concatenate readings from different sensor arrays")
+        return cls(
+            sensors=first,
+            **{f: np.concatenate([np.asarray(getattr(p, f)) for p in parts]) for f in _FIELDS},
+        )
