@@ -2,7 +2,8 @@
 
 The pipeline (design.md section 3)::
 
-    Readings --arcs_from_readings--> ArcSet --vote_grid / intersection_graph--> method --> Map --> evaluate
+    Readings --arcs_from_readings--> ArcSet
+        --vote_grid / intersection_graph--> method --> Map --evaluate--> Scores
 
 Importing sonarmap has no side effects; plugins load on :func:`load_registries`.
 """
@@ -51,6 +52,7 @@ __all__ = [
     "PluginLoadError",
     "Provenance",
     "Rays",
+    "Readings",
     "ReadingsError",
     "Registries",
     "RegistryError",

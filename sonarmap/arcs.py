@@ -238,11 +238,11 @@ class ArcSet:
             path=np.asarray(path, dtype=np.float64).reshape(m),
             phi_lo=lo,
             phi_hi=hi,
-            tx_heading=wrap_angle(mid) if tx_heading is None else tx_heading,
-            rx_heading=wrap_angle(mid) if rx_heading is None else rx_heading,
+            tx_heading=wrap_angle(mid if tx_heading is None else tx_heading),
+            rx_heading=wrap_angle(mid if rx_heading is None else rx_heading),
             tx=np.full(m, -1),
             rx=np.full(m, -1),
-            source=np.full(m, -1) if source is None else source,
+            source=np.full(m, -1) if source is None else np.asarray(source, dtype=np.int64),
             stats=ArcStats(readings=m, arcs=m),
         )
 
@@ -355,7 +355,8 @@ class ArcSet:
         ph = np.asarray(phi, dtype=np.float64).reshape(-1)
         i = self._index(index, ph.shape[0])
         rho = self.radius_at(ph, i)
-        return self.tx_xy[i] + rho[:, None] * np.column_stack([np.cos(ph), np.sin(ph)])
+        unit = np.column_stack([np.cos(ph), np.sin(ph)])
+        return np.asarray(self.tx_xy[i] + rho[:, None] * unit, dtype=np.float64)
 
     def tangents_at(self, phi: ArrayLike, index: ArrayLike | None = None) -> FloatArray:
         """Unit tangents (direction of increasing ``phi``) at polar angles ``phi``, shape (K, 2)."""
@@ -394,16 +395,24 @@ class ArcSet:
         return np.asarray(rho_max * np.sqrt(1.0 + (rho_max * f / b2) ** 2))
 
     def lengths(self) -> FloatArray:
-        """Arc lengths, in metres (numerical, relative error below 1e-6)."""
+        """Arc lengths, in metres.
+
+        Integrates the speed ``sqrt(rho**2 + rho'**2)`` with 32-point
+        Gauss-Legendre quadrature: exact for circles, relative error below 1e-9
+        for the ellipses sonar produces.
+        """
         if len(self) == 0:
             return np.zeros(0)
-        n = 64
-        u = np.linspace(0.0, 1.0, n + 1)
-        span = self.phi_hi - self.phi_lo
-        ph = self.phi_lo[:, None] + span[:, None] * u[None, :]
-        idx = np.repeat(np.arange(len(self)), n + 1)
-        pts = self.points_at(ph.reshape(-1), idx).reshape(len(self), n + 1, 2)
-        return np.asarray(np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1))
+        nodes, weights = np.polynomial.legendre.leggauss(32)
+        half = (self.phi_hi - self.phi_lo) / 2.0
+        ph = (self.phi_lo + half)[:, None] + half[:, None] * nodes[None, :]
+        idx = np.repeat(np.arange(len(self)), nodes.size)
+        flat = ph.reshape(-1)
+        rho = self.radius_at(flat, idx)
+        drho = -(rho**2) * self.focal_half[idx] * np.sin(flat - self.axis_angle[idx])
+        drho = drho / self.semi_minor_sq[idx]
+        speed = np.sqrt(rho**2 + drho**2).reshape(ph.shape)
+        return np.asarray(half * (speed @ weights))
 
     def sample(self, spacing: float, *, index: ArrayLike | None = None) -> ArcSamples:
         """Points along the arcs, at most ``spacing`` apart along each arc, end points included.
@@ -434,7 +443,7 @@ class ArcSet:
         return ArcSamples(points=self.points_at(phi, arc), arc=arc, phi=phi)
 
     def path_residual(self, points: ArrayLike, index: ArrayLike) -> FloatArray:
-        """``|P - T| + |P - R| - path`` for points ``P`` claimed to lie on arcs ``index``, metres."""
+        """``|P - T| + |P - R| - path`` for points ``P`` said to lie on arcs ``index``, metres."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         i = np.broadcast_to(np.asarray(index, dtype=np.int64), (p.shape[0],))
         d = np.linalg.norm(p - self.tx_xy[i], axis=1) + np.linalg.norm(p - self.rx_xy[i], axis=1)

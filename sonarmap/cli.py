@@ -81,6 +81,244 @@ def _listing(kind: str) -> Callable[[argparse.Namespace], int]:
     return run
 
 
+def _progress(desc: str) -> Callable[[Any], Any]:
+    """A tqdm wrapper on stderr (silent when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    def wrap(items: Any) -> Any:
+        return tqdm(items, desc=desc, file=sys.stderr, disable=None, leave=False)
+
+    return wrap
+
+
+def _load_run(source: str, *, seed: int | None = None) -> Any:
+    """A Run from a built-in scenario name, a scenario TOML file, or a run file."""
+    from pathlib import Path
+
+    from sonarmap.errors import FormatError
+    from sonarmap.io import read
+    from sonarmap.run import Run
+
+    path = Path(source)
+    if path.suffix.lower() == ".toml" or not path.exists():
+        if not path.exists() and (os.sep in source or path.suffix):
+            raise FormatError(f"{source}: no such file or directory")
+        from sonarmap.sim import simulate
+
+        return simulate(source, seed=seed)
+    obj = read(path)
+    if not isinstance(obj, Run):
+        raise FormatError(f"{source}: holds {type(obj).__name__}, not a run (simulate one first)")
+    return obj
+
+
+def _write_json_or_table(args: argparse.Namespace, results: Any, *, key: str | None = None) -> None:
+    from sonarmap.compare import format_table, results_to_json
+
+    if args.json:
+        _print_json(results_to_json(results))
+    else:
+        print(format_table(results, key=key))
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from sonarmap.arcs import arcs_from_readings
+    from sonarmap.compare import compare
+
+    reg = _registries()
+    run = _load_run(args.scenario, seed=args.seed)
+    names = args.methods or reg.methods.names()
+    arcs = arcs_from_readings(run.readings)
+    results = compare(
+        run, reg.methods, names=names, arcs=arcs, repeats=args.repeats,
+        seed=0 if args.seed is None else args.seed, progress=_progress("compare"),
+    )
+    print(
+        f"{run.name}: {len(run.readings)} readings, {len(arcs)} arcs, "
+        f"grid {run.grid.shape[0]}x{run.grid.shape[1]} of {run.grid.resolution * 100:g} cm, "
+        f"{len(run.doi)} {run.doi.kind} DOI rays",
+        file=sys.stderr,
+    )
+    _write_json_or_table(args, results)
+    if args.figure:
+        from sonarmap.plot import save_compare_figure
+
+        maps = [(f"{r.method} {_short(r.overrides)}".strip(), r.map) for r in results]
+        save_compare_figure(args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps)
+        print(f"wrote {args.figure}", file=sys.stderr)
+    return 0
+
+
+def _short(overrides: Any) -> str:
+    return " ".join(
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in overrides.items()
+    )
+
+
+def _add_compare(sub: Any) -> None:
+    p = sub.add_parser(
+        "compare", help="run every method on one run and score it (the paper's tables)",
+        description="Run every installed method (or --methods) on a run and print MAE, CDR and "
+        "CPU time as in the paper's Tables 1, 7 and 8.",
+    )
+    p.add_argument("scenario", nargs="?", default="room",
+                   help="built-in scenario name, scenario TOML file or run file (default: room)")
+    p.add_argument("--methods", nargs="+", metavar="NAME", help="methods to run (default: all)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
+    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
+    p.add_argument("--repeats", type=int, default=3, help="builds per method for the CPU time")
+    p.set_defaults(func=_cmd_compare)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from sonarmap.compare import balanced, parse_range, sweep
+
+    reg = _registries()
+    key, values = parse_range(args.param)
+    method = reg.methods[args.method]
+    run = _load_run(args.scenario, seed=args.seed)
+    results = sweep(run, method, key, values, repeats=args.repeats, progress=_progress("sweep"))
+    if args.select == "balanced":
+        best = balanced(results)
+        results = [best]
+    _write_json_or_table(args, results, key=key)
+    if args.figure:
+        from sonarmap.plot import save_sweep_figure
+
+        save_sweep_figure(
+            args.figure, key=key, values=values,
+            mae_m=[r.scores.mae for r in results] if args.select is None else [],
+            cdr_o=[r.scores.cdr_o for r in results] if args.select is None else [],
+            title=f"{method.name} on {run.name}",
+        )
+    return 0
+
+
+def _add_sweep(sub: Any) -> None:
+    p = sub.add_parser(
+        "sweep", help="score one method over a range of one parameter (Tables 2-6)",
+        description="Score one method over a parameter range; --select balanced reports the "
+        "value whose CDR_F and CDR_E are closest (the paper's rule, section 4.2).",
+    )
+    p.add_argument("scenario", help="built-in scenario name, scenario TOML file or run file")
+    p.add_argument("--method", required=True, help="method name")
+    p.add_argument("--param", required=True, metavar="KEY=LO:HI[:STEP]", help="parameter range")
+    p.add_argument("--select", choices=["balanced"], help="report only the chosen value")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--figure", metavar="PATH", help="plot MAE and CDR_O against the parameter")
+    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
+    p.add_argument("--repeats", type=int, default=1, help="builds per value for the CPU time")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_map(args: argparse.Namespace) -> int:
+    from sonarmap.arcs import arcs_from_readings
+    from sonarmap.compare import context_for
+    from sonarmap.io import write
+    from sonarmap.methods import build_map, configure, parse_assignments
+
+    reg = _registries()
+    method = reg.methods[args.method]
+    run = _load_run(args.run)
+    given = {**run.methods.get(method.name, {}), **parse_assignments(args.set)}
+    config = configure(method, given)
+    arcs = arcs_from_readings(run.readings)
+    built = build_map(method, arcs, context=context_for(run), config=config)
+    write(built, args.output)
+    print(f"{method.name}: {len(built.points())} occupied points -> {args.output}", file=sys.stderr)
+    return 0
+
+
+def _add_map(sub: Any) -> None:
+    p = sub.add_parser("map", help="build one method's map of a run",
+                       description="Build one method's map of a run and write it.")
+    p.add_argument("run", help="run file, scenario TOML file or built-in scenario name")
+    p.add_argument("--method", required=True, help="method name (see 'sonarmap methods')")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method parameter")
+    p.add_argument("-o", "--output", required=True, help="output map file")
+    p.set_defaults(func=_cmd_map)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from sonarmap.errors import FormatError
+    from sonarmap.io import read
+    from sonarmap.maps import Map
+    from sonarmap.metrics import evaluate
+
+    map_ = read(args.map)
+    if not isinstance(map_, Map):
+        raise FormatError(f"{args.map}: holds {type(map_).__name__}, not a map")
+    run = _load_run(args.run)
+    scores = evaluate(map_, run)
+    row: dict[str, Any] = {
+        "method": map_.method,
+        "params": dict(map_.provenance.params),
+        "mae_m": scores.mae,
+        "cdr_o": scores.cdr_o,
+        "cdr_f": scores.cdr_f,
+        "cdr_e": scores.cdr_e,
+        "cpu_s": None,
+        "n_points": scores.n_points,
+    }
+    import math as _m
+
+    for k in ("mae_m", "cdr_o", "cdr_f", "cdr_e"):
+        v = row[k]
+        row[k] = None if v is None or not _m.isfinite(v) else v
+    if args.json:
+        _print_json([row])
+    else:
+        mae = "-" if row["mae_m"] is None else f"{row['mae_m'] * 100:.2f} cm"
+        print(f"{map_.method}: MAE {mae}, CDR_O {scores.cdr_o:.3f}, CDR_F {scores.cdr_f:.3f}, "
+              f"CDR_E {scores.cdr_e:.3f}, {scores.n_points} points")
+    return 0
+
+
+def _add_evaluate(sub: Any) -> None:
+    p = sub.add_parser("evaluate", help="score a map against a run's truth",
+                       description="Score a map (MAE, CDR_O, CDR_F, CDR_E) against a run.")
+    p.add_argument("map", help="map file")
+    p.add_argument("--run", required=True, help="run file, scenario TOML file or scenario name")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from sonarmap.arcs import arcs_from_readings
+    from sonarmap.errors import FormatError
+    from sonarmap.io import read
+    from sonarmap.maps import Map
+    from sonarmap.plot import save_map_figure, save_run_figure
+    from sonarmap.run import Run
+
+    obj = read(args.input)
+    if isinstance(obj, Run):
+        save_run_figure(
+            args.output, spec=obj.grid, arcs=arcs_from_readings(obj.readings), truth=obj.truth,
+            environment=obj.environment, poses=obj.readings.pose, title=obj.name,
+        )
+    elif isinstance(obj, Map):
+        run = _load_run(args.run) if args.run else None
+        spec = obj.spec if obj.spec is not None else (run.grid if run else None)
+        if spec is None:
+            raise FormatError(f"{args.input}: a point map needs --run to know its grid")
+        save_map_figure(args.output, map_=obj, spec=spec, truth=run.truth if run else None)
+    else:
+        raise FormatError(f"{args.input}: holds {type(obj).__name__}; plot takes a run or a map")
+    print(f"wrote {args.output}", file=sys.stderr)
+    return 0
+
+
+def _add_plot(sub: Any) -> None:
+    p = sub.add_parser("plot", help="draw a run (environment, path, UAM) or a map",
+                       description="Draw a run or a map to an image file.")
+    p.add_argument("input", help="run or map file")
+    p.add_argument("--run", help="run for a map's truth and grid")
+    p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
+    p.set_defaults(func=_cmd_plot)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = _Parser(
@@ -101,6 +339,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print JSON to stdout")
         p.set_defaults(func=_listing(kind))
     # --- further commands register here (one _add_<name>(sub) call each) ---
+    _add_compare(sub)
+    _add_sweep(sub)
+    _add_map(sub)
+    _add_evaluate(sub)
+    _add_plot(sub)
     return parser
 
 

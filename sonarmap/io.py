@@ -121,7 +121,9 @@ def write(obj: Any, path: str | os.PathLike[str], *, format: str | None = None) 
         if kind == "run" and "readings" in fmt.kinds:
             obj, kind = obj.readings, "readings"
         else:
-            raise FormatError(f"{p}: format {fmt.name!r} cannot hold a {kind} (holds {', '.join(fmt.kinds)})")
+            raise FormatError(
+                f"{p}: format {fmt.name!r} cannot hold a {kind} (holds {'/'.join(fmt.kinds)})"
+            )
     fmt.write(obj, p)
 
 

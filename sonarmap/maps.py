@@ -59,7 +59,10 @@ class Provenance:
     @classmethod
     def of(cls, method: str, config: Any) -> Provenance:
         """Provenance for ``method`` run with a dataclass ``config``."""
-        params = dataclasses.asdict(config) if dataclasses.is_dataclass(config) else dict(config)
+        if dataclasses.is_dataclass(config) and not isinstance(config, type):
+            params = dataclasses.asdict(config)
+        else:
+            params = dict(config)
         return cls(method=method, params=_jsonable(params))
 
 

@@ -15,7 +15,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
-
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
 from sonarmap.errors import SonarmapError
@@ -222,5 +221,3 @@ def build_map(
     if not isinstance(result, Map):
         raise SonarmapError(f"method {method.name!r} returned {type(result).__name__}, not a Map")
     return result
-
-

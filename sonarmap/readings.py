@@ -92,9 +92,8 @@ class TransducerModel:
 
     def __post_init__(self) -> None:
         if not (0.0 < self.half_beamwidth < math.pi / 2):
-            raise ReadingsError(
-                f"half_beamwidth must be in (0, 90) degrees, got {math.degrees(self.half_beamwidth)!r}"
-            )
+            deg = math.degrees(self.half_beamwidth)
+            raise ReadingsError(f"half_beamwidth must be in (0, 90) degrees, got {deg:g}")
         if not (0.0 <= self.min_range < self.max_range) or not math.isfinite(self.max_range):
             raise ReadingsError(
                 f"need 0 <= min_range < max_range < inf, got {self.min_range!r}, {self.max_range!r}"
@@ -115,7 +114,9 @@ class TransducerModel:
             base = TRANSDUCER_PRESETS[name]
         except KeyError:
             known = ", ".join(sorted(TRANSDUCER_PRESETS))
-            raise ReadingsError(f"unknown transducer preset {name!r}; choose from: {known}") from None
+            raise ReadingsError(
+                f"unknown transducer preset {name!r}; choose from: {known}"
+            ) from None
         fields = {
             "name": base.name,
             "half_beamwidth": base.half_beamwidth,
@@ -363,7 +364,7 @@ class Readings:
         neg = np.flatnonzero(np.isfinite(arrays["path"]) & (arrays["path"] < 0))
         if neg.size:
             raise ReadingsError(
-                f"path[{neg[0]}] = {arrays['path'][neg[0]]!r} is negative "
+                f"path[{neg[0]}] = {float(arrays['path'][neg[0]])!r} is negative "
                 "(use -inf for 'too close', +inf for 'no echo', NaN for 'invalid')"
             )
         if np.any(np.isinf(arrays["doi"])):

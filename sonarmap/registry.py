@@ -64,7 +64,9 @@ class Registry(Generic[T]):
         """
         name = item.name
         if not isinstance(name, str) or not name.replace("-", "_").isidentifier():
-            raise RegistryError(f"{self._kind} name {name!r} (from {self._current_provider}) is invalid")
+            raise RegistryError(
+                f"{self._kind} name {name!r} (from {self._current_provider}) is invalid"
+            )
         if name in self._items:
             raise RegistryError(
                 f"{self._kind} {name!r} is registered twice: by {self._providers[name]} "
@@ -78,7 +80,9 @@ class Registry(Generic[T]):
             return self._items[name]
         except KeyError:
             known = ", ".join(sorted(self._items)) or "none installed"
-            raise UnknownNameError(f"no {self._kind} named {name!r}; choose from: {known}") from None
+            raise UnknownNameError(
+                f"no {self._kind} named {name!r}; choose from: {known}"
+            ) from None
 
     def __contains__(self, name: object) -> bool:
         return name in self._items
@@ -117,7 +121,7 @@ class FormatRegistry(Registry[Any]):
         super().__init__("format")
 
     def for_suffix(self, suffix: str, *, mode: str) -> list[Any]:
-        """Formats claiming a file suffix (lower-case, with the dot) that can ``mode`` ("read"/"write")."""
+        """Formats claiming ``suffix`` (with the dot) that can ``mode`` ("read" or "write")."""
         s = suffix.lower()
         return [f for f in self.values() if s in f.suffixes and hasattr(f, mode)]
 
@@ -189,7 +193,9 @@ def plugin_manager(
             try:
                 pm.register(obj, name=ep.name)
             except ValueError as exc:
-                raise PluginLoadError(f"plugin {ep.name!r} ({ep.value}) failed to register: {exc}") from exc
+                raise PluginLoadError(
+                    f"plugin {ep.name!r} ({ep.value}) failed to register: {exc}"
+                ) from exc
     for obj in plugins:
         pm.register(obj)
     try:

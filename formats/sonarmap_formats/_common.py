@@ -1,0 +1,120 @@
+"""Helpers shared by the built-in formats (private).
+
+Every reader funnels its work through :func:`reading`, so that anything that
+goes wrong while parsing a file becomes one :class:`~sonarmap.FormatError`
+whose message starts with the path (and a line or record number where the
+reader knows one), never another exception.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sonarmap.errors import FormatError
+
+__all__ = [
+    "from_json",
+    "read_text",
+    "reading",
+    "to_json",
+]
+
+
+@contextlib.contextmanager
+def reading(path: str | os.PathLike[str], what: str = "") -> Iterator[None]:
+    """Turn any exception raised inside the block into a :class:`FormatError`.
+
+    A :class:`FormatError` passes through unchanged; anything else (a numpy
+    ``ValueError``, a ``KeyError`` from a missing member, a ``zipfile`` error,
+    ``MemoryError`` from an absurd size...) becomes ``FormatError("path: what:
+    message")`` chained to the original.
+
+    Parameters
+    ----------
+    path : path-like
+        The file being read (first in the message).
+    what : str
+        Where in the file, e.g. ``"member 'readings/t'"`` or ``"line 3"``.
+    """
+    try:
+        yield
+    except FormatError:
+        raise
+    except (Exception, RecursionError) as exc:  # a reader boundary: report, do not crash
+        where = f"{what}: " if what else ""
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise FormatError(f"{path}: {where}{detail}") from exc
+
+
+def read_text(path: Path) -> str:
+    """The whole of a UTF-8 text file; a decoding error names the line it is on."""
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise FormatError(f"{path}:{line}: not UTF-8 text ({exc.reason})") from None
+
+
+# ---------------------------------------------------------------------------- JSON
+# Standard JSON has no NaN or infinity. Non-finite floats are written as the
+# tagged object {"$float": "nan" | "inf" | "-inf"} and restored on reading, so
+# meta data and parameters round-trip exactly (finite floats round-trip through
+# repr exactly already).
+
+_TAG = "$float"
+
+
+def to_json(value: Any, where: str = "value") -> Any:
+    """A JSON-encodable copy of ``value`` (non-finite floats tagged).
+
+    Raises
+    ------
+    TypeError
+        If ``value`` holds something JSON cannot represent (the message names where).
+    """
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, np.generic):
+        return to_json(value.item(), where)
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        if math.isfinite(value):
+            return value
+        return {_TAG: "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")}
+    if isinstance(value, np.ndarray):
+        return to_json(value.tolist(), where)
+    if isinstance(value, list | tuple):
+        return [to_json(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise TypeError(f"{where} has a non-string key {k!r}")
+            out[k] = to_json(v, f"{where}.{k}")
+        return out
+    raise TypeError(f"{where} is a {type(value).__name__}, which JSON cannot hold")
+
+
+def _untag(obj: dict[str, Any]) -> Any:
+    if len(obj) == 1 and _TAG in obj and obj[_TAG] in ("nan", "inf", "-inf"):
+        return float(obj[_TAG])
+    return obj
+
+
+def _no_constants(name: str) -> Any:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def from_json(text: str | bytes) -> Any:
+    """Parse JSON written by :func:`to_json` (tagged floats restored; bare NaN refused)."""
+    return json.loads(text, object_hook=_untag, parse_constant=_no_constants)

@@ -1,0 +1,112 @@
+"""pm: point marking along the line of sight (paper section 3.1).
+
+Each arc is reduced to one mark: for a circular (monostatic) arc the point on
+the transducer's line of sight at the measured range, for an elliptical
+(bistatic) arc the middle of the arc. The paper draws the marks into the grid;
+this method returns both views: ``Map.coords`` holds the exact marks that fall
+inside the run's grid and ``Map.grid`` the cells holding them.
+
+Registered in pyproject.toml as ``pm = "sonarmap_plugins.pm"`` under the
+``sonarmap`` entry point group.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sonarmap as sm
+
+__all__ = ["PM", "PMConfig", "point_marks"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PMConfig:
+    """Parameters of the pm method (the paper's PM has none).
+
+    Point marking has no free parameter; the config exists so that every
+    method has one and provenance records it.
+    """
+
+
+def point_marks(arcs: sm.ArcSet) -> NDArray[np.float64]:
+    """The point-marking mark of every arc (paper section 3.1).
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The ultrasonic arc map.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, 2)
+        For a circular arc ``T + (path / 2) * (cos psi, sin psi)``, the point on
+        the transmitter's line of sight ``psi = tx_heading`` at the measured range;
+        for an elliptical arc the point in the middle of its angular interval.
+        In metres.
+    """
+    marks = np.array(arcs.midpoints(), dtype=np.float64).reshape(-1, 2)
+    circle = arcs.kind == int(sm.ArcKind.CIRCLE)
+    if np.any(circle):
+        psi = arcs.tx_heading[circle]
+        r = arcs.path[circle] / 2.0
+        marks[circle] = arcs.tx_xy[circle] + r[:, None] * np.column_stack(
+            [np.cos(psi), np.sin(psi)]
+        )
+    return marks
+
+
+class PM:
+    """Point marking along the line of sight (paper section 3.1).
+
+    ``build`` returns a map with ``coords`` (the marks inside the grid, exact)
+    and ``grid`` (the cells holding them, as the paper draws them). Marks
+    outside the run's grid are dropped from both views, as they are from every
+    other grid method.
+    """
+
+    name = "pm"
+    kind: Literal["grid"] = "grid"
+
+    def default_config(self) -> PMConfig:
+        """The (empty) parameter set of point marking."""
+        return PMConfig()
+
+    def build(self, arcs: sm.ArcSet, config: PMConfig, /, *, context: sm.MethodContext) -> sm.Map:
+        """Mark every arc at its line-of-sight point.
+
+        Parameters
+        ----------
+        arcs : ArcSet
+            The ultrasonic arc map.
+        config : PMConfig
+            Unused (point marking has no parameter).
+        context : MethodContext
+            ``context.spec`` is the raster of the output grid.
+
+        Returns
+        -------
+        Map
+            ``coords`` (K, 2) in metres and ``grid`` on ``context.spec``.
+        """
+        spec = context.spec
+        marks = point_marks(arcs)
+        rows, cols = spec.rowcol(marks[:, 0], marks[:, 1])
+        inside = spec.inside(rows, cols)
+        grid = np.zeros(spec.shape, dtype=bool)
+        grid[rows[inside], cols[inside]] = True
+        return sm.Map(
+            coords=marks[inside],
+            grid=grid,
+            spec=spec,
+            provenance=sm.Provenance.of(self.name, config),
+        )
+
+
+@sm.hookimpl
+def sonarmap_register_methods(methods: sm.MethodRegistry) -> None:
+    """Register :class:`PM` as method ``pm``."""
+    methods.add(PM())

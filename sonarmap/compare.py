@@ -1,0 +1,282 @@
+"""Comparing methods on one run: the paper's Tables 1, 7, 8 and parameter sweeps (Tables 2-6).
+
+:func:`compare` runs every requested method on a run with its default
+parameters or those the run's scenario names, scores each map
+(:func:`sonarmap.metrics.evaluate`) and times its ``build``.
+:func:`sweep` does the same for one method over a range of one parameter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from sonarmap.arcs import ArcSet, arcs_from_readings
+from sonarmap.errors import SonarmapError
+from sonarmap.grid import ray_cells
+from sonarmap.maps import Map
+from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure
+from sonarmap.metrics import Scores, evaluate, time_build
+from sonarmap.registry import MethodRegistry
+from sonarmap.run import Run
+
+__all__ = [
+    "Result",
+    "balanced",
+    "compare",
+    "format_table",
+    "parse_range",
+    "results_to_json",
+    "sweep",
+]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Result:
+    """One method's map of a run, its scores and its CPU time.
+
+    Attributes
+    ----------
+    method : str
+        Method name.
+    params : dict
+        The method's full parameters (JSON-compatible).
+    overrides : dict
+        The parameters that differ from the method's defaults, as given.
+    scores : Scores
+    cpu_s : float
+        Median process time of ``build``, in seconds.
+    map : Map
+    """
+
+    method: str
+    params: Mapping[str, Any]
+    overrides: Mapping[str, Any]
+    scores: Scores
+    cpu_s: float
+    map: Map = field(repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """The row of the JSON contract (design.md section 6.2)."""
+
+        def num(v: float) -> float | None:
+            return None if v is None or not math.isfinite(v) else float(v)
+
+        return {
+            "method": self.method,
+            "params": dict(self.map.provenance.params),
+            "mae_m": num(self.scores.mae),
+            "cdr_o": num(self.scores.cdr_o),
+            "cdr_f": num(self.scores.cdr_f),
+            "cdr_e": num(self.scores.cdr_e),
+            "cpu_s": num(self.cpu_s),
+            "n_points": int(self.scores.n_points),
+        }
+
+
+def context_for(run: Run, *, seed: int = 0) -> MethodContext:
+    """The method context of a run (its grid, DOI rays and readings)."""
+    return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=seed)
+
+
+def compare(
+    run: Run,
+    methods: MethodRegistry,
+    *,
+    names: Sequence[str] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    arcs: ArcSet | None = None,
+    repeats: int = 3,
+    seed: int = 0,
+    progress: Callable[[Iterable[str]], Iterable[str]] | None = None,
+) -> list[Result]:
+    """Run methods on ``run`` and score them.
+
+    Parameters
+    ----------
+    run : Run
+    methods : MethodRegistry
+        Installed methods (``load_registries().methods``).
+    names : sequence of str, optional
+        Methods to run, in order; all installed methods when omitted.
+    overrides : mapping, optional
+        Per-method parameters; ``run.methods`` (the scenario's choices) when omitted.
+    arcs : ArcSet, optional
+        The run's arcs (computed from ``run.readings`` when omitted).
+    repeats : int
+        Builds per method for the CPU-time median.
+    seed : int
+        Seed for methods that break ties at random.
+    progress : callable, optional
+        Wraps the iterable of names (e.g. ``tqdm``).
+    """
+    chosen = list(names) if names is not None else methods.names()
+    params = run.methods if overrides is None else overrides
+    arcs = arcs_from_readings(run.readings) if arcs is None else arcs
+    context = context_for(run, seed=seed)
+    cells = ray_cells(run.grid, run.doi)
+    iterator: Iterable[str] = progress(chosen) if progress is not None else chosen
+    results = []
+    for name in iterator:
+        method = methods[name]
+        given = dict(params.get(name, {}))
+        config = configure(method, given)
+        results.append(_score(method, config, given, arcs, run, context, cells, repeats))
+    return results
+
+
+def _score(
+    method: MapMethod,
+    config: Any,
+    given: Mapping[str, Any],
+    arcs: ArcSet,
+    run: Run,
+    context: MethodContext,
+    cells: Any,
+    repeats: int,
+) -> Result:
+    try:
+        built, cpu = time_build(method, arcs, config, context=context, repeats=repeats)
+    except SonarmapError:
+        raise
+    except Exception as exc:
+        raise SonarmapError(f"method {method.name!r} failed: {type(exc).__name__}: {exc}") from exc
+    scores = evaluate(built, run, cells=cells)
+    return Result(
+        method=method.name,
+        params=dict(built.provenance.params),
+        overrides=dict(given),
+        scores=scores,
+        cpu_s=cpu,
+        map=built,
+    )
+
+
+def parse_range(text: str) -> tuple[str, list[float]]:
+    """Parse ``key=lo:hi[:step]`` into the key and its values (``hi`` included).
+
+    Raises
+    ------
+    ConfigError
+        For a malformed range or a non-positive step.
+    """
+    key, sep, rng = text.partition("=")
+    parts = rng.split(":")
+    if not sep or not key or len(parts) not in (2, 3):
+        raise ConfigError(f"expected key=lo:hi[:step], got {text!r}")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+        step = float(parts[2]) if len(parts) == 3 else 1.0
+    except ValueError:
+        raise ConfigError(f"expected numbers in {text!r}") from None
+    if not step > 0 or not hi >= lo:
+        raise ConfigError(f"need lo <= hi and step > 0 in {text!r}")
+    n = math.floor((hi - lo) / step + 1e-9)
+    values = [round(lo + k * step, 12) for k in range(n + 1)]
+    return key.strip(), values
+
+
+def sweep(
+    run: Run,
+    method: MapMethod,
+    key: str,
+    values: Sequence[float],
+    *,
+    base: Mapping[str, Any] | None = None,
+    arcs: ArcSet | None = None,
+    repeats: int = 1,
+    seed: int = 0,
+    progress: Callable[[Iterable[float]], Iterable[float]] | None = None,
+) -> list[Result]:
+    """Score ``method`` on ``run`` for each value of parameter ``key``.
+
+    ``base`` parameters (default: the run's choices for the method) are applied
+    first; ``key`` may carry a unit suffix (``min_angle_deg``).
+    """
+    arcs = arcs_from_readings(run.readings) if arcs is None else arcs
+    context = context_for(run, seed=seed)
+    cells = ray_cells(run.grid, run.doi)
+    fixed = dict(run.methods.get(method.name, {}) if base is None else base)
+    # drop a base entry for the same field under another unit suffix
+    stem = key.removesuffix("_deg").removesuffix("_cm").removesuffix("_m")
+    for k in list(fixed):
+        if k.removesuffix("_deg").removesuffix("_cm").removesuffix("_m") == stem:
+            del fixed[k]
+    iterator: Iterable[float] = progress(values) if progress is not None else values
+    results = []
+    for value in iterator:
+        given = {**fixed, key: value}
+        config = configure(method, given)
+        results.append(_score(method, config, given, arcs, run, context, cells, repeats))
+    return results
+
+
+def balanced(results: Sequence[Result]) -> Result:
+    """The result whose CDR_F and CDR_E are closest (the paper's rule, section 4.2).
+
+    Ties go to the higher CDR_O, then to the earlier result.
+    """
+    if not results:
+        raise ValueError("no results to choose from")
+
+    def key(item: tuple[int, Result]) -> tuple[float, float, int]:
+        k, r = item
+        f, e, o = r.scores.cdr_f, r.scores.cdr_e, r.scores.cdr_o
+        gap = abs(f - e) if math.isfinite(f) and math.isfinite(e) else math.inf
+        return (gap, -(o if math.isfinite(o) else -1.0), k)
+
+    return min(enumerate(results), key=key)[1]
+
+
+def _label(result: Result, key: str | None = None) -> str:
+    shown = {key: result.overrides[key]} if key else dict(result.overrides)
+    if not shown:
+        return ""
+    return ", ".join(f"{k}={_fmt_value(v)}" for k, v in shown.items())
+
+
+def _fmt_value(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def format_table(results: Sequence[Result], *, key: str | None = None) -> str:
+    """A plain-text table like the paper's (MAE in cm, CDRs, t_CPU in s)."""
+    header = ("method", "parameters", "MAE (cm)", "CDR_O", "CDR_F", "CDR_E", "t_CPU (s)", "points")
+    rows = []
+    for r in results:
+        s = r.scores
+
+        def f3(v: float) -> str:
+            return f"{v:.3f}" if math.isfinite(v) else "-"
+
+        rows.append(
+            (
+                r.method,
+                _label(r, key),
+                f"{s.mae * 100:.2f}" if math.isfinite(s.mae) else "-",
+                f3(s.cdr_o),
+                f3(s.cdr_f),
+                f3(s.cdr_e),
+                f"{r.cpu_s:.4f}",
+                str(s.n_points),
+            )
+        )
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(header)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True))]
+    lines.append("  ".join("-" * w for w in widths))
+    for row in rows:
+        cells = [
+            c.ljust(w) if i < 2 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(row, widths, strict=True))
+        ]
+        lines.append("  ".join(cells))
+    return "\n".join(lines)
+
+
+def results_to_json(results: Sequence[Result]) -> list[dict[str, Any]]:
+    """The ``--json`` list of design.md section 6.2."""
+    return [r.to_json() for r in results]

@@ -1,0 +1,237 @@
+"""Stage 4 of the pipeline: scoring a map against the truth (paper section 3.8).
+
+* **MAE** -- the mean, over the map's occupied points (cell centres for grid
+  maps), of the distance to the nearest point of the reference profile inside
+  the grid (paper section 3.8; design.md section 4).
+* **CDR** -- correct detection rates over the directions of interest (paper
+  eqs. 9-11): a ray is *full* in the truth when the reference profile crosses it
+  inside the grid, else *empty*; a map calls it full when any occupied map cell
+  lies on the ray's cells. ``CDR_F`` is the share of truly full rays called
+  full, ``CDR_E`` the share of truly empty rays called empty, ``CDR_O`` the
+  share of all rays called right.
+* **CPU time** -- process time of a method's ``build``, median of repeats, I/O
+  excluded (:func:`time_build`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from shapely.geometry.base import BaseGeometry
+
+from sonarmap.arcs import ArcSet
+from sonarmap.doi import Rays
+from sonarmap.grid import GridSpec, RayCells, ray_cells
+from sonarmap.maps import Map
+from sonarmap.methods import MapMethod, MethodContext
+from sonarmap.run import Run
+
+__all__ = [
+    "Scores",
+    "cdr",
+    "evaluate",
+    "mae",
+    "ray_segments",
+    "time_build",
+    "truth_full_rays",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Scores:
+    """A map's scores against a run's truth.
+
+    Attributes
+    ----------
+    mae : float
+        Mean absolute error, in metres (NaN for an empty map).
+    cdr_o, cdr_f, cdr_e : float
+        Overall, full-ray and empty-ray correct detection rates in [0, 1]
+        (NaN when there is no ray of that class).
+    n_points : int
+        Occupied points (or cells) in the map.
+    n_full, n_empty : int
+        Rays that are full / empty in the truth.
+    """
+
+    mae: float
+    cdr_o: float
+    cdr_f: float
+    cdr_e: float
+    n_points: int
+    n_full: int
+    n_empty: int
+
+
+def _clip_truth(truth: BaseGeometry, spec: GridSpec) -> BaseGeometry:
+    return shapely.clip_by_rect(truth, *spec.bounds)
+
+
+def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) -> float:
+    """Mean distance from ``points`` to the nearest point of ``truth``, in metres.
+
+    Parameters
+    ----------
+    points : array_like, shape (K, 2)
+        Map points, in metres.
+    truth : shapely geometry
+        The reference profile.
+    spec : GridSpec, optional
+        When given, only the part of ``truth`` inside the grid counts.
+
+    Returns
+    -------
+    float
+        NaN when there are no points or no truth inside the grid.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    ref = truth if spec is None else _clip_truth(truth, spec)
+    if p.shape[0] == 0 or ref.is_empty:
+        return math.nan
+    d = shapely.distance(shapely.points(p), ref)
+    return float(np.mean(d))
+
+
+def ray_segments(spec: GridSpec, rays: Rays) -> NDArray[np.object_]:
+    """Each ray clipped to the grid, as shapely LineStrings (empty where it misses).
+
+    Clipping is Liang-Barsky on the grid rectangle, for ``t >= 0`` from the origin.
+    """
+    xmin, ymin, xmax, ymax = spec.bounds
+    o, d = rays.origins, rays.directions
+    t0 = np.zeros(len(rays))
+    t1 = np.full(len(rays), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
+            dv, ov = d[:, axis], o[:, axis]
+            ta, tb = (lo - ov) / dv, (hi - ov) / dv
+            near, far = np.minimum(ta, tb), np.maximum(ta, tb)
+            parallel = np.abs(dv) < 1e-15
+            inside = (ov >= lo) & (ov <= hi)
+            near = np.where(parallel, np.where(inside, -np.inf, np.inf), near)
+            far = np.where(parallel, np.where(inside, np.inf, -np.inf), far)
+            t0, t1 = np.maximum(t0, near), np.minimum(t1, far)
+    hit = t1 > t0
+    a = o + t0[:, None] * d
+    b = o + np.where(hit, t1, t0)[:, None] * d
+    coords = np.stack([a, b], axis=1)
+    lines = shapely.linestrings(coords)
+    lines[~hit] = shapely.from_wkt("LINESTRING EMPTY")
+    return np.asarray(lines)
+
+
+def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> NDArray[np.bool_]:
+    """True for each ray the truth crosses inside the grid."""
+    if truth is None or truth.is_empty or len(rays) == 0:
+        return np.zeros(len(rays), dtype=bool)
+    segs = ray_segments(spec, rays)
+    return np.asarray(shapely.intersects(segs, _clip_truth(truth, spec)), dtype=bool)
+
+
+def detected_full_rays(grid: NDArray[np.bool_], cells: RayCells) -> NDArray[np.bool_]:
+    """True for each ray with an occupied cell of ``grid`` among its cells."""
+    hits = grid[cells.row, cells.col].astype(np.float64)
+    counts = np.bincount(cells.ray_index(), weights=hits, minlength=len(cells))
+    return np.asarray(counts > 0)
+
+
+def cdr(detected: ArrayLike, full: ArrayLike) -> tuple[float, float, float]:
+    """Correct detection rates (paper eqs. 9-11).
+
+    Parameters
+    ----------
+    detected : array_like of bool, shape (K,)
+        Rays the map calls full.
+    full : array_like of bool, shape (K,)
+        Rays that are full in the truth.
+
+    Returns
+    -------
+    (cdr_o, cdr_f, cdr_e) : tuple of float
+        NaN for a class with no rays.
+    """
+    det = np.asarray(detected, dtype=bool)
+    tru = np.asarray(full, dtype=bool)
+    n_full, n_empty = int(tru.sum()), int((~tru).sum())
+    ok_full = int((det & tru).sum())
+    ok_empty = int((~det & ~tru).sum())
+    f = ok_full / n_full if n_full else math.nan
+    e = ok_empty / n_empty if n_empty else math.nan
+    total = n_full + n_empty
+    o = (ok_full + ok_empty) / total if total else math.nan
+    return o, f, e
+
+
+def evaluate(map_: Map, run: Run, *, cells: RayCells | None = None) -> Scores:
+    """Score a map against a run's reference profile and DOI rays.
+
+    Parameters
+    ----------
+    map_ : Map
+        Any method's output; vector maps are rasterized to the run's grid for CDR.
+    run : Run
+        Supplies ``truth``, ``grid`` and ``doi``.
+    cells : RayCells, optional
+        ``ray_cells(run.grid, run.doi)``, to reuse across maps.
+
+    Raises
+    ------
+    ValueError
+        If the run has no truth.
+    """
+    if run.truth is None:
+        raise ValueError(f"run {run.name!r} has no truth to score against")
+    spec = run.grid
+    grid = map_.to_grid(spec)
+    if map_.coords is not None:
+        points = map_.coords
+    else:
+        rows, cols = np.nonzero(grid)
+        x, y = spec.xy(rows, cols)
+        points = np.column_stack([x, y])
+    cells = ray_cells(spec, run.doi) if cells is None else cells
+    full = truth_full_rays(run.truth, spec, run.doi)
+    det = detected_full_rays(grid, cells)
+    o, f, e = cdr(det, full)
+    return Scores(
+        mae=mae(points, run.truth, spec),
+        cdr_o=o,
+        cdr_f=f,
+        cdr_e=e,
+        n_points=int(points.shape[0]),
+        n_full=int(full.sum()),
+        n_empty=int((~full).sum()),
+    )
+
+
+def time_build(
+    method: MapMethod,
+    arcs: ArcSet,
+    config: Any,
+    *,
+    context: MethodContext,
+    repeats: int = 3,
+) -> tuple[Map, float]:
+    """Build a map ``repeats`` times; return it and the median process time, in seconds.
+
+    Process time (``time.process_time``) counts CPU time of this process only,
+    as the paper's ``t_CPU``; reading and writing files are not included.
+    """
+    if repeats < 1:
+        raise ValueError("repeats must be >= 1")
+    times = []
+    result: Map | None = None
+    for _ in range(repeats):
+        start = time.process_time()
+        result = method.build(arcs, config, context=context)
+        times.append(time.process_time() - start)
+    assert result is not None
+    return result, float(np.median(times))

@@ -1,0 +1,72 @@
+"""Metrics: MAE and CDR against hand-computed values (paper section 3.8, eqs. 9-11)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, MultiLineString
+
+import sonarmap as sm
+from sonarmap.doi import fixed_rays
+from sonarmap.metrics import cdr, evaluate, mae, truth_full_rays
+
+
+def _run(truth, spec, rays):
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    return sm.Run(name="hand", readings=sm.Readings.empty(sensors), grid=spec, doi=rays, truth=truth)
+
+
+def test_mae_of_three_points_at_known_distances_from_a_segment():
+    wall = LineString([(0, 1), (2, 1)])
+    points = [(0.5, 1.0), (1.0, 1.03), (1.5, 0.94)]  # 0, 3 and 6 cm away
+    assert mae(points, wall) == pytest.approx(0.03, abs=1e-12)
+    # beyond the segment's end the nearest point is the end point
+    assert mae([(3.0, 1.0)], wall) == pytest.approx(1.0)
+
+
+def test_mae_uses_only_the_truth_inside_the_grid():
+    spec = sm.GridSpec.from_bounds((0, 0, 1, 1), 0.1)
+    truth = MultiLineString([[(0, 0.5), (1, 0.5)], [(5, 0.2), (6, 0.2)]])
+    assert mae([(0.5, 0.6)], truth, spec) == pytest.approx(0.1)
+    assert math.isnan(mae(np.zeros((0, 2)), truth, spec))
+
+
+def test_cdr_rates_by_hand():
+    full = np.array([True, True, True, False, False])
+    det = np.array([True, False, True, True, False])
+    o, f, e = cdr(det, full)
+    assert f == pytest.approx(2 / 3)
+    assert e == pytest.approx(1 / 2)
+    assert o == pytest.approx(3 / 5)
+
+
+def test_cdr_on_a_hand_made_grid_and_ray_set():
+    # 4 x 4 grid of 1 m cells; the rays are its 4 columns, pointing +y
+    spec = sm.GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    rays = fixed_rays(spec, math.pi / 2)
+    assert len(rays) == 4
+    truth = LineString([(0.2, 2.5), (2.7, 2.5)])  # crosses columns 0, 1 and 2 only
+    np.testing.assert_array_equal(truth_full_rays(truth, spec, rays), [True, True, True, False])
+    grid = np.zeros((4, 4), bool)
+    grid[2, 0] = True  # column 0: full, detected
+    grid[0, 3] = True  # column 3: empty, wrongly detected
+    m = sm.Map(grid=grid, spec=spec, provenance=sm.Provenance(method="hand"))
+    s = evaluate(m, _run(truth, spec, rays))
+    assert (s.n_full, s.n_empty, s.n_points) == (3, 1, 2)
+    assert s.cdr_f == pytest.approx(1 / 3)
+    assert s.cdr_e == 0.0
+    assert s.cdr_o == pytest.approx(1 / 4)
+    # MAE over cell centres: (0.5, 2.5) is on the line, (3.5, 0.5) is sqrt(0.8^2 + 2^2) away
+    assert s.mae == pytest.approx((0.0 + math.hypot(0.8, 2.0)) / 2)
+
+
+def test_vector_maps_are_rasterized_for_cdr():
+    spec = sm.GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    rays = fixed_rays(spec, math.pi / 2)
+    truth = LineString([(0.0, 2.5), (4.0, 2.5)])
+    m = sm.Map(coords=[(1.5, 2.4), (1.6, 2.6)], provenance=sm.Provenance(method="pts"))
+    s = evaluate(m, _run(truth, spec, rays))
+    assert s.cdr_f == pytest.approx(1 / 4) and math.isnan(s.cdr_e)
+    assert s.mae == pytest.approx(0.1)
