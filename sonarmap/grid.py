@@ -4,17 +4,33 @@ A :class:`GridSpec` fixes the raster: ``grid[row, col]``, rows grow with +y,
 the origin is the lower-left corner of cell (0, 0), cells are square.
 ``spec.rowcol(x, y)`` and ``spec.xy(row, col)`` are the only conversions, and
 ``imshow(grid, origin="lower", extent=spec.extent)`` draws a grid right.
+
+Besides the spec this module holds the shared raster machinery every grid
+method builds on:
+
+- :func:`arc_cells` and :func:`vote_grid`: the cells each arc passes through
+  and the paper's UAM array (section 3.2), the number of distinct arcs per cell;
+- :func:`ray_cells`: the cells each direction of interest passes through (a
+  supercover line), in CSR layout, for DM and the CDR criterion.
+
+All of it is vectorised over arcs and rays; there is no Python loop over arcs,
+rays, samples or cells.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["GridSpec"]
+if TYPE_CHECKING:
+    from sonarmap.arcs import ArcSet
+    from sonarmap.doi import Rays
+
+__all__ = ["ArcCells", "GridSpec", "RayCells", "arc_cells", "ray_cells", "vote_grid"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -52,9 +68,7 @@ class GridSpec:
         object.__setattr__(self, "shape", (rows, cols))
 
     @classmethod
-    def from_bounds(
-        cls, bounds: tuple[float, float, float, float], resolution: float
-    ) -> GridSpec:
+    def from_bounds(cls, bounds: tuple[float, float, float, float], resolution: float) -> GridSpec:
         """The smallest grid of ``resolution`` cells covering ``(xmin, ymin, xmax, ymax)``.
 
         The origin is ``(xmin, ymin)``; the shape is rounded up so the grid covers
@@ -109,3 +123,423 @@ class GridSpec:
         rows, cols = np.indices(self.shape)
         x, y = self.xy(rows, cols)
         return np.stack([x, y], axis=-1)
+
+
+def _frozen_int(a: ArrayLike) -> IntArray:
+    arr = np.array(a, dtype=np.int64, copy=True).reshape(-1)
+    arr.flags.writeable = False
+    return arr
+
+
+# ---------------------------------------------------------------------------- arcs -> cells
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class ArcCells:
+    """The unique ``(arc, cell)`` pairs of an arc set inside a grid.
+
+    Attributes
+    ----------
+    arc : numpy.ndarray of int64, shape (K,)
+        Arc index of each pair. The cells of one arc are contiguous and ordered
+        along the arc (increasing ``phi``, by the first sample that fell in each).
+    row, col : numpy.ndarray of int64, shape (K,)
+        The cells, all inside the grid; no pair is repeated.
+    """
+
+    arc: IntArray
+    row: IntArray
+    col: IntArray
+
+    def __post_init__(self) -> None:
+        arrays = {n: _frozen_int(getattr(self, n)) for n in ("arc", "row", "col")}
+        if len({a.shape for a in arrays.values()}) != 1:
+            shapes = {n: a.shape for n, a in arrays.items()}
+            raise ValueError(f"ArcCells arrays must have equal lengths, got {shapes}")
+        for name, arr in arrays.items():
+            object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return int(self.arc.shape[0])
+
+
+#: Arcs sampled at a time by :func:`arc_cells` and :func:`vote_grid`.
+_CHUNK_ARCS = 2048
+
+
+def _check_spacing(spec: GridSpec, spacing: float | None) -> float:
+    step = spec.resolution / 2.0 if spacing is None else float(spacing)
+    if not (math.isfinite(step) and 0.0 < step < spec.resolution):
+        raise ValueError(
+            f"spacing must be in (0, resolution={spec.resolution!r}) so that an arc's "
+            f"cells stay 8-connected, got {spacing!r}"
+        )
+    return step
+
+
+def _arc_cell_keys(arcs: ArcSet, spec: GridSpec, spacing: float | None) -> IntArray:
+    """Keys ``arc * size + row * cols + col`` of the cells hit by samples, in sample order.
+
+    Cells outside the grid are dropped and runs of equal consecutive keys are
+    collapsed; an arc that leaves a cell and comes back still repeats its key.
+    """
+    step = _check_spacing(spec, spacing)
+    if len(arcs) == 0:
+        return np.zeros(0, dtype=np.int64)
+    if len(arcs) * spec.size >= 2**62:
+        raise ValueError(f"{len(arcs)} arcs on a {spec.shape} grid overflow the int64 cell keys")
+    # Arcs go in chunks of about _CHUNK_ARCS, so the sample buffers stay small
+    # and are reused (cold page faults on one huge buffer cost more than the work).
+    parts = []
+    for lo in range(0, len(arcs), _CHUNK_ARCS):
+        samples = arcs.sample(step, index=np.arange(lo, min(lo + _CHUNK_ARCS, len(arcs))))
+        row, col = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
+        inside = spec.inside(row, col)
+        key = samples.arc[inside] * spec.size + row[inside] * spec.shape[1] + col[inside]
+        if key.shape[0]:
+            change = np.empty(key.shape[0], dtype=bool)
+            change[0] = True
+            np.not_equal(key[1:], key[:-1], out=change[1:])
+            parts.append(key[change])
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+def arc_cells(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> ArcCells:
+    """The grid cells each arc passes through.
+
+    Each arc is sampled with :meth:`ArcSet.sample` at most ``spacing`` apart
+    along the arc; every sample is mapped to its cell with
+    :meth:`GridSpec.rowcol`, cells outside the grid are dropped and each
+    ``(arc, cell)`` pair is kept once.
+
+    Because consecutive samples of an arc are at most ``spacing`` apart (the
+    chord is never longer than the arc between them) and ``spacing`` is less
+    than the cell side, consecutive samples differ by less than one cell in x
+    and in y, so their floor indices differ by at most one in each axis: they
+    fall in the same or in 8-adjacent cells. An arc's cells therefore form an
+    8-connected chain without gaps (within each stretch of the arc inside the
+    grid). A cell the arc only clips at a corner, between two samples, may be
+    left out; its two neighbours on the chain are then diagonal to each other.
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The arcs (circular and elliptical).
+    spec : GridSpec
+        The raster.
+    spacing : float, optional
+        Largest distance between samples along an arc, in metres; must be
+        positive and less than ``spec.resolution``. Default ``resolution / 2``.
+
+    Returns
+    -------
+    ArcCells
+        Unique ``(arc, row, col)`` triples; each arc's cells contiguous and in
+        the order the arc reaches them (increasing ``phi``).
+
+    Raises
+    ------
+    ValueError
+        If ``spacing`` is not in ``(0, resolution)``.
+    """
+    key = _arc_cell_keys(arcs, spec, spacing)
+    if key.shape[0]:
+        # First occurrence of each key, kept in sample order (a sort-based
+        # unique; numpy's hash-based np.unique is several times slower here).
+        order = np.argsort(key)
+        sk = key[order]
+        start = np.flatnonzero(np.concatenate([[True], sk[1:] != sk[:-1]]))
+        key = key[np.sort(np.minimum.reduceat(order, start))]
+    arc, flat = np.divmod(key, spec.size)
+    row, col = np.divmod(flat, spec.shape[1])
+    return ArcCells(arc=arc, row=row, col=col)
+
+
+def vote_grid(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> NDArray[np.int32]:
+    """The ultrasonic arc map as an array of votes (paper section 3.2).
+
+    Each cell holds the number of *distinct* arcs passing through it: an arc
+    counts at most once per cell, however many of its samples fall there. The
+    cells of an arc are those of :func:`arc_cells` (an 8-connected chain). The
+    work is one sampling pass, one sort of the ``(arc, cell)`` keys and one
+    :func:`numpy.bincount`; there is no loop over arcs.
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The arcs.
+    spec : GridSpec
+        The raster.
+    spacing : float, optional
+        Largest distance between samples along an arc, in metres, in
+        ``(0, resolution)``; default ``resolution / 2``.
+
+    Returns
+    -------
+    numpy.ndarray of int32, shape ``spec.shape``
+        ``votes[row, col]``, the number of arcs through each cell.
+    """
+    key = np.sort(_arc_cell_keys(arcs, spec, spacing))
+    if key.shape[0]:
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    counts = np.bincount(key % spec.size, minlength=spec.size)
+    return np.asarray(counts.astype(np.int32).reshape(spec.shape))
+
+
+# ---------------------------------------------------------------------------- rays -> cells
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class RayCells:
+    """The cells of a set of rays, in compressed sparse row (CSR) layout.
+
+    Attributes
+    ----------
+    row, col : numpy.ndarray of int64, shape (K,)
+        The cells of all rays, concatenated; all inside the grid.
+    offsets : numpy.ndarray of int64, shape (n_rays + 1,)
+        The cells of ray ``k`` are ``row[offsets[k]:offsets[k + 1]]`` (and
+        ``col`` likewise), ordered by distance from the ray's origin.
+    """
+
+    row: IntArray
+    col: IntArray
+    offsets: IntArray
+
+    def __post_init__(self) -> None:
+        row = _frozen_int(self.row)
+        col = _frozen_int(self.col)
+        off = _frozen_int(self.offsets)
+        if row.shape != col.shape:
+            raise ValueError(f"RayCells.row has {row.shape[0]} cells but col {col.shape[0]}")
+        if off.shape[0] < 1 or off[0] != 0 or off[-1] != row.shape[0] or np.any(np.diff(off) < 0):
+            raise ValueError("RayCells.offsets must rise from 0 to the number of cells")
+        object.__setattr__(self, "row", row)
+        object.__setattr__(self, "col", col)
+        object.__setattr__(self, "offsets", off)
+
+    def ray_index(self) -> IntArray:
+        """The ray of each cell, shape (K,)."""
+        return np.repeat(np.arange(len(self), dtype=np.int64), np.diff(self.offsets))
+
+    def __len__(self) -> int:
+        """Number of rays."""
+        return int(self.offsets.shape[0] - 1)
+
+
+#: Direction components smaller than this (of a unit vector) are taken as exactly
+#: zero, so that ``cos(pi / 2)`` does not tilt a vertical ray.
+_SNAP = 1e-12
+#: Grid-line crossings closer than this along a ray (in cells, relative to the
+#: distance travelled) are one crossing through a grid vertex.
+_VERTEX_TOL = 1e-9
+#: Largest number of grid-line crossings handled in one vectorised chunk.
+_CHUNK_EVENTS = 250_000
+
+
+def _unit_directions(angles: FloatArray) -> tuple[FloatArray, FloatArray]:
+    du = np.cos(angles)
+    dv = np.sin(angles)
+    du = np.where(np.abs(du) < _SNAP, 0.0, du)
+    dv = np.where(np.abs(dv) < _SNAP, 0.0, dv)
+    return np.asarray(du), np.asarray(dv)
+
+
+def _clip(
+    p: FloatArray, dp: FloatArray, lo: float, hi: float, t0: FloatArray, t1: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Narrow ``[t0, t1]`` to where ``lo <= p + t dp <= hi``; also return the rays missing it."""
+    moving = dp != 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - p) / dp
+        tb = (hi - p) / dp
+    t0 = np.where(moving, np.maximum(t0, np.minimum(ta, tb)), t0)
+    t1 = np.where(moving, np.minimum(t1, np.maximum(ta, tb)), t1)
+    miss = ~moving & ((p < lo) | (p > hi))
+    return np.asarray(t0), np.asarray(t1), np.asarray(miss)
+
+
+def _line_crossings(
+    p: FloatArray, dp: FloatArray, pa: FloatArray, pb: FloatArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """First integer line crossed strictly after ``pa``, step (+1/-1/0) and count up to ``pb``."""
+    step = np.sign(dp).astype(np.int64)
+    up = np.floor(pa).astype(np.int64) + 1
+    up_last = np.ceil(pb).astype(np.int64) - 1
+    down = np.ceil(pa).astype(np.int64) - 1
+    down_last = np.floor(pb).astype(np.int64) + 1
+    first = np.where(step > 0, up, down)
+    count = np.where(step > 0, up_last - up + 1, np.where(step < 0, down - down_last + 1, 0))
+    return first, step, np.maximum(count, 0)
+
+
+def _ray_cells_chunk(
+    spec: GridSpec,
+    u0: FloatArray,
+    v0: FloatArray,
+    du: FloatArray,
+    dv: FloatArray,
+    t0: FloatArray,
+    t1: FloatArray,
+    xf: IntArray,
+    sx: IntArray,
+    nx: IntArray,
+    yf: IntArray,
+    sy: IntArray,
+    ny: IntArray,
+) -> tuple[IntArray, IntArray, IntArray]:
+    """Cells ``(ray, row, col)`` of rays crossing the padded grid box; see :func:`ray_cells`.
+
+    Coordinates are in cells (``u`` along columns, ``v`` along rows) and ``t``
+    is the distance along the ray in cells. Ray ``k`` crosses the x-lines
+    ``xf + a * sx`` (``a < nx``) at ``txf + a / |du|`` and the y-lines
+    ``yf + b * sy`` (``b < ny``) at ``tyf + b / |dv|``.
+    """
+    n = u0.shape[0]
+    ne = nx + ny
+    total = int(ne.sum())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        txf = np.where(nx > 0, (xf - u0) / du, 0.0)
+        tyf = np.where(ny > 0, (yf - v0) / dv, 0.0)
+        dtx = np.where(nx > 0, 1.0 / np.abs(du), 0.0)
+        dty = np.where(ny > 0, 1.0 / np.abs(dv), 0.0)
+    rate_y = np.where(ny > 0, np.abs(dv), 0.0)
+    # x-crossings, grouped by ray and in order along it.
+    kx = np.repeat(np.arange(n), nx)
+    ax = np.arange(kx.shape[0]) - (np.cumsum(nx) - nx)[kx]
+    tx = txf[kx] + ax * dtx[kx]
+    # Merge each ray's two sorted crossing lists without sorting: x-crossing a
+    # goes to slot a + (number of the ray's y-crossings before it); the
+    # y-crossings fill the other slots in order.
+    q = (tx - tyf[kx]) * rate_y[kx]
+    before = np.clip(np.ceil(q), 0, ny[kx]).astype(np.int64)
+    base = np.cumsum(ne) - ne
+    slot_x = base[kx] + ax + before
+    # Output rows: per ray one start row, then one row per crossing (slot s of
+    # ray k is row s + k + 1). Each row holds a unit step, the start row the
+    # jump to the ray's start cell; a cumulative sum then gives the cells.
+    m = n + total
+    start_rows = base + np.arange(n)
+    x_rows = slot_x + kx + 1
+    dcol = np.zeros(m, dtype=np.int64)
+    drow = np.zeros(m, dtype=np.int64)
+    dcol[x_rows] = sx[kx]
+    y_mask = np.ones(m, dtype=bool)
+    y_mask[start_rows] = False
+    y_mask[x_rows] = False
+    drow[y_mask] = np.repeat(sy, ny)
+    # Start cell: the cell of the midpoint between t0 and the first crossing.
+    first = np.minimum(np.where(nx > 0, txf, np.inf), np.where(ny > 0, tyf, np.inf))
+    tm = 0.5 * (t0 + np.minimum(first, t1))
+    c0 = np.floor(u0 + tm * du).astype(np.int64)
+    r0 = np.floor(v0 + tm * dv).astype(np.int64)
+    c_end = c0 + sx * nx
+    r_end = r0 + sy * ny
+    dcol[start_rows] = c0 - np.concatenate([[0], c_end[:-1]])
+    drow[start_rows] = r0 - np.concatenate([[0], r_end[:-1]])
+    col = np.cumsum(dcol)
+    row = np.cumsum(drow)
+    owner = np.repeat(np.arange(n), ne + 1)
+    # Vertices: an x-crossing with a y-crossing of the same ray at the same
+    # place (the nearest one, b, is next to it in the merged order). The two
+    # crossings made one side cell and the diagonal cell; add the other side
+    # cell so that both sides are there, x-side first.
+    b = np.rint(q)
+    vert = (b >= 0) & (b < ny[kx])
+    vert &= np.abs(tyf[kx] + b * dty[kx] - tx) <= _VERTEX_TOL * (1.0 + np.abs(tx))
+    vert &= (before == b) | (before == b + 1)
+    if np.any(vert):
+        xr = x_rows[vert]
+        x_first = before[vert] == b[vert].astype(np.int64)
+        sxv, syv = sx[kx[vert]], sy[kx[vert]]
+        # x first: rows xr (x-side), xr + 1 (diagonal): insert the y-side after xr.
+        # y first: rows xr - 1 (y-side), xr (diagonal): insert the x-side before xr - 1.
+        at = np.where(x_first, xr + 1, xr - 1)
+        ref = np.where(x_first, xr, xr - 1)
+        ins_col = np.where(x_first, col[ref] - sxv, col[ref] + sxv)
+        ins_row = np.where(x_first, row[ref] + syv, row[ref] - syv)
+        col = np.insert(col, at, ins_col)
+        row = np.insert(row, at, ins_row)
+        owner = np.insert(owner, at, kx[vert])
+    inside = spec.inside(row, col)
+    return owner[inside], row[inside], col[inside]
+
+
+def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
+    """The grid cells each ray passes through: a supercover line per ray.
+
+    A ray's cells are every cell whose interior the ray crosses, from its
+    origin (or from where it enters the grid, when the origin is outside) to
+    the grid edge, ordered by distance from the origin. Two choices settle the
+    measure-zero cases:
+
+    - *Exact corner crossings*: when the ray passes exactly through a grid
+      vertex (within ``1e-9`` cells), **both side cells** of the vertex are
+      included, x-side first (the classic supercover). The cells of a ray are
+      therefore always 4-connected, and any 8-connected chain of cells that
+      crosses the ray shares a cell with it.
+    - *Rays along a grid line*: a ray lying exactly on a grid line crosses no
+      interior; it takes the cells on the ``+x`` (vertical line) or ``+y``
+      (horizontal line) side, the ones :meth:`GridSpec.rowcol` gives its
+      points. A ray along the top or right edge of the grid has no cells.
+
+    Direction components below ``1e-12`` are taken as zero, so a ray at
+    ``pi / 2`` is exactly vertical. With these rules the cell
+    :meth:`GridSpec.rowcol` gives for any point of the ray after its origin
+    (inside the grid) is among the ray's cells. Rays that miss the grid have
+    no cells.
+
+    The computation is vectorised over rays: the crossings of each ray with
+    the grid's x- and y-lines are generated as ragged arrays, merged per ray
+    by counting (no sort), and turned into cells by a segmented cumulative sum
+    of unit steps.
+
+    Parameters
+    ----------
+    spec : GridSpec
+        The raster.
+    rays : Rays
+        The rays (origins in metres, angles in radians).
+
+    Returns
+    -------
+    RayCells
+        The cells of every ray, in CSR layout, ray order as in ``rays``.
+    """
+    n = len(rays)
+    rows, cols = spec.shape
+    ox, oy = spec.origin
+    res = spec.resolution
+    u0 = (rays.origins[:, 0] - ox) / res
+    v0 = (rays.origins[:, 1] - oy) / res
+    du, dv = _unit_directions(rays.angles)
+    # Clip to the grid box padded by one cell: the padding absorbs every
+    # rounding question at the grid edge; padded cells are dropped at the end.
+    t0, t1 = np.zeros(n), np.full(n, np.inf)
+    t0, t1, miss_u = _clip(u0, du, -1.0, cols + 1.0, t0, t1)
+    t0, t1, miss_v = _clip(v0, dv, -1.0, rows + 1.0, t0, t1)
+    hit = np.flatnonzero(~miss_u & ~miss_v & (t0 < t1))
+    u0, v0, du, dv, t0, t1 = (a[hit] for a in (u0, v0, du, dv, t0, t1))
+    xf, sx, nx = _line_crossings(u0, du, u0 + t0 * du, u0 + t1 * du)
+    yf, sy, ny = _line_crossings(v0, dv, v0 + t0 * dv, v0 + t1 * dv)
+    # Chunks of rays with a bounded number of crossings keep memory flat.
+    work = np.cumsum(nx + ny + 1)
+    total = int(work[-1]) if work.shape[0] else 0
+    cuts = np.searchsorted(work, np.arange(_CHUNK_EVENTS, total, _CHUNK_EVENTS))
+    edges = np.unique(np.concatenate([[0], cuts, [hit.shape[0]]])).astype(np.int64)
+    owners, rws, cls = [], [], []
+    for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
+        sl = slice(lo, hi)
+        k, r, c = _ray_cells_chunk(
+            spec, u0[sl], v0[sl], du[sl], dv[sl], t0[sl], t1[sl],
+            xf[sl], sx[sl], nx[sl], yf[sl], sy[sl], ny[sl],
+        )  # fmt: skip
+        owners.append(hit[k + lo])
+        rws.append(r)
+        cls.append(c)
+    owner = np.concatenate(owners) if owners else np.zeros(0, dtype=np.int64)
+    row = np.concatenate(rws) if rws else np.zeros(0, dtype=np.int64)
+    col = np.concatenate(cls) if cls else np.zeros(0, dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner, minlength=n), out=offsets[1:])
+    return RayCells(row=row, col=col, offsets=offsets)

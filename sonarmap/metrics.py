@@ -8,7 +8,7 @@
   inside the grid, else *empty*; a map calls it full when any occupied map cell
   lies on the ray's cells. ``CDR_F`` is the share of truly full rays called
   full, ``CDR_E`` the share of truly empty rays called empty, ``CDR_O`` the
-  share of all rays called right.
+  share of all rays called right. Rays with no cell inside the grid are not scored.
 * **CPU time** -- process time of a method's ``build``, median of repeats, I/O
   excluded (:func:`time_build`).
 """
@@ -198,8 +198,10 @@ def evaluate(map_: Map, run: Run, *, cells: RayCells | None = None) -> Scores:
         x, y = spec.xy(rows, cols)
         points = np.column_stack([x, y])
     cells = ray_cells(spec, run.doi) if cells is None else cells
-    full = truth_full_rays(run.truth, spec, run.doi)
-    det = detected_full_rays(grid, cells)
+    # a ray with no cell in the grid can be neither full nor detected: it does not count
+    scored = np.diff(cells.offsets) > 0
+    full = truth_full_rays(run.truth, spec, run.doi)[scored]
+    det = detected_full_rays(grid, cells)[scored]
     o, f, e = cdr(det, full)
     return Scores(
         mae=mae(points, run.truth, spec),

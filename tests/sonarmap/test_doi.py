@@ -1,0 +1,278 @@
+"""Directions of interest: fixed, per-pose, line-of-sight and estimated rays (sonarmap.doi)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sonarmap.arcs import ArcSet
+from sonarmap.doi import (
+    DOI_KINDS,
+    Rays,
+    estimated_rays,
+    fixed_rays,
+    los_rays,
+    make_rays,
+    pose_rays,
+)
+from sonarmap.grid import GridSpec, ray_cells
+from sonarmap.readings import Readings, SensorArray, wrap_angle
+
+SETTINGS = settings(max_examples=50, deadline=None)
+
+
+def cells_of(spec: GridSpec, rays: Rays, k: int) -> list[tuple[int, int]]:
+    rc = ray_cells(spec, rays)
+    sl = slice(int(rc.offsets[k]), int(rc.offsets[k + 1]))
+    return list(zip(rc.row[sl].tolist(), rc.col[sl].tolist()))
+
+
+SPEC = GridSpec.from_bounds((-1.5, -0.5, 1.5, 2.5), 0.01)  # the curved-surface grid, 300 x 300
+
+# ---------------------------------------------------------------------------- fixed
+
+
+def test_fixed_plus_y_rays_are_the_columns() -> None:
+    rays = fixed_rays(SPEC, math.pi / 2)
+    rows, cols = SPEC.shape
+    assert rays.kind == "fixed" and len(rays) == cols == 300
+    x, _ = SPEC.xy(np.zeros(cols), np.arange(cols))
+    np.testing.assert_array_equal(rays.origins[:, 0], x)  # bottom edge centre of column k
+    np.testing.assert_array_equal(rays.origins[:, 1], SPEC.origin[1])
+    rc = ray_cells(SPEC, rays)
+    np.testing.assert_array_equal(np.diff(rc.offsets), rows)
+    np.testing.assert_array_equal(rc.col, np.repeat(np.arange(cols), rows))
+    np.testing.assert_array_equal(rc.row, np.tile(np.arange(rows), cols))
+
+
+def test_fixed_rays_along_the_other_axes() -> None:
+    spec = GridSpec(origin=(0.25, -1.0), resolution=0.5, shape=(3, 4))
+    rows, cols = spec.shape
+    east = fixed_rays(spec, 0.0)
+    assert len(east) == rows
+    for k in range(rows):
+        assert cells_of(spec, east, k) == [(k, c) for c in range(cols)]
+    west = fixed_rays(spec, math.pi)
+    for k in range(rows):
+        assert cells_of(spec, west, k) == [(k, c) for c in reversed(range(cols))]
+    south = fixed_rays(spec, -math.pi / 2)
+    assert len(south) == cols
+    for k in range(cols):
+        assert cells_of(spec, south, k) == [(r, k) for r in reversed(range(rows))]
+
+
+@SETTINGS
+@given(
+    angle=st.floats(-math.pi, math.pi),
+    rows=st.integers(1, 25),
+    cols=st.integers(1, 25),
+    res=st.sampled_from([0.01, 0.1, 0.3]),
+)
+def test_fixed_rays_cover_the_grid_one_cell_apart(
+    angle: float, rows: int, cols: int, res: float
+) -> None:
+    spec = GridSpec(origin=(-0.37, 0.11), resolution=res, shape=(rows, cols))
+    rays = fixed_rays(spec, angle)
+    assert np.allclose(wrap_angle(rays.angles - angle), 0.0)
+    rc = ray_cells(spec, rays)
+    assert np.all(np.diff(rc.offsets) > 0), "every ray crosses the grid"
+    covered = np.zeros(spec.shape, dtype=bool)
+    covered[rc.row, rc.col] = True
+    assert covered.all(), "the family covers every cell"
+    # Parallel lines, exactly one cell apart across the direction, origins on the grid edge.
+    normal = np.array([-math.sin(angle), math.cos(angle)])
+    offsets = rays.origins @ normal
+    if len(rays) > 1:
+        np.testing.assert_allclose(np.abs(np.diff(offsets)), res, rtol=1e-6)
+    xmin, ymin, xmax, ymax = spec.bounds
+    tol = 1e-9 * (1 + abs(xmin) + abs(xmax) + abs(ymin) + abs(ymax))
+    ox, oy = rays.origins[:, 0], rays.origins[:, 1]
+    on_edge = (np.abs(ox - xmin) < tol) | (np.abs(ox - xmax) < tol)
+    on_edge |= (np.abs(oy - ymin) < tol) | (np.abs(oy - ymax) < tol)
+    assert on_edge.all()
+
+
+# ---------------------------------------------------------------------------- per pose
+
+
+@st.composite
+def paths(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+    n = draw(st.integers(1, 12))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    steps = rng.uniform(-0.12, 0.12, (n, 2)) * (rng.random((n, 1)) < 0.8)
+    origins = np.cumsum(steps, axis=0)
+    angles = rng.uniform(-math.pi, math.pi, n)
+    return origins, angles
+
+
+@SETTINGS
+@given(paths(), st.sampled_from([0.01, 0.02, 0.05]))
+def test_pose_rays_are_dense_along_the_path(
+    path: tuple[np.ndarray, np.ndarray], res: float
+) -> None:
+    origins, angles = path
+    spec = GridSpec.from_bounds((-2.0, -2.0, 2.0, 2.0), res)
+    rays = pose_rays(origins, angles, spec=spec)
+    assert rays.kind == "wall"
+    gaps = np.linalg.norm(np.diff(rays.origins, axis=0), axis=1)
+    assert np.all(gaps <= res * (1 + 1e-9))
+    # Every pose is a ray (in order), and in between the angle turns the short way.
+    same = [np.all(rays.origins == o, axis=1) & (rays.angles == wrap_angle(a))
+            for o, a in zip(origins, angles)]  # fmt: skip
+    idx = [int(np.flatnonzero(hit)[0]) for hit in same]
+    assert idx == sorted(idx)
+    for i in range(len(idx) - 1):
+        turn = wrap_angle(angles[i + 1] - angles[i])
+        between = wrap_angle(rays.angles[idx[i] : idx[i + 1] + 1] - angles[i])
+        if turn >= 0:
+            assert np.all((between >= -1e-9) & (between <= turn + 1e-9))
+        else:
+            assert np.all((between <= 1e-9) & (between >= turn - 1e-9))
+
+
+def test_pose_rays_interpolate_angles_across_pi() -> None:
+    spec = GridSpec.from_bounds((-1.0, -1.0, 1.0, 1.0), 0.1)
+    rays = pose_rays([[0.0, 0.0], [0.2, 0.0]], np.radians([179.0, -179.0]), spec=spec)
+    assert len(rays) == 3
+    assert abs(abs(rays.angles[1]) - math.pi) < 1e-9  # through 180 degrees, not through 0
+    np.testing.assert_allclose(rays.origins[1], [0.1, 0.0])
+
+
+def test_pose_rays_drop_repeats_and_rays_off_the_grid() -> None:
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    rays = pose_rays([[0.5, 0.5], [0.5, 0.5], [5.0, 5.0]], [0.0, 0.0, 0.0], spec=spec, kind="x")
+    assert rays.kind == "x"
+    assert np.all(np.diff(ray_cells(spec, rays).offsets) > 0)
+    assert len(rays) < 2 + math.ceil(math.hypot(4.5, 4.5) / 0.1)
+    assert np.all(rays.origins[:, 0] <= 1.0)  # the ones beyond the grid, pointing away, went
+    with pytest.raises(ValueError, match="origins"):
+        pose_rays([[0.0, 0.0, 0.0]], [0.0], spec=spec)
+    with pytest.raises(ValueError, match="angles"):
+        pose_rays([[0.0, 0.0]], [0.0, 1.0], spec=spec)
+
+
+# ---------------------------------------------------------------------------- line of sight
+
+
+def _readings(pose: np.ndarray, path: np.ndarray, tx: np.ndarray) -> Readings:
+    n = pose.shape[0]
+    return Readings.from_robot(
+        sensors=SensorArray.preset("nomad200-front3"),
+        t=np.arange(n) * 0.04,
+        tx=tx,
+        rx=tx,
+        pose=pose,
+        path=path,
+    )
+
+
+def test_los_rays_one_per_valid_reading_deduplicated() -> None:
+    pose = np.array([[0.0, 0.0, math.pi / 2]] * 4 + [[0.1, 0.0, math.pi / 2]] * 2)
+    tx = np.array([0, 1, 1, 2, 1, 1])
+    path = np.array([2.0, 2.0, 2.1, math.inf, math.nan, 1.8])
+    readings = _readings(pose, path, tx)
+    rays = los_rays(readings, spec=SPEC)
+    assert rays.kind == "los"
+    # valid: 0, 1, 2, 5; readings 1 and 2 share transducer and pose.
+    want = readings.tx_pose[[0, 1, 5]]
+    np.testing.assert_array_equal(rays.origins, want[:, :2])
+    np.testing.assert_array_equal(rays.angles, want[:, 2])
+
+
+# ---------------------------------------------------------------------------- estimated
+
+
+def _wall_arcs(beta: float, *, squint: float = 0.0, noise: float = 0.0, seed: int = 0) -> ArcSet:
+    """Circular arcs of a sensor moving parallel to a straight wall 1 m away.
+
+    In the wall frame the robot moves along x at y = 0 and the wall is y = 1;
+    the sensor faces ``squint`` away from the wall normal (+y), still close
+    enough for the normal to lie in its beam, so every range is 1 m. The scene
+    is then rotated by ``beta`` about the origin.
+    """
+    rng = np.random.default_rng(seed)
+    x = np.arange(-1.0, 1.0001, 0.02)
+    hb = math.radians(12.5)
+    c, s = math.cos(beta), math.sin(beta)
+    tx = np.column_stack([x * c, x * s])
+    heading = np.full(x.shape[0], beta + math.pi / 2 + squint)
+    path = 2.0 * (1.0 + noise * rng.standard_normal(x.shape[0]))
+    return ArcSet.from_arrays(tx_xy=tx, path=path, phi_lo=heading - hb, phi_hi=heading + hb)
+
+
+@pytest.mark.parametrize("beta_deg", [0.0, 30.0, -100.0, 170.0])
+def test_estimated_rays_recover_a_straight_wall_normal(beta_deg: float) -> None:
+    beta = math.radians(beta_deg)
+    spec = GridSpec.from_bounds((-1.8, -1.8, 1.8, 1.8), 0.01)
+    # The sensor squints 8 degrees off the wall normal, so its line of sight
+    # is 8 degrees wrong; the votes still pile up along the wall.
+    arcs = _wall_arcs(beta, squint=math.radians(8.0), noise=0.002, seed=3)
+    rays = estimated_rays(arcs, spec)
+    assert rays.kind == "estimated" and len(rays) == len(arcs)
+    np.testing.assert_array_equal(rays.origins, arcs.tx_xy)  # from the transmitters
+    err = np.degrees(np.abs(wrap_angle(rays.angles - (beta + math.pi / 2))))
+    # Away from the ends of the observed stretch of wall (where the window
+    # around a midpoint sees data on one side only) the normal is recovered
+    # within a few degrees, pointing at the wall.
+    along = arcs.midpoints() @ np.array([math.cos(beta), math.sin(beta)])
+    interior = np.abs(along) <= 0.6
+    assert interior.sum() > 40
+    assert err[interior].max() < 3.0, err
+    assert np.median(err) < 1.0
+    assert err.max() < 8.0
+    los = np.degrees(np.abs(wrap_angle(arcs.phi_mid - (beta + math.pi / 2))))
+    assert los.min() > 7.9  # the line of sight would not do
+
+
+def test_estimated_rays_fall_back_to_line_of_sight_without_votes() -> None:
+    spec = GridSpec.from_bounds((-1.0, -1.0, 1.0, 1.0), 0.01)
+    # One arc whose midpoint lies outside the grid: no votes near it.
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[4.0], phi_lo=[0.9], phi_hi=[1.1])
+    rays = estimated_rays(arcs, spec)
+    assert len(rays) == 1
+    assert rays.angles[0] == pytest.approx(1.0)
+    # A lone arc: the spread of its own cells is along the arc, so the DOI is
+    # its normal, the line of sight.
+    lone = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[1.2], phi_lo=[-2.6], phi_hi=[-2.2])
+    assert estimated_rays(lone, spec).angles[0] == pytest.approx(-2.4, abs=math.radians(2))
+    with pytest.raises(ValueError, match="radius"):
+        estimated_rays(lone, spec, radius=0.0)
+
+
+# ---------------------------------------------------------------------------- dispatcher
+
+
+def test_make_rays_dispatches_and_names_missing_inputs() -> None:
+    assert make_rays("fixed", spec=SPEC, angle=math.pi / 2) == fixed_rays(SPEC, math.pi / 2)
+    o, a = np.array([[0.0, 0.0], [0.05, 0.0]]), np.array([math.pi / 2] * 2)
+    assert make_rays("wall", spec=SPEC, origins=o, angles=a) == pose_rays(o, a, spec=SPEC)
+    pose = np.array([[0.0, 0.0, math.pi / 2]] * 3)
+    readings = _readings(pose, np.array([2.0, 2.0, 2.0]), np.array([0, 1, 2]))
+    assert make_rays("los", spec=SPEC, readings=readings) == los_rays(readings, spec=SPEC)
+    arcs = _wall_arcs(0.0)
+    assert make_rays("estimated", spec=SPEC, arcs=arcs) == estimated_rays(arcs, SPEC)
+    assert len(make_rays("estimated", spec=SPEC, readings=readings)) == 3
+    with_doi = Readings(
+        sensors=readings.sensors, t=readings.t, tx=readings.tx, rx=readings.rx,
+        pose=readings.pose, tx_pose=readings.tx_pose, rx_pose=readings.rx_pose,
+        path=readings.path, doi=np.full(3, math.pi / 2),
+    )  # fmt: skip
+    wall = make_rays("wall", spec=SPEC, readings=with_doi)
+    assert len(wall) == 1 and wall.angles[0] == pytest.approx(math.pi / 2)
+    for kind, kwargs, needle in [
+        ("fixed", {}, "angle="),
+        ("wall", {}, "origins="),
+        ("wall", {"origins": o}, "angles="),
+        ("wall", {"readings": readings}, "no doi"),
+        ("los", {}, "readings="),
+        ("estimated", {}, "arcs="),
+        ("nonsense", {}, "unknown DOI kind"),
+    ]:
+        with pytest.raises(ValueError, match=needle):
+            make_rays(kind, spec=SPEC, **kwargs)
+    assert set(DOI_KINDS) == {"fixed", "wall", "los", "estimated"}

@@ -1,0 +1,371 @@
+"""Vote grids, arc cells and ray cells (sonarmap.grid)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sonarmap.arcs import ArcSet
+from sonarmap.doi import Rays
+from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
+
+SETTINGS = settings(max_examples=60, deadline=None)
+
+# ---------------------------------------------------------------------------- strategies
+
+
+@st.composite
+def arc_sets(draw: st.DrawFn, max_arcs: int = 6, elliptical: bool = True) -> ArcSet:
+    """Small random ArcSets, circles and (optionally) ellipses, around the unit square."""
+    m = draw(st.integers(1, max_arcs))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    tx = rng.uniform(-0.2, 0.2, (m, 2))
+    ell = rng.random(m) < 0.5 if elliptical else np.zeros(m, dtype=bool)
+    rx = tx + np.where(ell[:, None], rng.uniform(-0.15, 0.15, (m, 2)), 0.0)
+    focal = np.linalg.norm(rx - tx, axis=1)
+    path = focal + rng.uniform(0.1, 1.2, m)
+    lo = rng.uniform(-math.pi, math.pi, m)
+    span = rng.uniform(0.0, math.radians(60), m)
+    return ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=lo, phi_hi=lo + span)
+
+
+grids = st.builds(
+    lambda ox, oy, res, rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols)),
+    st.floats(-1.0, -0.5),
+    st.floats(-1.0, -0.5),
+    st.sampled_from([0.02, 0.03, 0.05]),
+    st.integers(5, 60),
+    st.integers(5, 60),
+)
+
+
+def reference_votes(arcs: ArcSet, spec: GridSpec, spacing: float) -> np.ndarray:
+    """Slow reference: one Python set of cells per arc, from the same samples."""
+    votes = np.zeros(spec.shape, dtype=np.int64)
+    samples = arcs.sample(spacing)
+    for i in range(len(arcs)):
+        pts = samples.points[samples.arc == i]
+        cells = set()
+        for x, y in pts:
+            r, c = spec.rowcol(x, y)
+            if 0 <= r < spec.shape[0] and 0 <= c < spec.shape[1]:
+                cells.add((int(r), int(c)))
+        for r, c in cells:
+            votes[r, c] += 1
+    return votes
+
+
+def chebyshev(a: tuple[int, int], b: tuple[int, int]) -> int:
+    return max(abs(a[0] - b[0]), abs(a[1] - b[1]))
+
+
+def connected(cells: list[tuple[int, int]], *, diagonal: bool) -> bool:
+    """Whether a set of cells is one 4- or 8-connected component (BFS)."""
+    if not cells:
+        return True
+    todo, seen, pool = [cells[0]], {cells[0]}, set(cells)
+    steps = [(0, 1), (1, 0), (0, -1), (-1, 0)]
+    if diagonal:
+        steps += [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+    while todo:
+        r, c = todo.pop()
+        for dr, dc in steps:
+            nb = (r + dr, c + dc)
+            if nb in pool and nb not in seen:
+                seen.add(nb)
+                todo.append(nb)
+    return len(seen) == len(pool)
+
+
+# ---------------------------------------------------------------------------- vote grid
+
+
+@SETTINGS
+@given(arc_sets(), grids)
+def test_vote_grid_matches_slow_reference(arcs: ArcSet, spec: GridSpec) -> None:
+    votes = vote_grid(arcs, spec)
+    assert votes.shape == spec.shape and votes.dtype == np.int32
+    np.testing.assert_array_equal(votes, reference_votes(arcs, spec, spec.resolution / 2))
+
+
+def test_vote_grid_counts_an_arc_once_per_cell() -> None:
+    # A tiny arc inside one cell gives many samples there but one vote.
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(10, 10))
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.52, 0.55]] * 3, path=[0.04] * 3, phi_lo=[-0.1] * 3, phi_hi=[0.1] * 3
+    )
+    votes = vote_grid(arcs, spec, spacing=0.0001)
+    assert votes.sum() == 3 and votes[5, 5] == 3
+
+
+def test_vote_grid_counts_an_arc_that_comes_back_once() -> None:
+    # The top of this circle pokes above the row line y = 1.00 for less than a
+    # cell's width: the arc goes (99, 60) -> (100, 60) -> (99, 60), so its keys
+    # repeat without being consecutive duplicates.
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.01, shape=(120, 120))
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.605, 0.0]],
+        path=[2 * 1.00001],
+        phi_lo=[math.pi / 2 - 0.0049],
+        phi_hi=[math.pi / 2 + 0.0049],
+    )
+    samples = arcs.sample(spec.resolution / 2)
+    rows, cols = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
+    sequence = [k for k, _ in itertools.groupby(zip(rows.tolist(), cols.tolist()))]
+    assert sequence == [(99, 60), (100, 60), (99, 60)]  # the arc really does come back
+    cells = arc_cells(arcs, spec)
+    assert list(zip(cells.row.tolist(), cells.col.tolist())) == [(99, 60), (100, 60)]
+    votes = vote_grid(arcs, spec)
+    assert votes[99, 60] == 1 and votes[100, 60] == 1 and votes.sum() == 2
+
+
+def test_vote_grid_empty_and_outside() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 4))
+    empty = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
+    assert vote_grid(empty, spec).sum() == 0
+    far = ArcSet.from_arrays(tx_xy=[[10.0, 10.0]], path=[1.0], phi_lo=[0.0], phi_hi=[0.3])
+    assert vote_grid(far, spec).sum() == 0
+    assert len(arc_cells(far, spec)) == 0
+
+
+@pytest.mark.parametrize("spacing", [0.0, -1.0, 0.1, 0.2, math.nan])
+def test_spacing_must_be_below_the_resolution(spacing: float) -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 4))
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[0.4], phi_lo=[0.0], phi_hi=[0.3])
+    with pytest.raises(ValueError, match="spacing"):
+        vote_grid(arcs, spec, spacing=spacing)
+
+
+# ---------------------------------------------------------------------------- arc cells
+
+
+@SETTINGS
+@given(arc_sets(), grids)
+def test_arc_cells_are_unique_grouped_and_agree_with_votes(arcs: ArcSet, spec: GridSpec) -> None:
+    cells = arc_cells(arcs, spec)
+    assert isinstance(cells, ArcCells)
+    assert np.all(np.diff(cells.arc) >= 0)  # each arc's cells are contiguous
+    assert np.all(spec.inside(cells.row, cells.col))
+    triples = list(zip(cells.arc.tolist(), cells.row.tolist(), cells.col.tolist()))
+    assert len(triples) == len(set(triples))
+    counts = Counter(zip(cells.row.tolist(), cells.col.tolist()))
+    votes = vote_grid(arcs, spec)
+    assert votes.sum() == len(cells)
+    for (r, c), k in counts.items():
+        assert votes[r, c] == k
+
+
+@SETTINGS
+@given(arc_sets(), grids)
+def test_every_sampled_point_cell_is_an_arc_cell(arcs: ArcSet, spec: GridSpec) -> None:
+    cells = arc_cells(arcs, spec)
+    have = set(zip(cells.arc.tolist(), cells.row.tolist(), cells.col.tolist()))
+    samples = arcs.sample(spec.resolution / 2)
+    rows, cols = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
+    inside = spec.inside(rows, cols)
+    want = set(zip(samples.arc[inside].tolist(), rows[inside].tolist(), cols[inside].tolist()))
+    assert want == have
+
+
+@SETTINGS
+@given(arc_sets(max_arcs=4))
+def test_arc_cells_form_an_8_connected_chain(arcs: ArcSet) -> None:
+    # A grid that holds every arc entirely: each arc's cells must be one
+    # 8-connected chain, and in the returned order every cell after the first
+    # touches (8-adjacency) a cell already reached.
+    spec = GridSpec.from_bounds((-1.6, -1.6, 1.6, 1.6), 0.02)
+    cells = arc_cells(arcs, spec)
+    for i in range(len(arcs)):
+        sel = cells.arc == i
+        chain = list(zip(cells.row[sel].tolist(), cells.col[sel].tolist()))
+        assert chain, "an arc inside the grid has cells"
+        assert connected(chain, diagonal=True)
+        for k in range(1, len(chain)):
+            assert min(chebyshev(chain[k], p) for p in chain[:k]) == 1
+        # Ordered along the arc: the cells' centres follow increasing phi.
+        x, y = spec.xy(cells.row[sel], cells.col[sel])
+        phi = arcs.angle_of(np.column_stack([x, y]), i)
+        rel = np.unwrap(phi - arcs.phi_lo[i])
+        assert np.all(
+            np.diff(rel) > -4 * spec.resolution / arcs.radius_at(rel + arcs.phi_lo[i], i)[:-1]
+        )
+
+
+@SETTINGS
+@given(arc_sets(max_arcs=3), grids)
+def test_finer_sampling_only_adds_corner_clips(arcs: ArcSet, spec: GridSpec) -> None:
+    # Against a 50x finer sampling, arc_cells misses at most cells the arc
+    # clips at a corner: each such cell is 4-adjacent to two of the arc's cells
+    # that are diagonal to each other.
+    # A grid holding the arcs entirely, so no corner clip is cut off by its edge.
+    big = GridSpec(
+        origin=(spec.origin[0] - 1.0, spec.origin[1] - 1.0),
+        resolution=spec.resolution,
+        shape=(math.ceil(3.6 / spec.resolution),) * 2,
+    )
+    cells = arc_cells(arcs, big)
+    fine = arc_cells(arcs, big, spacing=big.resolution / 100)
+    for i in range(len(arcs)):
+        have = set(zip(cells.row[cells.arc == i].tolist(), cells.col[cells.arc == i].tolist()))
+        more = set(zip(fine.row[fine.arc == i].tolist(), fine.col[fine.arc == i].tolist()))
+        for r, c in more - have:
+            nbrs = [n for n in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if n in have]
+            assert any(chebyshev(a, b) == 1 and a[0] != b[0] and a[1] != b[1]
+                       for a in nbrs for b in nbrs), ((r, c), sorted(have))  # fmt: skip
+
+
+# ---------------------------------------------------------------------------- ray cells
+
+
+def cells_of(rc: RayCells, k: int) -> list[tuple[int, int]]:
+    sl = slice(int(rc.offsets[k]), int(rc.offsets[k + 1]))
+    return list(zip(rc.row[sl].tolist(), rc.col[sl].tolist()))
+
+
+def clip_to_cell(
+    o: np.ndarray, d: np.ndarray, box: tuple[float, float, float, float]
+) -> tuple[float, float] | None:
+    """Liang-Barsky: the t-interval (t >= 0) of the ray inside a closed box, or None."""
+    t0, t1 = 0.0, math.inf
+    for axis, lo, hi in ((0, box[0], box[2]), (1, box[1], box[3])):
+        if d[axis] == 0.0:
+            if not lo <= o[axis] <= hi:
+                return None
+            continue
+        ta, tb = (lo - o[axis]) / d[axis], (hi - o[axis]) / d[axis]
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    return (t0, t1) if t0 <= t1 else None
+
+
+small_grids = st.builds(
+    lambda ox, oy, res, rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols)),
+    st.floats(-2.0, 2.0),
+    st.floats(-2.0, 2.0),
+    st.sampled_from([0.1, 0.25, 1.0]),
+    st.integers(1, 12),
+    st.integers(1, 12),
+)
+
+
+@st.composite
+def ray_sets(draw: st.DrawFn, spec: GridSpec) -> Rays:
+    n = draw(st.integers(1, 6))
+    xmin, ymin, xmax, ymax = spec.bounds
+    w, h = xmax - xmin, ymax - ymin
+    xs = draw(st.lists(st.floats(xmin - w, xmax + w), min_size=n, max_size=n))
+    ys = draw(st.lists(st.floats(ymin - h, ymax + h), min_size=n, max_size=n))
+    angles = draw(st.lists(st.floats(-math.pi, math.pi), min_size=n, max_size=n))
+    return Rays(origins=np.column_stack([xs, ys]), angles=angles)
+
+
+@SETTINGS
+@given(st.data())
+def test_ray_cells_brute_force_supercover(data: st.DataObject) -> None:
+    spec = data.draw(small_grids)
+    rays = data.draw(ray_sets(spec))
+    rc = ray_cells(spec, rays)
+    assert len(rc) == len(rays) and rc.offsets[0] == 0 and rc.offsets[-1] == rc.row.shape[0]
+    res = spec.resolution
+    for k in range(len(rays)):
+        got = cells_of(rc, k)
+        assert len(got) == len(set(got))
+        assert all(spec.inside(r, c) for r, c in got)
+        o, d = rays.origins[k], rays.directions[k]
+        entry: dict[tuple[int, int], float] = {}
+        must = set()
+        for r in range(spec.shape[0]):
+            for c in range(spec.shape[1]):
+                x0, y0 = spec.origin[0] + c * res, spec.origin[1] + r * res
+                span = clip_to_cell(o, d, (x0, y0, x0 + res, y0 + res))
+                if span is None:
+                    continue
+                entry[(r, c)] = span[0]
+                if span[1] - span[0] > 1e-7 * res:  # crosses the interior clearly
+                    mid = o + 0.5 * (span[0] + span[1]) * d
+                    inner = (x0 + 1e-9 < mid[0] < x0 + res - 1e-9) and (
+                        y0 + 1e-9 < mid[1] < y0 + res - 1e-9
+                    )
+                    if inner:
+                        must.add((r, c))
+        # Every cell whose interior the ray crosses is there; nothing else
+        # than cells the ray touches; ordered by distance from the origin.
+        assert must <= set(got)
+        assert set(got) <= set(entry)
+        dist = [entry[cell] for cell in got]
+        assert all(b >= a - 1e-9 * (1 + abs(a)) for a, b in itertools.pairwise(dist))
+        assert connected(got, diagonal=False)
+
+
+@SETTINGS
+@given(st.data())
+def test_ray_points_fall_in_ray_cells(data: st.DataObject) -> None:
+    # Dense sampling of each ray (after its origin): rowcol of every sample
+    # inside the grid is one of the ray's cells.
+    spec = data.draw(small_grids)
+    rays = data.draw(ray_sets(spec))
+    rc = ray_cells(spec, rays)
+    xmin, ymin, xmax, ymax = spec.bounds
+    reach = np.hypot(xmax - xmin, ymax - ymin) + np.abs(rays.origins).max() + 10.0
+    t = np.linspace(0.0, reach, 20001)[1:]
+    for k in range(len(rays)):
+        pts = rays.origins[k] + t[:, None] * rays.directions[k]
+        r, c = spec.rowcol(pts[:, 0], pts[:, 1])
+        ok = spec.inside(r, c)
+        assert set(zip(r[ok].tolist(), c[ok].tolist())) <= set(cells_of(rc, k))
+
+
+def test_ray_cells_exact_cases() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 5))
+    rays = Rays(
+        origins=[
+            [0.5, 0.0],  # up column 0 from its bottom edge centre
+            [-3.0, 2.5],  # origin outside: enters at the left edge
+            [0.5, 0.5],  # 45 degrees through vertices: both side cells, x-side first
+            [2.0, -1.0],  # along the grid line x = 2: the +x side (column 2)
+            [5.0, 0.5],  # along the right edge going up: no cells
+            [10.0, 10.0],  # misses the grid
+            [2.5, 1.5],  # pointing away, origin inside: only its own cells
+        ],
+        angles=[math.pi / 2, 0.0, math.pi / 4, math.pi / 2, math.pi / 2, 0.0, -math.pi],
+    )
+    rc = ray_cells(spec, rays)
+    assert cells_of(rc, 0) == [(0, 0), (1, 0), (2, 0), (3, 0)]
+    assert cells_of(rc, 1) == [(2, 0), (2, 1), (2, 2), (2, 3), (2, 4)]
+    assert cells_of(rc, 2)[:7] == [(0, 0), (0, 1), (1, 0), (1, 1), (1, 2), (2, 1), (2, 2)]
+    assert cells_of(rc, 3) == [(0, 2), (1, 2), (2, 2), (3, 2)]
+    assert cells_of(rc, 4) == []
+    assert cells_of(rc, 5) == []
+    assert cells_of(rc, 6) == [(1, 2), (1, 1), (1, 0)]
+    want = [k for k in range(7) for _ in cells_of(rc, k)]
+    assert rc.ray_index().tolist() == want
+    assert len(rc) == 7
+
+
+def test_ray_cells_empty_and_validation() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(3, 3))
+    rc = ray_cells(spec, Rays(origins=np.zeros((0, 2)), angles=[]))
+    assert len(rc) == 0 and rc.offsets.tolist() == [0]
+    with pytest.raises(ValueError, match="offsets"):
+        RayCells(row=[0], col=[0], offsets=[0, 2])
+    assert not rc.row.flags.writeable
+
+
+def test_ray_cells_chunking_does_not_change_the_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sonarmap.grid as grid
+
+    rng = np.random.default_rng(7)
+    spec = GridSpec(origin=(-1.0, -1.0), resolution=0.05, shape=(40, 30))
+    rays = Rays(origins=rng.uniform(-2.0, 2.0, (300, 2)), angles=rng.uniform(-4.0, 4.0, 300))
+    whole = ray_cells(spec, rays)
+    monkeypatch.setattr(grid, "_CHUNK_EVENTS", 97)
+    parts = ray_cells(spec, rays)
+    for name in ("row", "col", "offsets"):
+        np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name))
+    assert whole.row.shape[0] > 1000
