@@ -97,6 +97,7 @@ def _load_run(source: str, *, seed: int | None = None) -> Any:
 
     from sonarmap.errors import FormatError
     from sonarmap.io import read
+    from sonarmap.readings import Readings
     from sonarmap.run import Run
 
     path = Path(source)
@@ -107,8 +108,10 @@ def _load_run(source: str, *, seed: int | None = None) -> Any:
 
         return simulate(source, seed=seed)
     obj = read(path)
+    if isinstance(obj, Readings):
+        return Run.from_readings(obj, name=path.name)
     if not isinstance(obj, Run):
-        raise FormatError(f"{source}: holds {type(obj).__name__}, not a run (simulate one first)")
+        raise FormatError(f"{source}: holds {type(obj).__name__}, not a run or readings")
     return obj
 
 
@@ -130,8 +133,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     names = args.methods or reg.methods.names()
     arcs = arcs_from_readings(run.readings)
     results = compare(
-        run, reg.methods, names=names, arcs=arcs, repeats=args.repeats,
-        seed=0 if args.seed is None else args.seed, progress=_progress("compare"),
+        run,
+        reg.methods,
+        names=names,
+        arcs=arcs,
+        repeats=args.repeats,
+        seed=0 if args.seed is None else args.seed,
+        progress=_progress("compare"),
     )
     print(
         f"{run.name}: {len(run.readings)} readings, {len(arcs)} arcs, "
@@ -157,12 +165,17 @@ def _short(overrides: Any) -> str:
 
 def _add_compare(sub: Any) -> None:
     p = sub.add_parser(
-        "compare", help="run every method on one run and score it (the paper's tables)",
+        "compare",
+        help="run every method on one run and score it (the paper's tables)",
         description="Run every installed method (or --methods) on a run and print MAE, CDR and "
         "CPU time as in the paper's Tables 1, 7 and 8.",
     )
-    p.add_argument("scenario", nargs="?", default="room",
-                   help="built-in scenario name, scenario TOML file or run file (default: room)")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default="room",
+        help="built-in scenario name, scenario TOML file or run file (default: room)",
+    )
     p.add_argument("--methods", nargs="+", metavar="NAME", help="methods to run (default: all)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
@@ -187,7 +200,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         from sonarmap.plot import save_sweep_figure
 
         save_sweep_figure(
-            args.figure, key=key, values=values,
+            args.figure,
+            key=key,
+            values=values,
             mae_m=[r.scores.mae for r in results] if args.select is None else [],
             cdr_o=[r.scores.cdr_o for r in results] if args.select is None else [],
             title=f"{method.name} on {run.name}",
@@ -197,7 +212,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _add_sweep(sub: Any) -> None:
     p = sub.add_parser(
-        "sweep", help="score one method over a range of one parameter (Tables 2-6)",
+        "sweep",
+        help="score one method over a range of one parameter (Tables 2-6)",
         description="Score one method over a parameter range; --select balanced reports the "
         "value whose CDR_F and CDR_E are closest (the paper's rule, section 4.2).",
     )
@@ -231,8 +247,11 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
 
 def _add_map(sub: Any) -> None:
-    p = sub.add_parser("map", help="build one method's map of a run",
-                       description="Build one method's map of a run and write it.")
+    p = sub.add_parser(
+        "map",
+        help="build one method's map of a run",
+        description="Build one method's map of a run and write it.",
+    )
     p.add_argument("run", help="run file, scenario TOML file or built-in scenario name")
     p.add_argument("--method", required=True, help="method name (see 'sonarmap methods')")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method parameter")
@@ -270,14 +289,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         _print_json([row])
     else:
         mae = "-" if row["mae_m"] is None else f"{row['mae_m'] * 100:.2f} cm"
-        print(f"{map_.method}: MAE {mae}, CDR_O {scores.cdr_o:.3f}, CDR_F {scores.cdr_f:.3f}, "
-              f"CDR_E {scores.cdr_e:.3f}, {scores.n_points} points")
+        print(
+            f"{map_.method}: MAE {mae}, CDR_O {scores.cdr_o:.3f}, CDR_F {scores.cdr_f:.3f}, "
+            f"CDR_E {scores.cdr_e:.3f}, {scores.n_points} points"
+        )
     return 0
 
 
 def _add_evaluate(sub: Any) -> None:
-    p = sub.add_parser("evaluate", help="score a map against a run's truth",
-                       description="Score a map (MAE, CDR_O, CDR_F, CDR_E) against a run.")
+    p = sub.add_parser(
+        "evaluate",
+        help="score a map against a run's truth",
+        description="Score a map (MAE, CDR_O, CDR_F, CDR_E) against a run.",
+    )
     p.add_argument("map", help="map file")
     p.add_argument("--run", required=True, help="run file, scenario TOML file or scenario name")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -295,8 +319,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     obj = read(args.input)
     if isinstance(obj, Run):
         save_run_figure(
-            args.output, spec=obj.grid, arcs=arcs_from_readings(obj.readings), truth=obj.truth,
-            environment=obj.environment, poses=obj.readings.pose, title=obj.name,
+            args.output,
+            spec=obj.grid,
+            arcs=arcs_from_readings(obj.readings),
+            truth=obj.truth,
+            environment=obj.environment,
+            poses=obj.readings.pose,
+            title=obj.name,
         )
     elif isinstance(obj, Map):
         run = _load_run(args.run) if args.run else None
@@ -311,12 +340,95 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _add_plot(sub: Any) -> None:
-    p = sub.add_parser("plot", help="draw a run (environment, path, UAM) or a map",
-                       description="Draw a run or a map to an image file.")
+    p = sub.add_parser(
+        "plot",
+        help="draw a run (environment, path, UAM) or a map",
+        description="Draw a run or a map to an image file.",
+    )
     p.add_argument("input", help="run or map file")
     p.add_argument("--run", help="run for a map's truth and grid")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
     p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sonarmap.errors import FormatError
+    from sonarmap.io import convert, find_format, kind_of
+
+    src, dst = Path(args.input), Path(args.output)
+    find_format(dst, mode="write", name=args.to_format)  # fail before reading a big input
+    try:
+        obj = convert(src, dst, from_format=args.from_format, to_format=args.to_format)
+    except (SonarmapError, OSError):
+        raise
+    except Exception as exc:  # a plugin's reader or writer failed unexpectedly: one line, exit 1
+        raise FormatError(f"{dst}: conversion failed: {type(exc).__name__}: {exc}") from exc
+    kind = kind_of(obj)
+    to = args.to_format or find_format(dst, mode="write").name
+    size = f"{len(obj)} " if kind in ("readings", "arcs") else ""
+    if kind == "run":
+        size = f"{len(obj.readings)} readings of "
+    print(f"{src} -> {dst} ({to}): {size}{kind}", file=sys.stderr)
+    return 0
+
+
+def _add_convert(sub: Any) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="convert a run, readings, arcs or map between file formats",
+        description="Convert a file between formats, chosen by suffix unless named "
+        "(see 'sonarmap formats'). The output is written to a temporary file and renamed, "
+        "so a failed conversion leaves no partial output; the input is never modified.",
+        epilog="examples:\n  sonarmap convert room.run.npz readings.csv\n"
+        "  sonarmap convert robot.bag robot.run.npz\n"
+        "  sonarmap convert ros2_bag_dir readings.csv --from rosbag\n"
+        "  sonarmap convert bu.map.npz bu.yaml            (ROS map_server YAML + PGM)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("input", help="input file (a ROS 2 bag directory needs --from rosbag)")
+    p.add_argument("output", help="output file")
+    p.add_argument("--from", dest="from_format", metavar="FORMAT", help="input format name")
+    p.add_argument("--to", dest="to_format", metavar="FORMAT", help="output format name")
+    p.set_defaults(func=_cmd_convert)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from sonarmap.io import write
+    from sonarmap.sim import simulate
+
+    run = simulate(args.scenario, seed=args.seed)
+    write(run, args.output, format=args.format)
+    m = run.meta
+    per_m = f", {m['arcs_per_m']:.1f} arcs per metre of surface" if m.get("arcs_per_m") else ""
+    print(
+        f"{run.name} (seed {m['seed']}): {m['poses']} poses, {m['readings']} readings, "
+        f"{m['arcs']} arcs ({m['arcs_circular']} circular, {m['arcs_elliptical']} elliptical, "
+        f"{m['arcs_in_grid']} in the grid){per_m} -> {args.output}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _add_simulate(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a scenario and write the run",
+        description="Simulate a built-in scenario (see 'sonarmap scenarios') or a scenario TOML "
+        "file, write the run (readings, truth, grid, DOIs) and print a one-line summary to stderr.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="built-in scenario name or TOML file")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="RUN",
+        help="run file to write (native format: .run.npz)",
+    )
+    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
+    p.add_argument("--format", help="output format name (default: by suffix)")
+    p.set_defaults(func=_cmd_simulate)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print JSON to stdout")
         p.set_defaults(func=_listing(kind))
     # --- further commands register here (one _add_<name>(sub) call each) ---
+    _add_simulate(sub)
+    _add_convert(sub)
     _add_compare(sub)
     _add_sweep(sub)
     _add_map(sub)

@@ -48,3 +48,43 @@ class Run:
     environment: BaseGeometry | None = None
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     meta: Mapping[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_readings(
+        cls,
+        readings: Readings,
+        *,
+        name: str = "readings",
+        resolution: float = 0.01,
+        margin: float = 0.1,
+    ) -> Run:
+        """A run for recorded readings: no truth, a grid around the arcs, estimated DOIs.
+
+        Parameters
+        ----------
+        readings : Readings
+            Recorded readings (e.g. from a CSV file or a ROS bag).
+        name : str
+            Name of the run.
+        resolution : float
+            Cell size of the grid, in metres.
+        margin : float
+            Space added around the arcs' bounding box, in metres.
+
+        Raises
+        ------
+        ReadingsError
+            If no reading gives an arc (there is nothing to map).
+        """
+        from sonarmap.arcs import arcs_from_readings
+        from sonarmap.doi import estimated_rays
+        from sonarmap.errors import ReadingsError
+
+        arcs = arcs_from_readings(readings)
+        if len(arcs) == 0:
+            raise ReadingsError(f"{name}: no reading gives an arc ({arcs.stats})")
+        xmin, ymin, xmax, ymax = arcs.bounds
+        spec = GridSpec.from_bounds(
+            (xmin - margin, ymin - margin, xmax + margin, ymax + margin), resolution
+        )
+        return cls(name=name, readings=readings, grid=spec, doi=estimated_rays(arcs, spec))

@@ -17,11 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sonarmap.errors import FormatError
+from sonarmap.readings import wrap_angle
 
 __all__ = [
     "from_json",
+    "interpolate_poses",
     "read_text",
     "reading",
     "to_json",
@@ -29,7 +32,9 @@ __all__ = [
 
 
 @contextlib.contextmanager
-def reading(path: str | os.PathLike[str], what: str = "") -> Iterator[None]:
+def reading(
+    path: str | os.PathLike[str], what: str = "", *, keep: tuple[type[BaseException], ...] = ()
+) -> Iterator[None]:
     """Turn any exception raised inside the block into a :class:`FormatError`.
 
     A :class:`FormatError` passes through unchanged; anything else (a numpy
@@ -43,10 +48,14 @@ def reading(path: str | os.PathLike[str], what: str = "") -> Iterator[None]:
         The file being read (first in the message).
     what : str
         Where in the file, e.g. ``"member 'readings/t'"`` or ``"line 3"``.
+    keep : tuple of exception types
+        Exceptions to let through unchanged (the caller handles them).
     """
     try:
         yield
     except FormatError:
+        raise
+    except keep:
         raise
     except (Exception, RecursionError) as exc:  # a reader boundary: report, do not crash
         where = f"{what}: " if what else ""
@@ -118,3 +127,41 @@ def _no_constants(name: str) -> Any:
 def from_json(text: str | bytes) -> Any:
     """Parse JSON written by :func:`to_json` (tagged floats restored; bare NaN refused)."""
     return json.loads(text, object_hook=_untag, parse_constant=_no_constants)
+
+
+def interpolate_poses(
+    stamps: NDArray[Any], poses: NDArray[np.float64], at: NDArray[Any]
+) -> NDArray[np.float64]:
+    """Robot poses at times ``at``, interpolated linearly between samples.
+
+    Parameters
+    ----------
+    stamps : numpy.ndarray, shape (S,)
+        Sample times (any unit; integer nanoseconds or float seconds).
+    poses : numpy.ndarray, shape (S, 3)
+        ``(x, y, yaw)`` at the samples, metres and radians.
+    at : numpy.ndarray, shape (N,)
+        Query times, in the unit of ``stamps``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        Interpolated poses; yaw turns the shorter way; a query at a sample time
+        gives that sample exactly; queries outside the samples take the nearest end.
+    """
+    order = np.argsort(stamps, kind="stable")
+    s, p = stamps[order], poses[order]
+    s, keep = np.unique(s, return_index=True)
+    p = p[keep]
+    if s.size == 1:
+        return np.asarray(np.repeat(p, at.shape[0], axis=0), dtype=np.float64)
+    i = np.clip(np.searchsorted(s, at), 1, s.size - 1)
+    t0, t1 = s[i - 1], s[i]
+    w = np.clip((at - t0) / (t1 - t0), 0.0, 1.0)[:, None]
+    p0, p1 = p[i - 1], p[i]
+    d = p1 - p0
+    d[:, 2] = wrap_angle(d[:, 2])
+    out = np.asarray(p0 + w * d, dtype=np.float64)
+    out[at == t1] = p1[at == t1]  # exact where a sample was taken
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out

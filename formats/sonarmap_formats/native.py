@@ -26,7 +26,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -186,7 +186,7 @@ class _Reader:
                 transducer=tm,
                 name=_field(self, sensors, "name", str, f"{where}.sensors"),
             )
-        cols = {
+        cols: dict[str, Any] = {
             f: (self.int_array if f in _INT_FIELDS else self.float_array)(f"{prefix}/{f}")
             for f in _READINGS_FIELDS
         }
@@ -195,7 +195,7 @@ class _Reader:
 
     def arcs(self, head: Mapping[str, Any], prefix: str) -> ArcSet:
         stats = _field(self, head, "stats", Mapping, f"header {prefix}")
-        cols = {
+        cols: dict[str, Any] = {
             f: (self.int_array if f in _INT_FIELDS else self.float_array)(f"{prefix}/{f}")
             for f in _ARC_FIELDS
         }
@@ -339,7 +339,10 @@ class NativeFormat:
         except TypeError as exc:
             raise FormatError(f"{p}: {exc}") from None
         w = _Writer(p)
-        part = {"run": w.run, "readings": w.readings, "arcs": w.arcs, "map": w.map}[kind]
+        parts: dict[str, Callable[[Any, str], dict[str, Any]]] = {
+            "run": w.run, "readings": w.readings, "arcs": w.arcs, "map": w.map,
+        }  # fmt: skip
+        part = parts[kind]
         body = part(obj, kind)
         header = {"format": FORMAT_ID, "version": VERSION, "kind": kind, "sonarmap": __version__}
         header[kind] = body
@@ -392,8 +395,10 @@ class NativeFormat:
                         f"{p}: header kind {kind!r} is not one of {', '.join(self.kinds)}"
                     )
                 body = _field(r, header, kind, Mapping, "header")
-                part = {"run": r.run, "readings": r.readings, "arcs": r.arcs, "map": r.map}[kind]
-                obj: Run | Readings | ArcSet | Map = part(body, kind)
+                readers: dict[str, Callable[[Mapping[str, Any], str], Any]] = {
+                    "run": r.run, "readings": r.readings, "arcs": r.arcs, "map": r.map,
+                }  # fmt: skip
+                obj: Run | Readings | ArcSet | Map = readers[kind](body, kind)
                 return obj
 
 
