@@ -1,8 +1,9 @@
 """Stage 4 of the pipeline: scoring a map against the truth (paper section 3.8).
 
 * **MAE** -- the mean, over the map's occupied points (cell centres for grid
-  maps), of the distance to the nearest point of the reference profile inside
-  the grid (paper section 3.8; design.md section 4).
+  maps), of the distance to the nearest surface inside the grid (paper section
+  3.8): the run's environment when it has one, else its reference profile
+  (see :func:`evaluate`).
 * **CDR** -- correct detection rates over the directions of interest (paper
   eqs. 9-11): a ray is *full* in the truth when the reference profile crosses it
   inside the grid, else *empty*; a map calls it full when any occupied map cell
@@ -18,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import shapely
@@ -27,6 +28,7 @@ from shapely.geometry.base import BaseGeometry
 
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
+from sonarmap.errors import SonarmapError
 from sonarmap.grid import GridSpec, RayCells, ray_cells
 from sonarmap.maps import Map
 from sonarmap.methods import MapMethod, MethodContext
@@ -170,25 +172,46 @@ def cdr(detected: ArrayLike, full: ArrayLike) -> tuple[float, float, float]:
     return o, f, e
 
 
-def evaluate(map_: Map, run: Run, *, cells: RayCells | None = None) -> Scores:
-    """Score a map against a run's reference profile and DOI rays.
+def evaluate(
+    map_: Map,
+    run: Run,
+    *,
+    cells: RayCells | None = None,
+    mae_reference: Literal["environment", "truth"] = "environment",
+) -> Scores:
+    """Score a map against a run's ground truth and DOI rays.
 
     Parameters
     ----------
     map_ : Map
         Any method's output; vector maps are rasterized to the run's grid for CDR.
     run : Run
-        Supplies ``truth``, ``grid`` and ``doi``.
+        Supplies ``truth`` (the reference profile), ``environment``, ``grid`` and ``doi``.
     cells : RayCells, optional
         ``ray_cells(run.grid, run.doi)``, to reuse across maps.
+    mae_reference : {"environment", "truth"}
+        What MAE measures distances to. ``"environment"`` (default): every surface
+        of the run's environment inside the grid, when the run has one (a simulated
+        run), else the truth. ``"truth"``: the reference profile only.
+
+    Notes
+    -----
+    CDR always uses the reference profile, so that rays the robot's reference
+    sensor never saw do not count as missed (design.md section 4). MAE uses the
+    whole environment by default: the paper measured distances to the surface
+    profile itself (a polynomial fitted through the structured-light data,
+    section 4.2), and a simulated environment is that surface exactly; scoring
+    against the reference profile alone would charge a correct point on a real
+    surface outside the reference sensor's view with its distance to the
+    profile's end. Pass ``mae_reference="truth"`` for the stricter reading.
 
     Raises
     ------
-    ValueError
-        If the run has no truth.
+    SonarmapError
+        If the run has no truth (e.g. recorded readings without a reference).
     """
     if run.truth is None:
-        raise ValueError(f"run {run.name!r} has no truth to score against")
+        raise SonarmapError(f"run {run.name!r} has no truth to score against")
     spec = run.grid
     grid = map_.to_grid(spec)
     if map_.coords is not None:
@@ -203,8 +226,11 @@ def evaluate(map_: Map, run: Run, *, cells: RayCells | None = None) -> Scores:
     full = truth_full_rays(run.truth, spec, run.doi)[scored]
     det = detected_full_rays(grid, cells)[scored]
     o, f, e = cdr(det, full)
+    use_env = mae_reference == "environment" and run.environment is not None
+    reference = run.environment if use_env else run.truth
+    assert reference is not None
     return Scores(
-        mae=mae(points, run.truth, spec),
+        mae=mae(points, reference, spec),
         cdr_o=o,
         cdr_f=f,
         cdr_e=e,

@@ -22,6 +22,7 @@ Registered in pyproject.toml as ``dm = "sonarmap_plugins.dm"`` under the
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Literal
 
@@ -33,7 +34,7 @@ from sonarmap.doi import make_rays
 from sonarmap.grid import ray_cells, vote_grid
 from sonarmap.methods import ConfigError
 
-__all__ = ["DM", "DMConfig", "directional_maxima"]
+__all__ = ["DM", "DMConfig", "directional_maxima", "doi_rays"]
 
 DoiKind = Literal["auto", "fixed", "wall", "los", "estimated"]
 
@@ -64,14 +65,18 @@ class DMConfig:
     tie: Literal["median"] = "median"
 
     def __post_init__(self) -> None:
-        if isinstance(self.threshold, bool) or not isinstance(self.threshold, int):
+        if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):
             raise ConfigError(f"dm: threshold must be an integer, got {self.threshold!r}")
+        object.__setattr__(self, "threshold", int(self.threshold))
         if self.doi not in ("auto", "fixed", "wall", "los", "estimated"):
             raise ConfigError(
                 f"dm: doi must be one of auto, fixed, wall, los, estimated, got {self.doi!r}"
             )
-        if not math.isfinite(self.angle):
-            raise ConfigError(f"dm: angle must be finite, got {self.angle!r}")
+        if isinstance(self.angle, bool) or not (
+            isinstance(self.angle, numbers.Real) and math.isfinite(self.angle)
+        ):
+            raise ConfigError(f"dm: angle must be a finite number of radians, got {self.angle!r}")
+        object.__setattr__(self, "angle", float(self.angle))
         if self.tie != "median":
             raise ConfigError(f"dm: tie must be 'median', got {self.tie!r}")
 
@@ -125,18 +130,21 @@ def directional_maxima(
     if v.size == 0:
         return keep
     counts = np.diff(off)
-    ray = np.repeat(np.arange(n_rays), counts)
     nonempty = counts > 0
     seg_max = np.zeros(n_rays, dtype=v.dtype)
     # Empty segments are dropped, so consecutive start indices bound each segment exactly.
     seg_max[nonempty] = np.maximum.reduceat(v, off[:-1][nonempty])
-    cand = (v == seg_max[ray]) & (v >= max(int(threshold), 1))
-    running = np.cumsum(cand)
-    before = np.concatenate([[0], running])[off[:-1]]  # candidates before each ray's start
-    rank = running - before[ray] - 1
-    n_cand = np.bincount(ray[cand], minlength=n_rays)
+    cand = np.flatnonzero((v == np.repeat(seg_max, counts)) & (v >= max(int(threshold), 1)))
+    if cand.size == 0:
+        return keep
+    # Candidates are few; rank them within their ray (they come in ray order).
+    ray = np.searchsorted(off, cand, side="right") - 1
+    first = np.concatenate([[True], ray[1:] != ray[:-1]])
+    start = np.flatnonzero(first)
+    rank = np.arange(cand.size) - np.repeat(start, np.diff(np.append(start, cand.size)))
+    n_cand = np.bincount(ray, minlength=n_rays)
     target = (n_cand - 1) // 2 + np.where(n_cand % 2 == 0, coin, 0)
-    keep[:] = cand & (rank == target[ray])
+    keep[cand[rank == target[ray]]] = True
     return keep
 
 
@@ -148,7 +156,8 @@ def doi_rays(
     Raises
     ------
     ConfigError
-        For ``wall`` or ``los`` without readings in the context.
+        For ``wall`` or ``los`` without readings in the context, or ``wall``
+        with readings that record no DOI.
     """
     if kind == "auto":
         if context.rays is not None:
@@ -156,7 +165,10 @@ def doi_rays(
         kind = "estimated"
     if kind in ("wall", "los") and context.readings is None:
         raise ConfigError(f"dm: doi={kind!r} needs the run's readings, and the context has none")
-    return make_rays(kind, spec=context.spec, readings=context.readings, arcs=arcs, angle=angle)
+    try:
+        return make_rays(kind, spec=context.spec, readings=context.readings, arcs=arcs, angle=angle)
+    except ValueError as exc:
+        raise ConfigError(f"dm: doi={kind!r}: {exc}") from exc
 
 
 class DM:
@@ -197,7 +209,7 @@ class DM:
         rays = doi_rays(arcs, kind=config.doi, context=context, angle=config.angle)
         cells = ray_cells(spec, rays)
         keep = directional_maxima(
-            votes[cells.row, cells.col],
+            votes.ravel()[cells.row * spec.shape[1] + cells.col],
             cells.offsets,
             threshold=config.threshold,
             rng=np.random.default_rng(context.seed),

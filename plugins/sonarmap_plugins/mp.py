@@ -12,6 +12,7 @@ Registered in pyproject.toml as ``mp = "sonarmap_plugins.mp"`` under the
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from typing import Literal
 
@@ -44,8 +45,9 @@ class MPConfig:
     def __post_init__(self) -> None:
         for name in ("m", "iterations"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                 raise ConfigError(f"mp: {name} must be an integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
         if not 0 <= self.m <= 8:
             raise ConfigError(f"mp: m must be between 0 and 8, got {self.m!r}")
         if self.iterations < 1:

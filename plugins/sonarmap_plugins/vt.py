@@ -10,6 +10,7 @@ Registered in pyproject.toml as ``vt = "sonarmap_plugins.vt"`` under the
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from typing import Literal
 
@@ -35,8 +36,9 @@ class VTConfig:
     threshold: int = 4
 
     def __post_init__(self) -> None:
-        if isinstance(self.threshold, bool) or not isinstance(self.threshold, int):
+        if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):
             raise ConfigError(f"vt: threshold must be an integer, got {self.threshold!r}")
+        object.__setattr__(self, "threshold", int(self.threshold))
 
 
 class VT:

@@ -70,3 +70,19 @@ def test_vector_maps_are_rasterized_for_cdr():
     s = evaluate(m, _run(truth, spec, rays))
     assert s.cdr_f == pytest.approx(1 / 4) and math.isnan(s.cdr_e)
     assert s.mae == pytest.approx(0.1)
+
+
+def test_mae_measures_to_the_environment_and_cdr_to_the_reference_profile():
+    spec = sm.GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    rays = fixed_rays(spec, math.pi / 2)
+    wall = LineString([(0.0, 2.5), (4.0, 2.5)])
+    seen = LineString([(0.0, 2.5), (1.0, 2.5)])  # the reference sensor saw column 0 only
+    run = sm.Run(
+        name="hand", readings=sm.Readings.empty(sm.SensorArray.preset("nomad200-front3")),
+        grid=spec, doi=rays, truth=seen, environment=wall,
+    )
+    m = sm.Map(coords=[(3.5, 2.5)], provenance=sm.Provenance(method="pts"))
+    assert evaluate(m, run).mae == pytest.approx(0.0)  # on a real surface
+    assert evaluate(m, run, mae_reference="truth").mae == pytest.approx(2.5)
+    s = evaluate(m, run)
+    assert (s.n_full, s.n_empty) == (1, 3) and s.cdr_e == pytest.approx(2 / 3)

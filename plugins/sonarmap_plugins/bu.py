@@ -1,0 +1,357 @@
+"""bu: Bayesian update of an occupancy grid, Elfes' sonar model (paper section 3.5).
+
+For every reading (arc) with range ``r``, half-beamwidth ``theta0`` and sensor
+position ``S``, each cell ``P`` of the beam sector, at distance ``sigma`` from
+``S`` and angle ``theta`` off the line of sight, gets (paper eqs. 1-6)::
+
+    p_E = E_r(sigma) E_a(theta),  E_r = 1 - ((sigma - r_min) / (r - r_eps - r_min))**2
+                                  on [r_min, r - r_eps], else 0
+    p_O = O_r(sigma) O_a(theta),  O_r = 1 - ((sigma - r) / r_eps)**2 on [r - r_eps, r + r_eps]
+    E_a = O_a = 1 - (theta / theta0)**2 on [-theta0, theta0]
+
+and the cell's running values are updated by ``p <- p + q - p q`` (eqs. 7-8).
+That update is commutative, so after all readings ``1 - p = prod(1 - q)``: we
+evaluate every (reading, cell) pair of a chunk at once (the cells of each beam
+sector are enumerated row by row in closed form) and sum ``log(1 - q)`` per cell
+with ``numpy.bincount``. The final map combines the two grids into
+``M = p_O if p_O >= p_E else -p_E`` in [-1, 1] (0 = unknown) and maps it to
+``p = (M + 1) / 2`` in [0, 1] (research/algorithms.md section 3.3); a cell is
+occupied when ``p >= threshold`` (and ``p > 0.5``).
+
+Elliptical (bistatic) arcs, which Elfes' model does not cover, use the
+transmitter's beam sector and the elliptical range ``sigma = (|P - T| + |P - R|) / 2``
+against ``r = path / 2`` (so the occupied band is the ellipse itself); a
+circle is the case ``T = R``. ``bistatic="skip"`` uses monostatic arcs only.
+
+Registered in pyproject.toml as ``bu = "sonarmap_plugins.bu"`` under the
+``sonarmap`` entry point group.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sonarmap as sm
+from sonarmap.methods import ConfigError
+
+__all__ = [
+    "BU",
+    "SPEED_OF_SOUND",
+    "BUConfig",
+    "elfes_grids",
+    "near_field_limit",
+    "occupancy_from_grids",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Speed of sound at room temperature (293 K), in metres per second (paper footnote 1).
+SPEED_OF_SOUND = 343.3
+
+#: (reading, cell) pairs evaluated at once; bounds the memory of one chunk (~40 MB).
+_CHUNK = 1 << 19
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class BUConfig:
+    """Parameters of the bu method.
+
+    Attributes
+    ----------
+    threshold : float, default 0.999
+        Occupancy probability in [0, 1] at or above which a cell is occupied
+        (the paper's choice, Tables 1, 7, 8); cells at or below 0.5 (unknown
+        or empty-leaning) are never occupied.
+    r_eps : float, default 0.02
+        Maximum range error ``r_eps``, in metres; half the width of the
+        occupied band (the paper's 2 cm).
+    r_min : float or None, default None
+        Near-field limit ``r_min`` where the empty region starts, in metres.
+        ``None`` is the transducer's near-field distance ``a**2 / lambda``
+        (:func:`near_field_limit`; 5.76 cm for the Polaroid 6500, the paper's
+        5.7 cm).
+    bistatic : {'ellipse', 'skip'}, default 'ellipse'
+        Update elliptical arcs with the transmitter's sector and the
+        elliptical range, or use monostatic arcs only.
+    """
+
+    threshold: float = 0.999
+    r_eps: float = 0.02
+    r_min: float | None = None
+    bistatic: Literal["ellipse", "skip"] = "ellipse"
+
+    def __post_init__(self) -> None:
+        def real(value: object) -> bool:
+            return (
+                not isinstance(value, bool)
+                and isinstance(value, numbers.Real)
+                and math.isfinite(float(value))
+            )
+
+        if not (real(self.threshold) and 0.0 <= self.threshold <= 1.0):
+            raise ConfigError(f"bu: threshold must be a number in [0, 1], got {self.threshold!r}")
+        if not (real(self.r_eps) and self.r_eps > 0):
+            raise ConfigError(f"bu: r_eps must be a positive length in metres, got {self.r_eps!r}")
+        if self.r_min is not None and not (real(self.r_min) and self.r_min >= 0):
+            raise ConfigError(f"bu: r_min must be None or a length >= 0, got {self.r_min!r}")
+        if self.bistatic not in ("ellipse", "skip"):
+            raise ConfigError(f"bu: bistatic must be 'ellipse' or 'skip', got {self.bistatic!r}")
+        for name in ("threshold", "r_eps", "r_min"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, float(value))
+
+
+def near_field_limit(transducer: sm.TransducerModel, *, speed: float = SPEED_OF_SOUND) -> float:
+    """Near-field distance ``a**2 / lambda = a**2 f / c`` of a piston transducer, in metres.
+
+    Parameters
+    ----------
+    transducer : TransducerModel
+        Aperture radius ``a`` (m) and carrier frequency ``f`` (Hz).
+    speed : float
+        Speed of sound ``c``, in metres per second.
+
+    Examples
+    --------
+    >>> round(near_field_limit(sm.TransducerModel.preset("polaroid-6500")), 4)
+    0.0576
+    """
+    return transducer.aperture_radius**2 * transducer.frequency / speed
+
+
+def _sector_pairs(
+    sx: FloatArray,
+    sy: FloatArray,
+    psi: FloatArray,
+    radius: FloatArray,
+    half_beam: float,
+    spec: sm.GridSpec,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Per (arc, grid row): the column interval of cell centres inside the arc's sector.
+
+    The sector is the disk of ``radius`` about ``(sx, sy)`` cut by the wedge
+    ``psi +/- half_beam`` (convex, since ``half_beam < pi / 2``). Returns
+    ``(arc, row, col_lo, n)`` for the non-empty rows.
+    """
+    res = spec.resolution
+    ox, oy = spec.origin
+    n_rows, n_cols = spec.shape
+    tol = 1e-9 * max(1.0, res)
+    j_lo = np.clip(np.ceil((sy - radius - oy) / res - 0.5), 0, n_rows).astype(np.int64)
+    j_hi = np.clip(np.floor((sy + radius - oy) / res - 0.5), -1, n_rows - 1).astype(np.int64)
+    cnt = np.maximum(j_hi - j_lo + 1, 0)
+    arc = np.repeat(np.arange(sx.shape[0]), cnt)
+    row = j_lo[arc] + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    dy = oy + (row + 0.5) * res - sy[arc]
+    hw = np.sqrt(np.maximum(radius[arc] ** 2 - dy**2, 0.0))
+    lo, hi = -hw, hw
+    # Wedge: cross(e1, d) >= 0 and cross(d, e2) >= 0, each of the form a * dx >= b.
+    for a_coef, b_coef in (
+        (-np.sin(psi - half_beam)[arc], -np.cos(psi - half_beam)[arc] * dy),
+        (np.sin(psi + half_beam)[arc], np.cos(psi + half_beam)[arc] * dy),
+    ):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = b_coef / a_coef
+        lo = np.where(a_coef > 0, np.maximum(lo, bound), lo)
+        hi = np.where(a_coef < 0, np.minimum(hi, bound), hi)
+        hi = np.where((a_coef == 0) & (b_coef > 0), -np.inf, hi)
+    x0 = sx[arc] - ox
+    c_lo = np.clip(np.ceil((x0 + lo - tol) / res - 0.5), 0, n_cols)
+    c_hi = np.clip(np.floor((x0 + hi + tol) / res - 0.5), -1, n_cols - 1)
+    n = np.maximum(c_hi - c_lo + 1, 0).astype(np.int64)
+    ok = n > 0
+    return arc[ok], row[ok], c_lo[ok].astype(np.int64), n[ok]
+
+
+def elfes_grids(
+    arcs: sm.ArcSet,
+    spec: sm.GridSpec,
+    *,
+    half_beamwidth: float,
+    r_min: float,
+    r_eps: float = 0.02,
+) -> tuple[FloatArray, FloatArray]:
+    """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The readings as arcs: sensor position ``tx_xy``, line of sight
+        ``tx_heading``, range ``path / 2``; elliptical arcs use the elliptical
+        range (see the module docstring).
+    spec : GridSpec
+        The raster; cells are represented by their centres.
+    half_beamwidth : float
+        ``theta0``, in radians, in (0, pi/2).
+    r_min : float
+        Near-field limit, in metres.
+    r_eps : float
+        Maximum range error, in metres.
+
+    Returns
+    -------
+    p_empty, p_occupied : numpy.ndarray, shape ``spec.shape``
+        ``1 - prod(1 - q)`` over the readings, each in [0, 1].
+    """
+    if not 0.0 < half_beamwidth < math.pi / 2:
+        raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
+    log_e = np.zeros(spec.size)
+    log_o = np.zeros(spec.size)
+    if len(arcs):
+        r = arcs.path / 2.0
+        reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
+        t_xy, r_xy, psi = arcs.tx_xy, arcs.rx_xy, arcs.tx_heading
+        arc, row, c_lo, n = _sector_pairs(t_xy[:, 0], t_xy[:, 1], psi, reach, half_beamwidth, spec)
+        # Pairs sorted by their number of cells: a chunk of consecutive pairs is
+        # laid out as a (pairs, width) array, per-pair values broadcast along rows.
+        order = np.argsort(n, kind="stable")
+        arc, row, c_lo, n = arc[order], row[order], c_lo[order], n[order]
+        ox, oy = spec.origin
+        res = spec.resolution
+        x_first = ox + (c_lo + 0.5) * res
+        y_row = oy + (row + 0.5) * res
+        dx0, dy0 = x_first - t_xy[arc, 0], y_row - t_xy[arc, 1]
+        ex0, ey0 = x_first - r_xy[arc, 0], y_row - r_xy[arc, 1]
+        ux, uy = np.cos(psi)[arc], np.sin(psi)[arc]
+        rp = r[arc]
+        span = rp - r_eps - r_min
+        has_e = span > 0
+        inv_span = np.where(has_e, 1.0 / np.where(has_e, span, 1.0), 0.0)
+        top_e = np.where(has_e, rp - r_eps, -np.inf)
+        ell = arcs.kind[arc] == int(sm.ArcKind.ELLIPSE)
+        flat0 = row * spec.shape[1] + c_lo
+        size = spec.size
+        a, n_pairs = 0, arc.shape[0]
+        while a < n_pairs:
+            # (b - a) * width <= _CHUNK, since n is sorted.
+            guess = int(n[min(n_pairs - 1, a + _CHUNK // int(n[a]) - 1)])
+            b = min(n_pairs, a + max(1, _CHUNK // guess))
+            j = np.arange(int(n[b - 1]))
+            jr = j * res
+            valid = j < n[a:b, None]
+            dx = dx0[a:b, None] + jr
+            dy = dy0[a:b, None]
+            sigma = np.sqrt(dx * dx + dy * dy)
+            e = np.flatnonzero(ell[a:b])
+            if e.size:
+                ex = ex0[a:b][e, None] + jr
+                sigma[e] = 0.5 * (sigma[e] + np.sqrt(ex * ex + ey0[a:b][e, None] ** 2))
+            cx, cy = ux[a:b, None], uy[a:b, None]
+            theta = np.arctan2(cx * dy - cy * dx, cx * dx + cy * dy)  # off the line of sight
+            theta /= half_beamwidth
+            ang = 1.0 - theta * theta
+            ang = np.where(valid & (ang > 0.0), ang, 0.0)  # padding and rounding: no update
+            u = (sigma - r_min) * inv_span[a:b, None]
+            in_e = (sigma >= r_min) & (sigma <= top_e[a:b, None])
+            q_e = np.where(in_e, 1.0 - u * u, 0.0) * ang
+            flat = np.minimum(flat0[a:b, None] + j, size - 1).ravel()
+            d = np.abs(sigma - rp[a:b, None]).ravel()
+            band = np.flatnonzero((d <= r_eps) & valid.ravel())
+            v = d[band] / r_eps
+            q_o = (1.0 - v * v) * ang.ravel()[band]
+            with np.errstate(divide="ignore"):
+                log_e += np.bincount(flat, weights=np.log1p(-q_e).ravel(), minlength=size)
+                log_o += np.bincount(flat[band], weights=np.log1p(-q_o), minlength=size)
+            a = b
+    p_e = -np.expm1(log_e).reshape(spec.shape)
+    p_o = -np.expm1(log_o).reshape(spec.shape)
+    return p_e, p_o
+
+
+def occupancy_from_grids(p_empty: FloatArray, p_occupied: FloatArray) -> FloatArray:
+    """Combine the two grids into an occupancy probability in [0, 1].
+
+    ``M = p_O`` where ``p_O >= p_E``, else ``-p_E`` (in [-1, 1], 0 unknown);
+    the result is ``(M + 1) / 2`` (0.5 unknown).
+
+    Examples
+    --------
+    >>> occupancy_from_grids(np.array([0.0, 0.8, 0.2]), np.array([0.0, 0.4, 0.9])).tolist()
+    [0.5, 0.09999999999999998, 0.95]
+    """
+    m = np.where(p_occupied >= p_empty, p_occupied, -p_empty)
+    return np.asarray((m + 1.0) / 2.0, dtype=np.float64)
+
+
+def _half_beamwidth(arcs: sm.ArcSet, context: sm.MethodContext) -> float:
+    """The readings' half-beamwidth; without readings, the widest circular arc's half span."""
+    if context.readings is not None:
+        return float(context.readings.sensors.half_beamwidth)
+    circle = arcs.kind == int(sm.ArcKind.CIRCLE)
+    if np.any(circle):
+        return float(np.max(arcs.phi_hi[circle] - arcs.phi_lo[circle]) / 2.0)
+    return sm.TransducerModel.preset("polaroid-6500").half_beamwidth
+
+
+class BU:
+    """Bayesian update scheme for occupancy grids, Elfes' model (paper section 3.5).
+
+    ``build`` returns the cells with occupancy probability at or above the
+    threshold, and the probability grid itself as layer ``"occupancy"``.
+    Without readings in the context, the half-beamwidth is the half span of
+    the widest circular arc and ``r_min`` defaults to the Polaroid 6500's
+    near-field limit.
+    """
+
+    name = "bu"
+    kind: Literal["grid"] = "grid"
+
+    def default_config(self) -> BUConfig:
+        """The paper's choice: threshold 0.999, r_eps 2 cm."""
+        return BUConfig()
+
+    def build(self, arcs: sm.ArcSet, config: BUConfig, /, *, context: sm.MethodContext) -> sm.Map:
+        """Occupancy grid of ``arcs`` by Elfes' Bayesian update.
+
+        Parameters
+        ----------
+        arcs : ArcSet
+            The ultrasonic arc map (one reading per arc).
+        config : BUConfig
+            Threshold, range error, near-field limit, bistatic handling.
+        context : MethodContext
+            Raster; readings (for the transducer's beamwidth and near field).
+
+        Returns
+        -------
+        Map
+            Occupied cells and layer ``"occupancy"`` (probability in [0, 1]).
+        """
+        spec = context.spec
+        if config.r_min is not None:
+            r_min = float(config.r_min)
+        elif context.readings is not None:
+            r_min = near_field_limit(context.readings.sensors.transducer)
+        else:
+            r_min = near_field_limit(sm.TransducerModel.preset("polaroid-6500"))
+        used = arcs
+        if config.bistatic == "skip":
+            used = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
+        p_e, p_o = elfes_grids(
+            used,
+            spec,
+            half_beamwidth=_half_beamwidth(arcs, context),
+            r_min=r_min,
+            r_eps=float(config.r_eps),
+        )
+        p = occupancy_from_grids(p_e, p_o)
+        grid = (p >= config.threshold) & (p > 0.5)
+        return sm.Map(
+            grid=grid,
+            spec=spec,
+            layers={"occupancy": p},
+            provenance=sm.Provenance.of(self.name, config),
+        )
+
+
+@sm.hookimpl
+def sonarmap_register_methods(methods: sm.MethodRegistry) -> None:
+    """Register :class:`BU` as method ``bu``."""
+    methods.add(BU())

@@ -1,0 +1,189 @@
+"""Bayesian update of occupancy grids, Elfes' model (paper section 3.5)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sonarmap_plugins import bu
+
+import sonarmap as sm
+from sonarmap.arcs import ArcKind, ArcSet
+from sonarmap.grid import GridSpec
+from sonarmap.methods import ConfigError, configure
+
+
+def _reference(arcs, spec, *, theta0, r_min, r_eps, bistatic="ellipse"):
+    """Elfes' update reading by reading and cell by cell, from the paper's eqs. (1)-(8).
+
+    Elliptical arcs follow the documented choice: the transmitter's sector and
+    the elliptical range (|P - T| + |P - R|) / 2 against path / 2.
+    """
+    rows, cols = spec.shape
+    p_e = [[0.0] * cols for _ in range(rows)]
+    p_o = [[0.0] * cols for _ in range(rows)]
+    for i in range(len(arcs)):
+        if bistatic == "skip" and arcs.kind[i] != int(ArcKind.CIRCLE):
+            continue
+        tx, ty = arcs.tx_xy[i]
+        rx, ry = arcs.rx_xy[i]
+        psi = float(arcs.tx_heading[i])
+        r = float(arcs.path[i]) / 2.0
+        for row in range(rows):
+            y = spec.origin[1] + (row + 0.5) * spec.resolution
+            for col in range(cols):
+                x = spec.origin[0] + (col + 0.5) * spec.resolution
+                theta = math.atan2(y - ty, x - tx) - psi
+                theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+                if abs(theta) > theta0:
+                    continue
+                sigma = (math.hypot(x - tx, y - ty) + math.hypot(x - rx, y - ry)) / 2.0
+                angular = 1.0 - (theta / theta0) ** 2  # eqs. (3), (6)
+                if r_min <= sigma <= r - r_eps:  # eqs. (1)-(2), update (7)
+                    q = (1.0 - ((sigma - r_min) / (r - r_eps - r_min)) ** 2) * angular
+                    p_e[row][col] = p_e[row][col] + q - p_e[row][col] * q
+                if r - r_eps <= sigma <= r + r_eps:  # eqs. (4)-(5), update (8)
+                    q = (1.0 - ((sigma - r) / r_eps) ** 2) * angular
+                    p_o[row][col] = p_o[row][col] + q - p_o[row][col] * q
+    occ = [
+        [((p_o[j][c] if p_o[j][c] >= p_e[j][c] else -p_e[j][c]) + 1.0) / 2.0 for c in range(cols)]
+        for j in range(rows)
+    ]
+    return np.array(p_e), np.array(p_o), np.array(occ)
+
+
+SPEC = GridSpec(origin=(-0.5, -0.1), resolution=0.01, shape=(80, 100))
+
+
+@pytest.fixture(scope="module")
+def small(gm):
+    """Readings of a wall 0.6 m away, monostatic and bistatic, and their arcs."""
+    readings = gm.wall_readings(n=12, wall_y=0.6, noise=0.003, seed=4)
+    arcs = sm.arcs_from_readings(readings)
+    assert np.any(arcs.kind == int(ArcKind.ELLIPSE)) and np.any(arcs.kind == int(ArcKind.CIRCLE))
+    return readings, arcs
+
+
+@pytest.mark.parametrize("bistatic", ["ellipse", "skip"])
+def test_bu_equals_a_per_reading_per_cell_reference(small, bistatic):
+    readings, arcs = small
+    config = bu.BUConfig(bistatic=bistatic, threshold=0.6)
+    result = bu.BU().build(arcs, config, context=sm.MethodContext(spec=SPEC, readings=readings))
+    r_min = bu.near_field_limit(readings.sensors.transducer)
+    ref_e, ref_o, ref_p = _reference(
+        arcs, SPEC, theta0=readings.sensors.half_beamwidth, r_min=r_min, r_eps=0.02,
+        bistatic=bistatic,
+    )  # fmt: skip
+    p_e, p_o = bu.elfes_grids(
+        arcs if bistatic == "ellipse" else arcs.take(arcs.kind == int(ArcKind.CIRCLE)),
+        SPEC,
+        half_beamwidth=readings.sensors.half_beamwidth,
+        r_min=r_min,
+    )
+    assert np.max(np.abs(p_e - ref_e)) < 1e-9
+    assert np.max(np.abs(p_o - ref_o)) < 1e-9
+    occupancy = result.layers["occupancy"]
+    assert np.max(np.abs(occupancy - ref_p)) < 1e-9
+    assert ref_p.max() > 0.6 and ref_p.min() < 0.4  # the test exercises both regions
+    assert np.array_equal(result.grid, (ref_p >= 0.6) & (ref_p > 0.5))
+
+
+def test_bu_without_readings_uses_the_arcs_span_and_the_polaroid_near_field(gm):
+    arcs = gm.random_arcs(2, n=6, spec=SPEC, ellipses=0.0)
+    result = bu.BU().build(arcs, bu.BUConfig(r_eps=0.03), context=sm.MethodContext(spec=SPEC))
+    r_min = bu.near_field_limit(sm.TransducerModel.preset("polaroid-6500"))
+    *_, ref_p = _reference(arcs, SPEC, theta0=gm.HALF_BEAM, r_min=r_min, r_eps=0.03)
+    assert np.max(np.abs(result.layers["occupancy"] - ref_p)) < 1e-9
+
+
+def test_bu_regions_of_a_single_reading():
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0]], path=[1.0], phi_lo=[math.pi / 2 - 0.2], phi_hi=[math.pi / 2 + 0.2]
+    )
+    ctx = sm.MethodContext(spec=SPEC)
+    p = bu.BU().build(arcs, bu.BUConfig(r_min=0.05), context=ctx).layers["occupancy"]
+    rows, cols = SPEC.rowcol([0.0, 0.0, 0.0, 0.3, 0.0], [0.3, 0.5, 0.6, 0.3, 0.02])
+    empty, band, behind, outside, near = p[rows, cols]
+    assert empty < 0.5  # inside the cone, nearer than r - r_eps
+    assert band > 0.9  # on the line of sight at the measured range
+    assert behind == 0.5 and outside == 0.5 and near == 0.5  # never updated
+    assert np.all((p >= 0.0) & (p <= 1.0))
+
+
+def test_bu_marks_a_wall_seen_many_times_as_occupied(gm):
+    readings = gm.wall_readings(n=400, wall_y=0.6)
+    readings = readings.take(readings.monostatic)
+    arcs = sm.arcs_from_readings(readings)
+    result = bu.BU().build(
+        arcs, bu.BUConfig(), context=sm.MethodContext(spec=SPEC, readings=readings)
+    )
+    rows, cols = np.nonzero(result.grid)
+    assert rows.size > 0
+    _, y = SPEC.xy(rows, cols)
+    assert np.all(np.abs(y - 0.6) <= 0.025)
+
+
+def test_bu_higher_thresholds_keep_fewer_cells(small):
+    readings, arcs = small
+    ctx = sm.MethodContext(spec=SPEC, readings=readings)
+    grids = [
+        bu.BU().build(arcs, bu.BUConfig(threshold=t), context=ctx).grid for t in (0.0, 0.6, 0.9)
+    ]
+    assert not np.any(grids[1] & ~grids[0]) and not np.any(grids[2] & ~grids[1])
+    assert grids[0].sum() > grids[2].sum()
+    p = bu.BU().build(arcs, bu.BUConfig(), context=ctx).layers["occupancy"]
+    assert np.array_equal(grids[0], p > 0.5)  # unknown cells (0.5) are never occupied
+
+
+def test_near_field_limit_is_the_papers_r_min():
+    r_min = bu.near_field_limit(sm.TransducerModel.preset("polaroid-6500"))
+    assert r_min == pytest.approx(0.057, abs=0.001)  # paper section 2: r_min = 5.7 cm
+
+
+def test_occupancy_from_grids_maps_the_elfes_combination_to_0_1():
+    p = bu.occupancy_from_grids(np.array([0.0, 0.3, 0.9, 1.0]), np.array([0.0, 0.3, 0.2, 0.0]))
+    assert p.tolist() == pytest.approx([0.5, 0.65, 0.05, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"threshold": 1.5}, "threshold"),
+        ({"r_eps": 0}, "r_eps"),
+        ({"r_min": -0.1}, "r_min"),
+        ({"bistatic": "both"}, "bistatic"),
+    ],
+)
+def test_bu_rejects_bad_parameters(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        configure(bu.BU(), overrides)
+
+
+def test_bu_defaults_are_the_papers_choices():
+    config = bu.BU().default_config()
+    assert (config.threshold, config.r_eps, config.r_min) == (0.999, 0.02, None)
+    assert configure(bu.BU(), {"r_eps_cm": "3"}).r_eps == pytest.approx(0.03)
+
+
+def test_bu_registers_through_its_hook(gm):
+    method = gm.registered(bu, "bu")
+    assert isinstance(method, bu.BU)
+    assert method.kind == "grid"
+    assert isinstance(sm.load_registries().methods["bu"], bu.BU)
+
+
+def test_bu_parameters_accept_numpy_numbers_as_float():
+    config = bu.BUConfig(threshold=np.float32(0.5), r_eps=np.float64(0.03), r_min=0)
+    assert type(config.threshold) is float and type(config.r_min) is float
+    assert config.r_eps == 0.03
+
+
+def test_bu_result_does_not_depend_on_the_chunk_size(small, monkeypatch):
+    readings, arcs = small
+    kw = {"half_beamwidth": readings.sensors.half_beamwidth, "r_min": 0.05}
+    whole = bu.elfes_grids(arcs, SPEC, **kw)
+    monkeypatch.setattr(bu, "_CHUNK", 37)
+    chunked = bu.elfes_grids(arcs, SPEC, **kw)
+    for a, b in zip(whole, chunked):
+        assert np.max(np.abs(a - b)) < 1e-12

@@ -1,0 +1,239 @@
+"""Directional maximum (paper section 3.3; design.md section 4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sonarmap_plugins import dm, vt
+
+import sonarmap as sm
+from sonarmap.arcs import ArcSet
+from sonarmap.doi import make_rays
+from sonarmap.grid import GridSpec, ray_cells, vote_grid
+from sonarmap.methods import ConfigError, configure
+from sonarmap.metrics import evaluate
+
+
+def _reference_keep(values, offsets, threshold, coins):
+    """The tie rule ray by ray, written out plainly."""
+    keep = np.zeros(len(values), dtype=bool)
+    for k in range(len(offsets) - 1):
+        lo, hi = offsets[k], offsets[k + 1]
+        seg = list(values[lo:hi])
+        if not seg or max(seg) < max(threshold, 1):
+            continue
+        tied = [lo + i for i, v in enumerate(seg) if v == max(seg)]
+        n = len(tied)
+        keep[tied[(n - 1) // 2] if n % 2 else tied[n // 2 - 1 + int(coins[k])]] = True
+    return keep
+
+
+@st.composite
+def csr(draw):
+    counts = draw(st.lists(st.integers(0, 12), min_size=0, max_size=15))
+    values = draw(st.lists(st.integers(0, 4), min_size=sum(counts), max_size=sum(counts)))
+    return np.array(values, dtype=np.int32), np.concatenate([[0], np.cumsum(counts)]).astype(int)
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=csr(), threshold=st.integers(-1, 5), seed=st.integers(0, 2**32 - 1))
+def test_directional_maxima_matches_the_ray_by_ray_rule(data, threshold, seed):
+    values, offsets = data
+    coins = np.random.default_rng(seed).integers(0, 2, size=len(offsets) - 1)
+    got = dm.directional_maxima(values, offsets, threshold=threshold, rng=seed)
+    assert np.array_equal(got, _reference_keep(values, offsets, threshold, coins))
+
+
+def test_directional_maxima_takes_the_middle_of_an_odd_number_of_ties():
+    keep = dm.directional_maxima([5, 1, 5, 5, 0, 5, 5], [0, 7], threshold=4, rng=0)
+    assert keep.tolist() == [False, False, False, True, False, False, False]
+
+
+def test_directional_maxima_takes_one_of_the_two_middle_of_an_even_number_of_ties():
+    values, offsets = [5, 0, 5, 5, 0, 5], [0, 6]
+    picks = {
+        int(np.flatnonzero(dm.directional_maxima(values, offsets, threshold=4, rng=s))[0])
+        for s in range(40)
+    }
+    assert picks == {2, 3}
+    first = dm.directional_maxima(values, offsets, threshold=4, rng=7)
+    assert all(
+        np.array_equal(first, dm.directional_maxima(values, offsets, threshold=4, rng=7))
+        for _ in range(3)
+    )
+
+
+def test_directional_maxima_keeps_nothing_below_the_threshold_or_on_empty_rays():
+    keep = dm.directional_maxima([3, 2, 3, 0, 0], [0, 3, 3, 5], threshold=4, rng=0)
+    assert not keep.any()
+    assert dm.directional_maxima([], [0], threshold=1).shape == (0,)
+    with pytest.raises(ValueError, match="offsets"):
+        dm.directional_maxima([1, 2], [0, 1], threshold=1)
+
+
+def test_dm_keeps_one_cell_per_column_on_a_horizontal_band(gm):
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.01, shape=(100, 100))
+    # Circles about points on y = 0 with radius 0.5 pile up votes along y = 0.5.
+    xs = np.linspace(0.2, 0.8, 25)
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.column_stack([xs, np.zeros_like(xs)]),
+        path=np.full(xs.shape, 1.0),
+        phi_lo=np.full(xs.shape, math.pi / 2 - gm.HALF_BEAM),
+        phi_hi=np.full(xs.shape, math.pi / 2 + gm.HALF_BEAM),
+    )
+    rays = gm.column_rays(spec)
+    ctx = sm.MethodContext(spec=spec, rays=rays)
+    result = dm.DM().build(arcs, dm.DMConfig(threshold=4), context=ctx)
+    rows, cols = np.nonzero(result.grid)
+    assert rows.size > 0
+    assert np.bincount(cols).max() == 1
+    _, y = spec.xy(rows, cols)
+    assert np.median(np.abs(y - 0.5)) <= 0.02
+
+
+def _random_rays(gm, kind, seed):
+    if kind == "fixed":
+        angle = float(np.random.default_rng(seed).uniform(-math.pi, math.pi))
+        return make_rays("fixed", spec=gm.SMALL, angle=angle)
+    if kind == "estimated":
+        return make_rays("estimated", spec=gm.SMALL, arcs=gm.random_arcs(seed))
+    return gm.random_rays(seed)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    threshold=st.integers(1, 6),
+    kind=st.sampled_from(["fixed", "los", "estimated", "columns"]),
+)
+def test_dm_map_is_a_subset_of_vt_with_the_same_cdr(gm, seed, threshold, kind):
+    rays = gm.column_rays() if kind == "columns" else _random_rays(gm, kind, seed)
+    arcs, run = gm.random_run(seed, rays=rays)
+    ctx = gm.context(rays=rays, seed=seed)
+    by_dm = dm.DM().build(arcs, dm.DMConfig(threshold=threshold), context=ctx)
+    by_vt = vt.VT().build(arcs, vt.VTConfig(threshold=threshold), context=ctx)
+    assert not np.any(by_dm.grid & ~by_vt.grid)
+    s_dm, s_vt = evaluate(by_dm, run), evaluate(by_vt, run)
+    for name in ("cdr_o", "cdr_f", "cdr_e"):
+        a, b = getattr(s_dm, name), getattr(s_vt, name)
+        assert a == b or (math.isnan(a) and math.isnan(b)), (name, a, b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), threshold=st.integers(1, 5))
+def test_dm_keeps_exactly_one_cell_on_every_ray_that_vt_fills(gm, seed, threshold):
+    arcs = gm.random_arcs(seed, n=50)
+    rays = gm.random_rays(seed)
+    ctx = gm.context(rays=rays, seed=seed)
+    grid = dm.DM().build(arcs, dm.DMConfig(threshold=threshold), context=ctx).grid
+    votes = vote_grid(arcs, gm.SMALL)
+    cells = ray_cells(gm.SMALL, rays)
+    ray = cells.ray_index()
+    on_vt = np.bincount(ray, weights=votes[cells.row, cells.col] >= threshold, minlength=len(rays))
+    on_dm = np.bincount(ray, weights=grid[cells.row, cells.col], minlength=len(rays))
+    assert np.array_equal(on_dm > 0, on_vt > 0)
+    # The kept cell of each ray holds the ray's largest count.
+    for k in np.flatnonzero(on_vt > 0)[:5]:
+        sel = ray == k
+        v = votes[cells.row[sel], cells.col[sel]]
+        assert v[grid[cells.row[sel], cells.col[sel]]].max() == v.max()
+
+
+def test_dm_is_reproducible_for_a_seed(gm):
+    arcs = gm.random_arcs(21, n=60)
+    rays = gm.random_rays(21, n=80)
+    maps = [
+        dm.DM().build(arcs, dm.DMConfig(threshold=1), context=gm.context(rays=rays, seed=5)).grid
+        for _ in range(2)
+    ]
+    assert maps[0].tobytes() == maps[1].tobytes()
+
+
+def test_dm_auto_uses_the_runs_rays_else_estimated_rays(gm):
+    arcs = gm.random_arcs(8, n=50)
+    rays = gm.random_rays(8)
+    with_rays = gm.context(rays=rays)
+    assert dm.doi_rays(arcs, kind="auto", context=with_rays) is rays
+    auto = dm.DM().build(arcs, dm.DMConfig(threshold=1), context=with_rays).grid
+    cells = ray_cells(gm.SMALL, rays)
+    votes = vote_grid(arcs, gm.SMALL)
+    keep = dm.directional_maxima(
+        votes[cells.row, cells.col], cells.offsets, threshold=1, rng=np.random.default_rng(0)
+    )
+    expected = np.zeros(gm.SMALL.shape, dtype=bool)
+    expected[cells.row[keep], cells.col[keep]] = True
+    assert auto.any()
+    assert np.array_equal(auto, expected)
+    no_rays = gm.context()
+    by_auto = dm.DM().build(arcs, dm.DMConfig(), context=no_rays).grid
+    by_est = dm.DM().build(arcs, dm.DMConfig(doi="estimated"), context=no_rays).grid
+    assert np.array_equal(by_auto, by_est)
+    assert dm.doi_rays(arcs, kind="auto", context=no_rays).kind == "estimated"
+
+
+def test_dm_fixed_rays_follow_the_angle(gm):
+    arcs = gm.random_arcs(9, n=50)
+    ctx = gm.context(rays=gm.random_rays(9))
+    rays = dm.doi_rays(arcs, kind="fixed", context=ctx, angle=0.0)
+    assert rays.kind == "fixed"
+    assert np.allclose(rays.angles, 0.0)
+    config = configure(dm.DM(), {"doi": "fixed", "angle_deg": "0"})
+    assert config.angle == 0.0
+    grid = dm.DM().build(arcs, config, context=ctx).grid
+    assert np.bincount(np.nonzero(grid)[0], minlength=gm.SMALL.shape[0]).max() <= 1
+
+
+@pytest.mark.parametrize("kind", ["wall", "los"])
+def test_dm_pose_rays_need_readings(gm, kind):
+    arcs = gm.random_arcs(1)
+    with pytest.raises(ConfigError, match=f"doi='{kind}' needs the run's readings"):
+        dm.DM().build(arcs, dm.DMConfig(doi=kind), context=gm.context())
+
+
+@pytest.mark.parametrize("kind", ["wall", "los"])
+def test_dm_pose_rays_come_from_the_readings(gm, kind):
+    readings = gm.wall_readings()
+    spec = GridSpec.from_bounds((-1.0, -0.2, 1.0, 1.4), 0.01)
+    arcs = sm.arcs_from_readings(readings)
+    ctx = sm.MethodContext(spec=spec, readings=readings)
+    result = dm.DM().build(arcs, dm.DMConfig(doi=kind, threshold=2), context=ctx)
+    assert result.grid.any()
+    assert np.array_equal(
+        dm.doi_rays(arcs, kind=kind, context=ctx),
+        make_rays(kind, spec=spec, readings=readings, arcs=arcs),
+    )
+
+
+def test_dm_rejects_bad_parameters():
+    with pytest.raises(ConfigError, match="doi"):
+        configure(dm.DM(), {"doi": "sideways"})
+    with pytest.raises(ConfigError, match="threshold"):
+        configure(dm.DM(), {"threshold": "1.5"})
+    with pytest.raises(ConfigError, match="tie"):
+        configure(dm.DM(), {"tie": "first"})
+    assert dm.DM().default_config() == dm.DMConfig(threshold=4, doi="auto", tie="median")
+
+
+def test_dm_registers_through_its_hook(gm):
+    method = gm.registered(dm, "dm")
+    assert isinstance(method, dm.DM)
+    assert method.kind == "grid"
+    assert isinstance(sm.load_registries().methods["dm"], dm.DM)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["curved-surface", "room"])
+def test_dm_is_at_least_as_accurate_as_vt_at_thresholds_1_to_4(gm, name):
+    """Paper Table 2 and section 4.3: DM's MAE is at most VT's for thresholds 1-4."""
+    arcs, run = gm.scenario(name)
+    ctx = gm.scenario_context(run)
+    for threshold in (1, 2, 3, 4):
+        by_dm = dm.DM().build(arcs, dm.DMConfig(threshold=threshold), context=ctx)
+        by_vt = vt.VT().build(arcs, vt.VTConfig(threshold=threshold), context=ctx)
+        s_dm, s_vt = evaluate(by_dm, run), evaluate(by_vt, run)
+        assert s_dm.mae <= s_vt.mae, (threshold, s_dm.mae, s_vt.mae)
+        assert s_dm.cdr_o == s_vt.cdr_o

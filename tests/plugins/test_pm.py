@@ -1,0 +1,106 @@
+"""Point marking (paper section 3.1)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from sonarmap_plugins import pm
+
+import sonarmap as sm
+from sonarmap.arcs import ArcKind, ArcSet
+from sonarmap.grid import GridSpec
+from sonarmap.metrics import evaluate
+
+
+def test_point_marks_lie_on_the_line_of_sight_at_the_measured_range(gm):
+    arcs = gm.random_arcs(3, n=40, ellipses=0.0)
+    marks = pm.point_marks(arcs)
+    d = marks - arcs.tx_xy
+    assert np.allclose(np.hypot(d[:, 0], d[:, 1]), arcs.path / 2.0, rtol=0, atol=1e-12)
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    assert np.allclose(sm.wrap_angle(bearing - arcs.tx_heading), 0.0, atol=1e-12)
+
+
+def test_point_marks_use_the_line_of_sight_even_when_the_arc_is_not_centred_on_it():
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0]], path=[2.0], phi_lo=[0.0], phi_hi=[0.4], tx_heading=[0.3]
+    )
+    assert np.allclose(pm.point_marks(arcs), [[math.cos(0.3), math.sin(0.3)]], atol=1e-12)
+
+
+def test_point_marks_of_elliptical_arcs_are_their_middles(gm):
+    arcs = gm.random_arcs(4, n=40, ellipses=1.0)
+    assert np.all(arcs.kind == int(ArcKind.ELLIPSE))
+    marks = pm.point_marks(arcs)
+    assert np.allclose(marks, arcs.points_at(arcs.phi_mid), atol=1e-12)
+    assert np.allclose(arcs.path_residual(marks, np.arange(len(arcs))), 0.0, atol=1e-9)
+
+
+def test_pm_returns_the_marks_inside_the_grid_and_their_cells(gm):
+    arcs = gm.random_arcs(5, n=60)
+    result = pm.PM().build(arcs, pm.PMConfig(), context=gm.context())
+    marks = pm.point_marks(arcs)
+    rows, cols = gm.SMALL.rowcol(marks[:, 0], marks[:, 1])
+    inside = gm.SMALL.inside(rows, cols)
+    assert 0 < inside.sum() < len(arcs)  # some marks fall outside this small grid
+    assert np.array_equal(result.coords, marks[inside])
+    expected = np.zeros(gm.SMALL.shape, dtype=bool)
+    expected[rows[inside], cols[inside]] = True
+    assert np.array_equal(result.grid, expected)
+    assert result.spec == gm.SMALL
+    assert result.method == "pm"
+
+
+def test_pm_on_no_arcs_is_an_empty_map(gm):
+    empty = gm.random_arcs(0, n=0)
+    result = pm.PM().build(empty, pm.PMConfig(), context=gm.context())
+    assert result.coords.shape == (0, 2)
+    assert not result.grid.any()
+
+
+def test_pm_registers_through_its_hook(gm):
+    method = gm.registered(pm, "pm")
+    assert isinstance(method, pm.PM)
+    assert method.kind == "grid"
+    assert isinstance(method, sm.MapMethod)
+    config = method.default_config()
+    assert dataclasses.is_dataclass(config)
+    assert type(config).__dataclass_params__.frozen
+    assert dataclasses.fields(config) == ()
+
+
+def test_pm_is_registered_by_the_projects_entry_point():
+    registries = sm.load_registries()
+    assert isinstance(registries.methods["pm"], pm.PM)
+    assert registries.methods.provider("pm") == "plugin 'pm'"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["curved-surface", "room"])
+def test_pm_has_the_largest_mae_of_pm_vt_and_dm(gm, name):
+    """Paper Tables 1, 7, 8: point marking is the least accurate of the three."""
+    registries = sm.load_registries()
+    arcs, run = gm.scenario(name)
+    ctx = gm.scenario_context(run)
+    maes = {}
+    for method_name in ("pm", "vt", "dm"):
+        method = registries.methods[method_name]
+        maes[method_name] = evaluate(sm.build_map(method, arcs, context=ctx), run).mae
+    assert maes["pm"] > maes["vt"], maes
+    assert maes["pm"] > maes["dm"], maes
+
+
+def test_pm_marks_fall_in_the_cells_the_grid_view_reports():
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(10, 10))
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.05, 0.05], [0.55, 0.05]], path=[1.0, 1.6], phi_lo=[1.3, 1.4], phi_hi=[1.7, 1.8]
+    )
+    result = pm.PM().build(arcs, pm.PMConfig(), context=sm.MethodContext(spec=spec))
+    assert np.array_equal(result.to_grid(spec), result.grid)
+    rows, cols = np.nonzero(result.grid)
+    assert sorted(zip(rows.tolist(), cols.tolist())) == sorted(
+        zip(*(a.tolist() for a in spec.rowcol(result.coords[:, 0], result.coords[:, 1])))
+    )

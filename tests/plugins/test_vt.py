@@ -1,0 +1,73 @@
+"""Voting and thresholding (paper section 3.2)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sonarmap_plugins import vt
+
+import sonarmap as sm
+from sonarmap.arcs import ArcSet
+from sonarmap.grid import GridSpec, vote_grid
+from sonarmap.methods import ConfigError, configure
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), threshold=st.integers(-1, 8))
+def test_vt_keeps_exactly_the_cells_with_enough_votes(gm, seed, threshold):
+    arcs = gm.random_arcs(seed)
+    result = vt.VT().build(arcs, vt.VTConfig(threshold=threshold), context=gm.context())
+    votes = vote_grid(arcs, gm.SMALL)
+    assert np.array_equal(result.layers["votes"], votes)
+    assert np.array_equal(result.grid, (votes >= threshold) & (votes > 0))
+
+
+def test_vt_with_threshold_1_is_the_binary_arc_map(gm):
+    arcs = gm.random_arcs(11, n=50)
+    result = vt.VT().build(arcs, vt.VTConfig(threshold=1), context=gm.context())
+    assert np.array_equal(result.grid, vote_grid(arcs, gm.SMALL) > 0)
+    assert result.grid.any()
+
+
+def test_vt_keeps_only_the_neighbourhood_of_a_crossing():
+    spec = GridSpec(origin=(-1.0, -1.0), resolution=0.01, shape=(200, 200))
+    # Two circles of radius 0.5 about (-0.3, 0) and (0.3, 0) cross at (0, 0.4).
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[-0.3, 0.0], [0.3, 0.0]],
+        path=[1.0, 1.0],
+        phi_lo=[math.atan2(0.4, 0.3) - 0.2, math.atan2(0.4, -0.3) - 0.2],
+        phi_hi=[math.atan2(0.4, 0.3) + 0.2, math.atan2(0.4, -0.3) + 0.2],
+    )
+    result = vt.VT().build(arcs, vt.VTConfig(threshold=2), context=sm.MethodContext(spec=spec))
+    rows, cols = np.nonzero(result.grid)
+    assert rows.size > 0
+    x, y = spec.xy(rows, cols)
+    assert np.max(np.hypot(x - 0.0, y - 0.4)) < 0.03
+
+
+def test_vt_default_is_the_papers_threshold_4():
+    assert vt.VT().default_config() == vt.VTConfig(threshold=4)
+
+
+def test_vt_threshold_must_be_an_integer():
+    with pytest.raises(ConfigError, match="threshold"):
+        configure(vt.VT(), {"threshold": "2.5"})
+    with pytest.raises(ConfigError, match="threshold"):
+        vt.VTConfig(threshold=2.5)  # type: ignore[arg-type]
+    assert configure(vt.VT(), {"threshold": "6"}).threshold == 6
+
+
+def test_vt_registers_through_its_hook(gm):
+    method = gm.registered(vt, "vt")
+    assert isinstance(method, vt.VT)
+    assert method.kind == "grid"
+    assert isinstance(sm.load_registries().methods["vt"], vt.VT)
+
+
+def test_vt_threshold_accepts_numpy_integers_as_int():
+    config = vt.VTConfig(threshold=np.int64(3))
+    assert config.threshold == 3 and type(config.threshold) is int
