@@ -8,9 +8,11 @@ The pipeline (design.md section 3)::
 Importing sonarmap has no side effects; plugins load on :func:`load_registries`.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from sonarmap._version import __version__
 from sonarmap.arcs import Arc, ArcKind, ArcSamples, ArcSet, ArcStats, arcs_from_readings
-from sonarmap.doi import Rays
+from sonarmap.doi import Rays, estimated_rays, fixed_rays, los_rays, make_rays, pose_rays
 from sonarmap.errors import (
     FormatError,
     PluginLoadError,
@@ -20,7 +22,7 @@ from sonarmap.errors import (
     SonarmapError,
     UnknownNameError,
 )
-from sonarmap.grid import GridSpec
+from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
@@ -37,6 +39,7 @@ from sonarmap.run import Run
 
 __all__ = [
     "Arc",
+    "ArcCells",
     "ArcKind",
     "ArcSamples",
     "ArcSet",
@@ -51,12 +54,14 @@ __all__ = [
     "MethodRegistry",
     "PluginLoadError",
     "Provenance",
+    "RayCells",
     "Rays",
     "Readings",
     "ReadingsError",
     "Registries",
     "RegistryError",
     "Run",
+    "Scenario",
     "ScenarioError",
     "ScenarioRegistry",
     "SensorArray",
@@ -64,12 +69,36 @@ __all__ = [
     "TransducerModel",
     "UnknownNameError",
     "__version__",
+    "arc_cells",
     "arcs_from_readings",
     "build_map",
     "configure",
+    "estimated_rays",
+    "fixed_rays",
     "hookimpl",
     "load_registries",
+    "load_scenario",
+    "los_rays",
+    "make_rays",
     "plugin_manager",
     "points_to_grid",
+    "pose_rays",
+    "ray_cells",
+    "simulate",
+    "vote_grid",
     "wrap_angle",
 ]
+
+if TYPE_CHECKING:
+    from sonarmap.sim import Scenario, load_scenario, simulate
+
+#: Public names whose module is imported on first use (the simulator).
+_LAZY = {"Scenario": "sonarmap.sim", "load_scenario": "sonarmap.sim", "simulate": "sonarmap.sim"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'sonarmap' has no attribute {name!r}")

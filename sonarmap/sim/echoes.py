@@ -1,0 +1,656 @@
+"""Echo physics: which echo comes back first, and after how long.
+
+For one *ray* (a transmitter ``T`` with heading ``psi_T`` and a receiver ``R``
+with heading ``psi_R``; ``R == T`` for a monostatic reading) every candidate
+acoustic path ``T -> surface(s) -> R`` is enumerated, each candidate is
+tested for detectability (beam pattern, spreading, detection threshold, or
+the ideal cone) and for occlusion of every leg, and the shortest detectable,
+unoccluded path inside a listening window is the reading (paper section 2:
+"only the very first echo is processed"). Candidates
+(research/algorithms.md section 2.3):
+
+``PLANE``
+    Image method: mirror ``T`` in the segment's line to ``T'``; the echo
+    exists where segment ``T'R`` crosses the segment; path ``|T' - R|``
+    (``2 d`` monostatic).
+``MULTIPATH``
+    The same, through a sequence of 2 or 3 segments. Ordered pairs of
+    segments meeting at a sharp vertex are always included: they are the
+    two-bounce retro-reflection of a concave corner (path ``2 |T - V|`` for a
+    monostatic reading in a 90 degree corner). Other sequences only up to
+    ``multipath_order``.
+``SMOOTH``
+    A smooth polyline vertex reflects specularly where the bisector of the
+    rays to ``T`` and ``R`` lies between its two normals.
+``EDGE``
+    Diffraction at a sharp vertex (convex edge, free end, corner tip): path
+    ``|T - E| + |E - R|``, weak (``edge_gain``) or, in the ideal-cone mode,
+    visible only within ``edge_half_angle`` and ``edge_max_range``.
+``CYLINDER``
+    The exact specular point: ``2 (|T - C| - rho)`` monostatic, the point
+    minimising ``|T - Q| + |Q - R|`` (golden-section search) bistatic.
+``ROUGH``
+    Surface roughness: every surface is cut into facets of ``facet_spacing``;
+    a facet whose normal is ``delta`` away from the bisector of the rays to
+    ``T`` and ``R`` reflects with gain ``exp(-delta**2 / (2 roughness**2))``.
+
+Detectability
+-------------
+``mode="cone"`` (ideal): a candidate is heard when the departure and arrival
+directions are within the half beamwidth ``theta0`` of the two boresights.
+``mode="amplitude"``: the echo amplitude is::
+
+    A = gain * B(theta_T) * B(theta_R) * 10**(-absorption * L / 20) / L
+
+with ``B`` the one-way beam pattern (baffled circular piston
+``|2 J1(k a sin theta) / (k a sin theta)|`` or Gaussian
+``exp(-theta**2 / theta0**2)``), and it is heard when ``A`` reaches the
+amplitude of a perpendicular plane on axis at ``detect_range``. The effective
+cone therefore widens for strong, near echoes, as with real Polaroid
+transducers.
+
+Lengths are in metres and angles in radians.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sonarmap.readings import TransducerModel
+from sonarmap.sim.environment import Environment, occluded
+
+__all__ = [
+    "SPEED_OF_SOUND",
+    "EchoKind",
+    "EchoModel",
+    "EchoResult",
+    "beam_pattern",
+    "trace",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Speed of sound in air at 20 degrees Celsius, in m/s (paper section 2, footnote 1).
+SPEED_OF_SOUND = 343.3
+
+_CHUNK_ELEMENTS = 600_000  # rays x candidates per block evaluated at once
+
+
+class EchoKind(IntEnum):
+    """What produced an echo."""
+
+    NONE = 0
+    PLANE = 1
+    MULTIPATH = 2
+    SMOOTH = 3
+    EDGE = 4
+    CYLINDER = 5
+    ROUGH = 6
+    SPURIOUS = 7
+    CROSSTALK = 8
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EchoModel:
+    """How echoes are detected.
+
+    Attributes
+    ----------
+    mode : {"cone", "amplitude"}
+        Ideal binary cone of the nominal half beamwidth, or the amplitude model.
+    beam : {"piston", "gaussian"}
+        One-way beam pattern of the amplitude model.
+    detect_range : float or None
+        Range, in metres, at which a perpendicular plane on axis is just
+        detected (amplitude model); the transducer's maximum range when None.
+    absorption : float
+        Atmospheric absorption, in dB per metre of path (amplitude model;
+        about 1.6 dB/m at 49.4 kHz, 20 degrees Celsius, 50 % humidity).
+    roughness : float
+        Standard deviation of the facet normals, in radians; 0 = perfect mirrors.
+    facet_spacing : float
+        Facet length of the roughness model, in metres.
+    edge_gain : float
+        Amplitude gain of a diffracting vertex (amplitude model).
+    edge_half_angle : float or None
+        Visibility half-angle of a diffracting vertex in the cone model, in
+        radians; ``0.6 * half_beamwidth`` when None.
+    edge_max_range : float
+        Farthest range, in metres, at which a vertex diffracts in the cone model.
+    reflectivity : float
+        Amplitude gain of every bounce after the first (amplitude model).
+    multipath_order : int
+        Highest number of specular bounces (1 = direct echoes only; corner
+        retro-reflections are always included).
+    """
+
+    mode: Literal["cone", "amplitude"] = "cone"
+    beam: Literal["piston", "gaussian"] = "piston"
+    detect_range: float | None = None
+    absorption: float = 1.6
+    roughness: float = 0.0
+    facet_spacing: float = 0.02
+    edge_gain: float = 0.1
+    edge_half_angle: float | None = None
+    edge_max_range: float = 3.0
+    reflectivity: float = 1.0
+    multipath_order: int = 1
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("cone", "amplitude"):
+            raise ValueError(f"mode must be 'cone' or 'amplitude', got {self.mode!r}")
+        if self.beam not in ("piston", "gaussian"):
+            raise ValueError(f"beam must be 'piston' or 'gaussian', got {self.beam!r}")
+        if not 1 <= self.multipath_order <= 3:
+            raise ValueError(f"multipath_order must be 1, 2 or 3, got {self.multipath_order!r}")
+        for name in ("absorption", "roughness", "edge_gain", "edge_max_range", "reflectivity"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.facet_spacing <= 0:
+            raise ValueError(f"facet_spacing must be > 0, got {self.facet_spacing!r}")
+        if self.detect_range is not None and self.detect_range <= 0:
+            raise ValueError(f"detect_range must be > 0, got {self.detect_range!r}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EchoResult:
+    """The first echo of each ray inside one listening window.
+
+    Attributes
+    ----------
+    path : numpy.ndarray, shape (M,)
+        Acoustic path ``T -> ... -> R`` in metres; ``+inf`` where nothing was heard.
+    kind : numpy.ndarray of int8, shape (M,)
+        :class:`EchoKind` of the echo.
+    point : numpy.ndarray, shape (M, 2)
+        First reflection point, in metres (NaN where nothing was heard).
+    """
+
+    path: FloatArray
+    kind: NDArray[np.int8]
+    point: FloatArray
+
+
+_TABLE_SIZE = 8192
+
+
+@functools.lru_cache(maxsize=16)
+def _beam_table(beam: str, ka: float, half_beamwidth: float) -> FloatArray:
+    """One-way pattern tabulated over ``s = sin(theta)`` in [0, 1] (front half only)."""
+    s = np.linspace(0.0, 1.0, _TABLE_SIZE + 1)
+    if beam == "gaussian":
+        return np.asarray(np.exp(-((np.arcsin(s) / half_beamwidth) ** 2)))
+    x = ka * s
+    tau = (np.arange(512) + 0.5) * (np.pi / 512)  # midpoint rule for J1's Bessel integral
+    j1 = np.cos(tau[None, :] - x[:, None] * np.sin(tau[None, :])).mean(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.where(x > 1e-9, np.abs(2.0 * j1 / x), 1.0))
+
+
+def beam_pattern(
+    cos_theta: ArrayLike, transducer: TransducerModel, beam: str = "piston"
+) -> FloatArray:
+    """One-way amplitude beam pattern as a function of ``cos(theta)``.
+
+    Parameters
+    ----------
+    cos_theta : array_like
+        Cosine of the angle off the boresight.
+    transducer : TransducerModel
+        Half beamwidth (``"gaussian"``) or frequency and aperture (``"piston"``).
+    beam : {"piston", "gaussian", "cone"}
+        ``"piston"``: baffled circular piston ``|2 J1(k a sin theta) / (k a sin theta)|``
+        with ``k = 2 pi f / c`` and ``a`` the aperture radius;
+        ``"gaussian"``: ``exp(-theta**2 / theta0**2)``; ``"cone"``: 1 inside the
+        half beamwidth, else 0. Zero behind the transducer (``theta >= 90`` degrees).
+        The first two are tabulated in ``sin(theta)`` and interpolated linearly.
+    """
+    c = np.clip(np.asarray(cos_theta, dtype=np.float64), -1.0, 1.0)
+    if beam == "cone":
+        return np.where(c >= math.cos(transducer.half_beamwidth), 1.0, 0.0)
+    if beam not in ("piston", "gaussian"):
+        raise ValueError(f"unknown beam pattern {beam!r}")
+    ka = 2 * math.pi * transducer.frequency / SPEED_OF_SOUND * transducer.aperture_radius
+    table = _beam_table(beam, round(ka, 9), transducer.half_beamwidth)
+    pos = np.sqrt(np.maximum(0.0, 1.0 - c * c)) * _TABLE_SIZE
+    i0 = np.minimum(pos.astype(np.int64), _TABLE_SIZE - 1)
+    frac = pos - i0
+    val = table[i0] * (1.0 - frac) + table[i0 + 1] * frac
+    return np.where(c > 0, val, 0.0)
+
+
+# ---------------------------------------------------------------------- blocks
+@dataclass(slots=True)
+class _Block:
+    """Candidates of one kind for a chunk of rays."""
+
+    kind: EchoKind
+    path: FloatArray  # (m, C); +inf where geometrically impossible or not heard
+    legs: Callable[[NDArray[np.int64], NDArray[np.int64]], list[FloatArray]]
+
+
+class _Rays:
+    """A chunk of rays, with the quantities every block needs."""
+
+    def __init__(self, t: FloatArray, pt: FloatArray, r: FloatArray, pr: FloatArray) -> None:
+        self.t, self.r = t, r
+        self.ct, self.st = np.cos(pt), np.sin(pt)
+        self.cr, self.sr = np.cos(pr), np.sin(pr)
+        self.m = t.shape[0]
+
+
+class _Detector:
+    """Turns departure/arrival cosines, path lengths and gains into 'heard' masks."""
+
+    def __init__(self, model: EchoModel, transducer: TransducerModel) -> None:
+        self.model = model
+        self.transducer = transducer
+        self.cone = model.mode == "cone"
+        self.cos0 = math.cos(transducer.half_beamwidth)
+        edge = model.edge_half_angle
+        self.cos_edge = math.cos(0.6 * transducer.half_beamwidth if edge is None else edge)
+        rng = transducer.max_range if model.detect_range is None else model.detect_range
+        self.threshold = self.spread(np.asarray(2.0 * rng))
+
+    def spread(self, path: FloatArray) -> FloatArray:
+        with np.errstate(divide="ignore"):
+            return np.asarray(10.0 ** (-self.model.absorption * path / 20.0) / path)
+
+    def heard(
+        self,
+        cos_t: FloatArray,
+        cos_r: FloatArray,
+        path: FloatArray,
+        gain: FloatArray | float,
+        *,
+        edge: bool = False,
+    ) -> BoolArray:
+        if self.cone:
+            c = self.cos_edge if edge else self.cos0
+            ok = (cos_t >= c) & (cos_r >= c)
+            if edge:
+                ok &= path <= 2.0 * self.model.edge_max_range
+            return np.asarray(ok & (np.asarray(gain) > 0))
+        bt = beam_pattern(cos_t, self.transducer, self.model.beam)
+        br = beam_pattern(cos_r, self.transducer, self.model.beam)
+        amp = np.asarray(gain) * bt * br * self.spread(path)
+        return np.asarray(amp >= self.threshold)
+
+
+def _legs_fixed(
+    rays: _Rays, points: FloatArray
+) -> Callable[[NDArray[np.int64], NDArray[np.int64]], list[FloatArray]]:
+    def legs(rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[FloatArray]:
+        return [rays.t[rows], points[cols], rays.r[rows]]
+
+    return legs
+
+
+def _point_block(rays: _Rays, pts: FloatArray) -> tuple[FloatArray, ...]:
+    """Path, beam cosines, bisector and offsets from each ray's T and R to fixed points.
+
+    Returns ``(path, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr)``, each of shape (m, C).
+    """
+    dxt = pts[None, :, 0] - rays.t[:, None, 0]
+    dyt = pts[None, :, 1] - rays.t[:, None, 1]
+    dxr = pts[None, :, 0] - rays.r[:, None, 0]
+    dyr = pts[None, :, 1] - rays.r[:, None, 1]
+    lt = np.maximum(np.hypot(dxt, dyt), 1e-12)
+    lr = np.maximum(np.hypot(dxr, dyr), 1e-12)
+    cos_t = (dxt * rays.ct[:, None] + dyt * rays.st[:, None]) / lt
+    cos_r = (dxr * rays.cr[:, None] + dyr * rays.sr[:, None]) / lr
+    # bisector of the directions from the point back to T and to R
+    bx = -(dxt / lt + dxr / lr)
+    by = -(dyt / lt + dyr / lr)
+    return lt + lr, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr
+
+
+def _facet_block(
+    rays: _Rays,
+    det: _Detector,
+    pts: FloatArray,
+    nrm: FloatArray,
+    two_sided: BoolArray,
+    sigma: float,
+) -> _Block:
+    path, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr = _point_block(rays, pts)
+    side_t = -(dxt * nrm[None, :, 0] + dyt * nrm[None, :, 1])  # (T - P) . n
+    side_r = -(dxr * nrm[None, :, 0] + dyr * nrm[None, :, 1])
+    facing = np.where(two_sided[None], side_t * side_r > 0, (side_t > 0) & (side_r > 0))
+    sign = np.where(side_t >= 0, 1.0, -1.0)
+    bnorm = np.maximum(np.hypot(bx, by), 1e-12)
+    cos_d = sign * (bx * nrm[None, :, 0] + by * nrm[None, :, 1]) / bnorm
+    delta = np.arccos(np.clip(cos_d, -1.0, 1.0))
+    if det.cone:
+        gain = np.where(facing & (delta <= sigma), 1.0, 0.0)
+    else:
+        gain = np.where(facing, np.exp(-0.5 * (delta / sigma) ** 2), 0.0)
+    heard = det.heard(cos_t, cos_r, path, gain)
+    return _Block(EchoKind.ROUGH, np.where(heard, path, np.inf), _legs_fixed(rays, pts))
+
+
+def _vertex_block(rays: _Rays, det: _Detector, env: Environment, model: EchoModel) -> list[_Block]:
+    blocks = []
+    pts = env.vert_xy
+    path, cos_t, cos_r, bx, by = _point_block(rays, pts)[:5]
+    smooth = env.vert_smooth
+    if np.any(smooth):
+        n1, n2 = env.vert_n1, env.vert_n2
+        turn = np.arctan2(n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0], np.sum(n1 * n2, axis=1))
+        in_fan = np.zeros(path.shape, dtype=bool)
+        for sgn in (1.0, -1.0):
+            ax, ay = sgn * n1[None, :, 0], sgn * n1[None, :, 1]
+            ang = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+            lo = np.minimum(0.0, turn)[None]
+            hi = np.maximum(0.0, turn)[None]
+            in_fan |= (ang >= lo) & (ang <= hi)
+        ok = in_fan & smooth[None] & det.heard(cos_t, cos_r, path, 1.0)
+        blocks.append(_Block(EchoKind.SMOOTH, np.where(ok, path, np.inf), _legs_fixed(rays, pts)))
+    sharp = ~smooth
+    if np.any(sharp):
+        ok = sharp[None] & det.heard(cos_t, cos_r, path, model.edge_gain, edge=True)
+        blocks.append(_Block(EchoKind.EDGE, np.where(ok, path, np.inf), _legs_fixed(rays, pts)))
+    return blocks
+
+
+def _image_block(
+    rays: _Rays, det: _Detector, env: Environment, seq: NDArray[np.int64], kind: EchoKind
+) -> _Block:
+    """Specular paths through the segment sequences ``seq`` (shape (Q, n)), image method."""
+    m, (q, n) = rays.m, seq.shape
+    a, nn = env.seg_a[seq], env.seg_n[seq]  # (Q, n, 2)
+    img = np.broadcast_to(rays.t[:, None, :], (m, q, 2)).copy()
+    images = []
+    for k in range(n):
+        h = np.einsum("mqc,qc->mq", img - a[None, :, k], nn[:, k])
+        img = img - 2.0 * h[..., None] * nn[None, :, k]
+        images.append(img)
+    valid = np.ones((m, q), dtype=bool)
+    pts = np.zeros((m, q, n, 2))
+    prev = np.broadcast_to(rays.r[:, None, :], (m, q, 2))
+    for k in range(n - 1, -1, -1):
+        d = images[k] - prev
+        den = np.einsum("mqc,qc->mq", d, nn[:, k])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.einsum("mqc,qc->mq", a[None, :, k] - prev, nn[:, k]) / den
+        # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
+        # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
+        valid &= (u >= -1e-9) & (u < 1.0 - 1e-12)
+        p = prev + np.nan_to_num(u)[..., None] * d
+        s = np.einsum("mqc,qc->mq", p - a[None, :, k], env.seg_u[seq[:, k]])
+        valid &= (s >= -1e-9) & (s <= env.seg_len[seq[:, k]][None] + 1e-9)
+        pts[:, :, k] = p
+        prev = p
+    # each bounce: the points before and after lie on the same side (strictly for
+    # T and R; an intermediate point may lie on the line only at a shared vertex)
+    for k in range(n):
+        before = rays.t[:, None, :] if k == 0 else pts[:, :, k - 1]
+        after = rays.r[:, None, :] if k == n - 1 else pts[:, :, k + 1]
+        sb = np.einsum("mqc,qc->mq", before - a[None, :, k], nn[:, k])
+        sa = np.einsum("mqc,qc->mq", after - a[None, :, k], nn[:, k])
+        if k == 0:
+            valid &= np.abs(sb) > 1e-12
+        else:
+            sb = np.where(np.abs(sb) < 1e-9, 0.0, sb)
+        if k == n - 1:
+            valid &= np.abs(sa) > 1e-12
+        else:
+            sa = np.where(np.abs(sa) < 1e-9, 0.0, sa)
+        valid &= sb * sa >= 0.0
+    path = np.hypot(*np.moveaxis(images[-1] - rays.r[:, None, :], -1, 0))
+    dep = pts[:, :, 0] - rays.t[:, None, :]
+    arr = pts[:, :, -1] - rays.r[:, None, :]
+    ld = np.maximum(np.hypot(dep[..., 0], dep[..., 1]), 1e-12)
+    la = np.maximum(np.hypot(arr[..., 0], arr[..., 1]), 1e-12)
+    cos_t = (dep[..., 0] * rays.ct[:, None] + dep[..., 1] * rays.st[:, None]) / ld
+    cos_r = (arr[..., 0] * rays.cr[:, None] + arr[..., 1] * rays.sr[:, None]) / la
+    gain = det.model.reflectivity ** (n - 1)
+    ok = valid & det.heard(cos_t, cos_r, path, gain)
+
+    def legs(rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[FloatArray]:
+        return [rays.t[rows], *(pts[rows, cols, k] for k in range(n)), rays.r[rows]]
+
+    return _Block(kind, np.where(ok, path, np.inf), legs)
+
+
+def _cylinder_block(rays: _Rays, det: _Detector, env: Environment) -> _Block:
+    c = env.cylinders[:, :2]
+    rho = env.cylinders[:, 2]
+    t, r = rays.t[:, None, :], rays.r[:, None, :]
+    mid = 0.5 * (t + r) - c[None]
+    g0 = np.arctan2(mid[..., 1], mid[..., 0])
+
+    def total(g: FloatArray) -> FloatArray:
+        q = c[None] + rho[None, :, None] * np.stack([np.cos(g), np.sin(g)], axis=-1)
+        return np.asarray(
+            np.hypot(*np.moveaxis(t - q, -1, 0)) + np.hypot(*np.moveaxis(r - q, -1, 0))
+        )
+
+    mono = np.all(np.abs(t - r) < 1e-12, axis=-1)
+    lo, hi = g0 - np.pi / 2, g0 + np.pi / 2
+    phi = (math.sqrt(5.0) - 1.0) / 2.0
+    x1, x2 = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    f1, f2 = total(x1), total(x2)
+    for _ in range(0 if mono.all() else 60):
+        left = f1 < f2
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x2n = np.where(left, x1, lo + phi * (hi - lo))
+        x1n = np.where(left, hi - phi * (hi - lo), x2)
+        f1, f2 = np.where(left, total(x1n), f2), np.where(left, f1, total(x2n))
+        x1, x2 = x1n, x2n
+    g = 0.5 * (lo + hi)
+    tc = t - c[None]
+    g = np.where(mono, np.arctan2(tc[..., 1], tc[..., 0]), g)
+    normal = np.stack([np.cos(g), np.sin(g)], axis=-1)
+    q = c[None] + rho[None, :, None] * normal
+    dt, dr = q - t, q - r
+    lt, lr = np.hypot(dt[..., 0], dt[..., 1]), np.hypot(dr[..., 0], dr[..., 1])
+    dist_tc = np.hypot(tc[..., 0], tc[..., 1])
+    path = np.where(mono, 2.0 * (dist_tc - rho[None]), lt + lr)
+    outside = (dist_tc > rho[None]) & (np.hypot(*np.moveaxis(r - c[None], -1, 0)) > rho[None])
+    facing = (np.sum(-dt * normal, axis=-1) > 0) & (np.sum(-dr * normal, axis=-1) > 0)
+    cos_t = (dt[..., 0] * rays.ct[:, None] + dt[..., 1] * rays.st[:, None]) / np.maximum(lt, 1e-12)
+    cos_r = (dr[..., 0] * rays.cr[:, None] + dr[..., 1] * rays.sr[:, None]) / np.maximum(lr, 1e-12)
+    gain = np.sqrt(rho[None] / (rho[None] + 0.5 * path))
+    ok = outside & facing & det.heard(cos_t, cos_r, path, gain)
+
+    def legs(rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[FloatArray]:
+        return [rays.t[rows], q[rows, cols], rays.r[rows]]
+
+    return _Block(EchoKind.CYLINDER, np.where(ok, path, np.inf), legs)
+
+
+def _sequences(env: Environment, order: int) -> list[tuple[int, NDArray[np.int64]]]:
+    """Segment sequences of the image method: ``[(n_bounces, seq (Q, n)), ...]``."""
+    s = env.n_segments
+    out: list[tuple[int, NDArray[np.int64]]] = []
+    if s == 0:
+        return out
+    out.append((1, np.arange(s, dtype=np.int64)[:, None]))
+    # a bounce between two nearly collinear segments (neighbours on a smooth curve)
+    # would need grazing rays; such pairs are left out, except at corners
+    lim = math.sin(env.smooth_turn)
+    mid = 0.5 * (env.seg_a + env.seg_b)
+    sep = mid[None, :, :] - mid[:, None, :]
+    offset = np.abs(np.einsum("ijk,ik->ij", sep, env.seg_n))
+    cross = np.abs(
+        env.seg_u[:, None, 0] * env.seg_u[None, :, 1]
+        - env.seg_u[:, None, 1] * env.seg_u[None, :, 0]
+    )
+    ok = ~((cross < lim) & (offset <= lim * np.hypot(sep[..., 0], sep[..., 1])))
+    np.fill_diagonal(ok, False)
+    if len(env.corner_pairs):
+        ok[env.corner_pairs[:, 0], env.corner_pairs[:, 1]] = True
+    if order >= 2:
+        first, second = np.nonzero(ok)
+        out.append((2, np.column_stack([first, second]).astype(np.int64)))
+    elif len(env.corner_pairs):
+        out.append((2, np.asarray(env.corner_pairs, dtype=np.int64)))
+    if order >= 3:
+        i, j, k = np.meshgrid(np.arange(s), np.arange(s), np.arange(s), indexing="ij")
+        keep = ok[i, j] & ok[j, k]
+        out.append((3, np.column_stack([i[keep], j[keep], k[keep]]).astype(np.int64)))
+    return out
+
+
+def _blocks(
+    rays: _Rays,
+    det: _Detector,
+    env: Environment,
+    model: EchoModel,
+    facets: tuple[FloatArray, FloatArray, BoolArray],
+) -> list[_Block]:
+    blocks: list[_Block] = []
+    for n, seq in _sequences(env, model.multipath_order):
+        kind = EchoKind.PLANE if n == 1 else EchoKind.MULTIPATH
+        blocks.append(_image_block(rays, det, env, seq, kind))
+    if len(env.vert_xy):
+        blocks.extend(_vertex_block(rays, det, env, model))
+    if env.n_cylinders:
+        blocks.append(_cylinder_block(rays, det, env))
+    if model.roughness > 0 and len(facets[0]):
+        pts, nrm, two = facets
+        blocks.append(_facet_block(rays, det, pts, nrm, two.astype(bool), model.roughness))
+    return blocks
+
+
+def _select(
+    env: Environment, blocks: list[_Block], lo: FloatArray, hi: FloatArray, m: int
+) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
+    """Shortest unoccluded candidate per ray with ``lo <= path <= hi``."""
+    widths = [b.path.shape[1] for b in blocks]
+    offsets = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
+    full = np.concatenate([b.path for b in blocks], axis=1) if blocks else np.full((m, 0), np.inf)
+    full = np.where((full >= lo[:, None]) & (full <= hi[:, None]), full, np.inf)
+    path = np.full(m, np.inf)
+    kind = np.zeros(m, dtype=np.int8)
+    point = np.full((m, 2), np.nan)
+    todo = np.arange(m)
+    kbest = min(8, full.shape[1])
+    while todo.size and kbest:
+        sub = full[todo]
+        if kbest < sub.shape[1]:
+            idx = np.argpartition(sub, kbest - 1, axis=1)[:, :kbest]
+        else:
+            idx = np.broadcast_to(np.arange(sub.shape[1]), sub.shape).copy()
+        vals = np.take_along_axis(sub, idx, axis=1)
+        # exact ties (a 90 degree corner's retro-reflection and its tip's diffraction)
+        # go to the candidate listed first: specular paths before diffraction
+        order = np.argsort(vals + idx * 1e-15, axis=1, kind="stable")
+        idx = np.take_along_axis(idx, order, axis=1)
+        vals = np.take_along_axis(vals, order, axis=1)
+        finite = np.isfinite(vals)
+        blocked = np.ones(vals.shape, dtype=bool)
+        firstpts = np.full((*vals.shape, 2), np.nan)
+        bids = np.full(vals.shape, -1)
+        rr, cc = np.nonzero(finite)
+        if rr.size:
+            rows, cols = todo[rr], idx[rr, cc]
+            bid = np.searchsorted(offsets, cols, side="right") - 1
+            hit = np.zeros(rr.size, dtype=bool)
+            first = np.full((rr.size, 2), np.nan)
+            for b in np.unique(bid):
+                sel = np.flatnonzero(bid == b)
+                legs = blocks[b].legs(rows[sel], cols[sel] - offsets[b])
+                hb = np.zeros(sel.size, dtype=bool)
+                for p0, p1 in itertools.pairwise(legs):
+                    hb |= occluded(env, p0, p1)
+                hit[sel] = hb
+                first[sel] = legs[1]
+            blocked[rr, cc] = hit
+            firstpts[rr, cc] = first
+            bids[rr, cc] = bid
+        good = finite & ~blocked
+        has = good.any(axis=1)
+        j = np.argmax(good, axis=1)
+        win = np.flatnonzero(has)
+        if win.size:
+            path[todo[win]] = vals[win, j[win]]
+            point[todo[win]] = firstpts[win, j[win]]
+            kind[todo[win]] = [blocks[b].kind for b in bids[win, j[win]]]
+        # rays whose k best were all finite and blocked may have a later candidate
+        again = ~has & finite.all(axis=1)
+        if np.any(again):
+            r_again = todo[again]
+            full[r_again[:, None], idx[again]] = np.inf
+        todo = todo[again]
+    return path, kind, point
+
+
+def trace(
+    env: Environment,
+    model: EchoModel,
+    transducer: TransducerModel,
+    tx_pose: ArrayLike,
+    rx_pose: ArrayLike,
+    *,
+    windows: Sequence[tuple[ArrayLike, ArrayLike]] | None = None,
+) -> list[EchoResult]:
+    """First echo of every ray in each listening window.
+
+    Parameters
+    ----------
+    env : Environment
+        The surfaces.
+    model : EchoModel
+        Detection model.
+    transducer : TransducerModel
+        Half beamwidth, frequency, aperture and range limits.
+    tx_pose, rx_pose : array_like, shape (M, 3)
+        World ``(x, y, heading)`` of the transmitter and the receiver of each ray.
+    windows : sequence of (lo, hi), optional
+        Path windows in metres (scalars or arrays of shape (M,)); the default
+        is one window ``[2 min_range, 2 max_range]``: earlier echoes are
+        blanked and later ones are never heard.
+
+    Returns
+    -------
+    list of EchoResult
+        One result per window.
+    """
+    tp = np.asarray(tx_pose, dtype=np.float64).reshape(-1, 3)
+    rp = np.asarray(rx_pose, dtype=np.float64).reshape(-1, 3)
+    if tp.shape != rp.shape:
+        raise ValueError(f"tx_pose {tp.shape} and rx_pose {rp.shape} differ")
+    m_all = tp.shape[0]
+    if windows is None:
+        windows = [(2.0 * transducer.min_range, 2.0 * transducer.max_range)]
+    wins = [
+        (
+            np.broadcast_to(np.asarray(lo, dtype=np.float64), (m_all,)),
+            np.broadcast_to(np.asarray(hi, dtype=np.float64), (m_all,)),
+        )
+        for lo, hi in windows
+    ]
+    det = _Detector(model, transducer)
+    facets = (
+        env.facets(model.facet_spacing)
+        if model.roughness > 0
+        else (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
+    )
+    n_cand = max(
+        1, len(facets[0]) + sum(len(q) * n for n, q in _sequences(env, model.multipath_order))
+    )
+    chunk = max(1, _CHUNK_ELEMENTS // n_cand)
+    out_path = [np.full(m_all, np.inf) for _ in wins]
+    out_kind = [np.zeros(m_all, dtype=np.int8) for _ in wins]
+    out_point = [np.full((m_all, 2), np.nan) for _ in wins]
+    for start in range(0, m_all, chunk):
+        sl = slice(start, min(m_all, start + chunk))
+        rays = _Rays(tp[sl, :2], tp[sl, 2], rp[sl, :2], rp[sl, 2])
+        blocks = _blocks(rays, det, env, model, facets)
+        for w, (lo, hi) in enumerate(wins):
+            p, k, q = _select(env, blocks, lo[sl], hi[sl], rays.m)
+            out_path[w][sl], out_kind[w][sl], out_point[w][sl] = p, k, q
+    return [EchoResult(path=p, kind=k, point=q) for p, k, q in zip(out_path, out_kind, out_point)]

@@ -1,0 +1,497 @@
+"""Scenario files: what to simulate (design.md section 6.1).
+
+A scenario is a TOML file; lengths are in metres and angles in degrees there
+(keys carry ``_m``, ``_deg``, ``_s`` suffixes), and in metres and radians once
+loaded. Every key is checked: an unknown key, a value of the wrong type or
+out of range is a :class:`~sonarmap.ScenarioError` whose message names the
+file and the key. Sections (all optional except ``name`` and ``[motion]``):
+
+``name``, ``description``, ``seed``
+    Identity; ``seed`` (default 0) seeds every random draw.
+``[sensor]``
+    ``preset`` (``polaroid-6500``) and overrides ``half_beamwidth_deg``,
+    ``min_range_m``, ``max_range_m``, ``frequency_hz``, ``aperture_radius_m``.
+``[array]``
+    ``preset`` (``nomad200-front3`` | ``nomad200-front5`` | ``nomad200-ring16``)
+    or ``sensors = [{x = 0.23, y = 0.0, heading_deg = 0.0}, ...]``.
+``[environment]``
+    ``surfaces`` (WKT line strings and polygons), ``cylinders``
+    (``[{center = [x, y], radius = r}]``), ``smooth_turn_deg`` (20).
+``[motion]``
+    ``kind = "straight"``: ``start``, ``end``, ``step_m``, ``heading_deg``;
+    ``kind = "rotate"``: ``position``, ``from_deg``, ``to_deg``, ``step_deg``;
+    ``kind = "wall-follow"``: ``start``, ``heading_deg``, ``side``,
+    ``distance_m``, ``step_m``, ``max_steps``, ``turn_step_deg``, ``gap_m``,
+    ``robot_radius_m``, ``lap_tolerance_m``.
+``[noise]``
+    ``range_sigma_m``, ``range_sigma_rel``, ``scale_error``, ``quantum_m``,
+    ``spurious_rate``, ``dropout_rate``, ``crosstalk``, ``firing_interval_s``,
+    ``multipath_order``.
+``[physics]``
+    ``model`` (``cone`` | ``amplitude``), ``beam`` (``piston`` | ``gaussian``),
+    ``detect_range_m``, ``absorption_db_per_m``, ``roughness_deg``, ``facet_m``,
+    ``edge_gain``, ``edge_half_angle_deg``, ``edge_max_range_m``, ``reflectivity``.
+``[grid]``
+    ``resolution_m`` (0.01) and ``bounds = [xmin, ymin, xmax, ymax]`` (default:
+    the environment's bounds plus 0.25 m).
+``[doi]``
+    ``kind`` (``fixed`` | ``wall`` | ``los`` | ``estimated``; default by motion:
+    straight -> fixed, rotate -> los, wall-follow -> wall) and
+    ``direction_deg`` (fixed only; default the straight motion's heading).
+``[methods.NAME]``
+    Parameters for method ``NAME``, passed on unchanged in ``Run.methods``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+
+from sonarmap.errors import ReadingsError, ScenarioError
+from sonarmap.grid import GridSpec
+from sonarmap.readings import ARRAY_PRESETS, TRANSDUCER_PRESETS, SensorArray, TransducerModel
+from sonarmap.sim.echoes import EchoModel
+from sonarmap.sim.environment import Environment
+from sonarmap.sim.motion import Motion, RotateMotion, StraightMotion, WallFollowMotion
+from sonarmap.sim.noise import NoiseModel
+
+__all__ = ["DOI_KINDS", "Scenario", "load_scenario"]
+
+#: Where directions of interest come from (design.md section 4).
+DOI_KINDS = ("fixed", "wall", "los", "estimated")
+
+_MOTION_DOI = {"straight": "fixed", "rotate": "los", "wall-follow": "wall"}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Scenario:
+    """Everything a simulation needs, in metres and radians.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name.
+    description : str
+        One line saying what it is.
+    seed : int
+        Default seed of every random draw.
+    sensors : SensorArray
+        The mapping sensors (their mounts are in the sensor frame, the turret).
+    environment : Environment
+        The surfaces and cylinders.
+    motion : StraightMotion, RotateMotion or WallFollowMotion
+        How the robot moves.
+    noise : NoiseModel
+        Noise and artefacts.
+    physics : EchoModel
+        Echo detection model.
+    grid : GridSpec
+        The raster of the run.
+    doi_kind : str
+        One of :data:`DOI_KINDS`.
+    doi_direction : float or None
+        Direction of ``fixed`` DOIs, in radians.
+    methods : mapping
+        ``{method: {key: value}}`` from the ``[methods.NAME]`` tables.
+    source : str
+        The file it came from, or ``"<memory>"``.
+    """
+
+    name: str
+    description: str = ""
+    seed: int = 0
+    sensors: SensorArray
+    environment: Environment
+    motion: Motion
+    noise: NoiseModel = field(default_factory=NoiseModel)
+    physics: EchoModel = field(default_factory=EchoModel)
+    grid: GridSpec
+    doi_kind: str = "fixed"
+    doi_direction: float | None = None
+    methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<memory>") -> Scenario:
+        """Build a scenario from the parsed contents of a scenario file.
+
+        Raises
+        ------
+        ScenarioError
+            Naming ``source`` and the offending key.
+        """
+        return _parse(data, source)
+
+    def with_seed(self, seed: int) -> Scenario:
+        """The same scenario with another seed."""
+        return replace(self, seed=int(seed))
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read a scenario file (TOML).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read, is not TOML, or has a bad key; the
+        message names the file (and the line or the key).
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: not a text file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: invalid TOML: {exc}") from None
+    return _parse(data, str(p))
+
+
+# ---------------------------------------------------------------------- parsing
+class _Table:
+    """One table of a scenario file; every read is checked and recorded."""
+
+    def __init__(self, data: Any, source: str, prefix: str) -> None:
+        if not isinstance(data, Mapping):
+            raise ScenarioError(f"{source}: {prefix or 'file'}: expected a table")
+        self.data, self.source, self.prefix = data, source, prefix
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def fail(self, name: str, what: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {self.key(name)}: {what}")
+
+    def raw(self, name: str) -> Any:
+        self.used.add(name)
+        return self.data.get(name)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def number(
+        self,
+        name: str,
+        default: float | None = None,
+        *,
+        min: float | None = None,
+        positive: bool = False,
+        required: bool = False,
+    ) -> float:
+        v = self.raw(name)
+        if v is None:
+            if required or default is None:
+                raise self.fail(name, "is required")
+            return default
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise self.fail(name, f"expected a number, got {v!r}")
+        if positive and v <= 0:
+            raise self.fail(name, f"must be > 0, got {v!r}")
+        if min is not None and v < min:
+            raise self.fail(name, f"must be >= {min}, got {v!r}")
+        return float(v)
+
+    def optional_number(self, name: str, *, positive: bool = False) -> float | None:
+        if self.has(name):
+            return self.number(name, positive=positive)
+        self.used.add(name)
+        return None
+
+    def integer(self, name: str, default: int, *, min: int | None = None) -> int:
+        v = self.raw(name)
+        if v is None:
+            return default
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(name, f"expected an integer, got {v!r}")
+        if min is not None and v < min:
+            raise self.fail(name, f"must be >= {min}, got {v!r}")
+        return int(v)
+
+    def boolean(self, name: str, default: bool) -> bool:
+        v = self.raw(name)
+        if v is None:
+            return default
+        if not isinstance(v, bool):
+            raise self.fail(name, f"expected true or false, got {v!r}")
+        return v
+
+    def string(
+        self, name: str, default: str | None = None, *, choices: tuple[str, ...] = ()
+    ) -> str:
+        v = self.raw(name)
+        if v is None:
+            if default is None:
+                raise self.fail(name, "is required")
+            return default
+        if not isinstance(v, str):
+            raise self.fail(name, f"expected a string, got {v!r}")
+        if choices and v not in choices:
+            raise self.fail(name, f"must be one of {', '.join(choices)}; got {v!r}")
+        return v
+
+    def point(self, name: str, *, size: int = 2) -> tuple[float, ...]:
+        v = self.raw(name)
+        if v is None:
+            raise self.fail(name, "is required")
+        ok = isinstance(v, list) and len(v) == size
+        ok = ok and all(not isinstance(c, bool) and isinstance(c, int | float) for c in v)
+        if not ok or not all(math.isfinite(c) for c in v):
+            raise self.fail(name, f"expected a list of {size} numbers, got {v!r}")
+        return tuple(float(c) for c in v)
+
+    def sub(self, name: str) -> _Table:
+        v = self.raw(name)
+        return _Table({} if v is None else v, self.source, self.key(name))
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise self.fail(unknown[0], "unknown key")
+
+
+def _parse(data: Mapping[str, Any], source: str) -> Scenario:
+    top = _Table(data, source, "")
+    name = top.string("name")
+    if not name.strip():
+        raise top.fail("name", "must not be empty")
+    description = top.string("description", "")
+    seed = top.integer("seed", 0, min=0)
+    transducer = _sensor(top.sub("sensor"))
+    sensors = _array(top.sub("array"), transducer)
+    env = _environment(top.sub("environment"))
+    noise = _noise(top.sub("noise"))
+    physics = replace(_physics(top.sub("physics")), multipath_order=noise.multipath_order)
+    motion = _motion(top.sub("motion"))
+    grid = _grid(top.sub("grid"), env)
+    doi = top.sub("doi")
+    doi_kind = doi.string("kind", _MOTION_DOI[motion.kind], choices=DOI_KINDS)
+    direction = None
+    if doi_kind == "fixed":
+        default = motion.heading if isinstance(motion, StraightMotion) else None
+        if doi.has("direction_deg") or default is None:
+            direction = math.radians(doi.number("direction_deg", required=True))
+        else:
+            direction = default
+    elif doi.has("direction_deg"):
+        raise doi.fail("direction_deg", f"only applies to kind = 'fixed', not {doi_kind!r}")
+    doi.finish()
+    methods = top.sub("methods")
+    table: dict[str, dict[str, Any]] = {}
+    for mname in list(methods.data):
+        params = methods.raw(mname)
+        if not isinstance(params, Mapping):
+            raise methods.fail(mname, "expected a table of method parameters")
+        table[str(mname)] = dict(params)
+    top.finish()
+    return Scenario(
+        name=name,
+        description=description,
+        seed=seed,
+        sensors=sensors,
+        environment=env,
+        motion=motion,
+        noise=noise,
+        physics=physics,
+        grid=grid,
+        doi_kind=doi_kind,
+        doi_direction=direction,
+        methods=table,
+        source=source,
+    )
+
+
+def _sensor(t: _Table) -> TransducerModel:
+    preset = t.string("preset", "polaroid-6500", choices=tuple(sorted(TRANSDUCER_PRESETS)))
+    over: dict[str, float] = {}
+    for key, fieldname, scale in (
+        ("half_beamwidth_deg", "half_beamwidth", math.pi / 180),
+        ("min_range_m", "min_range", 1.0),
+        ("max_range_m", "max_range", 1.0),
+        ("frequency_hz", "frequency", 1.0),
+        ("aperture_radius_m", "aperture_radius", 1.0),
+    ):
+        if t.has(key):
+            over[fieldname] = t.number(key, min=0.0) * scale
+    t.finish()
+    try:
+        return TransducerModel.preset(preset, **over)
+    except ReadingsError as exc:
+        raise ScenarioError(f"{t.source}: {t.prefix}: {exc}") from None
+
+
+def _array(t: _Table, transducer: TransducerModel) -> SensorArray:
+    if t.has("sensors"):
+        if t.has("preset"):
+            raise t.fail("sensors", "give either preset or sensors, not both")
+        rows = t.raw("sensors")
+        if not isinstance(rows, list) or not rows:
+            raise t.fail("sensors", "expected a non-empty list of {x, y, heading_deg} tables")
+        mounts = []
+        for i, row in enumerate(rows):
+            s = _Table(row, t.source, f"{t.key('sensors')}[{i}]")
+            mounts.append(
+                (
+                    s.number("x", required=True),
+                    s.number("y", required=True),
+                    math.radians(s.number("heading_deg", required=True)),
+                )
+            )
+            s.finish()
+        t.finish()
+        return SensorArray(mounts=np.asarray(mounts), transducer=transducer)
+    preset = t.string("preset", "nomad200-front3", choices=tuple(sorted(ARRAY_PRESETS)))
+    t.finish()
+    return SensorArray.preset(preset, transducer=transducer)
+
+
+def _environment(t: _Table) -> Environment:
+    surfaces = t.raw("surfaces")
+    if surfaces is None:
+        surfaces = []
+    if not isinstance(surfaces, list) or not all(isinstance(s, str) for s in surfaces):
+        raise t.fail("surfaces", "expected a list of WKT strings")
+    cyl_rows = t.raw("cylinders")
+    if cyl_rows is None:
+        cyl_rows = []
+    if not isinstance(cyl_rows, list):
+        raise t.fail("cylinders", "expected a list of {center = [x, y], radius = r} tables")
+    cylinders = []
+    for i, row in enumerate(cyl_rows):
+        c = _Table(row, t.source, f"{t.key('cylinders')}[{i}]")
+        cx, cy = c.point("center")
+        cylinders.append((cx, cy, c.number("radius", positive=True, required=True)))
+        c.finish()
+    smooth = math.radians(t.number("smooth_turn_deg", 20.0, min=0.0))
+    t.finish()
+    geoms = []
+    for i, text in enumerate(surfaces):
+        try:
+            g = shapely.from_wkt(text)
+        except shapely.errors.GEOSException as exc:
+            raise t.fail(f"surfaces[{i}]", f"not valid WKT: {exc}") from None
+        if g.geom_type not in (
+            "LineString",
+            "LinearRing",
+            "Polygon",
+            "MultiLineString",
+            "MultiPolygon",
+            "GeometryCollection",
+        ):
+            raise t.fail(
+                f"surfaces[{i}]", f"a {g.geom_type} is not a surface; use line strings or polygons"
+            )
+        geoms.append(g)
+    try:
+        env = Environment(
+            surfaces=tuple(geoms),
+            cylinders=np.asarray(cylinders).reshape(-1, 3),
+            smooth_turn=smooth,
+        )
+    except ValueError as exc:
+        raise ScenarioError(f"{t.source}: {t.prefix}: {exc}") from None
+    if env.n_segments == 0 and env.n_cylinders == 0:
+        raise t.fail("surfaces", "the environment is empty (no surfaces, no cylinders)")
+    return env
+
+
+def _noise(t: _Table) -> NoiseModel:
+    rates = {k: t.number(k, 0.0, min=0.0) for k in ("spurious_rate", "dropout_rate")}
+    for key, value in rates.items():
+        if value > 1.0:
+            raise t.fail(key, f"must be in [0, 1], got {value!r}")
+    order = t.integer("multipath_order", 1, min=1)
+    if order > 3:
+        raise t.fail("multipath_order", f"must be 1, 2 or 3, got {order!r}")
+    noise = NoiseModel(
+        range_sigma=t.number("range_sigma_m", 0.0, min=0.0),
+        range_sigma_rel=t.number("range_sigma_rel", 0.0, min=0.0),
+        scale_error=t.number("scale_error", 0.0, min=0.0),
+        quantum=t.number("quantum_m", 0.0, min=0.0),
+        spurious_rate=rates["spurious_rate"],
+        dropout_rate=rates["dropout_rate"],
+        crosstalk=t.boolean("crosstalk", False),
+        firing_interval=t.number("firing_interval_s", 0.04, positive=True),
+        multipath_order=order,
+    )
+    t.finish()
+    return noise
+
+
+def _physics(t: _Table) -> EchoModel:
+    edge_half = t.optional_number("edge_half_angle_deg", positive=True)
+    model = EchoModel(
+        mode=t.string("model", "cone", choices=("cone", "amplitude")),  # type: ignore[arg-type]
+        beam=t.string("beam", "piston", choices=("piston", "gaussian")),  # type: ignore[arg-type]
+        detect_range=t.optional_number("detect_range_m", positive=True),
+        absorption=t.number("absorption_db_per_m", 1.6, min=0.0),
+        roughness=math.radians(t.number("roughness_deg", 0.0, min=0.0)),
+        facet_spacing=t.number("facet_m", 0.02, positive=True),
+        edge_gain=t.number("edge_gain", 0.1, min=0.0),
+        edge_half_angle=None if edge_half is None else math.radians(edge_half),
+        edge_max_range=t.number("edge_max_range_m", 3.0, min=0.0),
+        reflectivity=t.number("reflectivity", 1.0, min=0.0),
+    )
+    t.finish()
+    return model
+
+
+def _motion(t: _Table) -> Motion:
+    if not t.data:
+        raise ScenarioError(f"{t.source}: motion: the [motion] table is required")
+    kind = t.string("kind", choices=("straight", "rotate", "wall-follow"))
+    motion: Motion
+    if kind == "straight":
+        motion = StraightMotion(
+            start=t.point("start"),  # type: ignore[arg-type]
+            end=t.point("end"),  # type: ignore[arg-type]
+            step=t.number("step_m", 0.025, positive=True),
+            heading=math.radians(t.number("heading_deg", required=True)),
+        )
+    elif kind == "rotate":
+        motion = RotateMotion(
+            position=t.point("position"),  # type: ignore[arg-type]
+            start_angle=math.radians(t.number("from_deg", required=True)),
+            stop_angle=math.radians(t.number("to_deg", required=True)),
+            step=math.radians(t.number("step_deg", 1.0, positive=True)),
+        )
+    else:
+        motion = WallFollowMotion(
+            start=t.point("start"),  # type: ignore[arg-type]
+            heading=math.radians(t.number("heading_deg", required=True)),
+            side=t.string("side", "left", choices=("left", "right")),  # type: ignore[arg-type]
+            distance=t.number("distance_m", 0.6, positive=True),
+            step=t.number("step_m", 0.025, positive=True),
+            max_steps=t.integer("max_steps", 2000, min=1),
+            turn_step=math.radians(t.number("turn_step_deg", 10.0, positive=True)),
+            gap=t.number("gap_m", 1.2, min=0.0),
+            robot_radius=t.number("robot_radius_m", 0.225, positive=True),
+            lap_tolerance=t.number("lap_tolerance_m", 0.5, positive=True),
+        )
+    t.finish()
+    return motion
+
+
+def _grid(t: _Table, env: Environment) -> GridSpec:
+    res = t.number("resolution_m", 0.01, positive=True)
+    if t.has("bounds"):
+        xmin, ymin, xmax, ymax = t.point("bounds", size=4)
+        if not (xmax > xmin and ymax > ymin):
+            raise t.fail("bounds", f"needs xmax > xmin and ymax > ymin, got {t.data['bounds']!r}")
+    else:
+        xmin, ymin, xmax, ymax = env.bounds()
+        xmin, ymin, xmax, ymax = xmin - 0.25, ymin - 0.25, xmax + 0.25, ymax + 0.25
+    t.finish()
+    spec = GridSpec.from_bounds((xmin, ymin, xmax, ymax), res)
+    if spec.size > 50_000_000:
+        raise t.fail("resolution_m", f"gives a {spec.shape[0]} x {spec.shape[1]} grid; too large")
+    return spec

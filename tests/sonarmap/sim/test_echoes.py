@@ -1,0 +1,219 @@
+"""Closed-form checks of the echo physics (research/algorithms.md section 2.3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sonarmap.readings import TransducerModel
+from sonarmap.sim import EchoKind, EchoModel, Environment, beam_pattern, trace
+
+POLAROID = TransducerModel.preset("polaroid-6500")
+CONE = EchoModel()  # ideal cone, perfect mirrors, direct echoes and corners only
+THETA0 = POLAROID.half_beamwidth
+
+
+def first(env: Environment, tx, rx=None, model: EchoModel = CONE, transducer=POLAROID):
+    tx = np.atleast_2d(np.asarray(tx, dtype=float))
+    rx = tx if rx is None else np.atleast_2d(np.asarray(rx, dtype=float))
+    return trace(env, model, transducer, tx, rx)[0]
+
+
+WALL = Environment.from_wkt(["LINESTRING (-20 0, 20 0)"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    d=st.floats(0.2, 9.0),
+    x=st.floats(-3.0, 3.0),
+    off=st.floats(-0.98, 0.98),
+)
+def test_wall_monostatic_path_is_twice_the_perpendicular_distance(d, x, off):
+    # transducer below the wall y = 0 facing it, less than the half beamwidth off the normal
+    res = first(WALL, [x, -d, math.pi / 2 + off * THETA0])
+    assert res.path[0] == pytest.approx(2 * d, abs=1e-9)
+    assert res.kind[0] == EchoKind.PLANE
+    assert res.point[0] == pytest.approx([x, 0.0], abs=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    d=st.floats(0.5, 5.0),
+    sep=st.floats(0.01, 0.4),
+    x=st.floats(-2, 2),
+    aim_t=st.floats(-0.9, 0.9),
+    aim_r=st.floats(-0.9, 0.9),
+)
+def test_wall_bistatic_path_is_the_image_method_path(d, sep, x, aim_t, aim_r):
+    t = np.array([x, -d])
+    r = np.array([x + sep, -d - 0.3 * sep])
+    image = np.array([t[0], -t[1]])  # T mirrored in y = 0
+    q = r + (image - r) * (-r[1] / (image[1] - r[1]))  # where R -> T' crosses the wall
+    ht = math.atan2(*(q - t)[::-1]) + aim_t * THETA0
+    hr = math.atan2(*(q - r)[::-1]) + aim_r * THETA0
+    res = first(WALL, [*t, ht], [*r, hr])
+    assert res.path[0] == pytest.approx(float(np.hypot(*(image - r))), abs=1e-9)
+    assert res.point[0] == pytest.approx(q, abs=1e-9)
+
+
+@pytest.mark.parametrize("extra", [1.001, 1.2, 2.0])
+def test_off_normal_beyond_half_beamwidth_hears_nothing(extra):
+    res = first(WALL, [0.0, -1.0, math.pi / 2 + extra * THETA0])
+    assert np.isinf(res.path[0]) and res.kind[0] == EchoKind.NONE
+
+
+@settings(max_examples=50, deadline=None)
+@given(x=st.floats(-0.3, 0.3), y=st.floats(-0.2, 0.3), aim=st.floats(-0.9, 0.9))
+def test_ninety_degree_corner_returns_twice_the_vertex_distance(x, y, aim):
+    v = np.array([0.0, 1.5])
+    corner = Environment.from_wkt(["LINESTRING (-1.5 0, 0 1.5, 1.5 0)"])
+    t = np.array([x, y])
+    to_v = math.atan2(*(v - t)[::-1])
+    res = first(corner, [*t, to_v + aim * THETA0])
+    assert res.path[0] == pytest.approx(2 * float(np.hypot(*(v - t))), abs=1e-9)
+    assert res.kind[0] == EchoKind.MULTIPATH  # the retro-reflection, not the weak tip
+
+
+def test_corner_echo_needs_the_vertex_in_the_beam():
+    corner = Environment.from_wkt(["LINESTRING (-1.5 0, 0 1.5, 1.5 0)"])
+    # looking 30 degrees to the side of the vertex: no wall normal, no vertex in the beam
+    res = first(corner, [0.0, 0.0, math.pi / 2 + math.radians(30)])
+    assert np.isinf(res.path[0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    cx=st.floats(-1, 1), cy=st.floats(1.0, 4.0), rho=st.floats(0.05, 0.5), aim=st.floats(-0.9, 0.9)
+)
+def test_cylinder_monostatic_path(cx, cy, rho, aim):
+    env = Environment.from_wkt([], [(cx, cy, rho)])
+    bearing = math.atan2(cy, cx)
+    res = first(env, [0.0, 0.0, bearing + aim * THETA0])
+    assert res.path[0] == pytest.approx(2 * (math.hypot(cx, cy) - rho), abs=1e-9)
+    assert res.kind[0] == EchoKind.CYLINDER
+
+
+def test_cylinder_bistatic_path_is_the_shortest_path_via_the_surface():
+    c, rho = np.array([0.2, 1.6]), 0.3
+    env = Environment.from_wkt([], [(*c, rho)])
+    t, r = np.array([0.05, 0.0]), np.array([-0.1, 0.02])
+    h = math.atan2(*(c - (t + r) / 2)[::-1])
+    res = first(env, [*t, h], [*r, h])
+    g = np.linspace(0, 2 * np.pi, 400_001)
+    q = c + rho * np.column_stack([np.cos(g), np.sin(g)])
+    brute = np.min(np.hypot(*(q - t).T) + np.hypot(*(q - r).T))
+    assert res.path[0] == pytest.approx(brute, abs=1e-9)
+
+
+def test_occluded_surface_is_not_seen():
+    far = "LINESTRING (-3 2, 3 2)"
+    # a tilted screen: its normal and its ends are outside the beam, so it is silent itself
+    screen = "LINESTRING (-0.3 1.0, 0.3 1.3)"
+    tx = [0.0, 0.0, math.pi / 2]
+    assert first(Environment.from_wkt([far]), tx).path[0] == pytest.approx(4.0)
+    assert np.isinf(first(Environment.from_wkt([far, screen]), tx).path[0])
+    # a cylinder in the way: its own echo comes back instead of the wall's
+    with_cyl = Environment.from_wkt([far], [(0.0, 1.0, 0.1)])
+    res = first(with_cyl, tx)
+    assert res.path[0] == pytest.approx(1.8) and res.kind[0] == EchoKind.CYLINDER
+
+
+def test_echo_nearer_than_min_range_is_blanked():
+    near = Environment.from_wkt(["LINESTRING (-1 0.1, 1 0.1)"])
+    assert POLAROID.min_range > 0.1
+    assert np.isinf(first(near, [0.0, 0.0, math.pi / 2]).path[0])
+    ok = Environment.from_wkt(["LINESTRING (-1 0.2, 1 0.2)"])
+    assert first(ok, [0.0, 0.0, math.pi / 2]).path[0] == pytest.approx(0.4)
+
+
+def test_nothing_within_max_range_is_no_echo():
+    far = Environment.from_wkt(["LINESTRING (-5 11, 5 11)"])
+    assert np.isinf(first(far, [0.0, 0.0, math.pi / 2]).path[0])
+
+
+def test_edge_diffraction_is_weak_and_narrow():
+    free_end = Environment.from_wkt(["LINESTRING (0 1, 3 1.5)"])  # (0, 1) is a free end
+    seen = first(free_end, [0.0, 0.0, math.pi / 2 + 0.5 * 0.6 * THETA0])
+    assert seen.path[0] == pytest.approx(2.0) and seen.kind[0] == EchoKind.EDGE
+    # outside the edge visibility (0.6 theta0) though inside the nominal cone: silent
+    assert np.isinf(first(free_end, [0.0, 0.0, math.pi / 2 + 0.8 * THETA0]).path[0])
+
+
+def test_smooth_polyline_behaves_like_the_curve():
+    # a circle of radius 2 about the origin approximated by a 1-degree polyline: seen from
+    # the centre, every direction is a normal, so the echo is 2 r whatever the heading
+    g = np.radians(np.arange(30, 151, 1.0))
+    wkt = "LINESTRING (" + ", ".join(f"{2 * math.cos(a)} {2 * math.sin(a)}" for a in g) + ")"
+    arc = Environment.from_wkt([wkt])
+    assert not np.any(~arc.vert_smooth[1:-1])
+    heads = np.radians(np.linspace(45, 135, 37))
+    res = first(arc, np.column_stack([np.zeros((37, 2)), heads]))
+    assert np.all(np.abs(res.path - 4.0) < 2 * 2 * (1 - math.cos(math.radians(0.5))) + 1e-9)
+
+
+def test_amplitude_model_widens_the_cone_for_near_echoes():
+    model = EchoModel(mode="amplitude", beam="gaussian", detect_range=6.5, absorption=1.6)
+
+    def spread(path: float) -> float:
+        return 10 ** (-1.6 * path / 20) / path
+
+    for d in (0.5, 3.0):
+        theta_eff = THETA0 * math.sqrt(math.log(spread(2 * d) / spread(13.0)) / 2)
+        inside = first(WALL, [0.0, -d, math.pi / 2 + theta_eff - 0.005], model=model)
+        outside = first(WALL, [0.0, -d, math.pi / 2 + theta_eff + 0.005], model=model)
+        assert inside.path[0] == pytest.approx(2 * d) and np.isinf(outside.path[0])
+    assert THETA0 * math.sqrt(math.log(spread(1.0) / spread(13.0)) / 2) > math.radians(18)
+
+
+def test_piston_pattern_has_its_first_null_at_the_half_beamwidth():
+    th = np.radians([0.0, 5.1, 12.23])
+    b = beam_pattern(np.cos(th), POLAROID, "piston")
+    assert b[0] == pytest.approx(1.0)
+    assert b[1] ** 2 == pytest.approx(0.5, abs=0.03)  # pulse-echo -3 dB near 5 degrees
+    assert b[2] < 0.01
+    assert beam_pattern(np.cos(np.radians(95.0)), POLAROID, "piston") == 0.0
+
+
+def test_roughness_lets_an_oblique_wall_be_heard():
+    tx = [0.0, -1.0, math.pi / 2 + 1.4 * THETA0]  # 17.5 degrees off the normal
+    smooth = EchoModel(mode="amplitude", detect_range=6.5)
+    rough = EchoModel(mode="amplitude", detect_range=6.5, roughness=math.radians(6))
+    assert np.isinf(first(WALL, tx, model=smooth).path[0])
+    res = first(WALL, tx, model=rough)
+    assert res.kind[0] == EchoKind.ROUGH and 2.0 < res.path[0] < 2.0 / math.cos(1.4 * THETA0)
+
+
+def test_batch_equals_one_ray_at_a_time():
+    env = Environment.from_wkt(
+        ["POLYGON ((0 0, 4 0, 4 3, 0 3, 0 0))", "LINESTRING (1 1, 2 1.5)"], [(3, 2, 0.2)]
+    )
+    model = EchoModel(mode="amplitude", roughness=math.radians(3), multipath_order=2)
+    rng = np.random.default_rng(3)
+    tx = np.column_stack(
+        [rng.uniform(0.3, 3.7, 40), rng.uniform(0.3, 2.7, 40), rng.uniform(-3, 3, 40)]
+    )
+    rx = tx + np.column_stack([rng.normal(0, 0.05, 40), rng.normal(0, 0.05, 40), np.zeros(40)])
+    batch = trace(env, model, POLAROID, tx, rx)[0]
+    single = np.array(
+        [trace(env, model, POLAROID, tx[i : i + 1], rx[i : i + 1])[0].path[0] for i in range(40)]
+    )
+    np.testing.assert_array_equal(batch.path, single)
+    assert np.isfinite(batch.path).sum() > 10
+
+
+def test_second_order_path_appears_only_with_multipath():
+    # between two parallel walls, T and R aimed so that neither hears a direct echo
+    env = Environment.from_wkt(["LINESTRING (-5 1, 5 1)", "LINESTRING (-5 -1, 5 -1)"])
+    t, r = np.array([-1.0, 0.0]), np.array([1.0, 0.0])
+    q1, q2 = np.array([-0.5, 1.0]), np.array([0.5, -1.0])  # T -> (y = 1) -> (y = -1) -> R
+    tx = [*t, math.atan2(*(q1 - t)[::-1])]
+    rx = [*r, math.atan2(*(q2 - r)[::-1])]
+    assert np.isinf(first(env, tx, rx).path[0])
+    res = first(env, tx, rx, model=EchoModel(multipath_order=2))
+    assert res.kind[0] == EchoKind.MULTIPATH
+    assert res.path[0] == pytest.approx(math.hypot(2.0, 4.0), abs=1e-9)
+    assert res.point[0] == pytest.approx(q1, abs=1e-9)

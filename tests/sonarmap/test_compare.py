@@ -1,0 +1,103 @@
+"""`sonarmap compare`, `sweep`, `evaluate` and `map`: the paper's tables, end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+
+from sonarmap.cli import main
+from sonarmap.compare import parse_range
+from sonarmap.methods import ConfigError
+
+PAPER_METHODS = {"pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf"}
+KEYS = {"method", "params", "mae_m", "cdr_o", "cdr_f", "cdr_e", "cpu_s", "n_points"}
+
+
+def test_parse_range_includes_the_end():
+    assert parse_range("threshold=1:4") == ("threshold", [1.0, 2.0, 3.0, 4.0])
+    key, values = parse_range("threshold=0.990:1.0:0.001")
+    assert key == "threshold" and len(values) == 11 and values[-1] == 1.0
+    for bad in ("threshold", "threshold=1", "threshold=3:1", "t=1:2:0", "t=a:b"):
+        with pytest.raises(ConfigError):
+            parse_range(bad)
+
+
+@pytest.fixture(scope="module")
+def curved_rows():
+    import io
+    from contextlib import redirect_stdout
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["compare", "curved-surface", "--json", "--repeats", "1"]) == 0
+    return json.loads(buf.getvalue())
+
+
+def test_compare_curved_surface_json_has_every_paper_method_and_key(curved_rows):
+    names = {row["method"] for row in curved_rows}
+    assert PAPER_METHODS <= names
+    for row in curved_rows:
+        assert set(row) == KEYS
+        assert isinstance(row["params"], dict)
+        for k in ("cdr_o", "cdr_f", "cdr_e"):
+            assert row[k] is None or 0.0 <= row[k] <= 1.0
+        assert row["cpu_s"] >= 0 and row["n_points"] >= 0
+
+
+def test_compare_cdr_of_dm_equals_vt(curved_rows):
+    by = {row["method"]: row for row in curved_rows}
+    assert by["dm"]["params"]["threshold"] == by["vt"]["params"]["threshold"]
+    for k in ("cdr_o", "cdr_f", "cdr_e"):
+        assert by["dm"][k] == by["vt"][k]
+    assert by["dm"]["n_points"] <= by["vt"]["n_points"]
+
+
+def test_compare_room_with_figure_in_under_a_minute(tmp_path, capsys):
+    fig = tmp_path / "room.png"
+    start = time.perf_counter()
+    assert main(["compare", "room", "--figure", str(fig), "--repeats", "1"]) == 0
+    elapsed = time.perf_counter() - start
+    assert elapsed < 60, f"compare room took {elapsed:.1f} s"
+    out = capsys.readouterr().out
+    assert "MAE (cm)" in out and "dm" in out
+    assert fig.stat().st_size > 10_000
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sweep_balanced_selects_the_closest_cdr_pair(capsys):
+    assert main(["sweep", "curved-surface", "--method", "vt", "--param", "threshold=1:6",
+                 "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["params"]["threshold"] for r in rows] == [1, 2, 3, 4, 5, 6]
+    gaps = [abs(r["cdr_f"] - r["cdr_e"]) for r in rows]
+    assert main(["sweep", "curved-surface", "--method", "vt", "--param", "threshold=1:6",
+                 "--select", "balanced", "--json"]) == 0
+    [chosen] = json.loads(capsys.readouterr().out)
+    assert abs(chosen["cdr_f"] - chosen["cdr_e"]) == pytest.approx(min(gaps))
+
+
+def test_map_then_evaluate_round_trip(tmp_path, capsys):
+    run = tmp_path / "c.run.npz"
+    out = tmp_path / "dm.map.npz"
+    assert main(["simulate", "curved-surface", "-o", str(run)]) == 0
+    assert main(["map", str(run), "--method", "dm", "--set", "threshold=3", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--run", str(run), "--json"]) == 0
+    [row] = json.loads(capsys.readouterr().out)
+    assert set(row) == KEYS and row["method"] == "dm" and row["params"]["threshold"] == 3
+    assert row["mae_m"] is not None and math.isfinite(row["mae_m"])
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["compare", "no-such-scenario"], "no-such-scenario"),
+    (["compare", "curved-surface", "--methods", "nope"], "no method named 'nope'"),
+    (["sweep", "curved-surface", "--method", "vt", "--param", "colour=1:2"], "unknown parameter"),
+    (["evaluate", "missing.map.npz", "--run", "curved-surface"], "missing.map.npz"),
+])
+def test_bad_input_is_one_line_and_exit_1(argv, needle, capsys):
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
