@@ -11,8 +11,12 @@ The validity tests of ``research/algorithms.md`` section 4.2 decide whether a
 pair triangulates (C1 is the caller's: only valid readings become arcs):
 
 * C2 baseline: ``min_baseline <= b <= max_baseline``;
-* C3 triangle: ``|r_i - r_j| <= b + 3 sigma_r`` and ``r_i + r_j >= b``;
-  ``h**2`` in ``[-(3 sigma_r)**2, 0)`` is clamped to 0, below that the pair fails;
+* C3 triangle: the circles come within ``3 sigma_r`` of each other,
+  ``|r_i - r_j| <= b + 3 sigma_r`` and ``r_i + r_j >= b - 3 sigma_r``; a
+  negative ``h**2`` (circles that just miss) is then clamped to 0. (The
+  research notes also bound ``h**2 >= -(3 sigma_r)**2``; since
+  ``h**2 ~ -2 r delta`` for an inconsistency ``delta``, that bound is far
+  tighter than the range tolerance it accompanies, so it is not used.);
 * C4 beams: exactly one of the two candidates lies inside both beams (widened
   by ``beam_margin``); both inside is ambiguous and fails;
 * C5 conditioning: the angle ``gamma = angle(T_i, P, T_j) >= min_angle`` and the
@@ -32,6 +36,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Literal, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -52,6 +57,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+G = TypeVar("G", bound=np.generic)
 
 
 class TriangulationFailure(IntEnum):
@@ -66,10 +72,10 @@ class TriangulationFailure(IntEnum):
     CONDITIONING = 6  #: C5
 
 
-def _frozen(a: NDArray[np.generic]) -> NDArray[np.generic]:
-    a = np.ascontiguousarray(a)
-    a.flags.writeable = False
-    return a
+def _frozen(a: NDArray[G]) -> NDArray[G]:
+    out: NDArray[G] = np.ascontiguousarray(a)
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -127,7 +133,7 @@ def triangulate_arcs(
     pairs : array_like of int, shape (P, 2)
         Arc index pairs.
     range_sigma : float
-        Standard deviation of a range, in metres (sets the C3 tolerances and Sigma_P).
+        Standard deviation of a range, in metres (sets the C3 tolerance ``3 sigma`` and Sigma_P).
     min_baseline, max_baseline : float
         C2 limits on the distance between the two transmitters, in metres.
     min_angle : float
@@ -174,11 +180,10 @@ def triangulate_arcs(
     fail((b < min_baseline) | (b > max_baseline) | ~(b > 0), TriangulationFailure.BASELINE)
 
     eps_r = 3.0 * range_sigma
-    tau_h = eps_r * eps_r
     bs = np.where(b > 0, b, 1.0)
     a = (ri * ri - rj * rj + bs * bs) / (2.0 * bs)
     h2 = (ri - a) * (ri + a)
-    bad_triangle = (np.abs(ri - rj) > b + eps_r) | (ri + rj < b) | (h2 < -tau_h)
+    bad_triangle = (np.abs(ri - rj) > b + eps_r) | (ri + rj < b - eps_r)
     fail(bad_triangle, TriangulationFailure.TRIANGLE)
     h = np.sqrt(np.maximum(h2, 0.0))
 
@@ -206,21 +211,22 @@ def triangulate_arcs(
     points[n_inside == 0] = np.nan
 
     vi, vj = points - ti, points - tj
-    ni = vi / np.hypot(vi[:, 0], vi[:, 1])[:, None]
-    nj = vj / np.hypot(vj[:, 0], vj[:, 1])[:, None]
-    cosg = np.clip(np.sum(ni * nj, axis=1), -1.0, 1.0)
-    gamma = np.arccos(cosg)
-    # Sigma_P = sigma^2 (N^T N)^-1 with N = [ni^T; nj^T]; det(N^T N) = sin^2(gamma).
-    ntn = ni[:, :, None] * ni[:, None, :] + nj[:, :, None] * nj[:, None, :]
-    det = ntn[:, 0, 0] * ntn[:, 1, 1] - ntn[:, 0, 1] * ntn[:, 1, 0]
+    # Failed pairs may give a point on a transmitter (0 / 0) or none (NaN): no warnings.
     with np.errstate(divide="ignore", invalid="ignore"):
+        ni = vi / np.hypot(vi[:, 0], vi[:, 1])[:, None]
+        nj = vj / np.hypot(vj[:, 0], vj[:, 1])[:, None]
+        cosg = np.clip(np.sum(ni * nj, axis=1), -1.0, 1.0)
+        gamma = np.arccos(cosg)
+        # Sigma_P = sigma^2 (N^T N)^-1 with N = [ni^T; nj^T]; det(N^T N) = sin^2(gamma).
+        ntn = ni[:, :, None] * ni[:, None, :] + nj[:, :, None] * nj[:, None, :]
+        det = ntn[:, 0, 0] * ntn[:, 1, 1] - ntn[:, 0, 1] * ntn[:, 1, 0]
         inv = np.empty_like(ntn)
         inv[:, 0, 0], inv[:, 1, 1] = ntn[:, 1, 1] / det, ntn[:, 0, 0] / det
         inv[:, 0, 1] = inv[:, 1, 0] = -ntn[:, 0, 1] / det
         cov = range_sigma * range_sigma * inv
         sigma_p = np.sqrt(cov[:, 0, 0] + cov[:, 1, 1])
-    cov[~(det > 0)] = np.nan
-    conditioned = (gamma >= min_angle) & (sigma_p <= max_sigma)
+        cov[~(det > 0)] = np.nan
+        conditioned = (gamma >= min_angle) & (sigma_p <= max_sigma)
     fail(~conditioned, TriangulationFailure.CONDITIONING)
     return PairTriangulation(
         pairs=_frozen(pr),
@@ -330,6 +336,9 @@ class FusedReadings:
     deviation : numpy.ndarray, shape (K,)
         Largest distance from ``points`` to one of the item's triangulation
         points, in metres (NaN where ``n_t == 0``).
+    diameter : numpy.ndarray, shape (K,)
+        Largest distance between two of the item's triangulation points, in
+        metres (0 where ``n_t == 1``, NaN where ``n_t == 0``).
     cov : numpy.ndarray, shape (K, 2, 2)
         Mean covariance of the item's triangulations, in square metres.
     """
@@ -337,15 +346,53 @@ class FusedReadings:
     n_t: IntArray
     points: FloatArray
     deviation: FloatArray
+    diameter: FloatArray
     cov: FloatArray
 
     def __len__(self) -> int:
         return int(self.n_t.shape[0])
 
-    def edge_like(self, max_deviation: float) -> BoolArray:
-        """True where the item triangulated and its deviation is at most ``max_deviation`` (m)."""
+    def edge_like(
+        self, max_deviation: float, *, measure: Literal["diameter", "mean"] = "diameter"
+    ) -> BoolArray:
+        """True where the item triangulated and its spread is at most ``max_deviation`` (m).
+
+        Parameters
+        ----------
+        max_deviation : float
+            Threshold, in metres.
+        measure : {'diameter', 'mean'}, default 'diameter'
+            ``diameter``: the largest distance between two of the item's
+            triangulations (the paper's "maximum deviation between successful
+            triangulations"); ``mean``: the largest distance from their mean.
+        """
+        spread = self.diameter if measure == "diameter" else self.deviation
         with np.errstate(invalid="ignore"):
-            return np.asarray((self.n_t > 0) & (self.deviation <= max_deviation))
+            return np.asarray((self.n_t > 0) & (spread <= max_deviation))
+
+
+#: Largest number of point pairs handled at once when computing diameters.
+_DIAMETER_CHUNK = 1 << 22
+
+
+def _group_diameters(group: IntArray, points: FloatArray, n_groups: int) -> FloatArray:
+    """Largest distance between two points of the same group (NaN for empty groups)."""
+    order = np.argsort(group, kind="stable")
+    g, p = group[order], points[order]
+    counts = np.bincount(g, minlength=n_groups)
+    starts = np.cumsum(counts) - counts
+    out = np.where(counts > 0, 0.0, np.nan)
+    n_pairs = counts * (counts - 1) // 2
+    # Split the groups into chunks of bounded pair count (a loop over chunks, not groups).
+    multi = np.flatnonzero(counts > 1)
+    if multi.size:
+        chunk = (np.cumsum(n_pairs[multi]) - 1) // _DIAMETER_CHUNK
+        for sel in np.split(multi, np.flatnonzero(np.diff(chunk)) + 1):
+            lo, hi = starts[sel[0]], starts[sel[-1]] + counts[sel[-1]]
+            pr = window_pairs(g[lo:hi], 1) + lo
+            d = np.hypot(*(p[pr[:, 0]] - p[pr[:, 1]]).T)
+            np.maximum.at(out, g[pr[:, 0]], d)
+    return np.asarray(out)
 
 
 def fuse_by_reading(
@@ -355,9 +402,9 @@ def fuse_by_reading(
 
     Each pair ``(p, q)`` counts once for ``p`` and once for ``q``: ``n_t`` is
     the number of partners an item triangulated with, its point is the mean of
-    those triangulations, and its maximum deviation is the largest distance of
-    one of them from that mean (a point target gives one point up to noise; a
-    wall spreads them along itself by about half the baseline).
+    those triangulations, and its spread (maximum deviation from the mean, and
+    diameter) says whether they agree: a point target gives one point up to
+    noise, a wall spreads them along itself by about half the baseline.
 
     Parameters
     ----------
@@ -379,20 +426,29 @@ def fuse_by_reading(
     cv = np.asarray(cov, dtype=np.float64).reshape(-1, 2, 2)
     item = np.concatenate([pr[:, 0], pr[:, 1]])
     p2 = np.concatenate([pts, pts])
-    c2 = np.concatenate([cv, cv])
+    c2 = np.concatenate([cv, cv]).reshape(-1, 4)
     n_t = np.bincount(item, minlength=n_items).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.column_stack(
-            [np.bincount(item, weights=p2[:, k], minlength=n_items) for k in (0, 1)]
-        ) / n_t[:, None]
-        cmean = np.stack(
-            [np.bincount(item, weights=c2[:, a, b], minlength=n_items) for a in (0, 1) for b in (0, 1)],
-            axis=1,
-        ).reshape(n_items, 2, 2) / n_t[:, None, None]
+        mean = (
+            np.column_stack(
+                [np.bincount(item, weights=p2[:, k], minlength=n_items) for k in (0, 1)]
+            )
+            / n_t[:, None]
+        )
+        cmean = (
+            np.column_stack(
+                [np.bincount(item, weights=c2[:, k], minlength=n_items) for k in range(4)]
+            ).reshape(n_items, 2, 2)
+            / n_t[:, None, None]
+        )
     dist = np.hypot(*(p2 - mean[item]).T)
     dev = np.full(n_items, -np.inf)
     np.maximum.at(dev, item, dist)
     dev[n_t == 0] = np.nan
     return FusedReadings(
-        n_t=_frozen(n_t), points=_frozen(mean), deviation=_frozen(dev), cov=_frozen(cmean)
+        n_t=_frozen(n_t),
+        points=_frozen(mean),
+        deviation=_frozen(dev),
+        diameter=_frozen(_group_diameters(item, p2, n_items)),
+        cov=_frozen(cmean),
     )

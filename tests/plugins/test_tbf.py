@@ -1,0 +1,377 @@
+"""Triangulation-based fusion (paper section 3.7, research/algorithms.md section 4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from sonarmap_plugins import tbf
+
+import sonarmap as sm
+from sonarmap.arcs import ArcSet
+from sonarmap.grid import GridSpec
+from sonarmap.methods import ConfigError, MethodContext, configure
+from sonarmap.triangulation import (
+    TriangulationFailure,
+    fuse_by_reading,
+    scan_index,
+    triangulate_arcs,
+    window_pairs,
+)
+
+HALF_BEAM = math.radians(12.5)
+WORLD = GridSpec(origin=(-3.0, -1.0), resolution=0.01, shape=(300, 700))
+F = TriangulationFailure
+
+
+def seen_from(target, tx, *, offsets=None, half=HALF_BEAM):
+    """Circular arcs of a point target seen from transmitters ``tx``, each beam pointing
+    ``offset`` (radians) away from the target."""
+    target = np.asarray(target, dtype=float)
+    tx = np.asarray(tx, dtype=float).reshape(-1, 2)
+    d = target - tx
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    heading = bearing + (0.0 if offsets is None else np.asarray(offsets))
+    return ArcSet.from_arrays(
+        tx_xy=tx,
+        path=2.0 * np.hypot(d[:, 0], d[:, 1]),
+        phi_lo=heading - half,
+        phi_hi=heading + half,
+        tx_heading=heading,
+        rx_heading=heading,
+    )
+
+
+# ------------------------------------------------------------------ pair triangulation
+def test_point_target_from_two_poses_triangulates_within_1e_9():
+    target = (0.37, 1.21)
+    arcs = seen_from(target, [[0.0, 0.0], [0.3, 0.05]], offsets=[0.1, -0.15])
+    tri = triangulate_arcs(arcs, [[0, 1], [1, 0]])
+    assert tri.ok.all()
+    assert np.abs(tri.points - target).max() < 1e-9
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    x=st.floats(-1.0, 1.0),
+    y=st.floats(0.4, 2.5),
+    b=st.floats(0.1, 0.6),
+    direction=st.floats(-math.pi, math.pi),
+    o1=st.floats(-0.2, 0.2),
+    o2=st.floats(-0.2, 0.2),
+)
+def test_triangulation_recovers_any_well_conditioned_point_target(x, y, b, direction, o1, o2):
+    t0 = np.array([0.0, 0.0])
+    t1 = t0 + b * np.array([math.cos(direction), math.sin(direction)])
+    target = np.array([x, y])
+    ti, tj = target - t0, target - t1
+    gamma = abs(sm.wrap_angle(math.atan2(ti[1], ti[0]) - math.atan2(tj[1], tj[0])))
+    assume(gamma > math.radians(10.0))
+    arcs = seen_from(target, [t0, t1], offsets=[o1, o2])
+    tri = triangulate_arcs(arcs, [[0, 1]], min_baseline=0.05, max_sigma=1.0)
+    # The mirror candidate lies behind one of the sensors unless both see it: then the
+    # pair is ambiguous, never wrong.
+    if tri.ok[0]:
+        assert np.abs(tri.points[0] - target).max() < 1e-9
+        assert tri.gamma[0] == pytest.approx(gamma, abs=1e-9)
+    else:
+        assert tri.reason[0] == F.AMBIGUOUS
+
+
+def test_each_validity_test_rejects_its_case():
+    target = np.array([0.0, 1.0])
+    cases = {
+        F.BASELINE: seen_from(target, [[0.0, 0.0], [0.05, 0.0]]),  # C2, too short
+        F.TRIANGLE: ArcSet.from_arrays(  # C3: |r_i - r_j| > b + 3 sigma
+            tx_xy=[[0.0, 0.0], [0.3, 0.0]], path=[2.0, 2.8], phi_lo=[1.3, 1.3], phi_hi=[1.8, 1.8]
+        ),
+        F.BEAM: seen_from(target, [[0.0, 0.0], [0.3, 0.0]], offsets=[0.0, 0.5]),  # C4
+        F.CONDITIONING: seen_from([0.0, 4.0], [[0.0, 0.0], [0.2, 0.0]]),  # C5, gamma ~ 3 deg
+    }
+    # C4 ambiguous: both sensors look along their baseline, so both mirror candidates
+    # lie inside both beams.
+    cases[F.AMBIGUOUS] = seen_from([1.0, 0.02], [[0.0, 0.0], [0.3, 0.0]])
+    long_base = seen_from(target, [[-0.4, 0.0], [0.4, 0.0]])  # C2, too long (0.8 m)
+    for reason, arcs in [*cases.items(), (F.BASELINE, long_base)]:
+        tri = triangulate_arcs(arcs, [[0, 1]])
+        assert not tri.ok[0]
+        assert tri.reason[0] == reason, reason.name
+    bistatic = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0], [0.3, 0.0]],
+        rx_xy=[[0.09, 0.0], [0.3, 0.0]],
+        path=[2.0, 2.0],
+        phi_lo=[1.3, 1.3],
+        phi_hi=[1.8, 1.8],
+    )
+    assert triangulate_arcs(bistatic, [[0, 1]]).reason[0] == F.NOT_CIRCULAR
+
+
+def test_triangulation_covariance_follows_the_angle_at_the_target():
+    arcs = seen_from([0.0, 1.0], [[-0.15, 0.0], [0.15, 0.0]])
+    tri = triangulate_arcs(arcs, [[0, 1]], range_sigma=0.01)
+    gamma = 2.0 * math.atan(0.15)
+    # trace Sigma_P = 2 sigma^2 / sin^2 gamma, and the range error is mostly along y.
+    assert np.trace(tri.cov[0]) == pytest.approx(2e-4 / math.sin(gamma) ** 2, rel=1e-9)
+    assert tri.cov[0, 0, 0] > tri.cov[0, 1, 1]
+
+
+def test_circles_that_just_miss_pass_the_triangle_test_within_3_sigma():
+    # Transmitters one behind the other on the line of sight; the ranges differ by the
+    # baseline plus 1 mm (inside 3 sigma = 6 mm) or plus 1 cm (outside).
+    def pair(r2):
+        return ArcSet.from_arrays(
+            tx_xy=[[0.0, 0.0], [0.0, 0.3]],
+            path=[2.0, 2.0 * r2],
+            phi_lo=[math.pi / 2 - HALF_BEAM] * 2,
+            phi_hi=[math.pi / 2 + HALF_BEAM] * 2,
+        )
+
+    near = triangulate_arcs(pair(0.699), [[0, 1]], range_sigma=0.002)
+    # Clamped onto the line of centres, the point is ill-conditioned (gamma = 0): C5 fails.
+    assert near.reason[0] == F.CONDITIONING
+    assert np.allclose(near.points[0], [0.0, 1.0], atol=0.003)
+    assert triangulate_arcs(pair(0.69), [[0, 1]], range_sigma=0.002).reason[0] == F.TRIANGLE
+
+
+# ------------------------------------------------------------------ scans, windows, fusion
+def test_scan_index_groups_firings_into_sweeps():
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    # Two sweeps at one pose; the second firing of a sweep is heard twice (bistatic).
+    t = [0.0, 0.1, 0.1, 0.2, 0.3, 0.4, 0.5]
+    tx = [0, 1, 1, 2, 0, 1, 2]
+    rx = [0, 1, 2, 2, 0, 1, 2]
+    r = sm.Readings.from_robot(
+        sensors=sensors, t=t, tx=tx, rx=rx, pose=np.zeros((7, 3)), path=np.ones(7)
+    )
+    assert scan_index(r).tolist() == [0, 0, 0, 0, 1, 1, 1]
+    shuffled = r.take([4, 0, 6, 1, 2, 5, 3])
+    assert scan_index(shuffled).tolist() == [1, 0, 1, 0, 0, 1, 0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(scan=st.lists(st.integers(0, 12), max_size=40), columns=st.integers(1, 6))
+def test_window_pairs_are_exactly_the_pairs_within_a_window(scan, columns):
+    s = np.asarray(scan, dtype=np.int64)
+    pairs = window_pairs(s, columns)
+    got = {tuple(sorted(p)) for p in pairs.tolist()}
+    assert len(got) == len(pairs)  # no pair twice
+    want = {
+        (p, q)
+        for p in range(len(s))
+        for q in range(p + 1, len(s))
+        if abs(int(s[p]) - int(s[q])) <= columns - 1
+    }
+    assert got == want
+    assert np.all(s[pairs[:, 0]] <= s[pairs[:, 1]]) if len(pairs) else True
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pairs=st.lists(
+        st.tuples(st.integers(0, 7), st.integers(0, 7)).filter(lambda p: p[0] != p[1]),
+        max_size=30,
+    ),
+    seed=st.integers(0, 1000),
+)
+def test_fuse_by_reading_counts_and_spreads(pairs, seed):
+    rng = np.random.default_rng(seed)
+    pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    pts = rng.normal(size=(len(pr), 2))
+    cov = np.broadcast_to(np.eye(2), (len(pr), 2, 2)) * rng.uniform(1, 2, (len(pr), 1, 1))
+    fused = fuse_by_reading(pr, pts, cov, 8)
+    for k in range(8):
+        mine = pts[(pr[:, 0] == k) | (pr[:, 1] == k)]
+        assert fused.n_t[k] == len(mine)
+        if len(mine) == 0:
+            assert np.isnan(fused.deviation[k]) and np.isnan(fused.diameter[k])
+            continue
+        mean = mine.mean(axis=0)
+        assert np.allclose(fused.points[k], mean)
+        assert fused.deviation[k] == pytest.approx(np.hypot(*(mine - mean).T).max())
+        diam = max(np.hypot(*(a - b)) for a in mine for b in mine)
+        assert fused.diameter[k] == pytest.approx(diam)
+
+
+# ------------------------------------------------------------------ a pass along a wall and a pole
+POLE = (1.4, 0.7)
+
+
+def wall_pole_pass(*, sigma: float = 0.0, seed: int = 0, poles=(POLE,), wall: bool = True):
+    """A robot driving along +x (2.5 cm steps), front-3 sensors facing +y, past a wall at
+    y = 1 (x in [-2, 0.4], specular) and thin poles (point targets).
+
+    Returns the readings and a label per reading: 0 no echo, 1 wall, 2 + k pole k.
+    """
+    xs = np.arange(-1.5, 2.5, 0.025)
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    n = len(sensors)
+    pose = np.repeat(np.column_stack([xs, 0.0 * xs, np.full_like(xs, math.pi / 2)]), n, axis=0)
+    tx = np.tile(np.arange(n), xs.shape[0])
+    w = sensors.world_poses(pose, tx)
+    hb = sensors.half_beamwidth
+    seen = (np.abs(sm.wrap_angle(math.pi / 2 - w[:, 2])) <= hb) & (w[:, 0] >= -2.0)
+    seen &= (w[:, 0] <= 0.4) & wall
+    ranges = [np.where(seen, 1.0 - w[:, 1], np.inf)]
+    for pole in poles:
+        d = np.asarray(pole) - w[:, :2]
+        pole_seen = np.abs(sm.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - w[:, 2])) <= hb
+        ranges.append(np.where(pole_seen, np.hypot(d[:, 0], d[:, 1]), np.inf))
+    rs = np.stack(ranges)
+    r = rs.min(axis=0)
+    label = np.where(np.isinf(r), 0, 1 + np.argmin(rs, axis=0))
+    r = r + sigma * np.random.default_rng(seed).standard_normal(r.shape)
+    readings = sm.Readings.from_robot(
+        sensors=sensors, t=0.04 * np.arange(tx.shape[0]), tx=tx, rx=tx, pose=pose, path=2 * r
+    )
+    return readings, label
+
+
+def test_tbf_classifies_pole_readings_edge_like_and_wall_readings_not():
+    readings, label = wall_pole_pass()
+    arcs = sm.arcs_from_readings(readings)
+    result = tbf.analyse(arcs, tbf.TBFConfig(), readings=readings)
+    lab = label[arcs.source[result.arc]]
+    wall, pole = lab == 1, lab == 2
+    assert wall.sum() >= 50 and pole.sum() >= 20
+    assert np.all(result.fused.n_t[pole] >= 2) and np.all(result.fused.n_t[wall] >= 2)
+    assert result.edge[pole].all()
+    assert not result.edge[wall].any()
+    # Noise-free, the pole readings triangulate onto the pole itself.
+    assert np.abs(result.fused.points[pole] - POLE).max() < 1e-9
+    # The mean-based spread of research/algorithms.md is weaker at the ends of the wall,
+    # where a reading has partners on one side only.
+    weaker = tbf.analyse(arcs, tbf.TBFConfig(deviation="mean"), readings=readings)
+    assert weaker.edge[pole].all() and 0 < weaker.edge[wall].sum() < wall.sum() / 4
+
+
+def test_tbf_maps_all_triangulation_points_or_only_edges():
+    readings, _ = wall_pole_pass()
+    arcs = sm.arcs_from_readings(readings)
+    method = tbf.TBF()
+    ctx = MethodContext(spec=WORLD, readings=readings)
+    every = method.build(arcs, method.default_config(), context=ctx)
+    edges = method.build(arcs, tbf.TBFConfig(edges_only=True), context=ctx)
+    assert len(edges.coords) < len(every.coords)
+    assert np.abs(edges.coords - POLE).max() < 1e-9
+    # Wall points sit at most the sagitta of the widest baseline in front of the wall.
+    wall_points = every.coords[np.abs(every.coords - POLE).max(axis=1) > 1e-6]
+    assert len(wall_points) >= 50
+    assert np.all(np.abs(wall_points[:, 1] - 1.0) < 0.02)
+    assert every.landmarks is None
+    strict = method.build(arcs, tbf.TBFConfig(min_triangulations=15), context=ctx)
+    assert len(strict.coords) < len(every.coords)
+
+
+def test_tbf_uses_only_the_sliding_window():
+    readings, _ = wall_pole_pass()
+    arcs = sm.arcs_from_readings(readings)
+    narrow = tbf.analyse(arcs, tbf.TBFConfig(columns=4), readings=readings)
+    wide = tbf.analyse(arcs, tbf.TBFConfig(columns=20), readings=readings)
+    for res, cols in ((narrow, 4), (wide, 20)):
+        scan = dict(zip(res.arc.tolist(), res.scan.tolist(), strict=True))
+        gap = [abs(scan[i] - scan[j]) for i, j in res.triangulation.pairs.tolist()]
+        assert max(gap) == cols - 1
+    assert narrow.fused.n_t.sum() < wide.fused.n_t.sum()
+
+
+def test_tbf_without_readings_groups_the_arcs_in_their_own_order():
+    readings, label = wall_pole_pass()
+    arcs = sm.arcs_from_readings(readings)
+    result = tbf.analyse(arcs, tbf.TBFConfig(), readings=None)
+    # Each scan is a run of arcs with increasing transmitter index.
+    tx = arcs.tx[result.arc]
+    same = result.scan[1:] == result.scan[:-1]
+    assert np.all(tx[1:][same] > tx[:-1][same])
+    assert np.all(np.diff(result.scan) >= 0)
+    lab = label[arcs.source[result.arc]]
+    assert result.edge[lab == 2].all() and not result.edge[lab == 1].any()
+
+
+def test_tbf_tracker_landmarks_beat_the_raw_edge_points_on_a_noisy_run():
+    poles = [(-1.0, 0.8), (-0.2, 0.55), (0.6, 0.9), (1.5, 0.7)]
+    truth = np.asarray(poles)
+    raw_sq, lm_sq = [], []
+    for seed in range(3):
+        readings, _ = wall_pole_pass(sigma=0.005, seed=seed, poles=poles, wall=False)
+        arcs = sm.arcs_from_readings(readings)
+        config = tbf.TBFConfig(range_sigma=0.005, edges_only=True, track=True)
+        m = tbf.TBF().build(arcs, config, context=MethodContext(spec=WORLD, readings=readings))
+        assert m.landmarks is not None and len(m.landmarks) == len(poles)
+        raw = np.min(np.hypot(*(m.coords[:, None, :] - truth[None]).transpose(2, 0, 1)), axis=1)
+        lm = np.min(
+            np.hypot(*(m.landmarks.xy[:, None, :] - truth[None]).transpose(2, 0, 1)), axis=1
+        )
+        raw_sq.append(raw**2)
+        lm_sq.append(lm**2)
+        assert np.all(m.landmarks.hits >= config.track_confirm)
+        assert np.all(np.linalg.eigvalsh(m.landmarks.cov) > 0)
+    rms_raw = float(np.sqrt(np.mean(np.concatenate(raw_sq))))
+    rms_lm = float(np.sqrt(np.mean(np.concatenate(lm_sq))))
+    print(
+        f"RMS to the true edges: raw TBF edge points {rms_raw * 1000:.2f} mm, "
+        f"tracked landmarks {rms_lm * 1000:.2f} mm"
+    )
+    assert rms_lm < rms_raw
+
+
+# ------------------------------------------------------------------ plugin contract
+def test_tbf_config_defaults_and_validation():
+    method = tbf.TBF()
+    c = method.default_config()
+    assert (c.columns, c.min_triangulations, c.edges_only, c.track) == (20, 2, False, False)
+    assert configure(method, {"min_angle_deg": 10}).min_angle == pytest.approx(math.radians(10))
+    assert configure(method, {"min_triangulations": "4"}).min_triangulations == 4
+    for bad in (
+        {"columns": 0},
+        {"min_triangulations": 0},
+        {"max_deviation": -1.0},
+        {"min_baseline": 0.7},
+        {"deviation": "median"},
+    ):
+        with pytest.raises(ConfigError):
+            configure(method, bad)
+
+
+def test_sonarmap_register_methods_registers_tbf():
+    pm = sm.plugin_manager(entry_points=False, plugins=[tbf])
+    methods = sm.load_registries(pm).methods
+    assert methods.names() == ["tbf"]
+    assert isinstance(methods["tbf"], sm.MapMethod)
+    assert methods["tbf"].kind == "vector"
+
+
+def test_tbf_is_installed_through_the_entry_point():
+    assert sm.load_registries().methods.provider("tbf") == "plugin 'tbf'"
+
+
+# ------------------------------------------------------------------ the paper's finding
+ROOM_DEVIATION = (
+    "measured on the room replica (804 arcs): TBF CDR_O 0.376, ATM-mod 0.349, ATM-org 0.383; "
+    "TBF reaches ATM-mod only at n_t >= 6 (the scenario sets 2, as the paper)"
+)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name",
+    [
+        "curved-surface",
+        pytest.param("room", marks=pytest.mark.xfail(strict=True, reason=ROOM_DEVIATION)),
+        "room-cylinder",
+    ],
+)
+def test_tbf_has_the_lowest_overall_cdr_of_all_methods(gm, name):
+    """Paper Tables 1, 7 and 8: TBF's sparse map gives the lowest CDR_O."""
+    from sonarmap.compare import compare
+
+    arcs, run = gm.scenario(name)
+    methods = sm.load_registries().methods
+    results = compare(run, methods, arcs=arcs, repeats=1)
+    cdr = {r.method: r.scores.cdr_o for r in results}
+    print(name, {k: round(v, 3) for k, v in cdr.items()})
+    others = [v for k, v in cdr.items() if k != "tbf"]
+    assert {"pm", "atm_org", "atm_mod", "tbf"} <= set(cdr)
+    assert cdr["tbf"] < min(others)
