@@ -40,6 +40,7 @@ from sonarmap.run import Run
 __all__ = [
     "Arc",
     "ArcCells",
+    "ArcIntersections",
     "ArcKind",
     "ArcSamples",
     "ArcSet",
@@ -47,6 +48,7 @@ __all__ = [
     "FormatError",
     "FormatRegistry",
     "GridSpec",
+    "IntersectionTable",
     "Landmarks",
     "Map",
     "MapMethod",
@@ -70,12 +72,15 @@ __all__ = [
     "UnknownNameError",
     "__version__",
     "arc_cells",
+    "arc_intersections",
     "arcs_from_readings",
     "build_map",
+    "candidate_pairs",
     "configure",
     "estimated_rays",
     "fixed_rays",
     "hookimpl",
+    "intersection_graph",
     "load_registries",
     "load_scenario",
     "los_rays",
@@ -90,10 +95,30 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
+    from sonarmap.graph import (
+        ArcIntersections,
+        IntersectionTable,
+        arc_intersections,
+        candidate_pairs,
+        intersection_graph,
+    )
     from sonarmap.sim import Scenario, load_scenario, simulate
 
 #: Public names whose module is imported on first use (the simulator).
 _LAZY = {"Scenario": "sonarmap.sim", "load_scenario": "sonarmap.sim", "simulate": "sonarmap.sim"}
+#: ... and the arc intersection graph (networkx takes a tenth of a second to import).
+_LAZY.update(
+    dict.fromkeys(
+        [
+            "ArcIntersections",
+            "IntersectionTable",
+            "arc_intersections",
+            "candidate_pairs",
+            "intersection_graph",
+        ],
+        "sonarmap.graph",
+    )
+)
 
 
 def __getattr__(name: str) -> Any:

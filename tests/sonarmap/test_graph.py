@@ -1,0 +1,506 @@
+"""Tests for sonarmap.graph: arc intersections and the intersection graph."""
+
+from __future__ import annotations
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sonarmap.arcs import ArcSet
+from sonarmap.graph import (
+    IntersectionTable,
+    _intersect,
+    arc_intersections,
+    candidate_pairs,
+    intersection_graph,
+)
+
+TOL = 1e-4
+BRUTE_SPACING = 0.002  # polyline vertex spacing of the brute force, metres
+MATCH = 1e-3  # a brute-force crossing and a computed point agree within this, metres
+END_MARGIN = 3e-3  # crossings this close to an arc end are not compared, metres
+CLEAR_ANGLE = math.radians(2.0)
+
+SETTINGS = settings(max_examples=60, deadline=None)
+
+
+# ---------------------------------------------------------------------- helpers
+def _arcs(rows: list[tuple[float, float, float, float, float, float, float]]) -> ArcSet:
+    """Arcs from rows ``(tx, ty, rx, ry, path, phi_lo, phi_hi)``."""
+    a = np.array(rows, dtype=float).reshape(-1, 7)
+    return ArcSet.from_arrays(
+        tx_xy=a[:, 0:2], rx_xy=a[:, 2:4], path=a[:, 4], phi_lo=a[:, 5], phi_hi=a[:, 6]
+    )
+
+
+@st.composite
+def arc_near(draw: st.DrawFn, q: tuple[float, float], elliptic: bool) -> tuple[float, ...]:
+    """An arc passing within a few centimetres of ``q``, its interval roughly facing ``q``."""
+    r = draw(st.floats(0.3, 2.0))
+    th = draw(st.floats(-math.pi, math.pi))
+    tx, ty = q[0] - r * math.cos(th), q[1] - r * math.sin(th)
+    if elliptic:
+        e = draw(st.floats(0.02, 0.3))
+        psi = draw(st.floats(-math.pi, math.pi))
+        rx, ry = tx + e * math.cos(psi), ty + e * math.sin(psi)
+    else:
+        e, rx, ry = 0.0, tx, ty
+    path = math.hypot(q[0] - tx, q[1] - ty) + math.hypot(q[0] - rx, q[1] - ry)
+    path = max(path + draw(st.floats(-0.05, 0.05)), e + 0.05)
+    centre = th + draw(st.floats(-0.2, 0.2))
+    half = draw(st.floats(0.05, 0.26))
+    return (tx, ty, rx, ry, path, centre - half, centre + half)
+
+
+@st.composite
+def arc_pair(draw: st.DrawFn, kinds: tuple[bool, bool]) -> ArcSet:
+    q = (draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0)))
+    return _arcs([draw(arc_near(q, kinds[0])), draw(arc_near(q, kinds[1]))])
+
+
+def _brute(arcs: ArcSet, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+    """Crossings of the two arcs' dense polylines (all segment pairs): points and angles."""
+    a = arcs.sample(BRUTE_SPACING, index=[i]).points
+    b = arcs.sample(BRUTE_SPACING, index=[j]).points
+    p, r = a[:-1, None, :], (a[1:] - a[:-1])[:, None, :]
+    q, s = b[None, :-1, :], (b[1:] - b[:-1])[None, :, :]
+
+    def cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
+
+    den = cross(r, s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = cross(q - p, s) / den
+        w = cross(q - p, r) / den
+    hit = (den != 0) & (t >= 0) & (t <= 1) & (w >= 0) & (w <= 1)
+    ka, kb = np.nonzero(hit)
+    pts = a[ka] + t[ka, kb][:, None] * (a[ka + 1] - a[ka])
+    ra, sb = r[ka, 0], s[0, kb]
+    ang = np.arctan2(np.abs(cross(ra, sb)), np.abs(np.einsum("ij,ij->i", ra, sb)))
+    return pts, ang
+
+
+def _near_end(arcs: ArcSet, pts: np.ndarray, k: int) -> np.ndarray:
+    ends = arcs.points_at([arcs.phi_lo[k], arcs.phi_hi[k]], [k, k])
+    d = np.linalg.norm(pts[:, None, :] - ends[None, :, :], axis=2)
+    return np.asarray(d.min(axis=1) < END_MARGIN)
+
+
+def _check_on_both(arcs: ArcSet, table: IntersectionTable) -> None:
+    assert np.all(np.abs(arcs.path_residual(table.points, table.i)) < TOL)
+    assert np.all(np.abs(arcs.path_residual(table.points, table.j)) < TOL)
+    assert np.all(arcs.contains_angle(table.phi_i, table.i))
+    assert np.all(arcs.contains_angle(table.phi_j, table.j))
+    assert np.all((table.phi_i >= arcs.phi_lo[table.i]) & (table.phi_i <= arcs.phi_hi[table.i]))
+    assert np.all((table.phi_j >= arcs.phi_lo[table.j]) & (table.phi_j <= arcs.phi_hi[table.j]))
+    np.testing.assert_allclose(arcs.points_at(table.phi_i, table.i), table.points, atol=TOL)
+    np.testing.assert_allclose(arcs.points_at(table.phi_j, table.j), table.points, atol=TOL)
+    assert np.all((table.angles >= 0) & (table.angles <= math.pi / 2))
+
+
+def _compare_with_brute(arcs: ArcSet) -> IntersectionTable:
+    """Every clear brute-force crossing is found and every clear point is a crossing."""
+    table = arc_intersections(arcs, [[0, 1]], tol=TOL)
+    _check_on_both(arcs, table)
+    bpts, bang = _brute(arcs, 0, 1)
+    far = ~_near_end(arcs, bpts, 0) & ~_near_end(arcs, bpts, 1)
+    want = bpts[far & (bang > CLEAR_ANGLE)]
+    for x in want:  # no missed clear crossing
+        assert len(table) and np.min(np.linalg.norm(table.points - x, axis=1)) < MATCH, (
+            f"missed crossing at {x}; found {table.points}"
+        )
+    tfar = ~_near_end(arcs, table.points, 0) & ~_near_end(arcs, table.points, 1)
+    for x in table.points[tfar & (table.angles > CLEAR_ANGLE)]:  # no spurious point
+        assert bpts.size and np.min(np.linalg.norm(bpts - x, axis=1)) < MATCH, (
+            f"spurious point {x}; brute force {bpts}"
+        )
+    return table
+
+
+def _normal_angles(arcs: ArcSet, table: IntersectionTable) -> np.ndarray:
+    """Transversal angles from the curves' normals (gradients of |P-T| + |P-R|)."""
+
+    def normal(k: np.ndarray) -> np.ndarray:
+        dt = table.points - arcs.tx_xy[k]
+        dr = table.points - arcs.rx_xy[k]
+        n = dt / np.linalg.norm(dt, axis=1)[:, None] + dr / np.linalg.norm(dr, axis=1)[:, None]
+        return np.asarray(n / np.linalg.norm(n, axis=1)[:, None])
+
+    c = np.abs(np.einsum("ij,ij->i", normal(table.i), normal(table.j)))
+    return np.asarray(np.arccos(np.clip(c, 0.0, 1.0)))
+
+
+def _layout(m: int, seed: int) -> ArcSet:
+    """A small simulated-like map: five sensors stepping along a line beside a wall."""
+    rng = np.random.default_rng(seed)
+    n = m // 6 + 1
+    x = np.arange(n) * 0.025
+    heads = np.deg2rad([-45.0, -22.5, 0.0, 22.5, 45.0])
+    psi = np.pi / 2 + heads[None, :] + np.zeros((n, 1))
+    mounts = np.stack([x[:, None] + 0.23 * np.cos(psi), 0.23 * np.sin(psi)], axis=-1)
+    ranges = np.clip(1.0 / np.cos(heads) + rng.normal(0, 0.02, (n, 5)), 0.3, 3.0)
+    k = rng.integers(0, 4, n)
+    rows = np.arange(n)
+    tx = np.concatenate([mounts.reshape(-1, 2), mounts[rows, k]])
+    rx = np.concatenate([mounts.reshape(-1, 2), mounts[rows, k + 1]])
+    path = np.concatenate([2 * ranges.reshape(-1), ranges[rows, k] + ranges[rows, k + 1]])
+    mid = np.concatenate([psi.reshape(-1), psi[rows, k] + heads[1] / 2 - heads[0] / 2])
+    hb = np.deg2rad(12.5)
+    sel = np.sort(rng.permutation(path.shape[0])[:m])
+    return ArcSet.from_arrays(
+        tx_xy=tx[sel], rx_xy=rx[sel], path=path[sel], phi_lo=mid[sel] - hb, phi_hi=mid[sel] + hb
+    )
+
+
+# ---------------------------------------------------------------------- closed form
+def test_arc_intersections_two_quarter_circles_exact() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, 0, math.pi / 2), (1, 0, 1, 0, 2, math.pi / 2, math.pi)])
+    table = arc_intersections(arcs)
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points[0], [0.5, math.sqrt(3) / 2], atol=1e-12)
+    assert table.angles[0] == pytest.approx(math.pi / 3, abs=1e-12)
+    assert table.phi_i[0] == pytest.approx(math.pi / 3, abs=1e-12)
+    assert table.phi_j[0] == pytest.approx(2 * math.pi / 3, abs=1e-12)
+
+
+def test_arc_intersections_keeps_both_points_of_a_pair_in_order() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, -1.2, 1.2), (1.2, 0, 1.2, 0, 2, 1.6, 4.6)])
+    table = arc_intersections(arcs)
+    assert len(table) == 2
+    assert np.all(table.i == 0) and np.all(table.j == 1)
+    assert np.all(np.diff(table.phi_i) > 0)
+    np.testing.assert_allclose(table.points[:, 0], 0.6, atol=1e-12)
+    np.testing.assert_allclose(np.sort(table.points[:, 1]), [-0.8, 0.8], atol=1e-12)
+
+
+def test_arc_intersections_drops_points_outside_either_interval() -> None:
+    # The circles cross at (0.5, +-0.866); arc 1 covers only the lower point.
+    arcs = _arcs([(0, 0, 0, 0, 2, -1.2, 1.2), (1, 0, 1, 0, 2, -math.pi, -math.pi / 2)])
+    table = arc_intersections(arcs)
+    assert len(table) == 1
+    assert table.points[0, 1] == pytest.approx(-math.sqrt(3) / 2)
+
+
+@SETTINGS
+@given(arc_pair((False, False)))
+def test_circle_circle_closed_form_matches_brute_force(arcs: ArcSet) -> None:
+    _compare_with_brute(arcs)
+
+
+@SETTINGS
+@given(arc_pair((False, False)))
+def test_numeric_method_agrees_with_closed_form_on_circles(arcs: ArcSet) -> None:
+    pairs = np.array([[0, 1]])
+    closed = _intersect(arcs, pairs, TOL)
+    numeric = _intersect(arcs, pairs, TOL, closed_form=False)
+    clear = closed.angles > 1e-3
+    assert len(numeric) == len(closed) or not np.all(clear)
+    for x in closed.points[clear]:
+        assert np.min(np.linalg.norm(numeric.points - x, axis=1)) < 1e-9
+
+
+# ---------------------------------------------------------------------- numeric method
+@SETTINGS
+@given(arc_pair((True, False)))
+def test_ellipse_circle_matches_brute_force(arcs: ArcSet) -> None:
+    table = _compare_with_brute(arcs)
+    assert np.all(np.abs(arcs.path_residual(table.points, table.j)) < 1e-9)
+
+
+@SETTINGS
+@given(arc_pair((False, True)))
+def test_circle_ellipse_matches_brute_force(arcs: ArcSet) -> None:
+    _compare_with_brute(arcs)
+
+
+@SETTINGS
+@given(arc_pair((True, True)))
+def test_ellipse_ellipse_matches_brute_force(arcs: ArcSet) -> None:
+    table = _compare_with_brute(arcs)
+    res = np.abs(arcs.path_residual(table.points, table.i))
+    res = np.maximum(res, np.abs(arcs.path_residual(table.points, table.j)))
+    assert np.all(res[table.angles > CLEAR_ANGLE] < 1e-9)
+
+
+@SETTINGS
+@given(st.sampled_from([(False, False), (True, False), (True, True)]).flatmap(arc_pair))
+def test_angles_equal_the_angle_between_normals(arcs: ArcSet) -> None:
+    table = arc_intersections(arcs, [[0, 1]])
+    _check_on_both(arcs, table)
+    np.testing.assert_allclose(table.angles, _normal_angles(arcs, table), atol=1e-6)
+
+
+def _tangent_circle(arcs: ArcSet, k: int, phi: float, radius: float, side: float) -> ArcSet:
+    """Arc ``k`` of ``arcs`` and a circular arc of ``radius`` tangent to it at ``phi``."""
+    q = arcs.points_at([phi], [k])[0]
+    dt, dr = q - arcs.tx_xy[k], q - arcs.rx_xy[k]
+    n = dt / np.linalg.norm(dt) + dr / np.linalg.norm(dr)
+    n /= np.linalg.norm(n)
+    c = q + side * radius * n
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    row0 = (*arcs.tx_xy[k], *arcs.rx_xy[k], arcs.path[k], arcs.phi_lo[k], arcs.phi_hi[k])
+    return _arcs([row0, (c[0], c[1], c[0], c[1], 2 * radius, toward - 0.3, toward + 0.2)])
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+@pytest.mark.parametrize("elliptic", [False, True])
+def test_tangent_arcs_touch_in_one_point(elliptic: bool, side: float) -> None:
+    base = _arcs([(0, 0, 0.2 if elliptic else 0, 0.05 if elliptic else 0, 3.0, 0.2, 1.0)])
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, side)
+    table = arc_intersections(arcs, [[0, 1]])
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points[0], base.points_at([0.55], [0])[0], atol=1e-5)
+    assert table.angles[0] < 1e-3
+
+
+@pytest.mark.parametrize("elliptic", [False, True])
+@pytest.mark.parametrize(("depth", "expect"), [(1e-3, 2), (1e-5, 2), (1e-6, 2), (1e-9, 1)])
+def test_near_tangent_crossings_give_two_points(elliptic: bool, depth: float, expect: int) -> None:
+    base = _arcs([(0, 0, 0.2 if elliptic else 0, 0.05 if elliptic else 0, 3.0, 0.2, 1.0)])
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, 1.0)
+    # Push the circle's centre towards the arc: it now crosses twice, close together.
+    c = arcs.tx_xy[1] + depth * (base.points_at([0.55], [0])[0] - arcs.tx_xy[1]) / 0.4
+    moved = _arcs(
+        [
+            (*arcs.tx_xy[0], *arcs.rx_xy[0], arcs.path[0], arcs.phi_lo[0], arcs.phi_hi[0]),
+            (c[0], c[1], c[0], c[1], arcs.path[1], arcs.phi_lo[1], arcs.phi_hi[1]),
+        ]
+    )
+    table = arc_intersections(moved, [[0, 1]])
+    # The two crossings are about 2 sqrt(2 depth / (1/1.5 + 1/0.4)) apart: 1.6 mm at
+    # depth 1e-6, 0.05 mm (closer than 3 tol, so merged) at 1e-9.
+    assert len(table) == expect
+    _check_on_both(moved, table)
+    assert np.all(np.abs(moved.path_residual(table.points, table.i)) < 1e-9)
+
+
+def test_numeric_method_handles_several_extrema_along_an_arc() -> None:
+    # A wide circular arc about the centre of an ellipse (foci (+-0.5, 0), a = 1): along
+    # the circle g has a minimum at 0, a maximum at pi/2 and a minimum at pi, with
+    # crossings at (+-x0, y0) in between. Only sampling finer than the extrema finds them.
+    arcs = _arcs([(0, 0, 0, 0, 2 * 0.93, -0.2, 2.9), (-0.5, 0, 0.5, 0, 2.0, 0.01, 3.1)])
+    table = arc_intersections(arcs)
+    x0 = math.sqrt((0.93**2 - 0.75) / 0.25)
+    expected = [[x0, math.sqrt(0.75 * (1 - x0**2))], [-x0, math.sqrt(0.75 * (1 - x0**2))]]
+    np.testing.assert_allclose(table.points, expected, atol=1e-9)
+
+
+# ---------------------------------------------------------------------- coincident arcs
+@pytest.mark.parametrize(
+    "rows",
+    [
+        [(0, 0, 0, 0, 2, 0, 1), (0, 0, 0, 0, 2, 0, 1)],  # identical circles
+        [(0, 0, 0, 0, 2, 0, 1), (0, 0, 0, 0, 2 + 1e-5, 0.5, 1.5)],  # same circle, overlap
+        [(0, 0, 0.2, 0, 2, 0, 1), (0, 0, 0.2, 0, 2, 0.2, 1.2)],  # same ellipse
+        [(0, 0, 0.2, 0, 2, 0.2, 1.2), (0.2, 0, 0, 0, 2, 0.4, 1.4)],  # foci swapped
+    ],
+)
+def test_coincident_arcs_are_skipped(rows: list[tuple[float, ...]]) -> None:
+    arcs = _arcs(rows)
+    assert len(arc_intersections(arcs, [[0, 1]])) == 0
+    assert len(arc_intersections(arcs)) == 0
+    graph = intersection_graph(arcs)
+    assert graph.number_of_nodes() == 2 and graph.number_of_edges() == 0
+
+
+def test_nearly_coincident_circles_still_cross() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, 1.0, 2.0), (1e-3, 0, 1e-3, 0, 2, 1.0, 2.0)])
+    table = arc_intersections(arcs)
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points[0], [5e-4, math.sqrt(1 - 2.5e-7)], atol=1e-9)
+    assert table.angles[0] == pytest.approx(1e-3, rel=1e-3)
+
+
+# ---------------------------------------------------------------------- candidate pairs
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_candidate_pairs_finds_every_truly_intersecting_pair(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m = 14
+    q = rng.uniform(-0.5, 0.5, (m, 2))
+    r = rng.uniform(0.3, 2.0, m)
+    th = rng.uniform(-math.pi, math.pi, m)
+    tx = q - r[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+    ell = rng.random(m) < 0.4
+    off = rng.uniform(0.02, 0.3, m)[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+    rx = np.where(ell[:, None], tx + off * rng.choice([-1, 1], (m, 1)), tx)
+    path = np.linalg.norm(q - tx, axis=1) + np.linalg.norm(q - rx, axis=1)
+    half = rng.uniform(0.1, 0.5, m)
+    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=th - half, phi_hi=th + half)
+    everything = np.column_stack(np.triu_indices(m, k=1))
+    truth = arc_intersections(arcs, everything)
+    far = np.ones(len(truth), dtype=bool)
+    for k in range(m):
+        on = (truth.i == k) | (truth.j == k)
+        far[on] &= ~_near_end(arcs, truth.points[on], k)
+    clear = truth.take(far & (truth.angles > CLEAR_ANGLE))
+    found = {tuple(p) for p in candidate_pairs(arcs).tolist()}
+    assert {(int(a), int(b)) for a, b in zip(clear.i, clear.j)} <= found
+    assert len(arc_intersections(arcs)) <= len(truth)
+
+
+def test_candidate_pairs_equal_the_bulk_strtree_query() -> None:
+    arcs = _layout(300, seed=3)
+    q = arcs.tree().query(arcs.geometry(), predicate="intersects")
+    q = q[:, q[0] < q[1]].T
+    expected = q[np.lexsort((q[:, 1], q[:, 0]))]
+    got = candidate_pairs(arcs)
+    assert got.dtype == np.int64 and got.shape[1] == 2
+    np.testing.assert_array_equal(got, expected)
+    assert np.all(got[:, 0] < got[:, 1])
+
+
+def test_candidate_pairs_leaves_geometry_unprepared() -> None:
+    import shapely
+
+    arcs = _layout(60, seed=1)
+    candidate_pairs(arcs)
+    assert not np.any(shapely.is_prepared(arcs.geometry()))
+
+
+def test_candidate_pairs_of_few_arcs() -> None:
+    assert candidate_pairs(_arcs([])).shape == (0, 2)
+    assert candidate_pairs(_arcs([(0, 0, 0, 0, 2, 0, 1)])).shape == (0, 2)
+
+
+# ---------------------------------------------------------------------- realistic maps
+def test_layout_intersections_are_accurate_and_complete() -> None:
+    arcs = _layout(400, seed=7)
+    assert np.any(arcs.kind == 1)
+    table = arc_intersections(arcs)
+    assert len(table) > 400
+    _check_on_both(arcs, table)
+    assert np.max(np.abs(arcs.path_residual(table.points, table.i))) < 1e-9
+    assert np.max(np.abs(arcs.path_residual(table.points, table.j))) < 1e-9
+    np.testing.assert_allclose(table.angles, _normal_angles(arcs, table), atol=1e-6)
+    key = np.lexsort((table.phi_i, table.j, table.i))
+    np.testing.assert_array_equal(key, np.arange(len(table)))
+    # The numeric method on every pair, circles included, agrees with the closed form.
+    pairs = candidate_pairs(arcs)
+    numeric = _intersect(arcs, pairs, TOL, closed_form=False)
+    assert len(numeric) == len(table)
+    np.testing.assert_allclose(numeric.points, table.points, atol=1e-8)
+
+
+def test_phi_is_unwrapped_across_pi() -> None:
+    p = np.array([math.cos(3.3), math.sin(3.3)])  # on the unit circle, polar angle 3.3 > pi
+    t, r = p + np.array([0.8, 0.0]), p + np.array([0.85, 0.05])
+    path = float(np.linalg.norm(p - t) + np.linalg.norm(p - r))
+    arcs = _arcs([(0, 0, 0, 0, 2, 2.8, 3.6), (*t, *r, path, math.pi - 0.3, math.pi + 0.3)])
+    table = arc_intersections(arcs)
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points[0], p, atol=1e-9)
+    assert table.phi_i[0] == pytest.approx(3.3, abs=1e-9)
+    assert arcs.phi_lo[1] <= table.phi_j[0] <= arcs.phi_hi[1]
+    assert arcs.phi_lo[0] <= table.phi_i[0] <= arcs.phi_hi[0]
+    assert table.phi_i[0] > math.pi
+    np.testing.assert_allclose(arcs.points_at(table.phi_i, table.i), table.points, atol=1e-9)
+
+
+# ---------------------------------------------------------------------- table
+def test_table_for_arc_and_take() -> None:
+    arcs = _arcs(
+        [
+            (0, 0, 0, 0, 2, 0, math.pi / 2),
+            (1, 0, 1, 0, 2, math.pi / 2, math.pi),
+            (0.2, 1.5, 0.2, 1.5, 1.6, -2.2, -1.0),
+        ]
+    )
+    table = arc_intersections(arcs)
+    assert len(table) >= 2
+    hits = table.for_arc(1)
+    assert len(hits) == int(np.sum((table.i == 1) | (table.j == 1)))
+    assert np.all(np.diff(hits.phi) >= 0)
+    np.testing.assert_allclose(arcs.points_at(hits.phi, np.full(len(hits), 1)), hits.points)
+    np.testing.assert_allclose(arcs.points_at(hits.phi_other, hits.other), hits.points)
+    sub = table.take(table.angles > 1.0)
+    assert len(sub) == int(np.sum(table.angles > 1.0))
+    with pytest.raises(ValueError):
+        table.points[0, 0] = 1.0
+    assert len(IntersectionTable.empty()) == 0
+
+
+def test_table_rejects_bad_rows() -> None:
+    with pytest.raises(ValueError, match="i < j"):
+        IntersectionTable(i=[1], j=[0], points=[[0, 0]], angles=[0], phi_i=[0], phi_j=[0])
+    with pytest.raises(ValueError, match="shape"):
+        IntersectionTable(i=[0], j=[1], points=[0, 0], angles=[0], phi_i=[0], phi_j=[0])
+
+
+def test_arc_intersections_rejects_bad_input() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, 0, 1.2), (1, 0, 1, 0, 2, 1.5, 3)])
+    with pytest.raises(ValueError, match="itself"):
+        arc_intersections(arcs, [[1, 1]])
+    with pytest.raises(ValueError, match="index arcs"):
+        arc_intersections(arcs, [[0, 2]])
+    with pytest.raises(ValueError, match="shape"):
+        arc_intersections(arcs, [0, 1, 1])
+    with pytest.raises(ValueError, match="tol"):
+        arc_intersections(arcs, tol=0.0)
+    assert len(arc_intersections(arcs, np.zeros((0, 2), dtype=int))) == 0
+    both = arc_intersections(arcs, [[1, 0], [0, 1]])
+    assert len(both) == len(arc_intersections(arcs, [[0, 1]])) == 1
+
+
+def test_arc_intersections_of_no_arcs() -> None:
+    assert len(arc_intersections(_arcs([]))) == 0
+    graph = intersection_graph(_arcs([]))
+    assert graph.number_of_nodes() == 0
+
+
+# ---------------------------------------------------------------------- graph
+def test_intersection_graph_has_every_arc_and_edge_attributes() -> None:
+    arcs = _layout(200, seed=5)
+    table = arc_intersections(arcs)
+    graph = intersection_graph(arcs, table=table)
+    assert isinstance(graph, nx.Graph)
+    assert sorted(graph.nodes) == list(range(len(arcs)))
+    pairs = {(int(a), int(b)) for a, b in zip(table.i, table.j)}
+    assert {tuple(sorted(e)) for e in graph.edges} == pairs
+    n_points = 0
+    for a, b, data in graph.edges(data=True):
+        i, j = min(a, b), max(a, b)
+        k = data["points"].shape[0]
+        n_points += k
+        assert data["points"].shape == (k, 2) and data["angles"].shape == (k,)
+        assert set(data["phi"]) == {i, j}
+        np.testing.assert_allclose(arcs.points_at(data["phi"][i], np.full(k, i)), data["points"])
+        np.testing.assert_allclose(arcs.points_at(data["phi"][j], np.full(k, j)), data["points"])
+    assert n_points == len(table)
+
+
+def test_intersection_graph_min_angle_filters_points_not_nodes() -> None:
+    arcs = _layout(200, seed=6)
+    table = arc_intersections(arcs)
+    theta = float(np.median(table.angles))
+    graph = intersection_graph(arcs, table=table, min_angle=theta)
+    assert graph.number_of_nodes() == len(arcs)
+    assert graph.graph["min_angle"] == theta
+    kept = table.take(table.angles >= theta)
+    assert graph.number_of_edges() == len({(a, b) for a, b in zip(kept.i, kept.j)})
+    assert sum(d["angles"].shape[0] for _, _, d in graph.edges(data=True)) == len(kept)
+    assert all(np.all(d["angles"] >= theta) for _, _, d in graph.edges(data=True))
+    isolated = set(range(len(arcs))) - set(kept.i.tolist()) - set(kept.j.tolist())
+    assert all(graph.degree[n] == 0 for n in isolated)
+    empty = intersection_graph(arcs, table=table, min_angle=math.pi)
+    assert empty.number_of_edges() == 0 and empty.number_of_nodes() == len(arcs)
+
+
+def test_intersection_graph_computes_the_table_itself() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, 0, math.pi / 2), (1, 0, 1, 0, 2, math.pi / 2, math.pi)])
+    graph = intersection_graph(arcs)
+    assert list(graph.edges) == [(0, 1)]
+    assert graph.edges[0, 1]["angles"][0] == pytest.approx(math.pi / 3)
+
+
+def test_intersection_graph_rejects_a_foreign_table() -> None:
+    arcs = _arcs([(0, 0, 0, 0, 2, 0, 1)])
+    table = IntersectionTable(i=[0], j=[3], points=[[0, 0]], angles=[0], phi_i=[0], phi_j=[0])
+    with pytest.raises(ValueError, match="only 1 arcs"):
+        intersection_graph(arcs, table=table)
+    with pytest.raises(ValueError, match="min_angle"):
+        intersection_graph(arcs, min_angle=math.nan)
