@@ -32,8 +32,12 @@ def bistatic_readings(draw):
     n = 5
     paths = draw(st.lists(st.floats(0.3, 12.0), min_size=n, max_size=n))
     return sm.Readings.from_robot(
-        sensors=sensors, t=np.zeros(n), tx=np.full(n, tx), rx=np.arange(n),
-        pose=np.tile([x, y, th], (n, 1)), path=paths,
+        sensors=sensors,
+        t=np.zeros(n),
+        tx=np.full(n, tx),
+        rx=np.arange(n),
+        pose=np.tile([x, y, th], (n, 1)),
+        path=paths,
     )
 
 
@@ -73,18 +77,30 @@ def test_missing_arcs_are_counted_not_raised(readings):
     st_ = arcs.stats
     assert st_.readings == len(readings)
     accounted = (
-        st_.arcs + st_.no_echo + st_.too_close + st_.invalid + st_.out_of_limits
-        + st_.degenerate + st_.no_common_beam
+        st_.arcs
+        + st_.no_echo
+        + st_.too_close
+        + st_.invalid
+        + st_.out_of_limits
+        + st_.degenerate
+        + st_.no_common_beam
     )
     assert accounted == len(readings)
     # a bistatic arc exists only where brute-force sampling finds a common-beam point
     hb = readings.sensors.half_beamwidth
     for k in np.flatnonzero(readings.valid & ~readings.monostatic):
         t, r = readings.tx_pose[k], readings.rx_pose[k]
-        one = sm.ArcSet.from_arrays(
-            tx_xy=[t[:2]], rx_xy=[r[:2]], path=[readings.path[k]],
-            phi_lo=[t[2] - hb], phi_hi=[t[2] + hb],
-        ) if readings.path[k] > np.hypot(*(r[:2] - t[:2])) else None
+        one = (
+            sm.ArcSet.from_arrays(
+                tx_xy=[t[:2]],
+                rx_xy=[r[:2]],
+                path=[readings.path[k]],
+                phi_lo=[t[2] - hb],
+                phi_hi=[t[2] + hb],
+            )
+            if readings.path[k] > np.hypot(*(r[:2] - t[:2]))
+            else None
+        )
         if one is None:
             continue
         ph = np.linspace(t[2] - hb, t[2] + hb, 20001)
@@ -111,8 +127,12 @@ def test_readings_without_a_position_give_no_arc():
     sensors = sm.SensorArray.preset("nomad200-front3")
     paths = [math.inf, -math.inf, math.nan, 40.0, 2.0]
     r = sm.Readings.from_robot(
-        sensors=sensors, t=np.zeros(5), tx=np.ones(5, int), rx=np.ones(5, int),
-        pose=np.zeros((5, 3)), path=paths,
+        sensors=sensors,
+        t=np.zeros(5),
+        tx=np.ones(5, int),
+        rx=np.ones(5, int),
+        pose=np.zeros((5, 3)),
+        path=paths,
     )
     arcs = sm.arcs_from_readings(r)
     assert arcs.source.tolist() == [4]
@@ -128,9 +148,15 @@ def test_degenerate_bistatic_path_is_counted():
     )
     assert focal < 0.3
     r2 = sm.Readings(
-        sensors=sensors, t=r.t, tx=r.tx, rx=r.rx, pose=r.pose, tx_pose=r.tx_pose,
+        sensors=sensors,
+        t=r.t,
+        tx=r.tx,
+        rx=r.rx,
+        pose=r.pose,
+        tx_pose=r.tx_pose,
         rx_pose=np.array([[r.tx_pose[0, 0] + 0.5, r.tx_pose[0, 1], 0.0]]),
-        path=r.path, doi=r.doi,
+        path=r.path,
+        doi=r.doi,
     )
     arcs = sm.arcs_from_readings(r2)
     assert len(arcs) == 0 and arcs.stats.degenerate == 1
@@ -138,8 +164,10 @@ def test_degenerate_bistatic_path_is_counted():
 
 def test_scalar_views_slices_and_geometry():
     arcs = sm.ArcSet.from_arrays(
-        tx_xy=[[0, 0], [1, 0], [2, 0]], path=[2.0, 3.0, 4.0],
-        phi_lo=[0.0, 0.1, 0.2], phi_hi=[0.4, 0.5, 0.6],
+        tx_xy=[[0, 0], [1, 0], [2, 0]],
+        path=[2.0, 3.0, 4.0],
+        phi_lo=[0.0, 0.1, 0.2],
+        phi_hi=[0.4, 0.5, 0.6],
     )
     assert arcs[-1].index == 2 and arcs[1].radius == 1.5
     sub = arcs[1:]

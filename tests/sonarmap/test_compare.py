@@ -38,7 +38,7 @@ def curved_rows():
 
 def test_compare_curved_surface_json_has_every_paper_method_and_key(curved_rows):
     names = {row["method"] for row in curved_rows}
-    assert PAPER_METHODS <= names
+    assert names >= PAPER_METHODS
     for row in curved_rows:
         assert set(row) == KEYS
         assert isinstance(row["params"], dict)
@@ -68,13 +68,29 @@ def test_compare_room_with_figure_in_under_a_minute(tmp_path, capsys):
 
 
 def test_sweep_balanced_selects_the_closest_cdr_pair(capsys):
-    assert main(["sweep", "curved-surface", "--method", "vt", "--param", "threshold=1:6",
-                 "--json"]) == 0
+    assert (
+        main(["sweep", "curved-surface", "--method", "vt", "--param", "threshold=1:6", "--json"])
+        == 0
+    )
     rows = json.loads(capsys.readouterr().out)
     assert [r["params"]["threshold"] for r in rows] == [1, 2, 3, 4, 5, 6]
     gaps = [abs(r["cdr_f"] - r["cdr_e"]) for r in rows]
-    assert main(["sweep", "curved-surface", "--method", "vt", "--param", "threshold=1:6",
-                 "--select", "balanced", "--json"]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "curved-surface",
+                "--method",
+                "vt",
+                "--param",
+                "threshold=1:6",
+                "--select",
+                "balanced",
+                "--json",
+            ]
+        )
+        == 0
+    )
     [chosen] = json.loads(capsys.readouterr().out)
     assert abs(chosen["cdr_f"] - chosen["cdr_e"]) == pytest.approx(min(gaps))
 
@@ -91,12 +107,18 @@ def test_map_then_evaluate_round_trip(tmp_path, capsys):
     assert row["mae_m"] is not None and math.isfinite(row["mae_m"])
 
 
-@pytest.mark.parametrize(("argv", "needle"), [
-    (["compare", "no-such-scenario"], "no-such-scenario"),
-    (["compare", "curved-surface", "--methods", "nope"], "no method named 'nope'"),
-    (["sweep", "curved-surface", "--method", "vt", "--param", "colour=1:2"], "unknown parameter"),
-    (["evaluate", "missing.map.npz", "--run", "curved-surface"], "missing.map.npz"),
-])
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["compare", "no-such-scenario"], "no-such-scenario"),
+        (["compare", "curved-surface", "--methods", "nope"], "no method named 'nope'"),
+        (
+            ["sweep", "curved-surface", "--method", "vt", "--param", "colour=1:2"],
+            "unknown parameter",
+        ),
+        (["evaluate", "missing.map.npz", "--run", "curved-surface"], "missing.map.npz"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_1(argv, needle, capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()

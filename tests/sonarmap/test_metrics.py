@@ -15,7 +15,9 @@ from sonarmap.metrics import cdr, evaluate, mae, truth_full_rays
 
 def _run(truth, spec, rays):
     sensors = sm.SensorArray.preset("nomad200-front3")
-    return sm.Run(name="hand", readings=sm.Readings.empty(sensors), grid=spec, doi=rays, truth=truth)
+    return sm.Run(
+        name="hand", readings=sm.Readings.empty(sensors), grid=spec, doi=rays, truth=truth
+    )
 
 
 def test_mae_of_three_points_at_known_distances_from_a_segment():
@@ -78,8 +80,12 @@ def test_mae_measures_to_the_environment_and_cdr_to_the_reference_profile():
     wall = LineString([(0.0, 2.5), (4.0, 2.5)])
     seen = LineString([(0.0, 2.5), (1.0, 2.5)])  # the reference sensor saw column 0 only
     run = sm.Run(
-        name="hand", readings=sm.Readings.empty(sm.SensorArray.preset("nomad200-front3")),
-        grid=spec, doi=rays, truth=seen, environment=wall,
+        name="hand",
+        readings=sm.Readings.empty(sm.SensorArray.preset("nomad200-front3")),
+        grid=spec,
+        doi=rays,
+        truth=seen,
+        environment=wall,
     )
     m = sm.Map(coords=[(3.5, 2.5)], provenance=sm.Provenance(method="pts"))
     assert evaluate(m, run).mae == pytest.approx(0.0)  # on a real surface

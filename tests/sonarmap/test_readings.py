@@ -43,10 +43,13 @@ def test_ring16_geometry():
     assert chord == pytest.approx(0.0899, abs=1e-4)  # "approximately 9 cm" (paper section 2)
 
 
-@pytest.mark.parametrize(("name", "headings"), [
-    ("nomad200-front3", [-22.5, 0.0, 22.5]),
-    ("nomad200-front5", [-45.0, -22.5, 0.0, 22.5, 45.0]),
-])
+@pytest.mark.parametrize(
+    ("name", "headings"),
+    [
+        ("nomad200-front3", [-22.5, 0.0, 22.5]),
+        ("nomad200-front5", [-45.0, -22.5, 0.0, 22.5, 45.0]),
+    ],
+)
 def test_front_arrays_are_the_front_of_the_ring(name, headings):
     arr = sm.SensorArray.preset(name)
     np.testing.assert_allclose(np.degrees(arr.mounts[:, 2]), headings, atol=1e-12)
@@ -63,7 +66,11 @@ def test_range_is_half_the_path_and_rep117_statuses_are_counted():
     np.testing.assert_array_equal(r.range[:1], [1.0])
     assert r.valid.tolist() == [True, False, False, False, False, False]
     assert r.status_counts() == {
-        "valid": 1, "no_echo": 1, "too_close": 1, "invalid": 1, "out_of_limits": 2,
+        "valid": 1,
+        "no_echo": 1,
+        "too_close": 1,
+        "invalid": 1,
+        "out_of_limits": 2,
     }
 
 
@@ -72,20 +79,29 @@ def test_negative_path_is_rejected_with_its_index():
         _readings([1.0, -1.0])
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"tx": np.array([0, 7])}, r"tx\[1\] = 7 is not a transducer index"),
-    ({"t": np.zeros(3)}, r"tx must have shape \(3,\)"),
-    ({"pose": np.zeros((2, 2))}, r"pose must have shape \(2, 3\)"),
-    ({"path": np.zeros(3)}, r"path must have shape \(2,\)"),
-    ({"tx": np.array([0.5, 1.0])}, "integer transducer indices"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"tx": np.array([0, 7])}, r"tx\[1\] = 7 is not a transducer index"),
+        ({"t": np.zeros(3)}, r"tx must have shape \(3,\)"),
+        ({"pose": np.zeros((2, 2))}, r"pose must have shape \(2, 3\)"),
+        ({"path": np.zeros(3)}, r"path must have shape \(2,\)"),
+        ({"tx": np.array([0.5, 1.0])}, "integer transducer indices"),
+    ],
+)
 def test_construction_says_what_is_wrong(kwargs, message):
     sensors = sm.SensorArray.preset("nomad200-front3")
-    base = dict(
-        sensors=sensors, t=np.zeros(2), tx=np.array([0, 1]), rx=np.array([0, 1]),
-        pose=np.zeros((2, 3)), tx_pose=np.zeros((2, 3)), rx_pose=np.zeros((2, 3)),
-        path=np.ones(2), doi=np.full(2, np.nan),
-    )
+    base = {
+        "sensors": sensors,
+        "t": np.zeros(2),
+        "tx": np.array([0, 1]),
+        "rx": np.array([0, 1]),
+        "pose": np.zeros((2, 3)),
+        "tx_pose": np.zeros((2, 3)),
+        "rx_pose": np.zeros((2, 3)),
+        "path": np.ones(2),
+        "doi": np.full(2, np.nan),
+    }
     base.update(kwargs)
     with pytest.raises(sm.ReadingsError, match=message):
         sm.Readings(**base)

@@ -22,7 +22,10 @@ def _cli(*args: str, pythonpath: Path | None = None, env: dict[str, str] | None 
         full["PYTHONPATH"] = os.pathsep.join([str(pythonpath), full.get("PYTHONPATH", "")])
     full.update(env or {})
     return subprocess.run(
-        [sys.executable, "-m", "sonarmap", *args], capture_output=True, text=True, env=full,
+        [sys.executable, "-m", "sonarmap", *args],
+        capture_output=True,
+        text=True,
+        env=full,
         timeout=120,
     )
 
@@ -48,7 +51,9 @@ def test_third_party_plugin_is_listed_beside_the_builtins():
 
 def test_plugins_can_be_disabled_by_name():
     res = _cli(
-        "methods", "--json", pythonpath=DATA / "thirdparty",
+        "methods",
+        "--json",
+        pythonpath=DATA / "thirdparty",
         env={"SONARMAP_DISABLE_PLUGINS": "thirdparty"},
     )
     assert res.returncode == 0, res.stderr
@@ -79,7 +84,10 @@ def test_duplicate_names_name_both_providers():
     pm = sm.plugin_manager(entry_points=False)
     pm.register(A(), name="alpha")
     pm.register(B(), name="beta")
-    with pytest.raises(sm.RegistryError, match="registered twice: by plugin '(alpha|beta)' and by plugin '(alpha|beta)'"):
+    with pytest.raises(
+        sm.RegistryError,
+        match=r"registered twice: by plugin '(alpha|beta)' and by plugin '(alpha|beta)'",
+    ):
         sm.load_registries(pm)
 
 
@@ -90,7 +98,9 @@ def test_a_hook_that_raises_names_the_plugin():
             raise RuntimeError("boom")
 
     pm = sm.plugin_manager(entry_points=False, plugins=[Bad()])
-    with pytest.raises(sm.PluginLoadError, match="failed in sonarmap_register_formats: RuntimeError: boom"):
+    with pytest.raises(
+        sm.PluginLoadError, match="failed in sonarmap_register_formats: RuntimeError: boom"
+    ):
         sm.load_registries(pm)
 
 
