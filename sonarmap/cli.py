@@ -126,11 +126,11 @@ def _write_json_or_table(args: argparse.Namespace, results: Any, *, key: str | N
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from sonarmap.arcs import arcs_from_readings
-    from sonarmap.compare import compare
+    from sonarmap.compare import compare, default_order
 
     reg = _registries()
     run = _load_run(args.scenario, seed=args.seed)
-    names = args.methods or reg.methods.names()
+    names = args.methods or default_order(reg.methods.names())
     arcs = arcs_from_readings(run.readings)
     results = compare(
         run,

@@ -26,6 +26,7 @@ __all__ = [
     "Result",
     "balanced",
     "compare",
+    "default_order",
     "format_table",
     "parse_range",
     "results_to_json",
@@ -76,6 +77,16 @@ class Result:
         }
 
 
+#: The paper's order of methods (Tables 1, 7, 8); other installed methods follow by name.
+PAPER_ORDER = ("pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf")
+
+
+def default_order(names: Iterable[str]) -> list[str]:
+    """``names`` in the paper's order, then any others alphabetically."""
+    known = [n for n in PAPER_ORDER if n in set(names)]
+    return known + sorted(set(names) - set(known))
+
+
 def context_for(run: Run, *, seed: int = 0) -> MethodContext:
     """The method context of a run (its grid, DOI rays and readings)."""
     return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=seed)
@@ -112,7 +123,7 @@ def compare(
     progress : callable, optional
         Wraps the iterable of names (e.g. ``tqdm``).
     """
-    chosen = list(names) if names is not None else methods.names()
+    chosen = list(names) if names is not None else default_order(methods.names())
     params = run.methods if overrides is None else overrides
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
     context = context_for(run, seed=seed)
