@@ -283,10 +283,15 @@ def test_ray_cells_brute_force_supercover(data: st.DataObject) -> None:
         for r in range(spec.shape[0]):
             for c in range(spec.shape[1]):
                 x0, y0 = spec.origin[0] + c * res, spec.origin[1] + r * res
+                # ray_cells treats a pass within 1e-9 cells of a corner as touching it
+                tol = 1e-9 * res
+                near = clip_to_cell(o, d, (x0 - tol, y0 - tol, x0 + res + tol, y0 + res + tol))
+                if near is None:
+                    continue
+                entry[(r, c)] = near[0]
                 span = clip_to_cell(o, d, (x0, y0, x0 + res, y0 + res))
                 if span is None:
                     continue
-                entry[(r, c)] = span[0]
                 if span[1] - span[0] > 1e-7 * res:  # crosses the interior clearly
                     mid = o + 0.5 * (span[0] + span[1]) * d
                     inner = (x0 + 1e-9 < mid[0] < x0 + res - 1e-9) and (
@@ -295,7 +300,7 @@ def test_ray_cells_brute_force_supercover(data: st.DataObject) -> None:
                     if inner:
                         must.add((r, c))
         # Every cell whose interior the ray crosses is there; nothing else
-        # than cells the ray touches; ordered by distance from the origin.
+        # than cells the ray touches (to 1e-9 cells); ordered by distance from the origin.
         assert must <= set(got)
         assert set(got) <= set(entry)
         dist = [entry[cell] for cell in got]

@@ -1,0 +1,13 @@
+"""Test-suite configuration shared by every test directory."""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import settings
+
+# CI runs the property tests on a fixed sequence of examples, so a submission's result does not
+# depend on the draw; locally they explore new examples on every run.
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
