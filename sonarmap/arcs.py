@@ -34,6 +34,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import Readings, wrap_angle
 
@@ -129,11 +130,7 @@ class Arc:
 
 
 def _as(a: ArrayLike, dtype: Any, shape: tuple[int, ...], name: str) -> NDArray[Any]:
-    arr = np.array(a, dtype=dtype, copy=True)
-    if arr.shape != shape:
-        raise ReadingsError(f"ArcSet.{name} must have shape {shape}, got {arr.shape}")
-    arr.flags.writeable = False
-    return arr
+    return frozen(a, dtype=dtype, shape=shape, name=name, owner="ArcSet", error=ReadingsError)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

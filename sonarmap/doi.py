@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.grid import GridSpec, ray_cells, vote_grid
 from sonarmap.readings import Readings, wrap_angle
@@ -62,14 +63,13 @@ class Rays:
     kind: str = "fixed"
 
     def __post_init__(self) -> None:
-        o = np.array(self.origins, dtype=np.float64).reshape(-1, 2)
-        a = wrap_angle(np.array(self.angles, dtype=np.float64).reshape(-1))
+        o = frozen(self.origins, dtype=np.float64, reshape=(-1, 2))
+        a = frozen(wrap_angle(np.asarray(self.angles, dtype=np.float64).reshape(-1)), copy=None)
         if a.shape[0] != o.shape[0]:
             raise ValueError(f"{o.shape[0]} ray origins but {a.shape[0]} angles")
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(a))):
             raise ValueError("ray origins and angles must be finite")
         for name, arr in (("origins", o), ("angles", a)):
-            arr.flags.writeable = False
             object.__setattr__(self, name, arr)
 
     def __len__(self) -> int:

@@ -79,6 +79,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap.arcs import DEFAULT_GEOMETRY_RESOLUTION, ArcSet
 from sonarmap.readings import wrap_angle
 
@@ -110,11 +111,7 @@ _TWO_PI = 2.0 * math.pi
 
 
 def _frozen(a: ArrayLike, dtype: Any, shape: tuple[int, ...], name: str) -> NDArray[Any]:
-    arr = np.array(a, dtype=dtype, copy=True)
-    if arr.shape != shape:
-        raise ValueError(f"IntersectionTable.{name} must have shape {shape}, got {arr.shape}")
-    arr.flags.writeable = False
-    return arr
+    return frozen(a, dtype=dtype, shape=shape, name=name, owner="IntersectionTable")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
+
 if TYPE_CHECKING:
     from sonarmap.arcs import ArcSet
     from sonarmap.doi import Rays
@@ -125,12 +127,6 @@ class GridSpec:
         return np.stack([x, y], axis=-1)
 
 
-def _frozen_int(a: ArrayLike) -> IntArray:
-    arr = np.array(a, dtype=np.int64, copy=True).reshape(-1)
-    arr.flags.writeable = False
-    return arr
-
-
 # ---------------------------------------------------------------------------- arcs -> cells
 
 
@@ -152,7 +148,9 @@ class ArcCells:
     col: IntArray
 
     def __post_init__(self) -> None:
-        arrays = {n: _frozen_int(getattr(self, n)) for n in ("arc", "row", "col")}
+        arrays = {
+            n: frozen(getattr(self, n), dtype=np.int64, reshape=-1) for n in ("arc", "row", "col")
+        }
         if len({a.shape for a in arrays.values()}) != 1:
             shapes = {n: a.shape for n, a in arrays.items()}
             raise ValueError(f"ArcCells arrays must have equal lengths, got {shapes}")
@@ -307,9 +305,9 @@ class RayCells:
     offsets: IntArray
 
     def __post_init__(self) -> None:
-        row = _frozen_int(self.row)
-        col = _frozen_int(self.col)
-        off = _frozen_int(self.offsets)
+        row = frozen(self.row, dtype=np.int64, reshape=-1)
+        col = frozen(self.col, dtype=np.int64, reshape=-1)
+        off = frozen(self.offsets, dtype=np.int64, reshape=-1)
         if row.shape != col.shape:
             raise ValueError(f"RayCells.row has {row.shape[0]} cells but col {col.shape[0]}")
         if off.shape[0] < 1 or off[0] != 0 or off[-1] != row.shape[0] or np.any(np.diff(off) < 0):

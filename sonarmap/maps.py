@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap._version import __version__
 from sonarmap.grid import GridSpec
 
@@ -85,12 +86,11 @@ class Landmarks:
     hits: NDArray[np.int64]
 
     def __post_init__(self) -> None:
-        xy = np.array(self.xy, dtype=np.float64).reshape(-1, 2)
+        xy = frozen(self.xy, dtype=np.float64, reshape=(-1, 2))
         n = xy.shape[0]
-        cov = np.array(self.cov, dtype=np.float64).reshape(n, 2, 2)
-        hits = np.array(self.hits, dtype=np.int64).reshape(n)
+        cov = frozen(self.cov, dtype=np.float64, reshape=(n, 2, 2))
+        hits = frozen(self.hits, dtype=np.int64, reshape=n)
         for name, a in (("xy", xy), ("cov", cov), ("hits", hits)):
-            a.flags.writeable = False
             object.__setattr__(self, name, a)
 
     def __len__(self) -> int:
@@ -129,26 +129,23 @@ class Map:
         if self.coords is None and self.grid is None:
             raise ValueError("a Map needs coords, a grid, or both")
         if self.coords is not None:
-            c = np.array(self.coords, dtype=np.float64).reshape(-1, 2)
+            c = frozen(self.coords, dtype=np.float64, reshape=(-1, 2))
             if not np.all(np.isfinite(c)):
                 raise ValueError("Map.coords must be finite")
-            c.flags.writeable = False
             object.__setattr__(self, "coords", c)
         if (self.grid is not None or self.layers) and self.spec is None:
             raise ValueError("a Map with a grid or layers needs its GridSpec")
         if self.grid is not None:
             assert self.spec is not None
-            g = np.array(self.grid, dtype=bool)
+            g = frozen(self.grid, dtype=bool)
             if g.shape != self.spec.shape:
                 raise ValueError(f"Map.grid has shape {g.shape}, spec says {self.spec.shape}")
-            g.flags.writeable = False
             object.__setattr__(self, "grid", g)
         layers = {}
         for name, layer in self.layers.items():
-            a = np.array(layer)
+            a = frozen(layer)
             if self.spec is None or a.shape != self.spec.shape:
                 raise ValueError(f"Map layer {name!r} does not match the grid shape")
-            a.flags.writeable = False
             layers[name] = a
         object.__setattr__(self, "layers", layers)
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap.errors import ReadingsError
 
 __all__ = [
@@ -55,12 +56,6 @@ def wrap_angle(angle: ArrayLike) -> FloatArray:
     a = np.asarray(angle, dtype=np.float64)
     wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     return np.asarray(wrapped, dtype=np.float64)
-
-
-def _frozen(a: NDArray[Any]) -> NDArray[Any]:
-    a = np.array(a, copy=True)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -198,7 +193,7 @@ class SensorArray:
             raise ReadingsError("mounts must be finite")
         m = m.copy()
         m[:, 2] = wrap_angle(m[:, 2])
-        object.__setattr__(self, "mounts", _frozen(m))
+        object.__setattr__(self, "mounts", frozen(m))
 
     @classmethod
     def preset(
@@ -371,7 +366,7 @@ class Readings:
             raise ReadingsError("doi must be finite or NaN")
         arrays["doi"] = np.where(np.isnan(arrays["doi"]), np.nan, wrap_angle(arrays["doi"]))
         for name, a in arrays.items():
-            object.__setattr__(self, name, _frozen(a))
+            object.__setattr__(self, name, frozen(a))
 
     @classmethod
     def from_robot(

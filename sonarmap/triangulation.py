@@ -41,6 +41,7 @@ from typing import Literal, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap._arrays import frozen
 from sonarmap.arcs import ArcKind, ArcSet
 from sonarmap.readings import Readings, wrap_angle
 
@@ -73,9 +74,8 @@ class TriangulationFailure(IntEnum):
 
 
 def _frozen(a: NDArray[G]) -> NDArray[G]:
-    out: NDArray[G] = np.ascontiguousarray(a)
-    out.flags.writeable = False
-    return out
+    # No copy: the arrays are the function's own (or the caller's, as given).
+    return frozen(a, copy=None, order="C")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

@@ -20,13 +20,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sonarmap.errors import FormatError
-from sonarmap.readings import wrap_angle
+from sonarmap.io import kind_of
+from sonarmap.readings import Readings, wrap_angle
 
 __all__ = [
     "from_json",
     "interpolate_poses",
+    "kind_to_write",
     "read_text",
     "reading",
+    "readings_of",
     "to_json",
 ]
 
@@ -61,6 +64,43 @@ def reading(
         where = f"{what}: " if what else ""
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise FormatError(f"{path}: {where}{detail}") from exc
+
+
+def readings_of(obj: Any, path: str | os.PathLike[str], holds: str) -> Readings:
+    """The readings to write: ``obj`` itself, or the readings of a Run.
+
+    Parameters
+    ----------
+    obj : Readings or Run
+        What the caller was asked to write.
+    path : path-like
+        The file to be written (first in the message, as given).
+    holds : str
+        What the format holds, as the start of the sentence, e.g. ``"ROS bags hold"``.
+
+    Raises
+    ------
+    FormatError
+        ``"{path}: {holds} readings, not a {type}"`` when ``obj`` has no readings.
+    """
+    readings = getattr(obj, "readings", obj)
+    if not isinstance(readings, Readings):
+        raise FormatError(f"{path}: {holds} readings, not a {type(obj).__name__}")
+    return readings
+
+
+def kind_to_write(obj: Any, path: str | os.PathLike[str]) -> str:
+    """:func:`~sonarmap.io.kind_of` ``obj``, or a :class:`FormatError` naming ``path``.
+
+    Raises
+    ------
+    FormatError
+        ``"{path}: cannot write a {type}"`` when ``obj`` is no Run, Readings, ArcSet or Map.
+    """
+    try:
+        return kind_of(obj)
+    except TypeError as exc:
+        raise FormatError(f"{path}: {exc}") from None
 
 
 def read_text(path: Path) -> str:

@@ -56,11 +56,11 @@ from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.errors import FormatError
 from sonarmap.grid import GridSpec
 from sonarmap.hookspecs import hookimpl
-from sonarmap.io import atomic_output, kind_of
+from sonarmap.io import atomic_output
 from sonarmap.maps import Landmarks, Map, Provenance
 from sonarmap.readings import Readings
 from sonarmap.run import Run
-from sonarmap_formats._common import from_json, read_text, reading, to_json
+from sonarmap_formats._common import from_json, kind_to_write, read_text, reading, to_json
 
 __all__ = ["FRAME", "GeoJSONFormat", "arc_features"]
 
@@ -291,10 +291,7 @@ class GeoJSONFormat:
             If ``obj`` is not a Run, Readings, ArcSet or Map.
         """
         p = Path(path)
-        try:
-            kind = kind_of(obj)
-        except TypeError as exc:
-            raise FormatError(f"{p}: {exc}") from None
+        kind = kind_to_write(obj, p)
         feats: list[dict[str, Any]] = []
         if kind == "map":
             feats = _map_features(obj)

@@ -40,11 +40,11 @@ from sonarmap.doi import Rays
 from sonarmap.errors import FormatError
 from sonarmap.grid import GridSpec
 from sonarmap.hookspecs import hookimpl
-from sonarmap.io import atomic_output, kind_of
+from sonarmap.io import atomic_output
 from sonarmap.maps import Landmarks, Map, Provenance
 from sonarmap.readings import Readings, SensorArray, TransducerModel
 from sonarmap.run import Run
-from sonarmap_formats._common import from_json, reading, to_json
+from sonarmap_formats._common import from_json, kind_to_write, reading, to_json
 
 __all__ = ["FORMAT_ID", "VERSION", "NativeFormat"]
 
@@ -334,10 +334,7 @@ class NativeFormat:
             that is not JSON-compatible, an object-dtype layer).
         """
         p = Path(path)
-        try:
-            kind = kind_of(obj)
-        except TypeError as exc:
-            raise FormatError(f"{p}: {exc}") from None
+        kind = kind_to_write(obj, p)
         w = _Writer(p)
         parts: dict[str, Callable[[Any, str], dict[str, Any]]] = {
             "run": w.run, "readings": w.readings, "arcs": w.arcs, "map": w.map,

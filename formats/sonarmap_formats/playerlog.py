@@ -44,7 +44,7 @@ from sonarmap.errors import FormatError
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
 from sonarmap.readings import Readings, SensorArray, TransducerModel
-from sonarmap_formats._common import interpolate_poses, read_text, reading
+from sonarmap_formats._common import interpolate_poses, read_text, reading, readings_of
 
 __all__ = ["PlayerLogFormat", "read_playerlog", "write_playerlog"]
 
@@ -268,10 +268,7 @@ class PlayerLogFormat:
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) as a Player log (see :func:`write_playerlog`)."""
-        readings = getattr(obj, "readings", obj)
-        if not isinstance(readings, Readings):
-            raise FormatError(f"{path}: Player logs hold readings, not a {type(obj).__name__}")
-        write_playerlog(readings, path)
+        write_playerlog(readings_of(obj, path, "Player logs hold"), path)
 
 
 @hookimpl

@@ -61,7 +61,7 @@ from sonarmap.errors import FormatError
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
-from sonarmap_formats._common import interpolate_poses, reading
+from sonarmap_formats._common import interpolate_poses, reading, readings_of
 
 __all__ = ["RosbagFormat", "read_bag", "write_bag"]
 
@@ -577,10 +577,7 @@ class RosbagFormat:
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) as a bag (see :func:`write_bag`)."""
-        readings = getattr(obj, "readings", obj)
-        if not isinstance(readings, Readings):
-            raise FormatError(f"{path}: ROS bags hold readings, not a {type(obj).__name__}")
-        write_bag(readings, path)
+        write_bag(readings_of(obj, path, "ROS bags hold"), path)
 
 
 @hookimpl

@@ -46,7 +46,7 @@ from sonarmap.errors import FormatError
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
-from sonarmap_formats._common import reading
+from sonarmap_formats._common import reading, readings_of
 
 __all__ = ["COLUMNS", "VERSION", "TabularFormat"]
 
@@ -401,9 +401,7 @@ class TabularFormat:
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) to ``path``, atomically."""
         p = Path(path)
-        readings = getattr(obj, "readings", obj)
-        if not isinstance(readings, Readings):
-            raise FormatError(f"{p}: the tabular format holds readings, not a {type(obj).__name__}")
+        readings = readings_of(obj, p, "the tabular format holds")
         write_readings(readings, p, delimiter=self._delimiter(p))
 
 

@@ -30,6 +30,8 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry.base import BaseGeometry
 
+from sonarmap._arrays import frozen
+
 __all__ = ["Environment", "occluded"]
 
 FloatArray = NDArray[np.float64]
@@ -39,12 +41,6 @@ BoolArray = NDArray[np.bool_]
 #: Legs shorter than this fraction of a millimetre at either end do not count
 #: as hitting the surface they start or end on.
 _END_TOL = 1e-7
-
-
-def _frozen(a: ArrayLike, dtype: type = np.float64) -> NDArray[np.generic]:
-    arr: NDArray[np.generic] = np.array(a, dtype=dtype, copy=True)
-    arr.flags.writeable = False
-    return arr
 
 
 def _lines_of(geom: BaseGeometry) -> list[FloatArray]:
@@ -118,7 +114,7 @@ class Environment:
         cyl = np.asarray(self.cylinders, dtype=np.float64).reshape(-1, 3)
         if np.any(~np.isfinite(cyl)) or np.any(cyl[:, 2] <= 0):
             raise ValueError("cylinders need finite centres and positive radii")
-        object.__setattr__(self, "cylinders", _frozen(cyl))
+        object.__setattr__(self, "cylinders", frozen(cyl, dtype=np.float64))
         a_list: list[FloatArray] = []
         b_list: list[FloatArray] = []
         chain_prev: list[int] = []  # index of the previous segment along the polyline
@@ -142,8 +138,8 @@ class Environment:
         u = d / np.where(length > 0, length, 1.0)[:, None]
         n = np.column_stack([-u[:, 1], u[:, 0]])
         for name, arr in (("seg_a", a), ("seg_b", b), ("seg_u", u), ("seg_n", n)):
-            object.__setattr__(self, name, _frozen(arr))
-        object.__setattr__(self, "seg_len", _frozen(length))
+            object.__setattr__(self, name, frozen(arr, dtype=np.float64))
+        object.__setattr__(self, "seg_len", frozen(length, dtype=np.float64))
         self._build_vertices(a, b, u, n, np.asarray(chain_prev, dtype=np.int64))
 
     def _build_vertices(
@@ -178,14 +174,14 @@ class Environment:
                         n1[v], n2[v] = n[i], n[j]
                         continue
             pairs.extend((i, j) for i in segs for j in segs if i != j)
-        object.__setattr__(self, "vert_xy", _frozen(xy))
-        object.__setattr__(self, "vert_smooth", _frozen(smooth, bool))
-        object.__setattr__(self, "vert_n1", _frozen(n1))
-        object.__setattr__(self, "vert_n2", _frozen(n2))
+        object.__setattr__(self, "vert_xy", frozen(xy, dtype=np.float64))
+        object.__setattr__(self, "vert_smooth", frozen(smooth, dtype=bool))
+        object.__setattr__(self, "vert_n1", frozen(n1, dtype=np.float64))
+        object.__setattr__(self, "vert_n2", frozen(n2, dtype=np.float64))
         object.__setattr__(
             self,
             "corner_pairs",
-            _frozen(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), np.int64),
+            frozen(pairs, dtype=np.int64, reshape=(-1, 2)),
         )
 
     # ------------------------------------------------------------------ constructors

@@ -1,8 +1,9 @@
-"""Shared builders for the grid-method tests (exposed through the ``gm`` fixture)."""
+"""Shared builders for the method tests (exposed through the ``gm`` fixture)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from types import ModuleType, SimpleNamespace
 from typing import Any
 
@@ -119,6 +120,49 @@ def wall_readings(
     )
 
 
+#: The specular wall and the pole of :func:`wall_pole_pass`.
+WALL = shapely.LineString([(-2.0, 1.0), (0.4, 1.0)])
+POLE = (1.4, 0.7)
+
+
+def wall_pole_pass(
+    *,
+    sigma: float = 0.0,
+    seed: int = 0,
+    poles: Sequence[tuple[float, float]] = (POLE,),
+    wall: bool = True,
+) -> tuple[Readings, np.ndarray]:
+    """A robot driving along +x (2.5 cm steps), front-3 sensors facing +y, past a wall at
+    y = 1 (x in [-2, 0.4], specular; :data:`WALL`, left out unless ``wall``) and thin
+    poles (point targets; by default one, :data:`POLE`). Ranges get Gaussian noise
+    ``sigma`` (metres, seeded by ``seed``).
+
+    Returns the readings and a label per reading: 0 no echo, 1 wall, 2 + k pole k.
+    """
+    xs = np.arange(-1.5, 2.5, 0.025)
+    sensors = SensorArray.preset("nomad200-front3")
+    n = len(sensors)
+    pose = np.repeat(np.column_stack([xs, 0.0 * xs, np.full_like(xs, math.pi / 2)]), n, axis=0)
+    tx = np.tile(np.arange(n), xs.shape[0])
+    w = sensors.world_poses(pose, tx)
+    hb = sensors.half_beamwidth
+    seen = (np.abs(sm.wrap_angle(math.pi / 2 - w[:, 2])) <= hb) & (w[:, 0] >= -2.0)
+    seen &= (w[:, 0] <= 0.4) & wall
+    ranges = [np.where(seen, 1.0 - w[:, 1], np.inf)]
+    for pole in poles:
+        d = np.asarray(pole) - w[:, :2]
+        pole_seen = np.abs(sm.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - w[:, 2])) <= hb
+        ranges.append(np.where(pole_seen, np.hypot(d[:, 0], d[:, 1]), np.inf))
+    rs = np.stack(ranges)
+    r = rs.min(axis=0)
+    label = np.where(np.isinf(r), 0, 1 + np.argmin(rs, axis=0))
+    r = r + sigma * np.random.default_rng(seed).standard_normal(r.shape)
+    readings = Readings.from_robot(
+        sensors=sensors, t=0.04 * np.arange(tx.shape[0]), tx=tx, rx=tx, pose=pose, path=2 * r
+    )
+    return readings, label
+
+
 def context(
     spec: GridSpec = SMALL,
     *,
@@ -165,6 +209,9 @@ def gm() -> SimpleNamespace:
         column_rays=column_rays,
         random_run=random_run,
         wall_readings=wall_readings,
+        WALL=WALL,
+        POLE=POLE,
+        wall_pole_pass=wall_pole_pass,
         context=context,
         registered=registered,
         scenario=scenario,

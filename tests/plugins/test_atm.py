@@ -149,46 +149,15 @@ def test_auto_min_angle_is_the_median_intersection_angle():
 
 
 # ------------------------------------------------------------------ a pass along a wall and a pole
-WALL = shapely.LineString([(-2.0, 1.0), (0.4, 1.0)])
-POLE = (1.4, 0.7)
-
-
-def wall_pole_pass(*, sigma: float = 0.0, seed: int = 0) -> tuple[sm.Readings, np.ndarray]:
-    """A robot driving along +x (2.5 cm steps), front-3 sensors facing +y, past a wall at
-    y = 1 (x in [-2, 0.4], specular) and a thin pole (a point target) at (1.4, 0.7).
-
-    Returns the readings and a label per reading: 0 no echo, 1 wall, 2 pole.
-    """
-    xs = np.arange(-1.5, 2.5, 0.025)
-    sensors = sm.SensorArray.preset("nomad200-front3")
-    n = len(sensors)
-    pose = np.repeat(np.column_stack([xs, 0.0 * xs, np.full_like(xs, math.pi / 2)]), n, axis=0)
-    tx = np.tile(np.arange(n), xs.shape[0])
-    w = sensors.world_poses(pose, tx)
-    hb = sensors.half_beamwidth
-    wall_seen = (np.abs(sm.wrap_angle(math.pi / 2 - w[:, 2])) <= hb) & (w[:, 0] >= -2.0)
-    wall_seen &= w[:, 0] <= 0.4
-    r_wall = np.where(wall_seen, 1.0 - w[:, 1], np.inf)
-    d = np.asarray(POLE) - w[:, :2]
-    pole_seen = np.abs(sm.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - w[:, 2])) <= hb
-    r_pole = np.where(pole_seen, np.hypot(d[:, 0], d[:, 1]), np.inf)
-    r = np.minimum(r_wall, r_pole)
-    label = np.where(np.isinf(r), 0, np.where(r_pole < r_wall, 2, 1))
-    r = r + sigma * np.random.default_rng(seed).standard_normal(r.shape)
-    readings = sm.Readings.from_robot(
-        sensors=sensors, t=0.04 * np.arange(tx.shape[0]), tx=tx, rx=tx, pose=pose, path=2 * r
-    )
-    return readings, label
-
-
-def test_atm_mod_points_lie_on_the_wall_noise_free():
-    readings, label = wall_pole_pass()
+# (gm.wall_pole_pass, tests/plugins/conftest.py)
+def test_atm_mod_points_lie_on_the_wall_noise_free(gm):
+    readings, label = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     table = arc_intersections(arcs)
     pts, arc = atm.atm_points(arcs, table, min_angle=math.radians(5.0), variant="mod")
     on_wall = label[arcs.source[arc]] == 1
     assert on_wall.sum() >= 50
-    d_wall = shapely.distance(shapely.points(pts[on_wall]), WALL)
+    d_wall = shapely.distance(shapely.points(pts[on_wall]), gm.WALL)
     assert d_wall.max() < 0.01
     # The original variant keeps the mid-points of arcs without support too; with this
     # geometry every wall arc has support, so its wall points are as good.
@@ -208,8 +177,8 @@ def test_atm_config_takes_degrees_and_auto():
         configure(method, {"min_angle": "median"})
 
 
-def test_atm_build_returns_points_inside_the_grid_with_provenance():
-    readings, _ = wall_pole_pass()
+def test_atm_build_returns_points_inside_the_grid_with_provenance(gm):
+    readings, _ = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     small = GridSpec(origin=(-3.0, 0.0), resolution=0.01, shape=(300, 300))  # x < 0 only
     for name in ("atm_org", "atm_mod"):

@@ -196,41 +196,9 @@ def test_fuse_by_reading_counts_and_spreads(pairs, seed):
 
 
 # ------------------------------------------------------------------ a pass along a wall and a pole
-POLE = (1.4, 0.7)
-
-
-def wall_pole_pass(*, sigma: float = 0.0, seed: int = 0, poles=(POLE,), wall: bool = True):
-    """A robot driving along +x (2.5 cm steps), front-3 sensors facing +y, past a wall at
-    y = 1 (x in [-2, 0.4], specular) and thin poles (point targets).
-
-    Returns the readings and a label per reading: 0 no echo, 1 wall, 2 + k pole k.
-    """
-    xs = np.arange(-1.5, 2.5, 0.025)
-    sensors = sm.SensorArray.preset("nomad200-front3")
-    n = len(sensors)
-    pose = np.repeat(np.column_stack([xs, 0.0 * xs, np.full_like(xs, math.pi / 2)]), n, axis=0)
-    tx = np.tile(np.arange(n), xs.shape[0])
-    w = sensors.world_poses(pose, tx)
-    hb = sensors.half_beamwidth
-    seen = (np.abs(sm.wrap_angle(math.pi / 2 - w[:, 2])) <= hb) & (w[:, 0] >= -2.0)
-    seen &= (w[:, 0] <= 0.4) & wall
-    ranges = [np.where(seen, 1.0 - w[:, 1], np.inf)]
-    for pole in poles:
-        d = np.asarray(pole) - w[:, :2]
-        pole_seen = np.abs(sm.wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - w[:, 2])) <= hb
-        ranges.append(np.where(pole_seen, np.hypot(d[:, 0], d[:, 1]), np.inf))
-    rs = np.stack(ranges)
-    r = rs.min(axis=0)
-    label = np.where(np.isinf(r), 0, 1 + np.argmin(rs, axis=0))
-    r = r + sigma * np.random.default_rng(seed).standard_normal(r.shape)
-    readings = sm.Readings.from_robot(
-        sensors=sensors, t=0.04 * np.arange(tx.shape[0]), tx=tx, rx=tx, pose=pose, path=2 * r
-    )
-    return readings, label
-
-
-def test_tbf_classifies_pole_readings_edge_like_and_wall_readings_not():
-    readings, label = wall_pole_pass()
+# (gm.wall_pole_pass, tests/plugins/conftest.py)
+def test_tbf_classifies_pole_readings_edge_like_and_wall_readings_not(gm):
+    readings, label = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     result = tbf.analyse(arcs, tbf.TBFConfig(), readings=readings)
     lab = label[arcs.source[result.arc]]
@@ -240,24 +208,24 @@ def test_tbf_classifies_pole_readings_edge_like_and_wall_readings_not():
     assert result.edge[pole].all()
     assert not result.edge[wall].any()
     # Noise-free, the pole readings triangulate onto the pole itself.
-    assert np.abs(result.fused.points[pole] - POLE).max() < 1e-9
+    assert np.abs(result.fused.points[pole] - gm.POLE).max() < 1e-9
     # The mean-based spread of research/algorithms.md is weaker at the ends of the wall,
     # where a reading has partners on one side only.
     weaker = tbf.analyse(arcs, tbf.TBFConfig(deviation="mean"), readings=readings)
     assert weaker.edge[pole].all() and 0 < weaker.edge[wall].sum() < wall.sum() / 4
 
 
-def test_tbf_maps_all_triangulation_points_or_only_edges():
-    readings, _ = wall_pole_pass()
+def test_tbf_maps_all_triangulation_points_or_only_edges(gm):
+    readings, _ = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     method = tbf.TBF()
     ctx = MethodContext(spec=WORLD, readings=readings)
     every = method.build(arcs, method.default_config(), context=ctx)
     edges = method.build(arcs, tbf.TBFConfig(edges_only=True), context=ctx)
     assert len(edges.coords) < len(every.coords)
-    assert np.abs(edges.coords - POLE).max() < 1e-9
+    assert np.abs(edges.coords - gm.POLE).max() < 1e-9
     # Wall points sit at most the sagitta of the widest baseline in front of the wall.
-    wall_points = every.coords[np.abs(every.coords - POLE).max(axis=1) > 1e-6]
+    wall_points = every.coords[np.abs(every.coords - gm.POLE).max(axis=1) > 1e-6]
     assert len(wall_points) >= 50
     assert np.all(np.abs(wall_points[:, 1] - 1.0) < 0.02)
     assert every.landmarks is None
@@ -265,8 +233,8 @@ def test_tbf_maps_all_triangulation_points_or_only_edges():
     assert len(strict.coords) < len(every.coords)
 
 
-def test_tbf_uses_only_the_sliding_window():
-    readings, _ = wall_pole_pass()
+def test_tbf_uses_only_the_sliding_window(gm):
+    readings, _ = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     narrow = tbf.analyse(arcs, tbf.TBFConfig(columns=4), readings=readings)
     wide = tbf.analyse(arcs, tbf.TBFConfig(columns=20), readings=readings)
@@ -277,8 +245,8 @@ def test_tbf_uses_only_the_sliding_window():
     assert narrow.fused.n_t.sum() < wide.fused.n_t.sum()
 
 
-def test_tbf_without_readings_groups_the_arcs_in_their_own_order():
-    readings, label = wall_pole_pass()
+def test_tbf_without_readings_groups_the_arcs_in_their_own_order(gm):
+    readings, label = gm.wall_pole_pass()
     arcs = sm.arcs_from_readings(readings)
     result = tbf.analyse(arcs, tbf.TBFConfig(), readings=None)
     # Each scan is a run of arcs with increasing transmitter index.
@@ -290,12 +258,12 @@ def test_tbf_without_readings_groups_the_arcs_in_their_own_order():
     assert result.edge[lab == 2].all() and not result.edge[lab == 1].any()
 
 
-def test_tbf_tracker_landmarks_beat_the_raw_edge_points_on_a_noisy_run():
+def test_tbf_tracker_landmarks_beat_the_raw_edge_points_on_a_noisy_run(gm):
     poles = [(-1.0, 0.8), (-0.2, 0.55), (0.6, 0.9), (1.5, 0.7)]
     truth = np.asarray(poles)
     raw_sq, lm_sq = [], []
     for seed in range(3):
-        readings, _ = wall_pole_pass(sigma=0.005, seed=seed, poles=poles, wall=False)
+        readings, _ = gm.wall_pole_pass(sigma=0.005, seed=seed, poles=poles, wall=False)
         arcs = sm.arcs_from_readings(readings)
         config = tbf.TBFConfig(range_sigma=0.005, edges_only=True, track=True)
         m = tbf.TBF().build(arcs, config, context=MethodContext(spec=WORLD, readings=readings))
