@@ -259,8 +259,19 @@ class _Table:
             raise self.fail(unknown[0], "unknown key")
 
 
+#: The tables and keys a scenario file may have at its top level (design.md section 6.1).
+_TOP_LEVEL = (
+    "name", "description", "seed", "sensor", "array", "environment", "noise", "physics",
+    "motion", "grid", "doi", "methods",
+)  # fmt: skip
+
+
 def _parse(data: Mapping[str, Any], source: str) -> Scenario:
     top = _Table(data, source, "")
+    # A misspelt table or key often causes a later "is required"; name it first.
+    unknown = sorted(set(map(str, data)) - set(_TOP_LEVEL))
+    if unknown:
+        raise top.fail(unknown[0], f"unknown key (expected one of: {', '.join(_TOP_LEVEL)})")
     name = top.string("name")
     if not name.strip():
         raise top.fail("name", "must not be empty")

@@ -151,3 +151,11 @@ def test_import_sonarmap_does_not_import_the_simulator():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]
+
+
+def test_an_unknown_top_level_key_is_named_before_what_it_left_missing(tmp_path):
+    # "enviroment" misspelt: the file has no environment, but the typo is the error to report
+    text = MINIMAL.replace("[environment]", "[enviroment]")
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match=r": enviroment: unknown key \(expected one of: name"):
+        load_scenario(path)
