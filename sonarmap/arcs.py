@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any, overload
+from typing import Any, Literal, overload
 
 import numpy as np
 import shapely
@@ -523,7 +523,12 @@ def _bistatic_interval(
     return np.asarray(lo), np.asarray(hi)
 
 
-def arcs_from_readings(readings: Readings, *, half_beamwidth: float | None = None) -> ArcSet:
+def arcs_from_readings(
+    readings: Readings,
+    *,
+    half_beamwidth: float | None = None,
+    bistatic_span: Literal["both", "transmitter"] = "both",
+) -> ArcSet:
     """Turn readings into arcs: the ultrasonic arc map (paper section 2).
 
     Monostatic valid readings become circular arcs centred on the transducer,
@@ -540,6 +545,14 @@ def arcs_from_readings(readings: Readings, *, half_beamwidth: float | None = Non
         The readings.
     half_beamwidth : float, optional
         Half-angle of the arcs, in radians; the transducer's nominal value by default.
+    bistatic_span : {"both", "transmitter"}
+        Which part of an ellipse is the arc. ``"both"`` (default): inside the
+        nominal beams of the transmitter and of the receiver, the only place a
+        reflector can be under the nominal cone. ``"transmitter"``: inside the
+        transmitter's beam only. The paper does not say which it drew; its
+        curved-surface UAM has more arcs (350) than firings (305), so it kept
+        some elliptical arcs that the nominal beams of adjacent Nomad sensors
+        (which meet only beyond about 2 m) rule out.
 
     Returns
     -------
@@ -563,7 +576,9 @@ def arcs_from_readings(readings: Readings, *, half_beamwidth: float | None = Non
     lo = np.full(cand.shape[0], -hb)
     hi = np.full(cand.shape[0], hb)
     bi = bistatic[cand]
-    if np.any(bi):
+    if bistatic_span not in ("both", "transmitter"):
+        raise ValueError(f"bistatic_span must be 'both' or 'transmitter', got {bistatic_span!r}")
+    if bistatic_span == "both" and np.any(bi):
         blo, bhi = _bistatic_interval(
             t_xy[cand[bi]], r_xy[cand[bi]], readings.path[cand[bi]], psi_t[bi], psi_r[bi], hb
         )

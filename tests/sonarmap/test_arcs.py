@@ -202,3 +202,21 @@ def test_ellipse_tangent_matches_finite_difference(f, ratio, phi):
     p0 = arcs.points_at([phi - h], [0])
     fd = (p1 - p0) / np.linalg.norm(p1 - p0)
     np.testing.assert_allclose(arcs.tangents_at([phi], [0]), fd, atol=1e-5)
+
+
+@SETTINGS
+@given(bistatic_readings())
+def test_transmitter_span_keeps_every_ellipse_across_the_transmitter_beam(readings):
+    both = sm.arcs_from_readings(readings)
+    tx_only = sm.arcs_from_readings(readings, bistatic_span="transmitter")
+    usable = readings.valid & (
+        readings.path > np.linalg.norm(readings.rx_pose[:, :2] - readings.tx_pose[:, :2], axis=1)
+    )
+    assert tx_only.source.tolist() == np.flatnonzero(usable).tolist()
+    np.testing.assert_allclose(tx_only.phi_hi - tx_only.phi_lo, 2 * HB)
+    # the common-beam arc is a part of the transmitter-beam arc
+    where = {int(s): k for k, s in enumerate(tx_only.source)}
+    for k, src in enumerate(both.source):
+        j = where[int(src)]
+        lo = sm.wrap_angle(both.phi_lo[k] - tx_only.phi_lo[j])
+        assert lo >= -1e-9 and lo + (both.phi_hi[k] - both.phi_lo[k]) <= 2 * HB + 1e-9
