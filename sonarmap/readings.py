@@ -365,8 +365,11 @@ class Readings:
         if np.any(np.isinf(arrays["doi"])):
             raise ReadingsError("doi must be finite or NaN")
         arrays["doi"] = np.where(np.isnan(arrays["doi"]), np.nan, wrap_angle(arrays["doi"]))
+        # tx, rx (astype), the poses (copied to wrap headings) and doi (np.where) are new
+        # arrays already; only t and path may still share memory with the caller's.
+        fresh = {"tx", "rx", "pose", "tx_pose", "rx_pose", "doi"}
         for name, a in arrays.items():
-            object.__setattr__(self, name, frozen(a))
+            object.__setattr__(self, name, frozen(a, copy=None if name in fresh else True))
 
     @classmethod
     def from_robot(

@@ -121,3 +121,24 @@ def test_arrays_are_read_only_and_equality_is_by_value():
 def test_unknown_presets_list_the_choices():
     with pytest.raises(sm.ReadingsError, match="choose from: nomad200-front3"):
         sm.SensorArray.preset("pioneer")
+
+
+def test_readings_never_share_memory_with_the_callers_arrays():
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    t, path, pose = np.zeros(2), np.ones(2), np.zeros((2, 3))
+    tx, doi = np.array([0, 1]), np.zeros(2)
+    r = sm.Readings(
+        sensors=sensors,
+        t=t,
+        tx=tx,
+        rx=tx,
+        pose=pose,
+        tx_pose=pose,
+        rx_pose=pose,
+        path=path,
+        doi=doi,
+    )
+    t[0], path[0], pose[0, 0], tx[0], doi[0] = 5.0, 9.0, 3.0, 2, 1.0
+    assert r.t[0] == 0.0 and r.path[0] == 1.0 and r.pose[0, 0] == 0.0
+    assert r.tx[0] == 0 and r.doi[0] == 0.0
+    assert pose.flags.writeable and tx.flags.writeable  # the caller's arrays stay writable
