@@ -22,6 +22,7 @@ import numpy as np
 
 import sonarmap as sm
 from sonarmap.compare import Result, balanced, compare, sweep
+from sonarmap.metrics import truth_full_rays
 from sonarmap.plot import save_compare_figure, save_sweep_figure
 
 DOCS = Path(__file__).resolve().parent
@@ -219,17 +220,28 @@ def main() -> int:
         "",
         "## The runs",
         "",
-        "| scenario | paper arcs | our arcs | readings | grid | DOI rays |",
-        "|---|---|---|---|---|---|",
+        "| scenario | paper arcs | our arcs | readings | grid | DOI rays | full / empty rays |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, run in runs.items():
         g = run.grid
+        full = truth_full_rays(run.truth, g, run.doi)
         lines.append(
             f"| {name} | {PAPER_ARCS[name]} | {len(arcs[name])} | {len(run.readings)} "
             f"| {g.shape[1]}×{g.shape[0]} of {g.resolution * 100:g} cm | "
-            f"{len(run.doi)} ({run.doi.kind}) |"
+            f"{len(run.doi)} ({run.doi.kind}) | {int(full.sum())} / {int((~full).sum())} |"
         )
-    lines.append("")
+    lines += [
+        "",
+        "In the paper about 14 % of the room's DOIs were empty in the structured-light reference",
+        "(from Table 2 at threshold 1: 1 − (0.906 − 0.348)/(1 − 0.348)); in our room replicas",
+        "only the rays through the doorway are, so **CDR_E is not informative on the rooms** and",
+        "every method scores the same few rays (docs/simulator.md explains why we do not fake the",
+        "reference's gaps). CDR_F and CDR_O there are dominated by full rays. MAE is measured to",
+        "the whole environment inside the grid, CDR to the reference profile (see",
+        "`sonarmap.metrics.evaluate`).",
+        "",
+    ]
 
     t1 = _run_paper_rows(runs["curved-surface"], methods, TABLE1)
     t7 = _run_paper_rows(runs["room"], methods, TABLE7)

@@ -86,6 +86,7 @@ def figure(name: str, out: Path) -> dict[str, object]:
         "elliptical": m["arcs_elliptical"],
         "in_grid": m["arcs_in_grid"],
         "truth_m": round(float(shapely.length(run.truth)), 2),
+        "in_view_m": round(m["surface_in_view_m"], 2),
         "arcs_per_m": round(m["arcs_per_m"], 1),
         "paper": PAPER_ARCS.get(name, "-"),
     }
@@ -95,15 +96,17 @@ def main(argv: list[str]) -> int:
     outdir = Path(__file__).resolve().parent / "figures"
     outdir.mkdir(exist_ok=True)
     names = argv or list(BUILTIN_SCENARIOS)
-    head = "| scenario | poses | readings | arcs (circ./ell.) | in grid | profile (m) | arcs/m |"
-    print(head + " paper |")
-    print("|---|---|---|---|---|---|---|---|")
+    head = (
+        "| scenario | poses | readings | arcs (circ./ell.) | in grid | profile (m) | in view (m) |"
+    )
+    print(head + " arcs/m | paper |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in names:
         r = figure(name, outdir / f"sim-{name}.png")
         print(
             f"| {r['scenario']} | {r['poses']} | {r['readings']} | {r['arcs']} "
             f"({r['circular']}/{r['elliptical']}) | {r['in_grid']} | {r['truth_m']} | "
-            f"{r['arcs_per_m']} | {r['paper']} |"
+            f"{r['in_view_m']} | {r['arcs_per_m']} | {r['paper']} |"
         )
     return 0
 

@@ -426,11 +426,16 @@ def _ray_cells_chunk(
     y_mask[start_rows] = False
     y_mask[x_rows] = False
     drow[y_mask] = np.repeat(sy, ny)
-    # Start cell: the cell of the midpoint between t0 and the first crossing.
+    # Start cell. Along an axis the ray moves on, it is the cell just before the first line
+    # crossed (the same lines the crossings count, so the two always agree, even for an origin
+    # a rounding error away from a line); along an axis it does not move on, the cell of the
+    # midpoint between t0 and the first crossing.
     first = np.minimum(np.where(nx > 0, txf, np.inf), np.where(ny > 0, tyf, np.inf))
     tm = 0.5 * (t0 + np.minimum(first, t1))
-    c0 = np.floor(u0 + tm * du).astype(np.int64)
-    r0 = np.floor(v0 + tm * dv).astype(np.int64)
+    c_mid = np.floor(u0 + tm * du).astype(np.int64)
+    r_mid = np.floor(v0 + tm * dv).astype(np.int64)
+    c0 = np.where(sx > 0, xf - 1, np.where(sx < 0, xf, c_mid))
+    r0 = np.where(sy > 0, yf - 1, np.where(sy < 0, yf, r_mid))
     c_end = c0 + sx * nx
     r_end = r0 + sy * ny
     dcol[start_rows] = c0 - np.concatenate([[0], c_end[:-1]])

@@ -12,6 +12,7 @@ quantisation, spurious readings, drop-outs, cross-talk). See ``docs/simulator.md
 
 from sonarmap.sim.echoes import SPEED_OF_SOUND, EchoKind, EchoModel, EchoResult, beam_pattern, trace
 from sonarmap.sim.environment import Environment, occluded
+from sonarmap.sim.light import Slats, StructuredLight
 from sonarmap.sim.motion import (
     RotateMotion,
     StraightMotion,
@@ -34,7 +35,9 @@ __all__ = [
     "NoiseModel",
     "RotateMotion",
     "Scenario",
+    "Slats",
     "StraightMotion",
+    "StructuredLight",
     "Trajectory",
     "WallFollowMotion",
     "apply_noise",

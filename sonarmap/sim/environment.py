@@ -93,6 +93,12 @@ class Environment:
         (oriented consistently along the polyline); zero for sharp vertices.
     corner_pairs : numpy.ndarray of int64, shape (P, 2)
         Ordered pairs of segments sharing a sharp vertex.
+    seg_surface : numpy.ndarray of int64, shape (S,)
+        Index in ``surfaces`` of the geometry each segment comes from.
+    seg_offset : numpy.ndarray, shape (S,)
+        Distance along its line string or ring from the first point to ``seg_a``,
+        in metres (for features laid out along a surface, such as the slats of
+        :class:`~sonarmap.sim.light.StructuredLight`).
     """
 
     surfaces: tuple[BaseGeometry, ...] = ()
@@ -108,6 +114,8 @@ class Environment:
     vert_n1: FloatArray = field(init=False, repr=False)
     vert_n2: FloatArray = field(init=False, repr=False)
     corner_pairs: IntArray = field(init=False, repr=False)
+    seg_surface: IntArray = field(init=False, repr=False)
+    seg_offset: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "surfaces", tuple(self.surfaces))
@@ -118,17 +126,22 @@ class Environment:
         a_list: list[FloatArray] = []
         b_list: list[FloatArray] = []
         chain_prev: list[int] = []  # index of the previous segment along the polyline
-        for geom in self.surfaces:
+        surface_of: list[int] = []
+        offset_of: list[float] = []
+        for k, geom in enumerate(self.surfaces):
             for coords in _lines_of(geom):
                 keep = np.ones(len(coords), dtype=bool)
                 keep[1:] = np.any(np.abs(np.diff(coords, axis=0)) > 1e-12, axis=1)
                 pts = coords[keep]
                 closed = len(pts) > 2 and np.allclose(pts[0], pts[-1], atol=1e-12)
                 first = len(a_list)
+                along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
                 for i in range(len(pts) - 1):
                     a_list.append(pts[i])
                     b_list.append(pts[i + 1])
                     chain_prev.append(len(a_list) - 2 if i > 0 else -1)
+                    surface_of.append(k)
+                    offset_of.append(float(along[i]))
                 if closed and len(a_list) - first >= 2:
                     chain_prev[first] = len(a_list) - 1
         a = np.asarray(a_list, dtype=np.float64).reshape(-1, 2)
@@ -140,6 +153,8 @@ class Environment:
         for name, arr in (("seg_a", a), ("seg_b", b), ("seg_u", u), ("seg_n", n)):
             object.__setattr__(self, name, frozen(arr, dtype=np.float64))
         object.__setattr__(self, "seg_len", frozen(length, dtype=np.float64))
+        object.__setattr__(self, "seg_surface", frozen(surface_of, dtype=np.int64))
+        object.__setattr__(self, "seg_offset", frozen(offset_of, dtype=np.float64))
         self._build_vertices(a, b, u, n, np.asarray(chain_prev, dtype=np.int64))
 
     def _build_vertices(

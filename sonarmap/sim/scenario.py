@@ -38,6 +38,13 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
     ``kind`` (``fixed`` | ``wall`` | ``los`` | ``estimated``; default by motion:
     straight -> fixed, rotate -> los, wall-follow -> wall) and
     ``direction_deg`` (fixed only; default the straight motion's heading).
+``[truth]``
+    What the reference structured light sees (it changes ``run.truth`` only,
+    never the readings): ``invisible = [i, ...]``, indices into
+    ``environment.surfaces`` of surfaces it does not see (glass, dark
+    upholstery); ``slats = [{surface = i, period_m = 0.15, gap_m = 0.075,
+    offset_m = 0.0}]``, surfaces seen only on their slat faces (a vertical
+    shade: the light passes between the slats).
 ``[methods.NAME]``
     Parameters for method ``NAME``, passed on unchanged in ``Run.methods``.
 """
@@ -60,6 +67,7 @@ from sonarmap.grid import GridSpec
 from sonarmap.readings import ARRAY_PRESETS, TRANSDUCER_PRESETS, SensorArray, TransducerModel
 from sonarmap.sim.echoes import EchoModel
 from sonarmap.sim.environment import Environment
+from sonarmap.sim.light import Slats, StructuredLight
 from sonarmap.sim.motion import Motion, RotateMotion, StraightMotion, WallFollowMotion
 from sonarmap.sim.noise import NoiseModel
 
@@ -101,6 +109,8 @@ class Scenario:
         Direction of ``fixed`` DOIs, in radians.
     methods : mapping
         ``{method: {key: value}}`` from the ``[methods.NAME]`` tables.
+    truth : StructuredLight
+        What the reference sensor sees, from the ``[truth]`` table (default: everything).
     source : str
         The file it came from, or ``"<memory>"``.
     """
@@ -117,6 +127,7 @@ class Scenario:
     doi_kind: str = "fixed"
     doi_direction: float | None = None
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    truth: StructuredLight = field(default_factory=StructuredLight)
     source: str = "<memory>"
 
     @classmethod
@@ -262,7 +273,7 @@ class _Table:
 #: The tables and keys a scenario file may have at its top level (design.md section 6.1).
 _TOP_LEVEL = (
     "name", "description", "seed", "sensor", "array", "environment", "noise", "physics",
-    "motion", "grid", "doi", "methods",
+    "motion", "grid", "doi", "truth", "methods",
 )  # fmt: skip
 
 
@@ -280,6 +291,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
     transducer = _sensor(top.sub("sensor"))
     sensors = _array(top.sub("array"), transducer)
     env = _environment(top.sub("environment"))
+    light = _truth(top.sub("truth"), env)
     noise = _noise(top.sub("noise"))
     physics = replace(_physics(top.sub("physics")), multipath_order=noise.multipath_order)
     motion = _motion(top.sub("motion"))
@@ -317,6 +329,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
         doi_kind=doi_kind,
         doi_direction=direction,
         methods=table,
+        truth=light,
         source=source,
     )
 
@@ -413,6 +426,44 @@ def _environment(t: _Table) -> Environment:
     if env.n_segments == 0 and env.n_cylinders == 0:
         raise t.fail("surfaces", "the environment is empty (no surfaces, no cylinders)")
     return env
+
+
+def _surface_index(t: _Table, name: str, value: Any, n: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise t.fail(name, f"expected a surface index (an integer), got {value!r}")
+    if not 0 <= value < n:
+        raise t.fail(name, f"surface index {value} out of range: environment.surfaces has {n}")
+    return int(value)
+
+
+def _truth(t: _Table, env: Environment) -> StructuredLight:
+    n = len(env.surfaces)
+    hidden = t.raw("invisible")
+    if hidden is None:
+        hidden = []
+    if not isinstance(hidden, list):
+        raise t.fail("invisible", f"expected a list of surface indices, got {hidden!r}")
+    invisible = tuple(_surface_index(t, f"invisible[{i}]", v, n) for i, v in enumerate(hidden))
+    rows = t.raw("slats")
+    if rows is None:
+        rows = []
+    if not isinstance(rows, list):
+        raise t.fail("slats", "expected a list of {surface, period_m, gap_m} tables")
+    slats = []
+    for i, row in enumerate(rows):
+        s = _Table(row, t.source, f"{t.key('slats')}[{i}]")
+        surface = s.raw("surface")
+        if surface is None:
+            raise s.fail("surface", "is required")
+        index = _surface_index(s, "surface", surface, n)
+        period = s.number("period_m", positive=True, required=True)
+        gap = s.number("gap_m", positive=True, required=True)
+        if gap >= period:
+            raise s.fail("gap_m", f"must be < period_m ({period!r}), got {gap!r}")
+        slats.append(Slats(surface=index, period=period, gap=gap, offset=s.number("offset_m", 0.0)))
+        s.finish()
+    t.finish()
+    return StructuredLight(invisible=invisible, slats=tuple(slats))
 
 
 def _noise(t: _Table) -> NoiseModel:

@@ -16,7 +16,9 @@ or a scenario file) into a :class:`~sonarmap.Run`:
 * the truth is the *reference profile* (design.md section 4): every point of
   the environment that lies, at some pose, 0.305-3.05 m from the robot centre,
   within +/-30 degrees of the array's forward heading, with a clear line of
-  sight (the paper's Sensus 500 structured light).
+  sight (the paper's Sensus 500 structured light), and that the structured
+  light can see at all (the scenario's ``[truth]`` table,
+  :class:`~sonarmap.sim.light.StructuredLight`).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from sonarmap.readings import Readings
 from sonarmap.run import Run
 from sonarmap.sim.echoes import EchoKind, trace
 from sonarmap.sim.environment import Environment, occluded
+from sonarmap.sim.light import StructuredLight
 from sonarmap.sim.motion import Trajectory, WallFollowMotion, wall_follow
 from sonarmap.sim.noise import apply_noise, crosstalk
 from sonarmap.sim.scenario import Scenario, load_scenario
@@ -102,7 +105,9 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
         ``readings`` (with a per-reading ``doi``), ``grid``, ``doi`` rays,
         ``truth`` (the reference profile), ``environment`` (everything),
         ``methods`` (the scenario's ``[methods.NAME]`` tables) and ``meta``
-        (seed, source, counts of poses, readings, echo kinds and arcs).
+        (seed, source, counts of poses, readings, echo kinds and arcs; the
+        lengths of the truth and of the surface in view, the latter as if the
+        light saw every surface; arcs per metre of surface in view).
 
     Raises
     ------
@@ -123,12 +128,16 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
     else:
         traj = sc.motion.trajectory()
     readings, kinds = _fire(sc, traj, np.random.default_rng(noise_seq))
-    truth = reference_profile(env, traj.poses)
+    truth = reference_profile(env, traj.poses, light=sc.truth)
     arcs = arcs_from_readings(readings)
     rays = _doi_rays(sc, traj, readings, arcs)
     mid = arcs.midpoints()
     row, col = sc.grid.rowcol(mid[:, 0], mid[:, 1])
     length = float(truth.length)
+    # the sonar hears what the light cannot see: the density is per metre of surface in view
+    in_view = length
+    if not sc.truth.sees_everything:
+        in_view = float(reference_profile(env, traj.poses).length)
     meta: dict[str, Any] = {
         "scenario": sc.name,
         "description": sc.description,
@@ -143,7 +152,8 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
         "arcs_elliptical": int(np.sum(arcs.kind == 1)),
         "arcs_in_grid": int(np.sum(sc.grid.inside(row, col))),
         "truth_length_m": round(length, 6),
-        "arcs_per_m": round(len(arcs) / length, 6) if length > 0 else None,
+        "surface_in_view_m": round(in_view, 6),
+        "arcs_per_m": round(len(arcs) / in_view, 6) if in_view > 0 else None,
         "motion": traj.meta,
     }
     return Run(
@@ -222,12 +232,14 @@ def reference_profile(
     max_range: float = SENSUS_500[1],
     half_angle: float = SENSUS_500[2],
     spacing: float = 0.005,
+    light: StructuredLight | None = None,
 ) -> BaseGeometry:
     """What a structured-light sensor on the turret sees over a run (design.md section 4).
 
     A point of the environment belongs to the profile when, at some pose, it
     lies ``min_range``-``max_range`` from the robot centre, within
-    ``half_angle`` of the pose heading, with nothing in between.
+    ``half_angle`` of the pose heading, with nothing in between, and the light
+    can see its surface there (``light``). Unseen surfaces still occlude.
 
     Parameters
     ----------
@@ -237,20 +249,26 @@ def reference_profile(
     min_range, max_range, half_angle : float
         The structured light's limits, in metres and radians (Sensus 500 by default).
     spacing : float
-        Sampling step along the surfaces, in metres.
+        Sampling step along the surfaces, in metres; gaps in the light's view
+        are resolved to within it.
+    light : StructuredLight, optional
+        Which surfaces the light sees (default: all of them).
 
     Returns
     -------
     shapely.MultiLineString
         The seen stretches of surface (possibly empty).
     """
-    pts, part, _ = env.samples(spacing)
+    pts, part, param = env.samples(spacing)
     seen = np.zeros(pts.shape[0], dtype=bool)
+    visible = np.ones(pts.shape[0], dtype=bool)
+    if light is not None:
+        visible = light.visible(env, part, param)
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     cos_half = math.cos(half_angle)
     for start in range(0, poses.shape[0], 16):
         chunk = poses[start : start + 16]
-        todo = np.flatnonzero(~seen)
+        todo = np.flatnonzero(visible & ~seen)
         if todo.size == 0:
             break
         d = pts[None, todo] - chunk[:, None, :2]

@@ -374,3 +374,12 @@ def test_ray_cells_chunking_does_not_change_the_answer(monkeypatch: pytest.Monke
     for name in ("row", "col", "offsets"):
         np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name))
     assert whole.row.shape[0] > 1000
+
+
+def test_a_ray_starting_a_rounding_error_beside_a_grid_line_keeps_its_cells() -> None:
+    # Found by a property-test draw: the origin x = 0 lies 2e-16 m left of the line between
+    # columns 7 and 8; the start cell once rounded to 8 and every later cell moved one column.
+    spec = GridSpec(origin=(-1.9999999999999998, 0.0), resolution=0.25, shape=(3, 12))
+    rc = ray_cells(spec, Rays(origins=[[0.0, 0.0]], angles=[1.0]))
+    got = list(zip(rc.row.tolist(), rc.col.tolist(), strict=True))
+    assert got == [(0, 7), (0, 8), (1, 8), (1, 9), (2, 9)]
