@@ -192,21 +192,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     method = reg.methods[args.method]
     run = _load_run(args.scenario, seed=args.seed)
     results = sweep(run, method, key, values, repeats=args.repeats, progress=_progress("sweep"))
-    if args.select == "balanced":
-        best = balanced(results)
-        results = [best]
-    _write_json_or_table(args, results, key=key)
-    if args.figure:
+    if args.figure:  # the whole curve, also when only the balanced value is reported
         from sonarmap.plot import save_sweep_figure
 
         save_sweep_figure(
             args.figure,
             key=key,
             values=values,
-            mae_m=[r.scores.mae for r in results] if args.select is None else [],
-            cdr_o=[r.scores.cdr_o for r in results] if args.select is None else [],
+            mae_m=[r.scores.mae for r in results],
+            cdr_o=[r.scores.cdr_o for r in results],
             title=f"{method.name} on {run.name}",
         )
+    shown = [balanced(results)] if args.select == "balanced" else results
+    _write_json_or_table(args, shown, key=key)
     return 0
 
 

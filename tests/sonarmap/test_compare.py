@@ -123,3 +123,12 @@ def test_bad_input_is_one_line_and_exit_1(argv, needle, capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
+
+
+def test_sweep_figure_shows_the_whole_curve_even_with_select(tmp_path, capsys):
+    fig = tmp_path / "sweep.png"
+    argv = ["sweep", "curved-surface", "--method", "dm", "--param", "threshold=1:4",
+            "--select", "balanced", "--figure", str(fig), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    assert len(json.loads(capsys.readouterr().out)) == 1
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
