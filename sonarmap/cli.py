@@ -468,6 +468,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SonarmapError as exc:
         print(f"sonarmap: error: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # the reader of stdout went away (e.g. `| head`): stop quietly, as click does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except OSError as exc:
         print(f"sonarmap: error: {exc}", file=sys.stderr)
         return 1

@@ -44,3 +44,18 @@ def test_listings_as_json_go_to_stdout(kind, capsys):
     for row in rows:
         assert {"name", "provider", "description"} <= set(row)
     assert captured.err == ""
+
+
+def test_a_closed_stdout_pipe_ends_quietly():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sonarmap", "compare", "curved-surface", "--json", "--repeats", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    assert proc.stdout is not None
+    proc.stdout.close()  # the reader goes away before the table is written, like `| head -0`
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode in (0, 1)
+    assert b"error" not in err and b"Traceback" not in err  # nothing to report: the reader left
