@@ -26,6 +26,7 @@ from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vo
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
+from sonarmap.metrics import Scores, evaluate
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
 from sonarmap.registry import (
     FormatRegistry,
@@ -66,6 +67,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ScenarioRegistry",
+    "Scores",
     "SensorArray",
     "SonarmapError",
     "TransducerModel",
@@ -78,6 +80,7 @@ __all__ = [
     "candidate_pairs",
     "configure",
     "estimated_rays",
+    "evaluate",
     "fixed_rays",
     "hookimpl",
     "intersection_graph",
