@@ -105,6 +105,9 @@ def compare(
 ) -> list[Result]:
     """Run methods on ``run`` and score them.
 
+    A run without truth (recorded readings, :meth:`Run.from_readings`) still gets
+    every map and its CPU time; its MAE and CDRs are NaN.
+
     Parameters
     ----------
     run : Run
@@ -154,7 +157,12 @@ def _score(
         raise
     except Exception as exc:
         raise SonarmapError(f"method {method.name!r} failed: {type(exc).__name__}: {exc}") from exc
-    scores = evaluate(built, run, cells=cells)
+    if run.truth is not None:
+        scores = evaluate(built, run, cells=cells)
+    else:  # recorded data without a reference: maps and CPU times, no scores
+        nan = math.nan
+        n = int(built.points().shape[0])
+        scores = Scores(mae=nan, cdr_o=nan, cdr_f=nan, cdr_e=nan, n_points=n, n_full=0, n_empty=0)
     return Result(
         method=method.name,
         params=dict(built.provenance.params),

@@ -132,3 +132,17 @@ def test_sweep_figure_shows_the_whole_curve_even_with_select(tmp_path, capsys):
     assert main(argv) == 0
     assert len(json.loads(capsys.readouterr().out)) == 1
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_compare_on_recorded_readings_gives_maps_and_times_without_scores(tmp_path, capsys):
+    run = tmp_path / "c.run.npz"
+    csv = tmp_path / "c.csv"
+    assert main(["simulate", "curved-surface", "-o", str(run)]) == 0
+    assert main(["convert", str(run), str(csv)]) == 0  # readings only: no truth travels
+    capsys.readouterr()
+    assert main(["compare", str(csv), "--methods", "pm", "dm", "--json", "--repeats", "1"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["method"] for r in rows] == ["pm", "dm"]
+    for r in rows:
+        assert r["mae_m"] is None and r["cdr_o"] is None and r["n_points"] > 0
+        assert r["cpu_s"] >= 0
