@@ -295,24 +295,35 @@ class ArcSet:
     @property
     def semi_major(self) -> FloatArray:
         """``a = path / 2``, in metres."""
-        return np.asarray(self.path / 2.0)
+        return self._derived()[0]
 
     @property
     def focal_half(self) -> FloatArray:
         """``f = |R - T| / 2``, in metres (0 for circles)."""
-        return np.asarray(np.linalg.norm(self.rx_xy - self.tx_xy, axis=1) / 2.0)
+        return self._derived()[1]
 
     @property
     def semi_minor_sq(self) -> FloatArray:
         """``b**2 = a**2 - f**2``, in square metres."""
-        a, f = self.semi_major, self.focal_half
-        return np.asarray((a - f) * (a + f))
+        return self._derived()[2]
 
     @property
     def axis_angle(self) -> FloatArray:
         """``alpha``, the direction of ``R - T`` (0 for circles), in radians."""
-        d = self.rx_xy - self.tx_xy
-        return np.asarray(np.arctan2(d[:, 1], d[:, 0]))
+        return self._derived()[3]
+
+    def _derived(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(a, f, b**2, alpha)``, computed once per ArcSet (read-only arrays)."""
+        if "derived" not in self._cache:
+            d = self.rx_xy - self.tx_xy
+            a = self.path / 2.0
+            f = np.linalg.norm(d, axis=1) / 2.0
+            arrays = (a, f, (a - f) * (a + f), np.arctan2(d[:, 1], d[:, 0]))
+            for arr in arrays:
+                arr.flags.writeable = False
+            self._cache["derived"] = arrays
+        derived: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = self._cache["derived"]
+        return derived
 
     @property
     def phi_mid(self) -> FloatArray:
@@ -344,8 +355,11 @@ class ArcSet:
         """
         ph = np.asarray(phi, dtype=np.float64).reshape(-1)
         i = self._index(index, ph.shape[0])
-        a, f = self.semi_major[i], self.focal_half[i]
-        return np.asarray((a - f) * (a + f) / (a - f * np.cos(ph - self.axis_angle[i])))
+        a_all, f_all, b2_all, alpha_all = self._derived()
+        if not np.any(f_all):  # circles only: rho = a
+            return np.asarray(a_all[i])
+        f = f_all[i]
+        return np.asarray(b2_all[i] / (a_all[i] - f * np.cos(ph - alpha_all[i])))
 
     def points_at(self, phi: ArrayLike, index: ArrayLike | None = None) -> FloatArray:
         """Curve points at polar angles ``phi`` about the transmitter, shape (K, 2), metres."""

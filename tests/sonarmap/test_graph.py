@@ -208,7 +208,10 @@ def test_numeric_method_agrees_with_closed_form_on_circles(arcs: ArcSet) -> None
 @given(arc_pair((True, False)))
 def test_ellipse_circle_matches_brute_force(arcs: ArcSet) -> None:
     table = _compare_with_brute(arcs)
-    assert np.all(np.abs(arcs.path_residual(table.points, table.j)) < 1e-9)
+    res = np.abs(arcs.path_residual(table.points, table.i))
+    res = np.maximum(res, np.abs(arcs.path_residual(table.points, table.j)))
+    assert np.all(res[table.angles > CLEAR_ANGLE] < 1e-9)  # crossings: exact
+    assert np.all(res <= TOL / 2)  # touches are reported within tol / 2 (the 0.1 mm contract)
 
 
 @SETTINGS

@@ -319,8 +319,10 @@ def test_ray_points_fall_in_ray_cells(data: st.DataObject) -> None:
     xmin, ymin, xmax, ymax = spec.bounds
     reach = np.hypot(xmax - xmin, ymax - ymin) + np.abs(rays.origins).max() + 10.0
     t = np.linspace(0.0, reach, 20001)[1:]
+    # the ray as ray_cells defines it: direction components below 1e-12 are exactly zero
+    dirs = np.where(np.abs(rays.directions) < 1e-12, 0.0, rays.directions)
     for k in range(len(rays)):
-        pts = rays.origins[k] + t[:, None] * rays.directions[k]
+        pts = rays.origins[k] + t[:, None] * dirs[k]
         r, c = spec.rowcol(pts[:, 0], pts[:, 1])
         ok = spec.inside(r, c)
         assert set(zip(r[ok].tolist(), c[ok].tolist())) <= set(cells_of(rc, k))
