@@ -258,6 +258,7 @@ def _add_map(sub: Any) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from sonarmap.compare import json_row
     from sonarmap.errors import FormatError
     from sonarmap.io import read
     from sonarmap.maps import Map
@@ -268,21 +269,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise FormatError(f"{args.map}: holds {type(map_).__name__}, not a map")
     run = _load_run(args.run)
     scores = evaluate(map_, run)
-    row: dict[str, Any] = {
-        "method": map_.method,
-        "params": dict(map_.provenance.params),
-        "mae_m": scores.mae,
-        "cdr_o": scores.cdr_o,
-        "cdr_f": scores.cdr_f,
-        "cdr_e": scores.cdr_e,
-        "cpu_s": None,
-        "n_points": scores.n_points,
-    }
-    import math as _m
-
-    for k in ("mae_m", "cdr_o", "cdr_f", "cdr_e"):
-        v = row[k]
-        row[k] = None if v is None or not _m.isfinite(v) else v
+    row = json_row(map_, scores, None)  # no build was timed
     if args.json:
         _print_json([row])
     else:

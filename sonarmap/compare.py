@@ -15,10 +15,9 @@ from typing import Any
 
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.errors import SonarmapError
-from sonarmap.grid import ray_cells
 from sonarmap.maps import Map
-from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure
-from sonarmap.metrics import Scores, evaluate, time_build
+from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure, parameter_name
+from sonarmap.metrics import Reference, Scores, evaluate, reference_of, time_build
 from sonarmap.registry import MethodRegistry
 from sonarmap.run import Run
 
@@ -28,6 +27,7 @@ __all__ = [
     "compare",
     "default_order",
     "format_table",
+    "json_row",
     "parse_range",
     "results_to_json",
     "sweep",
@@ -61,20 +61,28 @@ class Result:
 
     def to_json(self) -> dict[str, Any]:
         """The row of the JSON contract (design.md section 6.2)."""
+        return json_row(self.map, self.scores, self.cpu_s)
 
-        def num(v: float) -> float | None:
-            return None if v is None or not math.isfinite(v) else float(v)
 
-        return {
-            "method": self.method,
-            "params": dict(self.map.provenance.params),
-            "mae_m": num(self.scores.mae),
-            "cdr_o": num(self.scores.cdr_o),
-            "cdr_f": num(self.scores.cdr_f),
-            "cdr_e": num(self.scores.cdr_e),
-            "cpu_s": num(self.cpu_s),
-            "n_points": int(self.scores.n_points),
-        }
+def json_row(map_: Map, scores: Scores, cpu_s: float | None) -> dict[str, Any]:
+    """One row of the ``--json`` contract of ``compare``, ``sweep`` and ``evaluate``.
+
+    Undefined values (NaN, or no CPU time measured) are ``None``.
+    """
+
+    def num(v: float | None) -> float | None:
+        return None if v is None or not math.isfinite(v) else float(v)
+
+    return {
+        "method": map_.method,
+        "params": dict(map_.provenance.params),
+        "mae_m": num(scores.mae),
+        "cdr_o": num(scores.cdr_o),
+        "cdr_f": num(scores.cdr_f),
+        "cdr_e": num(scores.cdr_e),
+        "cpu_s": num(cpu_s),
+        "n_points": int(scores.n_points),
+    }
 
 
 #: The paper's order of methods (Tables 1, 7, 8); other installed methods follow by name.
@@ -130,14 +138,14 @@ def compare(
     params = run.methods if overrides is None else overrides
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
     context = context_for(run, seed=seed)
-    cells = ray_cells(run.grid, run.doi)
+    reference = reference_of(run) if run.truth is not None else None
     iterator: Iterable[str] = progress(chosen) if progress is not None else chosen
     results = []
     for name in iterator:
         method = methods[name]
         given = dict(params.get(name, {}))
         config = configure(method, given)
-        results.append(_score(method, config, given, arcs, run, context, cells, repeats))
+        results.append(_score(method, config, given, arcs, run, context, reference, repeats))
     return results
 
 
@@ -148,7 +156,7 @@ def _score(
     arcs: ArcSet,
     run: Run,
     context: MethodContext,
-    cells: Any,
+    reference: Reference | None,
     repeats: int,
 ) -> Result:
     try:
@@ -157,8 +165,8 @@ def _score(
         raise
     except Exception as exc:
         raise SonarmapError(f"method {method.name!r} failed: {type(exc).__name__}: {exc}") from exc
-    if run.truth is not None:
-        scores = evaluate(built, run, cells=cells)
+    if reference is not None:
+        scores = evaluate(built, run, reference=reference)
     else:  # recorded data without a reference: maps and CPU times, no scores
         nan = math.nan
         n = int(built.points().shape[0])
@@ -216,19 +224,17 @@ def sweep(
     """
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
     context = context_for(run, seed=seed)
-    cells = ray_cells(run.grid, run.doi)
+    reference = reference_of(run) if run.truth is not None else None
     fixed = dict(run.methods.get(method.name, {}) if base is None else base)
     # drop a base entry for the same field under another unit suffix
-    stem = key.removesuffix("_deg").removesuffix("_cm").removesuffix("_m")
-    for k in list(fixed):
-        if k.removesuffix("_deg").removesuffix("_cm").removesuffix("_m") == stem:
-            del fixed[k]
+    swept = parameter_name(method, key)
+    fixed = {k: v for k, v in fixed.items() if parameter_name(method, k) != swept}
     iterator: Iterable[float] = progress(values) if progress is not None else values
     results = []
     for value in iterator:
         given = {**fixed, key: value}
         config = configure(method, given)
-        results.append(_score(method, config, given, arcs, run, context, cells, repeats))
+        results.append(_score(method, config, given, arcs, run, context, reference, repeats))
     return results
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -28,6 +28,7 @@ __all__ = [
     "MethodContext",
     "build_map",
     "configure",
+    "parameter_name",
     "parse_assignments",
 ]
 
@@ -135,6 +136,32 @@ def _coerce(name: str, value: Any, annotation: Any, method: str) -> Any:
     return value
 
 
+#: Unit suffixes a parameter key may carry that its config field lacks, and their conversion.
+_UNIT_SUFFIXES: tuple[tuple[str, Callable[[float], float] | None], ...] = (
+    ("_deg", math.radians),
+    ("_m", None),
+    ("_cm", lambda v: v / 100),
+)
+
+
+def _field_of(key: str, fields: set[str]) -> tuple[str, Callable[[float], float] | None]:
+    """The config field a parameter key sets, and the unit conversion its suffix asks for."""
+    if key not in fields:
+        for suffix, conv in _UNIT_SUFFIXES:
+            if key.endswith(suffix) and key[: -len(suffix)] in fields:
+                return key[: -len(suffix)], conv
+    return key, None
+
+
+def parameter_name(method: MapMethod, key: str) -> str:
+    """The config field of ``method`` that ``key`` sets (``min_angle_deg`` -> ``min_angle``).
+
+    Keys naming no field come back unchanged (:func:`configure` rejects them).
+    """
+    fields = {f.name for f in dataclasses.fields(method.default_config())}
+    return _field_of(key, fields)[0]
+
+
 def configure(method: MapMethod, overrides: Mapping[str, Any] | None = None) -> Any:
     """The method's default config with ``overrides`` applied and type-checked.
 
@@ -154,12 +181,7 @@ def configure(method: MapMethod, overrides: Mapping[str, Any] | None = None) -> 
     fields = {f.name for f in dataclasses.fields(config)}
     changes: dict[str, Any] = {}
     for key, value in overrides.items():
-        name, scale = key, None
-        if name not in fields:
-            for suffix, conv in (("_deg", math.radians), ("_m", None), ("_cm", lambda v: v / 100)):
-                if key.endswith(suffix) and key[: -len(suffix)] in fields:
-                    name, scale = key[: -len(suffix)], conv
-                    break
+        name, scale = _field_of(key, fields)
         if name not in fields:
             known = ", ".join(sorted(fields)) or "none"
             raise ConfigError(f"{method.name}: unknown parameter {key!r}; parameters: {known}")

@@ -35,11 +35,13 @@ from sonarmap.methods import MapMethod, MethodContext
 from sonarmap.run import Run
 
 __all__ = [
+    "Reference",
     "Scores",
     "cdr",
     "evaluate",
     "mae",
     "ray_segments",
+    "reference_of",
     "time_build",
     "truth_full_rays",
 ]
@@ -172,23 +174,40 @@ def cdr(detected: ArrayLike, full: ArrayLike) -> tuple[float, float, float]:
     return o, f, e
 
 
-def evaluate(
-    map_: Map,
-    run: Run,
-    *,
-    cells: RayCells | None = None,
-    mae_reference: Literal["environment", "truth"] = "environment",
-) -> Scores:
-    """Score a map against a run's ground truth and DOI rays.
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Reference:
+    """What every map of one run is scored against, computed once (:func:`reference_of`).
+
+    Attributes
+    ----------
+    spec : GridSpec
+        The run's grid.
+    cells : RayCells
+        ``ray_cells(spec, run.doi)``.
+    scored : numpy.ndarray of bool, shape (K,)
+        Rays with at least one cell in the grid (the others are not scored).
+    full : numpy.ndarray of bool, shape (scored.sum(),)
+        Which scored rays the reference profile crosses.
+    surface : shapely geometry
+        What MAE measures distances to, clipped to the grid.
+    """
+
+    spec: GridSpec
+    cells: RayCells
+    scored: NDArray[np.bool_]
+    full: NDArray[np.bool_]
+    surface: BaseGeometry
+
+
+def reference_of(
+    run: Run, *, mae_reference: Literal["environment", "truth"] = "environment"
+) -> Reference:
+    """The :class:`Reference` of a run, to score many maps of it with :func:`evaluate`.
 
     Parameters
     ----------
-    map_ : Map
-        Any method's output; vector maps are rasterized to the run's grid for CDR.
     run : Run
         Supplies ``truth`` (the reference profile), ``environment``, ``grid`` and ``doi``.
-    cells : RayCells, optional
-        ``ray_cells(run.grid, run.doi)``, to reuse across maps.
     mae_reference : {"environment", "truth"}
         What MAE measures distances to. ``"environment"`` (default): every surface
         of the run's environment inside the grid, when the run has one (a simulated
@@ -213,6 +232,49 @@ def evaluate(
     if run.truth is None:
         raise SonarmapError(f"run {run.name!r} has no truth to score against")
     spec = run.grid
+    cells = ray_cells(spec, run.doi)
+    # a ray with no cell in the grid can be neither full nor detected: it does not count
+    scored = np.diff(cells.offsets) > 0
+    use_env = mae_reference == "environment" and run.environment is not None
+    surface = run.environment if use_env else run.truth
+    assert surface is not None
+    return Reference(
+        spec=spec,
+        cells=cells,
+        scored=scored,
+        full=truth_full_rays(run.truth, spec, run.doi)[scored],
+        surface=_clip_truth(surface, spec),
+    )
+
+
+def evaluate(
+    map_: Map,
+    run: Run,
+    *,
+    mae_reference: Literal["environment", "truth"] = "environment",
+    reference: Reference | None = None,
+) -> Scores:
+    """Score a map against a run's ground truth and DOI rays.
+
+    Parameters
+    ----------
+    map_ : Map
+        Any method's output; vector maps are rasterized to the run's grid for CDR.
+    run : Run
+        Supplies ``truth`` (the reference profile), ``environment``, ``grid`` and ``doi``.
+    mae_reference : {"environment", "truth"}
+        What MAE measures distances to (see :func:`reference_of`).
+    reference : Reference, optional
+        ``reference_of(run, mae_reference=...)``, to score many maps of one run
+        without recomputing it; ``mae_reference`` is then not used.
+
+    Raises
+    ------
+    SonarmapError
+        If the run has no truth (e.g. recorded readings without a reference).
+    """
+    ref = reference_of(run, mae_reference=mae_reference) if reference is None else reference
+    spec = ref.spec
     grid = map_.to_grid(spec)
     if map_.coords is not None:
         points = map_.coords
@@ -220,23 +282,16 @@ def evaluate(
         rows, cols = np.nonzero(grid)
         x, y = spec.xy(rows, cols)
         points = np.column_stack([x, y])
-    cells = ray_cells(spec, run.doi) if cells is None else cells
-    # a ray with no cell in the grid can be neither full nor detected: it does not count
-    scored = np.diff(cells.offsets) > 0
-    full = truth_full_rays(run.truth, spec, run.doi)[scored]
-    det = detected_full_rays(grid, cells)[scored]
-    o, f, e = cdr(det, full)
-    use_env = mae_reference == "environment" and run.environment is not None
-    reference = run.environment if use_env else run.truth
-    assert reference is not None
+    det = detected_full_rays(grid, ref.cells)[ref.scored]
+    o, f, e = cdr(det, ref.full)
     return Scores(
-        mae=mae(points, reference, spec),
+        mae=mae(points, ref.surface),
         cdr_o=o,
         cdr_f=f,
         cdr_e=e,
         n_points=int(points.shape[0]),
-        n_full=int(full.sum()),
-        n_empty=int((~full).sum()),
+        n_full=int(ref.full.sum()),
+        n_empty=int((~ref.full).sum()),
     )
 
 

@@ -92,3 +92,16 @@ def test_mae_measures_to_the_environment_and_cdr_to_the_reference_profile():
     assert evaluate(m, run, mae_reference="truth").mae == pytest.approx(2.5)
     s = evaluate(m, run)
     assert (s.n_full, s.n_empty) == (1, 3) and s.cdr_e == pytest.approx(2 / 3)
+
+
+def test_a_reference_computed_once_scores_like_evaluate_alone():
+    from sonarmap.metrics import reference_of
+
+    spec = sm.GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    rays = fixed_rays(spec, math.pi / 2)
+    truth = LineString([(0.2, 2.5), (2.7, 2.5)])
+    run = _run(truth, spec, rays)
+    ref = reference_of(run)
+    for coords in ([(0.5, 2.5)], [(3.5, 0.5), (1.5, 2.4)]):
+        m = sm.Map(coords=coords, provenance=sm.Provenance(method="pts"))
+        assert evaluate(m, run, reference=ref) == evaluate(m, run)
