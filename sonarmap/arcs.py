@@ -512,7 +512,7 @@ def _bistatic_interval(
     path: FloatArray,
     psi_t: FloatArray,
     psi_r: FloatArray,
-    half_beam: float,
+    half_beam: float | FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Transmitter-angle interval of the ellipse part inside both beams.
 
@@ -573,9 +573,13 @@ def arcs_from_readings(
     ArcSet
         One arc per usable reading, in reading order; ``source`` indexes ``readings``.
     """
-    hb = readings.sensors.half_beamwidth if half_beamwidth is None else float(half_beamwidth)
-    if not 0 < hb < math.pi / 2:
-        raise ReadingsError(f"half_beamwidth must be in (0, pi/2), got {hb!r}")
+    if half_beamwidth is None and readings.sensors.models is not None:
+        hb: Any = readings.sensors.half_beamwidths[readings.tx]  # each transmitter's own
+    else:
+        hb = readings.sensors.transducer.half_beamwidth if half_beamwidth is None else half_beamwidth
+        hb = float(hb)
+        if not 0 < hb < math.pi / 2:
+            raise ReadingsError(f"half_beamwidth must be in (0, pi/2), got {hb!r}")
     status = readings.status_counts()
     valid = readings.valid
     t_xy = readings.tx_pose[:, :2]
@@ -587,14 +591,14 @@ def arcs_from_readings(
     cand = np.flatnonzero(valid & ~degenerate)
     psi_t = readings.tx_pose[cand, 2]
     psi_r = readings.rx_pose[cand, 2]
-    lo = np.full(cand.shape[0], -hb)
-    hi = np.full(cand.shape[0], hb)
+    hb_c = np.broadcast_to(np.asarray(hb, dtype=np.float64), readings.tx.shape)[cand]
+    lo, hi = -hb_c.copy(), hb_c.copy()
     bi = bistatic[cand]
     if bistatic_span not in ("both", "transmitter"):
         raise ValueError(f"bistatic_span must be 'both' or 'transmitter', got {bistatic_span!r}")
     if bistatic_span == "both" and np.any(bi):
         blo, bhi = _bistatic_interval(
-            t_xy[cand[bi]], r_xy[cand[bi]], readings.path[cand[bi]], psi_t[bi], psi_r[bi], hb
+            t_xy[cand[bi]], r_xy[cand[bi]], readings.path[cand[bi]], psi_t[bi], psi_r[bi], hb_c[bi]
         )
         lo[bi], hi[bi] = blo, bhi
     keep = lo <= hi

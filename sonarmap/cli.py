@@ -91,8 +91,13 @@ def _progress(desc: str) -> Callable[[Any], Any]:
     return wrap
 
 
-def _load_run(source: str, *, seed: int | None = None) -> Any:
-    """A Run from a built-in scenario name, a scenario TOML file, or a run file."""
+def _load_run(
+    source: str, *, seed: int | None = None, args: argparse.Namespace | None = None
+) -> Any:
+    """A Run from a built-in scenario name, a scenario TOML file, or a run file.
+
+    ``args`` carries the read options of :func:`_add_read_options` (recorded data only).
+    """
     from pathlib import Path
 
     from sonarmap.errors import FormatError
@@ -100,19 +105,162 @@ def _load_run(source: str, *, seed: int | None = None) -> Any:
     from sonarmap.readings import Readings
     from sonarmap.run import Run
 
+    options = _read_options(args)
     path = Path(source)
     if path.suffix.lower() == ".toml" or not path.exists():
         if not path.exists() and (os.sep in source or path.suffix):
             raise FormatError(f"{source}: no such file or directory")
+        if options or _grid_options(args):
+            raise FormatError(f"{source}: read and grid options apply to recorded data only")
         from sonarmap.sim import simulate
 
         return simulate(source, seed=seed)
-    obj = read(path)
+    obj = read(path, options=options)
     if isinstance(obj, Readings):
-        return Run.from_readings(obj, name=path.name)
+        resolution, bounds = _grid_options(args) or (None, None)
+        run = Run.from_readings(
+            obj,
+            name=path.name,
+            resolution=0.01 if resolution is None else resolution,
+            bounds="path" if bounds is None else (None if bounds == "arcs" else bounds),
+        )
+        nx, ny = run.grid.shape
+        print(
+            f"{path.name}: {len(obj)} readings {obj.status_counts()}; grid {nx}x{ny} cells of "
+            f"{run.grid.resolution * 100:g} cm over {run.meta['grid']} "
+            "(--bounds/--resolution to choose)",
+            file=sys.stderr,
+        )
+        return run
+    if options or _grid_options(args):
+        raise FormatError(f"{source}: holds a run: read and grid options apply to recorded data")
     if not isinstance(obj, Run):
         raise FormatError(f"{source}: holds {type(obj).__name__}, not a run or readings")
     return obj
+
+
+# ---------------------------------------------------------------------------- read options
+def _add_read_options(p: argparse.ArgumentParser) -> None:
+    """The options for reading recorded data (ROS bags, CSV) and gridding it."""
+    g = p.add_argument_group("recorded data (ROS bags, CSV)")
+    g.add_argument(
+        "--topics",
+        metavar="SPEC",
+        help="topics to read: globs ('/sonar/*,/ir/*') or a mapping "
+        "('/front=0,/left=1,/x=0:1' for a cross echo)",
+    )
+    g.add_argument(
+        "--sensors",
+        metavar="PRESET|FILE",
+        help="sensor array: a preset (nomad200-ring16, pioneer-p3dx, ...) or a JSON file",
+    )
+    g.add_argument(
+        "--pose-source", metavar="odom|tf|TOPIC", help="robot poses: odometry, tf, or a topic"
+    )
+    g.add_argument("--base-frame", metavar="FRAME", help="the robot's frame (default base_link)")
+    g.add_argument(
+        "--outside",
+        metavar="drop|nearest|extrapolate[=S]",
+        help="readings stamped outside the pose record: drop them (default), give them the "
+        "nearest pose, or extrapolate up to S seconds (default 0.1)",
+    )
+    g.add_argument("--resolution", type=float, metavar="M", help="grid cell size in metres")
+    g.add_argument(
+        "--bounds",
+        metavar="XMIN,YMIN,XMAX,YMAX|path|arcs",
+        help="grid extent: metres, 'path' (sensor path + a range limit, the default for "
+        "recorded data) or 'arcs' (every arc)",
+    )
+
+
+def _read_options(args: argparse.Namespace | None) -> dict[str, Any]:
+    """The reader keyword options the read flags ask for (only those given)."""
+    from sonarmap.errors import FormatError
+
+    if args is None:
+        return {}
+    out: dict[str, Any] = {}
+    topics = getattr(args, "topics", None)
+    if topics:
+        items = [t.strip() for t in topics.split(",") if t.strip()]
+        if any("=" in t for t in items):
+            mapping: dict[str, Any] = {}
+            for item in items:
+                name, sep, value = item.rpartition("=")
+                parts = value.split(":")
+                if not sep or not all(v.isdigit() for v in parts) or len(parts) > 2:
+                    raise FormatError(f"--topics: {item!r} is not TOPIC=K or TOPIC=TX:RX")
+                mapping[name] = int(parts[0]) if len(parts) == 1 else tuple(map(int, parts))
+            out["topics"] = mapping
+        else:
+            out["topics"] = items
+    sensors = getattr(args, "sensors", None)
+    if sensors:
+        out["sensors"] = _sensors_option(sensors)
+    if getattr(args, "pose_source", None):
+        out["pose_source"] = args.pose_source
+    if getattr(args, "base_frame", None):
+        out["base_frame"] = args.base_frame
+    outside = getattr(args, "outside", None)
+    if outside:
+        how, _, limit = outside.partition("=")
+        if how not in ("drop", "nearest", "extrapolate") or (limit and how != "extrapolate"):
+            raise FormatError(f"--outside: {outside!r} is not drop, nearest or extrapolate[=S]")
+        out["outside"] = how
+        if limit:
+            try:
+                out["extrapolate_s"] = float(limit)
+            except ValueError:
+                raise FormatError(f"--outside: {limit!r} is not a number of seconds") from None
+    return out
+
+
+def _sensors_option(value: str) -> Any:
+    """A SensorArray from a preset name or a JSON file of ``SensorArray.to_dict()``."""
+    from pathlib import Path
+
+    from sonarmap.errors import FormatError, ReadingsError
+    from sonarmap.readings import ARRAY_PRESETS, SensorArray
+
+    if value in ARRAY_PRESETS:
+        return SensorArray.preset(value)
+    path = Path(value)
+    if not path.is_file():
+        known = ", ".join(sorted(ARRAY_PRESETS))
+        raise FormatError(f"--sensors: {value!r} is no preset ({known}) and no file")
+    try:
+        return SensorArray.from_dict(json.loads(path.read_text(encoding="utf-8")))
+    except (ValueError, ReadingsError, AttributeError) as exc:
+        raise FormatError(f"{path}: not a sensor array: {exc}") from None
+
+
+def _grid_options(
+    args: argparse.Namespace | None,
+) -> tuple[float | None, tuple[float, float, float, float] | str | None] | None:
+    """(resolution, bounds) from --resolution/--bounds, or None if neither was given."""
+    from sonarmap.errors import FormatError
+
+    if args is None:
+        return None
+    res, bounds = getattr(args, "resolution", None), getattr(args, "bounds", None)
+    if res is None and bounds is None:
+        return None
+    if res is not None and not (res > 0 and res < 1e3):
+        raise FormatError(f"--resolution: {res!r} is not a cell size in metres")
+    parsed: tuple[float, float, float, float] | str | None = None
+    if bounds == "arcs":
+        parsed = None
+    elif bounds == "path":
+        parsed = "path"
+    elif bounds is not None:
+        try:
+            v = tuple(float(x) for x in bounds.split(","))
+        except ValueError:
+            v = ()
+        if len(v) != 4 or not (v[0] < v[2] and v[1] < v[3]):
+            raise FormatError(f"--bounds: {bounds!r} is not XMIN,YMIN,XMAX,YMAX, path or arcs")
+        parsed = (v[0], v[1], v[2], v[3])
+    return res, "arcs" if bounds == "arcs" else parsed
 
 
 def _write_json_or_table(args: argparse.Namespace, results: Any, *, key: str | None = None) -> None:
@@ -129,7 +277,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from sonarmap.compare import compare, default_order
 
     reg = _registries()
-    run = _load_run(args.scenario, seed=args.seed)
+    run = _load_run(args.scenario, seed=args.seed, args=args)
     names = args.methods or default_order(reg.methods.names())
     arcs = arcs_from_readings(run.readings)
     results = compare(
@@ -181,6 +329,7 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
     p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
     p.add_argument("--repeats", type=int, default=3, help="builds per method for the CPU time")
+    _add_read_options(p)
     p.set_defaults(func=_cmd_compare)
 
 
@@ -234,7 +383,7 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
     reg = _registries()
     method = reg.methods[args.method]
-    run = _load_run(args.run)
+    run = _load_run(args.run, args=args)
     given = {**run.methods.get(method.name, {}), **parse_assignments(args.set)}
     config = configure(method, given)
     arcs = arcs_from_readings(run.readings)
@@ -254,6 +403,7 @@ def _add_map(sub: Any) -> None:
     p.add_argument("--method", required=True, help="method name (see 'sonarmap methods')")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method parameter")
     p.add_argument("-o", "--output", required=True, help="output map file")
+    _add_read_options(p)
     p.set_defaults(func=_cmd_map)
 
 
@@ -344,8 +494,13 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
     src, dst = Path(args.input), Path(args.output)
     find_format(dst, mode="write", name=args.to_format)  # fail before reading a big input
+    if _grid_options(args):
+        raise FormatError("convert writes readings, not a grid: --resolution/--bounds do not apply")
+    options = _read_options(args)
     try:
-        obj = convert(src, dst, from_format=args.from_format, to_format=args.to_format)
+        obj = convert(
+            src, dst, from_format=args.from_format, to_format=args.to_format, options=options
+        )
     except (SonarmapError, OSError):
         raise
     except Exception as exc:  # a plugin's reader or writer failed unexpectedly: one line, exit 1
@@ -368,14 +523,16 @@ def _add_convert(sub: Any) -> None:
         "so a failed conversion leaves no partial output; the input is never modified.",
         epilog="examples:\n  sonarmap convert room.run.npz readings.csv\n"
         "  sonarmap convert robot.bag robot.run.npz\n"
-        "  sonarmap convert ros2_bag_dir readings.csv --from rosbag\n"
+        "  sonarmap convert ros2_bag_dir readings.csv\n"
+        "  sonarmap convert rosaria.bag readings.csv --sensors pioneer-p3dx\n"
         "  sonarmap convert bu.map.npz bu.yaml            (ROS map_server YAML + PGM)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", help="input file (a ROS 2 bag directory needs --from rosbag)")
+    p.add_argument("input", help="input file or ROS 2 bag directory")
     p.add_argument("output", help="output file")
     p.add_argument("--from", dest="from_format", metavar="FORMAT", help="input format name")
     p.add_argument("--to", dest="to_format", metavar="FORMAT", help="output format name")
+    _add_read_options(p)
     p.set_defaults(func=_cmd_convert)
 
 
@@ -446,10 +603,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _log_notes() -> None:
+    """Readers' notes (``logging`` under ``sonarmap``) go to stderr as ``sonarmap: ...`` lines."""
+    import logging
+
+    class ToStderr(logging.Handler):
+        """Writes to the current ``sys.stderr`` at each message."""
+
+        def emit(self, record: logging.LogRecord) -> None:
+            sys.stderr.write(f"sonarmap: {record.getMessage()}\n")
+
+    logger = logging.getLogger("sonarmap")
+    if not any(type(h).__name__ == "ToStderr" for h in logger.handlers):
+        logger.addHandler(ToStderr())
+        logger.setLevel(logging.INFO)
+        logger.propagate = False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _log_notes()
     try:
         return int(args.func(args))
     except SonarmapError as exc:

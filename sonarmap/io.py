@@ -3,7 +3,8 @@
 A format is an object with a ``name``, ``suffixes`` (lower-case, with the dot),
 ``kinds`` (what it holds: any of ``"run"``, ``"readings"``, ``"arcs"``,
 ``"map"``) and ``read(path)`` and/or ``write(obj, path)``. Formats are found by
-suffix unless named. Writers should write through :func:`atomic_output`, so a
+suffix unless named; a directory holding ``metadata.yaml`` (a ROS 2 bag) is read
+by the ``rosbag`` format. Writers should write through :func:`atomic_output`, so a
 failure never leaves a half-written file and never touches the input.
 """
 
@@ -12,13 +13,25 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from sonarmap.errors import FormatError
 
-__all__ = ["Format", "atomic_output", "convert", "find_format", "kind_of", "read", "write"]
+__all__ = [
+    "ROS2_BAG_FORMAT",
+    "Format",
+    "atomic_output",
+    "convert",
+    "find_format",
+    "kind_of",
+    "read",
+    "write",
+]
+
+#: The format that reads a directory holding ``metadata.yaml`` (a ROS 2 bag).
+ROS2_BAG_FORMAT = "rosbag"
 
 
 @runtime_checkable
@@ -75,6 +88,14 @@ def find_format(path: str | os.PathLike[str], *, mode: str, name: str | None = N
         if not hasattr(fmt, mode):
             raise FormatError(f"{p}: format {name!r} cannot {mode}")
         return fmt
+    if mode == "read" and p.is_dir() and (p / "metadata.yaml").is_file():
+        # a ROS 2 bag directory (what `ros2 bag record` writes)
+        if ROS2_BAG_FORMAT not in formats.names():
+            raise FormatError(
+                f"{p}: a ROS 2 bag directory, but no installed format reads ROS bags "
+                "(pip install 'sonarmap[ros]')"
+            )
+        return formats[ROS2_BAG_FORMAT]
     candidates = formats.for_suffix(_suffix(p), mode=mode)
     if not candidates and _suffix(p) != p.suffix.lower():
         candidates = formats.for_suffix(p.suffix.lower(), mode=mode)
@@ -90,19 +111,46 @@ def find_format(path: str | os.PathLike[str], *, mode: str, name: str | None = N
     return candidates[0]
 
 
-def read(path: str | os.PathLike[str], *, format: str | None = None) -> Any:
+def read(
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> Any:
     """Read a Run, Readings, ArcSet or Map from ``path``.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (or ROS 2 bag directory).
+    format : str, optional
+        The format's name; by default chosen by suffix.
+    options : mapping, optional
+        Keyword options for the format's reader (e.g. ``sensors``, ``topics``
+        for ROS bags); refused by a reader that does not take them.
 
     Raises
     ------
     FormatError
-        If the file is missing, unreadable or malformed (message starts ``path:``).
+        If the file is missing, unreadable or malformed (message starts ``path:``),
+        or the format's reader takes none of ``options``.
     """
     p = Path(path)
     if not p.exists():
         raise FormatError(f"{p}: no such file or directory")
     fmt = find_format(p, mode="read", name=format)
-    return fmt.read(p)
+    if not options:
+        return fmt.read(p)
+    import inspect
+
+    accepted = inspect.signature(fmt.read).parameters
+    unknown = sorted(k for k in options if k not in accepted)
+    if unknown:
+        raise FormatError(
+            f"{p}: the {fmt.name} reader takes no option {unknown[0]!r} "
+            f"(it takes: {', '.join(k for k in accepted if k != 'path') or 'none'})"
+        )
+    return fmt.read(p, **options)
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, format: str | None = None) -> None:
@@ -133,8 +181,11 @@ def convert(
     *,
     from_format: str | None = None,
     to_format: str | None = None,
+    options: Mapping[str, Any] | None = None,
 ) -> Any:
-    """Read ``src`` and write it to ``dst``; returns the object converted.
+    """Read ``src`` (with reader ``options``, see :func:`read`) and write it to ``dst``.
+
+    Returns the object converted.
 
     Raises
     ------
@@ -144,7 +195,7 @@ def convert(
     s, d = Path(src), Path(dst)
     if d.exists() and s.exists() and os.path.samefile(s, d):
         raise FormatError(f"{d}: refusing to overwrite the input file")
-    obj = read(s, format=from_format)
+    obj = read(s, format=from_format, options=options)
     write(obj, d, format=to_format)
     return obj
 

@@ -17,8 +17,8 @@ measurement. None of them ever becomes an arc.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,9 +29,11 @@ from sonarmap.errors import ReadingsError
 
 __all__ = [
     "ARRAY_PRESETS",
+    "PRESET_TRANSDUCERS",
     "TRANSDUCER_PRESETS",
     "Readings",
     "SensorArray",
+    "TransducerLabel",
     "TransducerModel",
     "wrap_angle",
 ]
@@ -129,12 +131,24 @@ class TransducerModel:
 
 #: Transducer presets. ``polaroid-6500``: the Polaroid 6500 series ranging module
 #: of the Nomad 200's Sensus 200 (25 degree beam, 0.15-10.7 m, paper section 4.1).
+#: ``pioneer-sonar``: the Pioneer 3 rings as ARIA reports them: ranges up to
+#: 5 m (``ArSonarDevice``'s maximum range, 5000 mm; ARIA reports 5000 mm when
+#: nothing echoes), the same 600-series electrostatic transducer beam (25
+#: degrees) and a 0.1 m near limit (an assumption: ARIA publishes none).
 TRANSDUCER_PRESETS: dict[str, TransducerModel] = {
     "polaroid-6500": TransducerModel(
         name="polaroid-6500",
         half_beamwidth=math.radians(12.5),
         min_range=0.15,
         max_range=10.7,
+        frequency=49.4e3,
+        aperture_radius=0.02,
+    ),
+    "pioneer-sonar": TransducerModel(
+        name="pioneer-sonar",
+        half_beamwidth=math.radians(12.5),
+        min_range=0.1,
+        max_range=5.0,
         frequency=49.4e3,
         aperture_radius=0.02,
     ),
@@ -159,7 +173,8 @@ def _ring(indices: Sequence[int]) -> FloatArray:
 #: Array presets: robot-frame mounts ``(x, y, heading)`` of the Nomad 200 ring of
 #: 16 (sensor 0 forward, numbered counter-clockwise, 22.5 degrees apart on a
 #: 0.2305 m ring) and its front 3 (sensors 15, 0, 1) and front 5 (14, 15, 0, 1, 2),
-#: listed clockwise to counter-clockwise.
+#: listed clockwise to counter-clockwise; and the Pioneer 3 rings (``pioneer-p3dx``,
+#: ``pioneer-p3at``: 16 sonars, ARIA's numbering; ``-front8``: sonars 0-7).
 ARRAY_PRESETS: dict[str, FloatArray] = {
     "nomad200-ring16": _ring(range(16)),
     "nomad200-front3": _ring([15, 0, 1]),
@@ -167,23 +182,92 @@ ARRAY_PRESETS: dict[str, FloatArray] = {
 }
 
 
+def _aria(units: Sequence[tuple[int, int, int]]) -> FloatArray:
+    rows = [(x / 1000.0, y / 1000.0, float(wrap_angle(math.radians(h)))) for x, y, h in units]
+    return np.asarray(rows, dtype=np.float64)
+
+
+# ``SonarUnit <k> <x mm> <y mm> <heading deg>`` lines 0-15 of ARIA's robot parameter
+# files params/p3dx-sh.p and params/p3at-sh.p (reedhedges/AriaCoda, the maintained
+# fork of ARIA 2.9): sonar 0-7 the front ring left to right, 8-15 the rear ring
+# right to left.
+_P3DX = (
+    (69, 136, 90), (114, 119, 50), (148, 78, 30), (166, 27, 10),
+    (166, -27, -10), (148, -78, -30), (114, -119, -50), (69, -136, -90),
+    (-157, -136, -90), (-203, -119, -130), (-237, -78, -150), (-255, -27, -170),
+    (-255, 27, 170), (-237, 78, 150), (-203, 119, 130), (-157, 136, 90),
+)  # fmt: skip
+_P3AT = (
+    (147, 136, 90), (193, 119, 50), (227, 79, 30), (245, 27, 10),
+    (245, -27, -10), (227, -79, -30), (193, -119, -50), (147, -136, -90),
+    (-144, -136, -90), (-189, -119, -130), (-223, -79, -150), (-241, -27, -170),
+    (-241, 27, 170), (-223, 79, 150), (-189, 119, 130), (-144, 136, 90),
+)  # fmt: skip
+ARRAY_PRESETS.update(
+    {
+        "pioneer-p3dx": _aria(_P3DX),
+        "pioneer-p3dx-front8": _aria(_P3DX[:8]),
+        "pioneer-p3at": _aria(_P3AT),
+        "pioneer-p3at-front8": _aria(_P3AT[:8]),
+    }
+)
+
+#: The transducer model each array preset uses unless told otherwise.
+PRESET_TRANSDUCERS: dict[str, str] = {
+    name: "pioneer-sonar" if name.startswith("pioneer") else "polaroid-6500"
+    for name in ARRAY_PRESETS
+}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TransducerLabel:
+    """Where one transducer's data came from in a recording (e.g. a ROS bag).
+
+    Attributes
+    ----------
+    topic : str
+        The topic its readings were on (``""`` when unknown).
+    frame : str
+        Its frame (``header.frame_id`` of its messages; ``""`` when unknown).
+    index : int
+        Its number in the recording (15 for ``/sonar/s15``; ``-1`` when it had none).
+    z : float
+        Height of its mount above the robot's base frame, in metres (kept so a
+        bag written back holds the recorded 3-D mount; maps are 2-D).
+    """
+
+    topic: str = ""
+    frame: str = ""
+    index: int = -1
+    z: float = 0.0
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class SensorArray:
-    """The transducers of a robot and their shared acoustic model.
+    """The transducers of a robot and their acoustic models.
 
     Attributes
     ----------
     mounts : numpy.ndarray, shape (n, 3)
         Robot-frame ``(x, y, heading)`` of each transducer, in metres and radians.
     transducer : TransducerModel
-        The model all transducers share.
+        The model all transducers share (the nominal one when ``models`` is given).
     name : str
         Preset name or ``"custom"``.
+    models : tuple of TransducerModel, optional
+        One model per transducer, when they differ (e.g. a bag whose Range
+        topics carry different ``field_of_view``/``min_range``/``max_range``);
+        ``None``: every transducer is ``transducer``.
+    labels : tuple of TransducerLabel, optional
+        Where each transducer's data came from (topic, frame, original number,
+        mount height), for readers of recordings; ``None`` when not known.
     """
 
     mounts: FloatArray
     transducer: TransducerModel = field(default_factory=lambda: TRANSDUCER_PRESETS["polaroid-6500"])
     name: str = "custom"
+    models: tuple[TransducerModel, ...] | None = None
+    labels: tuple[TransducerLabel, ...] | None = None
 
     def __post_init__(self) -> None:
         m = np.asarray(self.mounts, dtype=np.float64)
@@ -194,25 +278,48 @@ class SensorArray:
         m = m.copy()
         m[:, 2] = wrap_angle(m[:, 2])
         object.__setattr__(self, "mounts", frozen(m))
+        for attr, cls in (("models", TransducerModel), ("labels", TransducerLabel)):
+            items = getattr(self, attr)
+            if items is None:
+                continue
+            items = tuple(items)
+            if len(items) != m.shape[0]:
+                raise ReadingsError(
+                    f"{attr} must have one entry per transducer ({m.shape[0]}), got {len(items)}"
+                )
+            if not all(isinstance(x, cls) for x in items):
+                raise ReadingsError(f"{attr} must hold {cls.__name__} objects")
+            object.__setattr__(self, attr, items)
 
     @classmethod
     def preset(
-        cls, name: str, *, transducer: TransducerModel | str = "polaroid-6500"
+        cls, name: str, *, transducer: TransducerModel | str | None = None
     ) -> SensorArray:
         """Return a named array (see :data:`ARRAY_PRESETS`).
 
         Parameters
         ----------
         name : str
-            ``nomad200-ring16``, ``nomad200-front3`` or ``nomad200-front5``.
-        transducer : TransducerModel or str
-            The transducer model, or the name of a transducer preset.
+            ``nomad200-ring16``, ``nomad200-front3``, ``nomad200-front5``,
+            ``pioneer-p3dx``, ``pioneer-p3dx-front8``, ``pioneer-p3at`` or
+            ``pioneer-p3at-front8``.
+        transducer : TransducerModel or str, optional
+            The transducer model, or the name of a transducer preset; by default
+            the preset's own (:data:`PRESET_TRANSDUCERS`).
+
+        Examples
+        --------
+        >>> a = SensorArray.preset("pioneer-p3dx-front8")
+        >>> len(a), a.transducer.name, [round(float(v), 3) for v in a.mounts[0]]
+        (8, 'pioneer-sonar', [0.069, 0.136, 1.571])
         """
         try:
             mounts = ARRAY_PRESETS[name]
         except KeyError:
             known = ", ".join(sorted(ARRAY_PRESETS))
             raise ReadingsError(f"unknown array preset {name!r}; choose from: {known}") from None
+        if transducer is None:
+            transducer = PRESET_TRANSDUCERS[name]
         model = TransducerModel.preset(transducer) if isinstance(transducer, str) else transducer
         return cls(mounts=mounts, transducer=model, name=name)
 
@@ -226,24 +333,111 @@ class SensorArray:
             self.name == other.name
             and self.transducer == other.transducer
             and np.array_equal(self.mounts, other.mounts)
+            and self.models == other.models
+            and self.labels == other.labels
         )
 
     __hash__ = None  # type: ignore[assignment]
 
+    def model(self, k: int) -> TransducerModel:
+        """The model of transducer ``k``."""
+        return self.transducer if self.models is None else self.models[k]
+
+    def _per(self, attr: str) -> FloatArray:
+        if self.models is None:
+            return np.full(len(self), float(getattr(self.transducer, attr)))
+        return np.array([float(getattr(m, attr)) for m in self.models])
+
+    def _shared(self, attr: str) -> float:
+        values = self._per(attr)
+        if np.any(values != values[0]):
+            raise ReadingsError(
+                f"the transducers have different {attr} values "
+                f"({values.min():g}..{values.max():g}): use {attr}s"
+            )
+        return float(values[0])
+
+    @property
+    def half_beamwidths(self) -> FloatArray:
+        """Half beamwidth of each transducer, in radians, shape (n,)."""
+        return self._per("half_beamwidth")
+
+    @property
+    def min_ranges(self) -> FloatArray:
+        """Minimum range of each transducer, in metres, shape (n,)."""
+        return self._per("min_range")
+
+    @property
+    def max_ranges(self) -> FloatArray:
+        """Maximum range of each transducer, in metres, shape (n,)."""
+        return self._per("max_range")
+
     @property
     def half_beamwidth(self) -> float:
-        """Half beamwidth of every transducer, in radians."""
-        return self.transducer.half_beamwidth
+        """Half beamwidth of every transducer, in radians.
+
+        Raises
+        ------
+        ReadingsError
+            If the transducers' models differ in it (see :attr:`half_beamwidths`).
+        """
+        return self._shared("half_beamwidth")
 
     @property
     def min_range(self) -> float:
-        """Minimum range, in metres."""
-        return self.transducer.min_range
+        """Minimum range, in metres (``ReadingsError`` if the transducers differ)."""
+        return self._shared("min_range")
 
     @property
     def max_range(self) -> float:
-        """Maximum range, in metres."""
-        return self.transducer.max_range
+        """Maximum range, in metres (``ReadingsError`` if the transducers differ)."""
+        return self._shared("max_range")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The array as plain JSON-ready values (see :meth:`from_dict`).
+
+        Examples
+        --------
+        >>> a = SensorArray.preset("nomad200-front3")
+        >>> SensorArray.from_dict(a.to_dict()) == a
+        True
+        """
+        out: dict[str, Any] = {
+            "name": self.name,
+            "mounts": self.mounts.tolist(),
+            "transducer": asdict(self.transducer),
+        }
+        if self.models is not None:
+            out["models"] = [asdict(m) for m in self.models]
+        if self.labels is not None:
+            out["labels"] = [asdict(lab) for lab in self.labels]
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SensorArray:
+        """The array :meth:`to_dict` wrote.
+
+        Raises
+        ------
+        ReadingsError
+            If a key is missing or a value is wrong (the message names it).
+        """
+        try:
+            models = d.get("models")
+            labels = d.get("labels")
+            return cls(
+                mounts=np.asarray(d["mounts"], dtype=np.float64),
+                transducer=TransducerModel(**d["transducer"]),
+                name=str(d.get("name", "custom")),
+                models=None if models is None else tuple(TransducerModel(**m) for m in models),
+                labels=None if labels is None else tuple(TransducerLabel(**x) for x in labels),
+            )
+        except ReadingsError:
+            raise
+        except KeyError as exc:
+            raise ReadingsError(f"sensor array: missing key {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise ReadingsError(f"sensor array: {exc}") from None
 
     def world_poses(self, pose: ArrayLike, index: ArrayLike) -> FloatArray:
         """World poses of transducers at given robot poses.
@@ -298,6 +492,10 @@ class Readings:
         measure; ``NaN``: invalid (REP 117). Finite values must be >= 0.
     doi : numpy.ndarray, shape (N,)
         Direction of interest at firing, in radians; ``NaN`` where unknown.
+    stamp_ns : numpy.ndarray of int64, shape (N,), optional
+        The recorded stamps in integer nanoseconds (ROS bags), kept so that a
+        recording written back has its stamps exactly; ``t`` is ``stamp_ns / 1e9``
+        to within a microsecond. ``None`` when the readings were not recorded so.
 
     Notes
     -----
@@ -314,6 +512,7 @@ class Readings:
     rx_pose: FloatArray
     path: FloatArray
     doi: FloatArray
+    stamp_ns: IntArray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=np.float64)
@@ -370,6 +569,16 @@ class Readings:
         fresh = {"tx", "rx", "pose", "tx_pose", "rx_pose", "doi"}
         for name, a in arrays.items():
             object.__setattr__(self, name, frozen(a, copy=None if name in fresh else True))
+        if self.stamp_ns is not None:
+            ns = np.asarray(self.stamp_ns)
+            if ns.shape != (n,) or (n and ns.dtype.kind not in "iu"):
+                raise ReadingsError(f"stamp_ns must be ({n},) integers, got {ns.shape} {ns.dtype}")
+            ns = ns.astype(np.int64)
+            off = np.flatnonzero(np.abs(ns / 1e9 - t) > 1e-6)
+            if off.size:
+                i = int(off[0])
+                raise ReadingsError(f"stamp_ns[{i}] = {ns[i]} ns disagrees with t[{i}] = {t[i]!r} s")
+            object.__setattr__(self, "stamp_ns", frozen(ns))
 
     @classmethod
     def from_robot(
@@ -382,6 +591,7 @@ class Readings:
         pose: ArrayLike,
         path: ArrayLike,
         doi: ArrayLike | None = None,
+        stamp_ns: ArrayLike | None = None,
     ) -> Readings:
         """Build readings from robot poses, deriving transducer poses from the mounts.
 
@@ -392,6 +602,8 @@ class Readings:
             As the attributes of the same names.
         doi : array_like, optional
             Directions of interest; all ``NaN`` when omitted.
+        stamp_ns : array_like of int, optional
+            Recorded stamps in nanoseconds (see the attribute).
         """
         p = np.asarray(pose, dtype=np.float64)
         n = np.asarray(t).reshape(-1).shape[0]
@@ -413,6 +625,7 @@ class Readings:
             rx_pose=sensors.world_poses(p, rxi),
             path=np.asarray(path, dtype=np.float64),
             doi=np.full(n, np.nan) if doi is None else np.asarray(doi, dtype=np.float64),
+            stamp_ns=None if stamp_ns is None else np.asarray(stamp_ns),
         )
 
     @classmethod
@@ -431,6 +644,10 @@ class Readings:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Readings):
             return NotImplemented
+        if (self.stamp_ns is None) != (other.stamp_ns is None):
+            return False
+        if self.stamp_ns is not None and not np.array_equal(self.stamp_ns, other.stamp_ns):
+            return False
         return self.sensors == other.sensors and all(
             np.array_equal(getattr(self, f), getattr(other, f), equal_nan=True) for f in _FIELDS
         )
@@ -452,12 +669,19 @@ class Readings:
         """True where the reading is a usable echo (REP 117).
 
         A reading is valid when its path is finite and its monostatic-equivalent
-        range lies in ``[min_range, max_range]``. Everything else (``+/-inf``,
-        ``NaN``, finite values outside the limits) carries no position.
+        range lies in ``[min_range, max_range]`` of its receiver's model.
+        Everything else (``+/-inf``, ``NaN``, finite values outside the limits)
+        carries no position.
         """
         r = self.range
+        s = self.sensors
+        if s.models is None:
+            lo: Any = s.transducer.min_range
+            hi: Any = s.transducer.max_range
+        else:
+            lo, hi = s.min_ranges[self.rx], s.max_ranges[self.rx]
         with np.errstate(invalid="ignore"):
-            ok = np.isfinite(r) & (r >= self.sensors.min_range) & (r <= self.sensors.max_range)
+            ok = np.isfinite(r) & (r >= lo) & (r <= hi)
         return np.asarray(ok)
 
     def status_counts(self) -> dict[str, int]:
@@ -484,7 +708,9 @@ class Readings:
         """Rows selected by an integer index or boolean mask, as new readings."""
         idx = np.asarray(index)
         return Readings(
-            sensors=self.sensors, **{f: np.asarray(getattr(self, f))[idx] for f in _FIELDS}
+            sensors=self.sensors,
+            stamp_ns=None if self.stamp_ns is None else self.stamp_ns[idx],
+            **{f: np.asarray(getattr(self, f))[idx] for f in _FIELDS},
         )
 
     @classmethod
@@ -495,7 +721,11 @@ class Readings:
         first = parts[0].sensors
         if any(p.sensors != first for p in parts[1:]):
             raise ReadingsError("cannot concatenate readings from different sensor arrays")
+        stamps = [p.stamp_ns for p in parts]
         return cls(
             sensors=first,
+            stamp_ns=None
+            if any(ns is None for ns in stamps)
+            else np.concatenate([np.asarray(ns) for ns in stamps]),
             **{f: np.concatenate([np.asarray(getattr(p, f)) for p in parts]) for f in _FIELDS},
         )

@@ -45,12 +45,14 @@ Registered as ``rosbag = "sonarmap_formats.rosbag"``.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import json
+import logging
 import math
 import re
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -60,17 +62,25 @@ from numpy.typing import NDArray
 from sonarmap.errors import FormatError
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
-from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
-from sonarmap_formats._common import interpolate_poses, reading, readings_of
+from sonarmap.readings import (
+    ARRAY_PRESETS,
+    Readings,
+    SensorArray,
+    TransducerLabel,
+    TransducerModel,
+    wrap_angle,
+)
+from sonarmap_formats._common import reading, readings_of
 
 __all__ = ["RosbagFormat", "read_bag", "write_bag"]
 
 RANGE = "sensor_msgs/msg/Range"
+CLOUD = "sensor_msgs/msg/PointCloud"
+CLOUD2 = "sensor_msgs/msg/PointCloud2"
 ODOMETRY = "nav_msgs/msg/Odometry"
 TF = "tf2_msgs/msg/TFMessage"
 STRING = "std_msgs/msg/String"
 SENSORS_TOPIC = "/sonarmap/sensor_array"
-_INDEX = re.compile(r"(?:^|/)[A-Za-z_]*?(\d+)(?:_to_(\d+))?$")
 _TF_MSG = "geometry_msgs/TransformStamped[] transforms"
 FloatArray = NDArray[np.float64]
 
@@ -107,21 +117,73 @@ def _compose(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 # ============================================================================ reading
+_log = logging.getLogger("sonarmap.rosbag")
+_NUMBER = re.compile(r"(\d+)$")
+_CROSS = re.compile(r"(?:^|/)[A-Za-z_]*?(\d+)_to_(\d+)$")
+_FLOAT_TYPES = {7: "f4", 8: "f8"}  # sensor_msgs/PointField FLOAT32, FLOAT64
+_AXIS_TOLERANCE = 0.005  # m: a sonar point further than this from its sonar's axis is refused
+Pair = tuple[str, str]  # (topic, frame)
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 @dataclasses.dataclass(slots=True)
 class _Scan:
     """Everything gathered in one pass over the bag."""
 
-    ranges: dict[str, list[tuple[int, float]]] = dataclasses.field(default_factory=dict)
-    range_info: dict[str, tuple[str, float, float, float]] = dataclasses.field(default_factory=dict)
+    ranges: dict[Pair, list[tuple[int, float]]] = dataclasses.field(default_factory=dict)
+    range_info: dict[Pair, tuple[float, float, float]] = dataclasses.field(default_factory=dict)
+    skipped: dict[str, int] = dataclasses.field(default_factory=dict)
+    clouds: dict[str, list[tuple[int, str, FloatArray]]] = dataclasses.field(default_factory=dict)
     odom: dict[str, list[tuple[int, float, float, float]]] = dataclasses.field(default_factory=dict)
     tf: dict[str, tuple[str, list[tuple[int, float, float, float]]]] = dataclasses.field(
         default_factory=dict
     )
-    static: dict[str, tuple[str, float, float, float]] = dataclasses.field(default_factory=dict)
+    static: dict[str, tuple[str, float, float, float, float]] = dataclasses.field(
+        default_factory=dict
+    )
     sensors_json: str | None = None
 
 
-def _scan(path: Path, rb: Any, wanted: set[str] | None) -> _Scan:
+def _selected(topic: str, topics: Any) -> bool:
+    if topics is None:
+        return True
+    if isinstance(topics, Mapping):
+        return topic in topics
+    return any(fnmatch.fnmatchcase(topic, pat) for pat in topics)
+
+
+def _cloud_points(msg: Any, msgtype: str) -> FloatArray:
+    """(k, 3) float64 points of a PointCloud or PointCloud2 message."""
+    if msgtype == CLOUD:
+        return np.array([(p.x, p.y, p.z) for p in msg.points], dtype=np.float64).reshape(-1, 3)
+    fields = {f.name: f for f in msg.fields}
+    missing = [c for c in "xyz" if c not in fields]
+    if missing:
+        raise ValueError(f"PointCloud2 has no field {missing[0]!r}")
+    order = ">" if msg.is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for c in "xyz":
+        f = fields[c]
+        if f.datatype not in _FLOAT_TYPES:
+            raise ValueError(f"PointCloud2 field {c!r} has datatype {f.datatype}, not a float")
+        names.append(c)
+        formats.append(order + _FLOAT_TYPES[f.datatype])
+        offsets.append(int(f.offset))
+    dt = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                   "itemsize": int(msg.point_step)})  # fmt: skip
+    n = int(msg.width) * int(msg.height)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if int(msg.height) > 1:  # rows may be padded
+        rows = data.reshape(int(msg.height), int(msg.row_step))[:, : int(msg.width) * dt.itemsize]
+        data = np.ascontiguousarray(rows).reshape(-1)
+    rec = np.frombuffer(data.tobytes(), dtype=dt, count=n)
+    return np.column_stack([rec[c].astype(np.float64) for c in "xyz"])
+
+
+def _scan(path: Path, rb: Any, topics: Any, radiation: str) -> _Scan:
     suffix = path.suffix
     if path.is_file() and suffix.lower() in (".db3", ".mcap", ".bag") and suffix != suffix.lower():
         # rosbags picks the storage by the exact (lower-case) suffix
@@ -129,38 +191,53 @@ def _scan(path: Path, rb: Any, wanted: set[str] | None) -> _Scan:
             alias = Path(d) / f"bag{suffix.lower()}"
             alias.symlink_to(path.resolve())
             try:
-                return _scan(alias, rb, wanted)
+                return _scan(alias, rb, topics, radiation)
             except FormatError as exc:
                 raise FormatError(str(exc).replace(str(alias), str(path))) from exc.__cause__
     scan = _Scan()
     reader_cls = rb.highlevel.AnyReader
-    with reading(path), reader_cls([path]) as reader:
+    # ROS 2 bags before Iron carry no message definitions: read them as Humble's
+    humble = rb.typesys.get_typestore(rb.typesys.Stores.ROS2_HUMBLE)
+    with reading(path), reader_cls([path], default_typestore=humble) as reader:
         conns = [
             c
             for c in reader.connections
-            if (c.msgtype == RANGE and (wanted is None or c.topic in wanted))
+            if (c.msgtype == RANGE and _selected(c.topic, topics))
+            or (
+                c.msgtype in (CLOUD, CLOUD2)
+                and (topics is None and "sonar" in c.topic.lower() or
+                     topics is not None and _selected(c.topic, topics))
+            )
             or c.msgtype in (ODOMETRY, TF)
             or (c.msgtype == STRING and c.topic == SENSORS_TOPIC)
-        ]
+        ]  # fmt: skip
         for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
             with reading(path, f"message {k} on {conn.topic}"):
                 msg = reader.deserialize(raw, conn.msgtype)
                 if conn.msgtype == RANGE:
-                    st = msg.header.stamp
-                    ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
-                    scan.ranges.setdefault(conn.topic, []).append((ns, float(msg.range)))
-                    if conn.topic not in scan.range_info:
-                        scan.range_info[conn.topic] = (
-                            str(msg.header.frame_id).lstrip("/"),
-                            float(msg.field_of_view),
-                            float(msg.min_range),
-                            float(msg.max_range),
+                    if radiation == "ultrasound" and int(msg.radiation_type) != 0:
+                        scan.skipped[conn.topic] = scan.skipped.get(conn.topic, 0) + 1
+                        continue
+                    pair = (conn.topic, str(msg.header.frame_id).lstrip("/"))
+                    info = (float(msg.field_of_view), float(msg.min_range), float(msg.max_range))
+                    known = scan.range_info.setdefault(pair, info)
+                    if known != info:
+                        raise ValueError(
+                            f"frame {pair[1]!r}: field_of_view/min_range/max_range changed "
+                            f"from {known} to {info}"
                         )
+                    rows = scan.ranges.setdefault(pair, [])
+                    rows.append((_ns(msg.header.stamp), float(msg.range)))
+                elif conn.msgtype in (CLOUD, CLOUD2):
+                    frame = str(msg.header.frame_id).lstrip("/")
+                    pts = _cloud_points(msg, conn.msgtype)
+                    scan.clouds.setdefault(conn.topic, []).append(
+                        (_ns(msg.header.stamp), frame, pts)
+                    )
                 elif conn.msgtype == ODOMETRY:
-                    st, pose = msg.header.stamp, msg.pose.pose
-                    ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
+                    pose = msg.pose.pose
                     row = (
-                        ns,
+                        _ns(msg.header.stamp),
                         float(pose.position.x),
                         float(pose.position.y),
                         _yaw(pose.orientation),
@@ -171,156 +248,338 @@ def _scan(path: Path, rb: Any, wanted: set[str] | None) -> _Scan:
                     for tr in msg.transforms:
                         parent = str(tr.header.frame_id).lstrip("/")
                         child = str(tr.child_frame_id).lstrip("/")
-                        st, t = tr.header.stamp, tr.transform
-                        ns = int(st.sec) * 1_000_000_000 + int(st.nanosec)
-                        xyz = (float(t.translation.x), float(t.translation.y), _yaw(t.rotation))
+                        t = tr.transform
+                        x, y = float(t.translation.x), float(t.translation.y)
+                        yaw = _yaw(t.rotation)
                         if static:
-                            scan.static[child] = (parent, *xyz)
+                            scan.static[child] = (parent, x, y, float(t.translation.z), yaw)
                         else:
                             entry = scan.tf.setdefault(child, (parent, []))
-                            entry[1].append((ns, *xyz))
+                            entry[1].append((_ns(tr.header.stamp), x, y, yaw))
                 else:
                     scan.sensors_json = str(msg.data)
     return scan
 
 
-def _topic_indices(
-    path: Path, topics: list[str], given: Mapping[str, int | tuple[int, int]] | None
-) -> dict[str, tuple[int, int]]:
-    if given is not None:
-        out = {}
-        for topic, v in given.items():
-            pair = (v, v) if isinstance(v, int) else tuple(v)
-            if len(pair) != 2 or not all(isinstance(i, int) and i >= 0 for i in pair):
-                raise FormatError(
-                    f"{path}: topic {topic!r}: index must be k or (tx, rx), got {v!r}"
-                )
-            out[topic] = (int(pair[0]), int(pair[1]))
-        return out
-    named = {t: _INDEX.search(t) for t in topics}
-    if all(named.values()):
-        out = {}
-        for t, m in named.items():
-            assert m is not None
-            tx = int(m.group(1))
-            out[t] = (tx, int(m.group(2)) if m.group(2) else tx)
-        if len(set(out.values())) == len(out):
-            return out
-    return {t: (i, i) for i, t in enumerate(sorted(topics))}
-
-
-def _static_pose(scan: _Scan, frame: str, base: str) -> FloatArray | None:
-    """Pose of ``frame`` in ``base`` through static transforms, or None."""
+def _static_pose(scan: _Scan, frame: str, base: str) -> tuple[FloatArray, float] | None:
+    """Pose ``(x, y, yaw)`` and height of ``frame`` in ``base`` through static transforms."""
     pose = np.zeros(3)
+    z = 0.0
     seen = set()
     while frame != base:
         if frame in seen or frame not in scan.static:
             return None
         seen.add(frame)
-        parent, x, y, yaw = scan.static[frame]
+        parent, x, y, dz, yaw = scan.static[frame]
         pose = _compose(np.array([x, y, yaw]), pose)
+        z += dz
         frame = parent
-    return pose
+    return pose, z
 
 
-def _sensors(
-    path: Path,
-    scan: _Scan,
-    index: dict[str, tuple[int, int]],
-    sensors: SensorArray | None,
-    base: str,
-) -> SensorArray:
-    if sensors is not None:
-        return sensors
-    if scan.sensors_json is not None:
-        with reading(path, f"topic {SENSORS_TOPIC}"):
-            d = json.loads(scan.sensors_json)
-            return SensorArray(
-                mounts=np.asarray(d["mounts"], dtype=np.float64),
-                transducer=TransducerModel(**d["transducer"]),
-                name=str(d.get("name", "custom")),
-            )
-    used = sorted(index, key=lambda t: index[t])
-    n = max(max(p) for p in index.values()) + 1
-    frames: dict[int, tuple[str, str]] = {}
-    for t in used:
-        tx, rx = index[t]
-        if tx == rx or tx not in frames:
-            frames[tx] = (scan.range_info[t][0], t)
-    mounts = np.zeros((n, 3))
-    for k in range(n):
-        if k not in frames:
-            raise FormatError(
-                f"{path}: transducer {k} has no topic of its own to find its frame: "
-                "give sensors=SensorArray(...)"
-            )
-        frame, topic = frames[k]
-        m = _static_pose(scan, frame, base)
-        if m is None:
-            raise FormatError(
-                f"{path}: no static transform from {base!r} to {frame!r} (topic {topic}): "
-                "give sensors=SensorArray(...) or record /tf_static"
-            )
-        mounts[k] = m
-    frame, fov, rmin, rmax = scan.range_info[used[0]]
-    with reading(path, f"topic {used[0]}: Range field_of_view/min_range/max_range"):
-        model = TransducerModel(
-            name="ros-range", half_beamwidth=fov / 2.0, min_range=rmin, max_range=rmax
+def _mount(path: Path, scan: _Scan, frame: str, base: str, topic: str) -> tuple[FloatArray, float]:
+    found = _static_pose(scan, frame, base)
+    if found is None:
+        moving = " (it moves: only /tf has it)" if frame in scan.tf else ""
+        raise FormatError(
+            f"{path}: no static transform from {base!r} to {frame!r} (topic {topic}){moving}: "
+            "record /tf_static, or give the sensors (--sensors) or the robot frame (--base-frame)"
         )
-    return SensorArray(mounts=mounts, transducer=model, name="ros")
+    return found
 
 
-def _poses(path: Path, scan: _Scan, at: NDArray[np.int64], source: str, base: str) -> FloatArray:
-    if source not in ("auto", "tf"):
+def _number(name: str) -> int | None:
+    m = _NUMBER.search(name)
+    return None if m is None else int(m.group(1))
+
+
+def _transducers(
+    path: Path, scan: _Scan, topics: Any
+) -> tuple[dict[Pair, tuple[int, int]], list[Pair], list[int]]:
+    """Index (tx, rx) of every (topic, frame) with ranges; the monostatic pairs in
+    transducer order and their original numbers."""
+    pairs = sorted(scan.ranges)
+    if isinstance(topics, Mapping):
+        out: dict[Pair, tuple[int, int]] = {}
+        for pair in pairs:
+            v = topics[pair[0]]
+            idx = (v, v) if isinstance(v, int) else tuple(v)
+            if len(idx) != 2 or not all(isinstance(i, int) and i >= 0 for i in idx):
+                raise FormatError(f"{path}: topic {pair[0]!r}: index must be k or (tx, rx), got {v!r}")
+            out[pair] = (int(idx[0]), int(idx[1]))
+        clash = [p for p in pairs if sum(q[0] == p[0] for q in pairs) > 1]
+        if clash:
+            frames = ", ".join(f for t, f in pairs if t == clash[0][0])
+            raise FormatError(
+                f"{path}: topic {clash[0][0]} has ranges from several frames ({frames}): "
+                "it cannot be one transducer; leave it out of the topic mapping"
+            )
+        n = max(max(i) for i in out.values()) + 1
+        # each transducer's frame: from its own topic, else from one it transmits on
+        own = {i[0]: p for p, i in sorted(out.items(), key=lambda x: x[1][0] != x[1][1])[::-1]}
+        order = [own.get(k, ("", "")) for k in range(n)]
+        return out, order, list(range(n))
+    cross = {p for p in pairs if _CROSS.search(p[0])}
+    mono = [p for p in pairs if p not in cross]
+    if scan.sensors_json is not None:  # written by sonarmap: its own table of topics
+        with reading(path, f"topic {SENSORS_TOPIC}"):
+            table = [tuple(x) for x in json.loads(scan.sensors_json).get("topics", [])]
+        if not table:  # an older sonarmap bag: /sonar/<k>, /sonar/<tx>_to_<rx>
+            out = {}
+            for p in pairs:
+                m = _CROSS.search(p[0])
+                k = _number(p[0])
+                if m is None and k is None:
+                    raise FormatError(f"{path}: topic {p[0]} has no transducer number")
+                out[p] = (int(m.group(1)), int(m.group(2))) if m else (int(k or 0), int(k or 0))
+            n = max(max(i) for i in out.values()) + 1
+            return out, [("", "")] * n, list(range(n))
+        if table:
+            where = {pair: k for k, pair in enumerate(table)}
+            out = {}
+            for p in pairs:
+                if p in where:
+                    out[p] = (where[p], where[p])
+                elif p in cross:
+                    m = _CROSS.search(p[0])
+                    assert m is not None
+                    out[p] = (int(m.group(1)), int(m.group(2)))
+                else:
+                    raise FormatError(f"{path}: topic {p[0]} frame {p[1]!r} is not in the "
+                                      f"table of {SENSORS_TOPIC}")  # fmt: skip
+            return out, [(str(t), str(f)) for t, f in table], list(range(len(table)))
+    # number by the topics' trailing numbers if they tell transducers apart, else by the
+    # frames', else in sorted order; transducers are numbered densely in that order
+    by_topic = [_number(t) for t, _ in mono]
+    by_frame = [_number(f) for _, f in mono]
+    original: list[int | None]
+    if None not in by_topic and len(set(by_topic)) == len(mono):
+        original = by_topic
+    elif None not in by_frame and len(set(by_frame)) == len(mono):
+        original = by_frame
+    else:
+        original = [None] * len(mono)
+    rank = sorted(range(len(mono)), key=lambda i: (original[i] or 0, mono[i]))
+    order = [mono[i] for i in rank]
+    numbers = [-1 if original[i] is None else int(original[i] or 0) for i in rank]
+    out = {p: (k, k) for k, p in enumerate(order)}
+    dense = {num: k for k, num in enumerate(numbers) if num >= 0}
+    for p in sorted(cross):
+        m = _CROSS.search(p[0])
+        assert m is not None
+        tx, rx = int(m.group(1)), int(m.group(2))
+        if tx not in dense or rx not in dense:
+            raise FormatError(
+                f"{path}: cross-echo topic {p[0]} names transducer "
+                f"{tx if tx not in dense else rx}, which has no topic of its own"
+            )
+        out[p] = (dense[tx], dense[rx])
+    return out, order, numbers
+
+
+def _array_from_bag(
+    path: Path, scan: _Scan, order: list[Pair], numbers: list[int], base: str
+) -> SensorArray:
+    mounts = np.zeros((len(order), 3))
+    models, labels = [], []
+    for k, (topic, frame) in enumerate(order):
+        if not topic:
+            raise FormatError(f"{path}: transducer {k} has no topic of its own: give the sensors")
+        m, z = _mount(path, scan, frame, base, topic)
+        mounts[k] = m
+        fov, rmin, rmax = scan.range_info[(topic, frame)]
+        with reading(path, f"topic {topic} frame {frame!r}: Range field_of_view/min/max_range"):
+            models.append(TransducerModel(name="ros-range", half_beamwidth=fov / 2.0,
+                                          min_range=rmin, max_range=rmax))  # fmt: skip
+        labels.append(TransducerLabel(topic=topic, frame=frame, index=numbers[k], z=z))
+    same = all(m == models[0] for m in models)
+    return SensorArray(
+        mounts=mounts,
+        transducer=models[0],
+        name="ros",
+        models=None if same else tuple(models),
+        labels=tuple(labels),
+    )
+
+
+def _from_ranges(
+    path: Path, scan: _Scan, topics: Any, sensors: SensorArray | None, base: str
+) -> tuple[SensorArray, NDArray[np.int64], FloatArray, NDArray[np.int64], NDArray[np.int64]]:
+    index, order, numbers = _transducers(path, scan, topics)
+    given = sensors is not None and not isinstance(topics, Mapping)
+    if given and scan.sensors_json is None and min(numbers, default=-1) >= 0:
+        # the user's array is numbered as the robot numbers its sonars: /sonar/s15 is 15
+        renumber = dict(enumerate(numbers))
+        index = {p: (renumber[tx], renumber[rx]) for p, (tx, rx) in index.items()}
+    if sensors is None and scan.sensors_json is not None:
+        with reading(path, f"topic {SENSORS_TOPIC}"):
+            sensors = SensorArray.from_dict(json.loads(scan.sensors_json))
+    array = sensors if sensors is not None else _array_from_bag(path, scan, order, numbers, base)
+    ns_parts, r_parts, tx_parts, rx_parts = [], [], [], []
+    for pair in sorted(scan.ranges):
+        rows = scan.ranges[pair]
+        tx, rx = index[pair]
+        if max(tx, rx) >= len(array):
+            raise FormatError(
+                f"{path}: topic {pair[0]} is transducer {max(tx, rx)}, "
+                f"but the sensor array has {len(array)}"
+            )
+        ns_parts.append(np.array([r[0] for r in rows], dtype=np.int64))
+        r_parts.append(np.array([r[1] for r in rows], dtype=np.float64))
+        tx_parts.append(np.full(len(rows), tx, dtype=np.int64))
+        rx_parts.append(np.full(len(rows), rx, dtype=np.int64))
+    return (array, np.concatenate(ns_parts), np.concatenate(r_parts),
+            np.concatenate(tx_parts), np.concatenate(rx_parts))  # fmt: skip
+
+
+def _from_clouds(
+    path: Path, scan: _Scan, sensors: SensorArray | None, base: str, no_echo_range: float
+) -> tuple[SensorArray, NDArray[np.int64], FloatArray, NDArray[np.int64], NDArray[np.int64]]:
+    topics = sorted(scan.clouds)
+    if len(topics) > 1:
+        raise FormatError(
+            f"{path}: several sonar point-cloud topics ({', '.join(topics)}): choose one (--topics)"
+        )
+    topic = topics[0]
+    if sensors is None:
+        known = ", ".join(n for n in ARRAY_PRESETS if n.startswith("pioneer"))
+        raise FormatError(
+            f"{path}: sonar point clouds on {topic} give no mounts: name the robot's "
+            f"sensors (--sensors {known.split(', ')[0]}; one of {known})"
+        )
+    n = len(sensors)
+    m = sensors.mounts
+    ns_parts, r_parts = [], []
+    for j, (ns, frame, pts) in enumerate(scan.clouds[topic]):
+        where = f"message {j} on {topic}"
+        if pts.shape[0] != n:
+            raise FormatError(
+                f"{path}: {where}: {pts.shape[0]} points, but the sensor array "
+                f"{sensors.name!r} has {n} sonars"
+            )
+        if frame != base:
+            found = _static_pose(scan, frame, base)
+            if found is None:
+                raise FormatError(
+                    f"{path}: {where}: no static transform from {base!r} to the cloud's frame "
+                    f"{frame!r}: record /tf_static, or give --base-frame {frame} if it is the "
+                    "robot frame"
+                )
+            xy = _compose(np.broadcast_to(found[0], (n, 3)), np.column_stack([pts[:, :2], np.zeros(n)]))
+            pts = np.column_stack([xy[:, :2], pts[:, 2]])
+        d = pts[:, :2] - m[:, :2]
+        c, s_ = np.cos(m[:, 2]), np.sin(m[:, 2])
+        along = d[:, 0] * c + d[:, 1] * s_
+        across = -d[:, 0] * s_ + d[:, 1] * c
+        with np.errstate(invalid="ignore"):
+            off = np.flatnonzero((np.abs(across) > _AXIS_TOLERANCE) | (along < -_AXIS_TOLERANCE))
+        if off.size:
+            k = int(off[0])
+            raise FormatError(
+                f"{path}: {where}: point {k} ({pts[k, 0]:.3f}, {pts[k, 1]:.3f}) is "
+                f"{abs(across[k]) * 1000:.0f} mm off the axis of sonar {k} of "
+                f"{sensors.name!r}: wrong --sensors?"
+            )
+        r = np.hypot(d[:, 0], d[:, 1])
+        r = np.where(r >= no_echo_range - 0.0005, np.inf, r)  # ARIA's no-echo reading (REP 117)
+        ns_parts.append(np.full(n, ns, dtype=np.int64))
+        r_parts.append(r)
+    labels = tuple(TransducerLabel(topic=topic, frame=scan.clouds[topic][0][1], index=k)
+                   for k in range(n))  # fmt: skip
+    array = dataclasses.replace(sensors, labels=labels) if sensors.labels is None else sensors
+    k_all = np.tile(np.arange(n, dtype=np.int64), len(ns_parts))
+    return array, np.concatenate(ns_parts), np.concatenate(r_parts), k_all, k_all.copy()
+
+
+def _interp(
+    s: NDArray[np.int64], p: FloatArray, at: NDArray[np.int64], extrapolate: bool
+) -> FloatArray:
+    """Linear interpolation of poses (yaw the shorter way); ends extrapolated or held."""
+    order = np.argsort(s, kind="stable")
+    s, p = s[order], p[order]
+    s, keep = np.unique(s, return_index=True)
+    p = p[keep]
+    if s.size == 1:
+        return np.asarray(np.repeat(p, at.shape[0], axis=0), dtype=np.float64)
+    i = np.clip(np.searchsorted(s, at), 1, s.size - 1)
+    t0, t1 = s[i - 1], s[i]
+    w = ((at - t0) / (t1 - t0))[:, None]
+    if not extrapolate:
+        w = np.clip(w, 0.0, 1.0)
+    p0, p1 = p[i - 1], p[i]
+    d = p1 - p0
+    d[:, 2] = wrap_angle(d[:, 2])
+    out = np.asarray(p0 + w * d, dtype=np.float64)
+    exact = at == t1
+    out[exact] = p1[exact]  # exact where a sample was taken
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+def _poses(
+    path: Path, scan: _Scan, at: NDArray[np.int64], source: str, base: str, extrapolate: bool
+) -> tuple[FloatArray, int, int, str]:
+    """Robot poses at ``at``; the span ``[first, last]`` (ns) of the pose record; its name."""
+    topic: str | None = None
+    if source not in ("auto", "tf", "odom"):
         if source not in scan.odom:
             raise FormatError(f"{path}: no nav_msgs/Odometry messages on {source!r}")
-        topic: str | None = source
-    elif source == "auto" and scan.odom:
+        topic = source
+    elif source in ("auto", "odom") and scan.odom:
         if len(scan.odom) == 1:
             topic = next(iter(scan.odom))
         elif "/odom" in scan.odom:
             topic = "/odom"
         else:
             names = ", ".join(sorted(scan.odom))
-            raise FormatError(f"{path}: several Odometry topics ({names}): choose one")
-    else:
-        topic = None
+            raise FormatError(f"{path}: several Odometry topics ({names}): choose one (--pose-source)")
+    elif source == "odom":
+        raise FormatError(f"{path}: no nav_msgs/Odometry messages (try --pose-source tf)")
     if topic is not None:
         rows = np.array(scan.odom[topic], dtype=np.float64)
-        return interpolate_poses(rows[:, 0].astype(np.int64), rows[:, 1:], at)
+        stamps = np.array([r[0] for r in scan.odom[topic]], dtype=np.int64)
+        pose = _interp(stamps, rows[:, 1:], at, extrapolate)
+        return pose, int(stamps.min()), int(stamps.max()), f"Odometry on {topic}"
     # tf: from the root of base's tree down to base
     chain = []
     frame = base
     seen = set()
+    lo, hi = -(2**62), 2**62
     while frame not in seen:
         seen.add(frame)
         if frame in scan.tf:
             parent, samples = scan.tf[frame]
             arr = np.array(samples, dtype=np.float64)
-            chain.append(interpolate_poses(arr[:, 0].astype(np.int64), arr[:, 1:], at))
+            stamps = np.array([r[0] for r in samples], dtype=np.int64)
+            lo, hi = max(lo, int(stamps.min())), min(hi, int(stamps.max()))
+            chain.append(_interp(stamps, arr[:, 1:], at, extrapolate))
         elif frame in scan.static:
-            parent, x, y, yaw = scan.static[frame]
+            parent, x, y, _, yaw = scan.static[frame]
             chain.append(np.broadcast_to(np.array([x, y, yaw]), (at.shape[0], 3)))
         else:
             break
         frame = parent
-    if not any(frame in scan.tf for frame in seen):
+    if not any(f in scan.tf for f in seen):
         raise FormatError(
             f"{path}: no robot poses: no nav_msgs/Odometry and no tf transforms to {base!r}"
         )
     pose = np.zeros((at.shape[0], 3))
     for step in reversed(chain):
         pose = _compose(pose, np.asarray(step))
-    return pose
+    return pose, lo, hi, f"tf {frame} -> {base}"
 
 
 def read_bag(
     path: str | Path,
     *,
-    topics: Mapping[str, int | tuple[int, int]] | None = None,
+    topics: Mapping[str, int | tuple[int, int]] | str | Sequence[str] | None = None,
     sensors: SensorArray | None = None,
     pose_source: str = "auto",
     base_frame: str = "base_link",
+    outside: str = "drop",
+    extrapolate_s: float = 0.1,
+    radiation: str = "ultrasound",
+    no_echo_range: float = 5.0,
 ) -> Readings:
     """Readings from a ROS 1 or ROS 2 bag (see the module docstring).
 
@@ -328,14 +587,29 @@ def read_bag(
     ----------
     path : path-like
         A ``.bag`` file, a ``.db3``/``.mcap`` file or a ROS 2 bag directory.
-    topics : mapping, optional
-        Range topic -> transducer index (or ``(tx, rx)``); other Range topics are ignored.
+    topics : mapping, str or sequence of str, optional
+        Range topic -> transducer index (or ``(tx, rx)``), other topics ignored;
+        or glob patterns (``"/sonar/*"``) of the topics to read.
     sensors : SensorArray, optional
-        The array (mounts and transducer model); otherwise taken from the bag.
+        The array (mounts and transducer models); otherwise taken from the bag.
+        Needed for sonar point clouds (e.g. ``SensorArray.preset("pioneer-p3dx")``).
     pose_source : str
-        ``"auto"`` (Odometry if any, else tf), ``"tf"``, or an Odometry topic name.
+        ``"auto"`` (Odometry if any, else tf), ``"odom"``, ``"tf"``, or an Odometry topic.
     base_frame : str
         The robot's frame (mount and tf lookups).
+    outside : {"drop", "nearest", "extrapolate"}
+        Readings stamped before the first or after the last pose: dropped
+        (default), given the nearest pose, or given a pose extrapolated
+        linearly from the two end poses when within ``extrapolate_s`` of the
+        record (further ones are dropped). Counts are logged (``sonarmap.rosbag``).
+    extrapolate_s : float
+        How far (seconds) ``outside="extrapolate"`` may reach beyond the pose record.
+    radiation : {"ultrasound", "any"}
+        Which ``sensor_msgs/Range`` messages to read by ``radiation_type``;
+        skipped messages are counted and logged.
+    no_echo_range : float
+        Range (m) at which a sonar point-cloud driver reports "no echo"
+        (ARIA: 5 m); such points read as ``+inf`` (REP 117).
 
     Raises
     ------
@@ -343,37 +617,51 @@ def read_bag(
         ``path: ...`` (with the message index and topic where one is at fault).
     """
     p = Path(path)
+    if outside not in ("drop", "nearest", "extrapolate"):
+        raise FormatError(f"{p}: outside must be drop, nearest or extrapolate, got {outside!r}")
+    if radiation not in ("ultrasound", "any"):
+        raise FormatError(f"{p}: radiation must be ultrasound or any, got {radiation!r}")
+    sel: Any = [topics] if isinstance(topics, str) else topics
     rb = _import_rosbags(p)
-    scan = _scan(p, rb, None if topics is None else set(topics))
-    if not scan.ranges:
+    scan = _scan(p, rb, sel, radiation)
+    for topic, count in sorted(scan.skipped.items()):
+        _log.warning("%s: skipped %d non-ultrasound Range messages on %s", p, count, topic)
+    if scan.ranges:
+        if scan.clouds:
+            _log.warning("%s: ignored sonar point clouds on %s (Range topics are read)",
+                         p, ", ".join(sorted(scan.clouds)))  # fmt: skip
+        array, ns, rng, tx_all, rx_all = _from_ranges(p, scan, sel, sensors, base_frame)
+    elif scan.clouds:
+        array, ns, rng, tx_all, rx_all = _from_clouds(p, scan, sensors, base_frame, no_echo_range)
+    else:
+        skipped = " (only non-ultrasound ones; radiation='any' reads them)" if scan.skipped else ""
         raise FormatError(
-            f"{p}: no sensor_msgs/Range messages" + (" on the given topics" if topics else "")
+            f"{p}: no sonar sensor_msgs/Range or sonar point-cloud messages"
+            + (" on the given topics" if topics else "")
+            + skipped
         )
-    index = _topic_indices(p, sorted(scan.ranges), topics)
-    array = _sensors(p, scan, index, sensors, base_frame)
-    ns_parts, tx_parts, rx_parts, r_parts = [], [], [], []
-    for topic in sorted(scan.ranges):
-        rows = scan.ranges[topic]
-        tx, rx = index[topic]
-        if max(tx, rx) >= len(array):
-            raise FormatError(
-                f"{p}: topic {topic} is transducer {max(tx, rx)}, "
-                f"but the sensor array has {len(array)}"
-            )
-        ns_parts.append(np.array([r[0] for r in rows], dtype=np.int64))
-        r_parts.append(np.array([r[1] for r in rows], dtype=np.float64))
-        tx_parts.append(np.full(len(rows), tx))
-        rx_parts.append(np.full(len(rows), rx))
-    ns, rng = np.concatenate(ns_parts), np.concatenate(r_parts)
-    tx_all, rx_all = np.concatenate(tx_parts), np.concatenate(rx_parts)
     order = np.lexsort((rx_all, tx_all, ns))
     ns, rng, tx_all, rx_all = ns[order], rng[order], tx_all[order], rx_all[order]
-    pose = _poses(p, scan, ns, pose_source, base_frame)
+    pose, lo, hi, what = _poses(p, scan, ns, pose_source, base_frame, outside == "extrapolate")
+    reach = 0 if outside == "drop" else (2**62 if outside == "nearest" else round(extrapolate_s * 1e9))
+    out = (ns < lo) | (ns > hi)
+    keep = ~out | ((ns >= lo - reach) & (ns <= hi + reach))
+    if np.any(out):
+        kept = int(np.sum(out & keep))
+        _log.warning(
+            "%s: %d of %d readings are stamped outside the pose record (%s, %.9f..%.9f s): "
+            "%d dropped, %d kept with %s poses",
+            p, int(out.sum()), len(ns), what, lo / 1e9, hi / 1e9, int(np.sum(~keep)), kept,
+            "nearest" if outside == "nearest" else "extrapolated",
+        )  # fmt: skip
+    if not np.any(keep):
+        raise FormatError(f"{p}: no reading is stamped within the pose record ({what})")
+    ns, rng, tx_all, rx_all, pose = ns[keep], rng[keep], tx_all[keep], rx_all[keep], pose[keep]
     with np.errstate(invalid="ignore"):
         path_m = np.where(np.isfinite(rng), 2.0 * rng, rng)
     with reading(p):
         return Readings.from_robot(
-            sensors=array, t=ns / 1e9, tx=tx_all, rx=rx_all, pose=pose, path=path_m
+            sensors=array, t=ns / 1e9, tx=tx_all, rx=rx_all, pose=pose, path=path_m, stamp_ns=ns
         )
 
 
@@ -408,8 +696,8 @@ class _Messages:
             return self.t["std_msgs/msg/Header"](seq=self.seq, stamp=stamp, frame_id=frame)
         return self.t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
 
-    def vector(self, x: float, y: float) -> Any:
-        return self.t["geometry_msgs/msg/Vector3"](x=x, y=y, z=0.0)
+    def vector(self, x: float, y: float, z: float = 0.0) -> Any:
+        return self.t["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
 
     def range(self, ns: int, frame: str, model: TransducerModel, r: float) -> bytes:
         cls = self.t[RANGE]
@@ -442,17 +730,17 @@ class _Messages:
         )
         return self.serialize(msg, ODOMETRY)
 
-    def tf(self, items: list[tuple[int, str, str, float, float, float]]) -> bytes:
+    def tf(self, items: list[tuple[int, str, str, float, float, float, float]]) -> bytes:
         t = self.t
         transforms = [
             t["geometry_msgs/msg/TransformStamped"](
                 header=self.header(ns, parent),
                 child_frame_id=child,
                 transform=t["geometry_msgs/msg/Transform"](
-                    translation=self.vector(x, y), rotation=_quaternion(t, yaw)
+                    translation=self.vector(x, y, z), rotation=_quaternion(t, yaw)
                 ),
             )
-            for ns, parent, child, x, y, yaw in items
+            for ns, parent, child, x, y, z, yaw in items
         ]
         return self.serialize(t[TF](transforms=transforms), TF)
 
@@ -460,39 +748,76 @@ class _Messages:
         return self.serialize(self.t[STRING](data=text), STRING)
 
 
+def _where(sensors: SensorArray) -> list[tuple[str, str, float]]:
+    """(topic, frame, mount z) each transducer is written with: as recorded, or sonarmap's."""
+    if sensors.labels is not None and all(lab.topic and lab.frame for lab in sensors.labels):
+        return [(lab.topic, lab.frame, lab.z) for lab in sensors.labels]
+    return [(f"/sonar/{k}", f"sonar_{k}", 0.0) for k in range(len(sensors))]
+
+
 def _bag_messages(readings: Readings, msgs: _Messages) -> list[tuple[int, str, str, bytes]]:
     """(stamp ns, topic, msgtype, payload) of every message, in stamp order."""
     if len(readings) and float(readings.t.min()) < 0:
         raise ValueError("ROS stamps cannot be negative: shift t to start at 0 or later")
-    ns = np.rint(readings.t * 1e9).astype(np.int64)
-    model = readings.sensors.transducer
+    if readings.stamp_ns is not None:
+        ns = np.asarray(readings.stamp_ns, dtype=np.int64)  # exact, as recorded
+    else:
+        ns = np.rint(readings.t * 1e9).astype(np.int64)
+    sensors = readings.sensors
+    where = _where(sensors)
     t0 = int(ns.min()) if len(readings) else 0
     out: list[tuple[int, str, str, bytes]] = []
-    sensors = readings.sensors
-    out.append((t0, SENSORS_TOPIC, STRING, msgs.string(json.dumps({
-        "name": sensors.name, "mounts": sensors.mounts.tolist(),
-        "transducer": dataclasses.asdict(sensors.transducer),
-    }))))  # fmt: skip
+    table = sensors.to_dict() | {"topics": [[t, f] for t, f, _ in where]}
+    out.append((t0, SENSORS_TOPIC, STRING, msgs.string(json.dumps(table))))
     static = [
-        (t0, "base_link", f"sonar_{k}", float(m[0]), float(m[1]), float(m[2]))
-        for k, m in enumerate(sensors.mounts)
+        (t0, "base_link", frame, float(m[0]), float(m[1]), z, float(m[2]))
+        for (_, frame, z), m in zip(where, sensors.mounts, strict=True)
     ]
     out.append((t0, "/tf_static", TF, msgs.tf(static)))
     key = np.column_stack([ns.astype(np.float64), readings.pose])
     _, first = np.unique(key, axis=0, return_index=True)
     for i in np.sort(first):
         x, y, th = (float(v) for v in readings.pose[i])
+        item = (int(ns[i]), "odom", "base_link", x, y, 0.0, th)
         out.append((int(ns[i]), "/odom", ODOMETRY, msgs.odometry(int(ns[i]), x, y, th)))
-        out.append((int(ns[i]), "/tf", TF, msgs.tf([(int(ns[i]), "odom", "base_link", x, y, th)])))
+        out.append((int(ns[i]), "/tf", TF, msgs.tf([item])))
     half = readings.path / 2.0
     for i in range(len(readings)):
         tx, rx = int(readings.tx[i]), int(readings.rx[i])
-        topic = f"/sonar/{tx}" if tx == rx else f"/sonar/{tx}_to_{rx}"
-        out.append(
-            (int(ns[i]), topic, RANGE, msgs.range(int(ns[i]), f"sonar_{tx}", model, float(half[i])))
-        )
+        topic, frame, _ = where[tx]
+        if tx != rx:
+            topic = f"/sonar/{tx}_to_{rx}"
+        model = sensors.model(tx)
+        out.append((int(ns[i]), topic, RANGE, msgs.range(int(ns[i]), frame, model, float(half[i]))))
     out.sort(key=lambda m: m[0])  # stable: equal stamps keep their order
     return out
+
+
+#: rosbag2 metadata version written: 5, the one ROS 2 Humble's rosbag2 writes and reads
+#: (its ``offered_qos_profiles`` is a YAML string; later versions make it a list, which
+#: Humble cannot parse). Newer rosbag2 releases read version 5 too.
+ROS2_METADATA_VERSION = 5
+_NEWER_KEYS = ("custom_data", "ros_distro", "type_description_hash")
+
+
+def _humble_metadata(bag: Path) -> None:
+    """Rewrite the version-8 ``metadata.yaml`` rosbags wrote as version 5 (Humble's)."""
+    from ruamel.yaml import YAML  # a dependency of rosbags
+
+    yaml = YAML(typ="safe")
+    yaml.default_flow_style = False
+    yaml.width = 4096
+    meta = bag / "metadata.yaml"
+    doc = yaml.load(meta.read_text(encoding="utf-8"))
+    info = doc["rosbag2_bagfile_information"]
+    info["version"] = ROS2_METADATA_VERSION
+    for key in _NEWER_KEYS:
+        info.pop(key, None)
+    for topic in info["topics_with_message_count"]:
+        for key in _NEWER_KEYS:
+            topic["topic_metadata"].pop(key, None)
+    with meta.open("w", encoding="utf-8") as fh:
+        yaml.dump(doc, fh)
 
 
 def write_bag(readings: Readings, path: str | Path) -> None:
@@ -526,8 +851,10 @@ def write_bag(readings: Readings, path: str | Path) -> None:
         scratch = Path(tempfile.mkdtemp(prefix=f".{p.name}.", dir=tmp.parent))
         try:
             bag = scratch / (p.stem if suffix in (".db3", ".mcap") else p.name)
-            with rb.rosbag2.Writer(bag, version=9, storage_plugin=storage) as w:
+            # rosbags writes versions 8 and 9; 8 keeps Humble's QoS string, then -> 5
+            with rb.rosbag2.Writer(bag, version=8, storage_plugin=storage) as w:
                 _write_all(w, messages, msgs.ts, ros1=False)
+            _humble_metadata(bag)
             if suffix in (".db3", ".mcap"):
                 (bag / f"{bag.name}{suffix}").replace(tmp)
             else:
@@ -536,44 +863,81 @@ def write_bag(readings: Readings, path: str | Path) -> None:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
+def _latched_qos() -> Any:
+    """The QoS of a latched topic in ROS 2: reliable, transient local, keep last 1."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    never = QosTime(sec=0, nsec=0)  # rmw: the default (no deadline, no lifespan)
+    return Qos(
+        history=QosHistory.KEEP_LAST,
+        depth=1,
+        reliability=QosReliability.RELIABLE,
+        durability=QosDurability.TRANSIENT_LOCAL,
+        deadline=never,
+        lifespan=never,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=never,
+        avoid_ros_namespace_conventions=False,
+    )
+
+
 def _write_all(w: Any, messages: list[tuple[int, str, str, bytes]], ts: Any, *, ros1: bool) -> None:
     conns: dict[str, Any] = {}
     for ns, topic, msgtype, data in messages:
         if topic not in conns:
-            extra = {"latching": 1} if ros1 and topic in ("/tf_static", SENSORS_TOPIC) else {}
+            latched = topic in ("/tf_static", SENSORS_TOPIC)
+            extra: dict[str, Any] = {}
+            if latched:
+                extra = {"latching": 1} if ros1 else {"offered_qos_profiles": [_latched_qos()]}
             conns[topic] = w.add_connection(topic, msgtype, typestore=ts, **extra)
         w.write(conns[topic], ns, data)
 
 
 # ============================================================================ the format
 class RosbagFormat:
-    """ROS 1/2 bags: sensor_msgs/Range per transducer, poses from Odometry or tf."""
+    """ROS 1/2 bags: sensor_msgs/Range or sonar point clouds, poses from Odometry or tf."""
 
     name = "rosbag"
     suffixes = (".bag", ".db3", ".mcap")
     kinds = ("readings",)
     description = "ROS 1 .bag and ROS 2 .db3/.mcap bags: Range, Odometry, tf (needs rosbags)"
 
-    def __init__(
-        self,
-        *,
-        topics: Mapping[str, int | tuple[int, int]] | None = None,
-        sensors: SensorArray | None = None,
-        pose_source: str = "auto",
-        base_frame: str = "base_link",
-    ) -> None:
-        self.topics, self.sensors = topics, sensors
-        self.pose_source, self.base_frame = pose_source, base_frame
+    def __init__(self, **options: Any) -> None:
+        self.options = options
 
-    def read(self, path: str | Path) -> Readings:
-        """Read readings from a bag (see :func:`read_bag`)."""
-        return read_bag(
-            path,
-            topics=self.topics,
-            sensors=self.sensors,
-            pose_source=self.pose_source,
-            base_frame=self.base_frame,
-        )
+    def read(
+        self,
+        path: str | Path,
+        *,
+        topics: Mapping[str, int | tuple[int, int]] | str | Sequence[str] | None = None,
+        sensors: SensorArray | None = None,
+        pose_source: str | None = None,
+        base_frame: str | None = None,
+        outside: str | None = None,
+        extrapolate_s: float | None = None,
+        radiation: str | None = None,
+        no_echo_range: float | None = None,
+    ) -> Readings:
+        """Read readings from a bag (see :func:`read_bag`; options given here win)."""
+        given = {
+            "topics": topics,
+            "sensors": sensors,
+            "pose_source": pose_source,
+            "base_frame": base_frame,
+            "outside": outside,
+            "extrapolate_s": extrapolate_s,
+            "radiation": radiation,
+            "no_echo_range": no_echo_range,
+        }
+        options = self.options | {k: v for k, v in given.items() if v is not None}
+        return read_bag(path, **options)
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) as a bag (see :func:`write_bag`)."""
