@@ -576,7 +576,9 @@ def arcs_from_readings(
     if half_beamwidth is None and readings.sensors.models is not None:
         hb: Any = readings.sensors.half_beamwidths[readings.tx]  # each transmitter's own
     else:
-        hb = readings.sensors.transducer.half_beamwidth if half_beamwidth is None else half_beamwidth
+        hb = (
+            readings.sensors.transducer.half_beamwidth if half_beamwidth is None else half_beamwidth
+        )
         hb = float(hb)
         if not 0 < hb < math.pi / 2:
             raise ReadingsError(f"half_beamwidth must be in (0, pi/2), got {hb!r}")

@@ -292,9 +292,7 @@ class SensorArray:
             object.__setattr__(self, attr, items)
 
     @classmethod
-    def preset(
-        cls, name: str, *, transducer: TransducerModel | str | None = None
-    ) -> SensorArray:
+    def preset(cls, name: str, *, transducer: TransducerModel | str | None = None) -> SensorArray:
         """Return a named array (see :data:`ARRAY_PRESETS`).
 
         Parameters
@@ -577,7 +575,9 @@ class Readings:
             off = np.flatnonzero(np.abs(ns / 1e9 - t) > 1e-6)
             if off.size:
                 i = int(off[0])
-                raise ReadingsError(f"stamp_ns[{i}] = {ns[i]} ns disagrees with t[{i}] = {t[i]!r} s")
+                raise ReadingsError(
+                    f"stamp_ns[{i}] = {ns[i]} ns disagrees with t[{i}] = {t[i]!r} s"
+                )
             object.__setattr__(self, "stamp_ns", frozen(ns))
 
     @classmethod
@@ -646,7 +646,11 @@ class Readings:
             return NotImplemented
         if (self.stamp_ns is None) != (other.stamp_ns is None):
             return False
-        if self.stamp_ns is not None and not np.array_equal(self.stamp_ns, other.stamp_ns):
+        if (
+            self.stamp_ns is not None
+            and other.stamp_ns is not None
+            and not np.array_equal(self.stamp_ns, other.stamp_ns)
+        ):
             return False
         return self.sensors == other.sensors and all(
             np.array_equal(getattr(self, f), getattr(other, f), equal_nan=True) for f in _FIELDS

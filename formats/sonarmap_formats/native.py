@@ -42,7 +42,7 @@ from sonarmap.grid import GridSpec
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
 from sonarmap.maps import Landmarks, Map, Provenance
-from sonarmap.readings import Readings, SensorArray, TransducerModel
+from sonarmap.readings import Readings, SensorArray
 from sonarmap.run import Run
 from sonarmap_formats._common import from_json, kind_to_write, reading, to_json
 
@@ -87,13 +87,11 @@ class _Writer:
         for f in _READINGS_FIELDS:
             self.put(f"{prefix}/{f}", getattr(r, f))
         self.put(f"{prefix}/mounts", r.sensors.mounts)
-        return {
-            "rows": len(r),
-            "sensors": {
-                "name": r.sensors.name,
-                "transducer": dataclasses.asdict(r.sensors.transducer),
-            },
-        }
+        if r.stamp_ns is not None:
+            self.put(f"{prefix}/stamp_ns", r.stamp_ns)
+        sensors = r.sensors.to_dict()
+        del sensors["mounts"]  # an array member of its own
+        return {"rows": len(r), "sensors": sensors}
 
     def arcs(self, a: ArcSet, prefix: str) -> dict[str, Any]:
         for f in _ARC_FIELDS:
@@ -179,17 +177,18 @@ class _Reader:
         where = f"header {prefix}"
         sensors = _field(self, head, "sensors", Mapping, where)
         model = _field(self, sensors, "transducer", Mapping, f"{where}.sensors")
+        name = _field(self, sensors, "name", str, f"{where}.sensors")
+        mounts = self.float_array(f"{prefix}/mounts")
         with reading(self.path, f"{where}.sensors"):
-            tm = TransducerModel(**dict(model))
-            array = SensorArray(
-                mounts=self.float_array(f"{prefix}/mounts"),
-                transducer=tm,
-                name=_field(self, sensors, "name", str, f"{where}.sensors"),
+            array = SensorArray.from_dict(
+                {**sensors, "name": name, "transducer": dict(model), "mounts": mounts}
             )
         cols: dict[str, Any] = {
             f: (self.int_array if f in _INT_FIELDS else self.float_array)(f"{prefix}/{f}")
             for f in _READINGS_FIELDS
         }
+        if f"{prefix}/stamp_ns" in self.names:
+            cols["stamp_ns"] = self.int_array(f"{prefix}/stamp_ns")
         with reading(self.path, f"member {prefix}"):
             return Readings(sensors=array, **cols)
 

@@ -205,8 +205,8 @@ def _scan(path: Path, rb: Any, topics: Any, radiation: str) -> _Scan:
             if (c.msgtype == RANGE and _selected(c.topic, topics))
             or (
                 c.msgtype in (CLOUD, CLOUD2)
-                and (topics is None and "sonar" in c.topic.lower() or
-                     topics is not None and _selected(c.topic, topics))
+                and ((topics is None and "sonar" in c.topic.lower()) or
+                     (topics is not None and _selected(c.topic, topics)))
             )
             or c.msgtype in (ODOMETRY, TF)
             or (c.msgtype == STRING and c.topic == SENSORS_TOPIC)
@@ -305,7 +305,9 @@ def _transducers(
             v = topics[pair[0]]
             idx = (v, v) if isinstance(v, int) else tuple(v)
             if len(idx) != 2 or not all(isinstance(i, int) and i >= 0 for i in idx):
-                raise FormatError(f"{path}: topic {pair[0]!r}: index must be k or (tx, rx), got {v!r}")
+                raise FormatError(
+                    f"{path}: topic {pair[0]!r}: index must be k or (tx, rx), got {v!r}"
+                )
             out[pair] = (int(idx[0]), int(idx[1]))
         clash = [p for p in pairs if sum(q[0] == p[0] for q in pairs) > 1]
         if clash:
@@ -465,7 +467,9 @@ def _from_clouds(
                     f"{frame!r}: record /tf_static, or give --base-frame {frame} if it is the "
                     "robot frame"
                 )
-            xy = _compose(np.broadcast_to(found[0], (n, 3)), np.column_stack([pts[:, :2], np.zeros(n)]))
+            xy = _compose(
+                np.broadcast_to(found[0], (n, 3)), np.column_stack([pts[:, :2], np.zeros(n)])
+            )
             pts = np.column_stack([xy[:, :2], pts[:, 2]])
         d = pts[:, :2] - m[:, :2]
         c, s_ = np.cos(m[:, 2]), np.sin(m[:, 2])
@@ -532,7 +536,9 @@ def _poses(
             topic = "/odom"
         else:
             names = ", ".join(sorted(scan.odom))
-            raise FormatError(f"{path}: several Odometry topics ({names}): choose one (--pose-source)")
+            raise FormatError(
+                f"{path}: several Odometry topics ({names}): choose one (--pose-source)"
+            )
     elif source == "odom":
         raise FormatError(f"{path}: no nav_msgs/Odometry messages (try --pose-source tf)")
     if topic is not None:
@@ -643,7 +649,9 @@ def read_bag(
     order = np.lexsort((rx_all, tx_all, ns))
     ns, rng, tx_all, rx_all = ns[order], rng[order], tx_all[order], rx_all[order]
     pose, lo, hi, what = _poses(p, scan, ns, pose_source, base_frame, outside == "extrapolate")
-    reach = 0 if outside == "drop" else (2**62 if outside == "nearest" else round(extrapolate_s * 1e9))
+    reach = (
+        0 if outside == "drop" else (2**62 if outside == "nearest" else round(extrapolate_s * 1e9))
+    )
     out = (ns < lo) | (ns > hi)
     keep = ~out | ((ns >= lo - reach) & (ns <= hi + reach))
     if np.any(out):

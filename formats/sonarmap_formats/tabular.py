@@ -23,9 +23,13 @@ path) are required; ``rx`` defaults to ``tx`` (monostatic), ``doi_rad`` to
 unknown, and angles may be given in degrees instead (``theta_deg``,
 ``tx_heading_deg``, ``rx_heading_deg``, ``doi_deg``). Without a ``# sensors:``
 line the transducer mounts are recovered from the ``tx_*``/``rx_*`` columns
-(and the transducer model defaults to the ``polaroid-6500`` preset); without
-either the file cannot be read. Lines starting with ``#`` and blank lines are
-ignored. Registered as ``tabular = "sonarmap_formats.tabular"``.
+(and the transducer model defaults to the ``polaroid-6500`` preset); a file
+with neither is read with a named array (``sensors=`` here, ``--sensors
+PRESET|FILE`` on the command line), which also overrides the ``# sensors:``
+line. The ``# sensors:`` JSON also holds per-transducer models and where each
+transducer's data came from (topic, frame, number) when the readings have
+them. Lines starting with ``#`` and blank lines are ignored. Registered as
+``tabular = "sonarmap_formats.tabular"``.
 """
 
 from __future__ import annotations
@@ -89,14 +93,7 @@ _CHUNK = 100_000  # rows formatted at a time when writing
 
 # ============================================================================ writing
 def _sensors_json(sensors: SensorArray) -> str:
-    return json.dumps(
-        {
-            "name": sensors.name,
-            "mounts": sensors.mounts.tolist(),
-            "transducer": dataclasses.asdict(sensors.transducer),
-        },
-        allow_nan=False,
-    )
+    return json.dumps(sensors.to_dict(), allow_nan=False)
 
 
 def write_readings(readings: Readings, path: Path, *, delimiter: str = ",") -> None:
@@ -229,24 +226,25 @@ def _check(path: Path, pre: _Preamble, delimiter: str, ok: NDArray[np.bool_], me
 
 
 def _sensor_array(
-    path: Path, pre: _Preamble, data: dict[str, NDArray[np.float64]], tx: Any, rx: Any
+    path: Path,
+    pre: _Preamble,
+    data: dict[str, NDArray[np.float64]],
+    tx: Any,
+    rx: Any,
+    given: SensorArray | None,
 ) -> SensorArray:
+    if given is not None:
+        return given
     if pre.sensors is not None:
         where = f"{path}:{pre.sensors_line}: sensors"
-        s = pre.sensors
+        s = dict(pre.sensors)
         with reading(where):
-            model = s.get("transducer")
-            tm = (
-                TransducerModel.preset("polaroid-6500")
-                if model is None
-                else TransducerModel(**model)
-            )
+            if s.get("transducer") is None:
+                s["transducer"] = dataclasses.asdict(TransducerModel.preset("polaroid-6500"))
             name = s.get("name", "custom")
             if not isinstance(name, str):
                 raise ValueError(f"name must be a string, got {name!r}")
-            return SensorArray(
-                mounts=np.asarray(s["mounts"], dtype=np.float64), transducer=tm, name=name
-            )
+            return SensorArray.from_dict(s)
     # recover the mounts from the world poses of the transducers
     parts = []
     for side, idx in (("tx", tx), ("rx", rx)):
@@ -258,7 +256,8 @@ def _sensor_array(
     if not parts:
         raise FormatError(
             f"{path}:{pre.header_line}: no '# sensors:' line and no tx_x_m, tx_y_m, "
-            "tx_heading_rad columns: cannot place the transducers"
+            "tx_heading_rad columns: cannot place the transducers "
+            "(name the array: --sensors PRESET, or sensors=SensorArray.preset(...))"
         )
     k = max(int(i.max()) + 1 if i.size else 1 for i, _ in parts)
     mounts = np.zeros((k, 3))  # a transducer that never appears keeps (0, 0, 0)
@@ -278,8 +277,20 @@ def _sensor_array(
         return SensorArray(mounts=mounts, transducer=TransducerModel.preset("polaroid-6500"))
 
 
-def read_readings(path: Path, *, delimiter: str = ",") -> Readings:
+def read_readings(
+    path: Path, *, delimiter: str = ",", sensors: SensorArray | None = None
+) -> Readings:
     """Read readings from delimited text (see the module docstring for the columns).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    delimiter : str
+        ``","`` or ``"\\t"``.
+    sensors : SensorArray, optional
+        The sensor array, overriding the file's ``# sensors:`` line; needed
+        when the file has neither that line nor ``tx_*`` columns.
 
     Raises
     ------
@@ -287,7 +298,7 @@ def read_readings(path: Path, *, delimiter: str = ",") -> Readings:
         ``path:line: ...`` naming the first bad line and what is wrong with it.
     """
     try:
-        return _read(path, delimiter)
+        return _read(path, delimiter, sensors)
     except UnicodeDecodeError:
         raise FormatError(f"{path}:{_bad_utf8_line(path)}: not UTF-8 text") from None
 
@@ -302,7 +313,7 @@ def _bad_utf8_line(path: Path) -> int:
     return 1
 
 
-def _read(path: Path, delimiter: str) -> Readings:
+def _read(path: Path, delimiter: str, given: SensorArray | None) -> Readings:
     with reading(path, keep=(UnicodeDecodeError,)):
         pre = _preamble(path, delimiter)
         cols = _columns(path, pre)
@@ -354,7 +365,7 @@ def _read(path: Path, delimiter: str) -> Readings:
             idx[name] = v.astype(np.int64)
         tx = idx["tx"]
         rx = idx.get("rx", tx)
-        sensors = _sensor_array(path, pre, data, tx, rx)
+        sensors = _sensor_array(path, pre, data, tx, rx, given)
         for name, ind in (("tx", tx), ("rx", rx)):
             check(
                 ind < len(sensors),
@@ -393,10 +404,14 @@ class TabularFormat:
     def _delimiter(path: Path) -> str:
         return "\t" if path.suffix.lower() == ".tsv" else ","
 
-    def read(self, path: str | Path) -> Readings:
-        """Read readings from a ``.csv`` (comma) or ``.tsv`` (tab) file."""
+    def read(self, path: str | Path, *, sensors: SensorArray | None = None) -> Readings:
+        """Read readings from a ``.csv`` (comma) or ``.tsv`` (tab) file.
+
+        ``sensors`` names the array (e.g. ``SensorArray.preset("nomad200-ring16")``)
+        for a file with only ``t_s, tx, x_m, y_m, theta_rad, range_m``.
+        """
         p = Path(path)
-        return read_readings(p, delimiter=self._delimiter(p))
+        return read_readings(p, delimiter=self._delimiter(p), sensors=sensors)
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) to ``path``, atomically."""

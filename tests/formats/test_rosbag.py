@@ -211,7 +211,10 @@ def test_missing_pieces_are_clear_errors(tmp_path: Path) -> None:
         read_bag(tmp_path / "nostatic", sensors=two, pose_source="/odom")
     with pytest.raises(FormatError, match="no robot poses"):
         read_bag(tmp_path / "nostatic", sensors=two, base_frame="robot")
-    with pytest.raises(FormatError, match="no sonar sensor_msgs/Range or sonar point-cloud messages on the given topics"):
+    with pytest.raises(
+        FormatError,
+        match="no sonar sensor_msgs/Range or sonar point-cloud messages on the given topics",
+    ):
         read_bag(tmp_path / "nostatic", topics={"/nothing": 0})
     with pytest.raises(FormatError, match="the sensor array has 2"):
         read_bag(tmp_path / "nostatic", sensors=two, topics={"/front_sonar": 5})

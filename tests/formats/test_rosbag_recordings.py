@@ -21,17 +21,16 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin  # noqa: E402
-from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from sonarmap_formats.rosbag import read_bag
 
-from sonarmap.cli import main  # noqa: E402
-from sonarmap.errors import FormatError  # noqa: E402
-from sonarmap.io import read, write  # noqa: E402
-from sonarmap.readings import SensorArray  # noqa: E402
-from sonarmap_formats.rosbag import read_bag  # noqa: E402
+from sonarmap.cli import main
+from sonarmap.io import read, write
+from sonarmap.readings import SensorArray
 
 VX, VY, WZ = 0.5, 0.2, 0.3  # robot velocity (m/s, m/s) and turn rate (rad/s)
 F32 = 1e-6  # a float32 range (< 8 m) is within this of the float64 it came from
