@@ -492,3 +492,94 @@ def test_lean_csv_with_a_sensors_preset(tmp_path: Path, capsys: Any) -> None:
     assert main(["convert", str(csv), str(tmp_path / "o.csv"), "--sensors", "nomad200-front3"]) == 0
     r = read(tmp_path / "o.csv")
     assert r.sensors == SensorArray.preset("nomad200-front3") and r.range.tolist() == [1.5, 2.0]
+
+
+# ---------------------------------------------------------------------------- walk-through
+ROOM = (-2.5, -2.0, 2.5, 2.0)  # xmin, ymin, xmax, ymax of the walls (m)
+DOC = Path(__file__).resolve().parents[2] / "docs" / "howto" / "from-a-bag.md"
+
+
+def room_bag(path: Path) -> Path:
+    """A robot with a ring of 8 sonars crossing a 5 m x 4 m room, 12 s, ROS 1.
+
+    Each sonar hears the nearest wall whose normal lies within its beam (12.5
+    degrees): the specular echo, at the wall's perpendicular distance; else no echo.
+    """
+    hb = math.radians(12.5)
+    bag = Bag(True)
+    for f, m in RING8.items():
+        bag.mount(f, m)
+
+    def pose(t: float) -> tuple[float, float, float]:
+        return (-1.2 + 0.2 * t, -0.6 + 0.1 * t, 0.15 * t)
+
+    for k in range(121):
+        t = k * 0.1
+        bag.odom(round(t * 1e9), *pose(t))
+    walls = ((0.0, ROOM[2], 1), (math.pi, ROOM[0], -1), (math.pi / 2, ROOM[3], 1),
+             (-math.pi / 2, ROOM[1], -1))  # fmt: skip
+    for j in range(480):
+        t = 0.025 * (j + 1)
+        k = j % 8
+        x, y, th = pose(t)
+        (sx, sy, h), = on_robot(np.array([[x, y, th]]), np.array([RING8[f"sonar_{k}"]]))
+        best = math.inf
+        for normal, at, sign in walls:
+            off = math.atan2(math.sin(h - normal), math.cos(h - normal))
+            dist = sign * (at - (sx if normal in (0.0, math.pi) else sy))
+            if abs(off) <= hb:
+                best = min(best, dist)
+        bag.range(round(t * 1e9), f"/sonar/{k}", f"sonar_{k}", best, fov=2 * hb,
+                  rmin=0.15, rmax=6.0)  # fmt: skip
+    return bag.save(path)
+
+
+def load_map_server(yaml_path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, y) of the occupied cells of a map_server map (trinary mode, PGM image).
+
+    Written from the map_server YAML/PGM description, not from sonarmap: pixel
+    ``p`` has occupancy ``(255 - p) / 255`` (``negate: 0``), occupied when above
+    ``occupied_thresh``; row 0 of the image is the top (largest y); ``origin`` is
+    the world pose of the lower-left pixel's corner.
+    """
+    conf: dict[str, str] = {}
+    for line in yaml_path.read_text().splitlines():
+        if ":" in line and not line.lstrip().startswith("#"):
+            key, value = line.split(":", 1)
+            conf[key.strip()] = value.strip()
+    assert conf["mode"] == "trinary" and conf["negate"] == "0"
+    data = (yaml_path.parent / conf["image"]).read_bytes()
+    head = re.match(rb"P5\s+(?:#[^\n]*\n\s*)*(\d+)\s+(\d+)\s+(\d+)\s", data)
+    assert head is not None
+    w, h, maxval = (int(v) for v in head.groups())
+    assert maxval == 255
+    img = np.frombuffer(data[head.end() : head.end() + w * h], dtype=np.uint8).reshape(h, w)
+    res = float(conf["resolution"])
+    ox, oy, _ = (float(v) for v in conf["origin"].strip("[]").split(","))
+    occ = np.argwhere((255.0 - img) / 255.0 > float(conf["occupied_thresh"]))
+    return ox + (occ[:, 1] + 0.5) * res, oy + (h - 1 - occ[:, 0] + 0.5) * res
+
+
+def test_walk_through_bag_to_map_server(tmp_path: Path, monkeypatch: Any, capsys: Any) -> None:
+    monkeypatch.chdir(tmp_path)
+    room_bag(tmp_path / "robot.bag")
+    block = re.search(r"```console\n(.*?)```", DOC.read_text(), flags=re.S)
+    assert block is not None
+    commands = [line[2:].split() for line in block.group(1).splitlines() if line.startswith("$ ")]
+    assert any(c[:2] == ["sonarmap", "map"] and "dm" in c for c in commands)
+    for cmd in commands:
+        assert cmd[0] == "sonarmap"
+        assert main(cmd[1:]) == 0, cmd
+    err = capsys.readouterr().err
+    assert "grid " in err and "sensor path +" in err  # the bounded grid, said on stderr
+    for name, res in (("map.yaml", 0.01), ("coarse.yaml", 0.02)):
+        xs, ys = load_map_server(tmp_path / name)
+        assert len(xs) > 50
+        to_wall = np.minimum.reduce([np.abs(xs - ROOM[0]), np.abs(xs - ROOM[2]),
+                                     np.abs(ys - ROOM[1]), np.abs(ys - ROOM[3])])  # fmt: skip
+        assert np.median(to_wall) <= res and np.percentile(to_wall, 95) <= 2 * res + 0.02
+        # every wall is seen
+        assert np.sum(np.abs(xs - ROOM[0]) < 0.05) > 5 and np.sum(np.abs(xs - ROOM[2]) < 0.05) > 5
+        assert np.sum(np.abs(ys - ROOM[1]) < 0.05) > 5 and np.sum(np.abs(ys - ROOM[3]) < 0.05) > 5
+    csv = read(tmp_path / "readings.csv")
+    assert [lab.topic for lab in csv.sensors.labels] == [f"/sonar/{k}" for k in range(8)]
