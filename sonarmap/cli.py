@@ -449,9 +449,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from sonarmap.io import read
     from sonarmap.maps import Map
     from sonarmap.plot import save_map_figure, save_run_figure
+    from sonarmap.readings import Readings
     from sonarmap.run import Run
 
     obj = read(args.input)
+    if isinstance(obj, Readings):  # recorded readings (a bag, CSV): their UAM and path
+        obj = _load_run(args.input)
     if isinstance(obj, Run):
         save_run_figure(
             args.output,
@@ -480,7 +483,7 @@ def _add_plot(sub: Any) -> None:
         help="draw a run (environment, path, UAM) or a map",
         description="Draw a run or a map to an image file.",
     )
-    p.add_argument("input", help="run or map file")
+    p.add_argument("input", help="run, readings (e.g. a ROS bag) or map file")
     p.add_argument("--run", help="run for a map's truth and grid")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
     p.set_defaults(func=_cmd_plot)

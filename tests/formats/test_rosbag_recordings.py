@@ -522,7 +522,7 @@ def room_bag(path: Path) -> Path:
         t = 0.025 * (j + 1)
         k = j % 8
         x, y, th = pose(t)
-        (sx, sy, h), = on_robot(np.array([[x, y, th]]), np.array([RING8[f"sonar_{k}"]]))
+        ((sx, sy, h),) = on_robot(np.array([[x, y, th]]), np.array([RING8[f"sonar_{k}"]]))
         best = math.inf
         for normal, at, sign in walls:
             off = math.atan2(math.sin(h - normal), math.cos(h - normal))
@@ -583,3 +583,45 @@ def test_walk_through_bag_to_map_server(tmp_path: Path, monkeypatch: Any, capsys
         assert np.sum(np.abs(ys - ROOM[1]) < 0.05) > 5 and np.sum(np.abs(ys - ROOM[3]) < 0.05) > 5
     csv = read(tmp_path / "readings.csv")
     assert [lab.topic for lab in csv.sensors.labels] == [f"/sonar/{k}" for k in range(8)]
+
+
+def test_every_reading_command_takes_a_bag_directory(tmp_path: Path, capsys: Any) -> None:
+    first = read(room_bag(tmp_path / "robot.bag"))
+    write(first, tmp_path / "room", format="rosbag")  # a ROS 2 directory
+    d = str(tmp_path / "room")
+    assert main(["convert", d, str(tmp_path / "r.csv")]) == 0
+    assert main(["map", d, "--method", "dm", "-o", str(tmp_path / "m.map.npz")]) == 0
+    assert main(["evaluate", str(tmp_path / "m.map.npz"), "--run", d]) == 1  # no truth: 1 line
+    assert main(["plot", d, "-o", str(tmp_path / "p.png")]) == 0
+    assert main(["compare", d, "--methods", "dm", "--repeats", "1", "--json"]) == 0
+    assert (tmp_path / "p.png").stat().st_size > 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+
+
+def test_stray_far_echoes_do_not_blow_up_the_grid(tmp_path: Path, capsys: Any) -> None:
+    r = read(room_bag(tmp_path / "robot.bag"))
+    # a handful of stray echoes at 5.9 m, as multipath gives
+    far = r.path.copy()
+    far[np.flatnonzero(r.valid)[:4]] = 2 * 5.9
+    from sonarmap.readings import Readings
+
+    noisy = Readings(sensors=r.sensors, t=r.t, tx=r.tx, rx=r.rx, pose=r.pose, tx_pose=r.tx_pose,
+                     rx_pose=r.rx_pose, path=far, doi=r.doi, stamp_ns=r.stamp_ns)  # fmt: skip
+    write(noisy, tmp_path / "noisy.bag")
+    assert main(["map", str(tmp_path / "noisy.bag"), "--method", "dm", "-o",
+                 str(tmp_path / "m.map.npz")]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    m = re.search(r"grid (\d+)x(\d+) cells of 1 cm over the sensor path", err)
+    assert m is not None, err
+    # the sensors' path grown by the 0.95 quantile of the ranges (+ 0.1 m margin) bounds it
+    q = float(np.quantile(noisy.range[noisy.valid], 0.95))
+    xy = noisy.tx_pose[noisy.valid, :2]
+    span = xy.max(axis=0) - xy.min(axis=0) + 2 * (q + 0.1)
+    assert q < 3.5 and int(m.group(1)) * int(m.group(2)) <= np.prod(np.ceil(span / 0.01) + 1)
+    assert main(["map", str(tmp_path / "noisy.bag"), "--method", "dm", "--bounds", "arcs",
+                 "-o", str(tmp_path / "m2.map.npz")]) == 0  # fmt: skip
+    m2 = re.search(r"grid (\d+)x(\d+) cells", capsys.readouterr().err)
+    assert m2 is not None and int(m2.group(1)) * int(m2.group(2)) > int(m.group(1)) * int(
+        m.group(2)
+    )
