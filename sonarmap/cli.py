@@ -618,9 +618,8 @@ def _log_notes() -> None:
 
     logger = logging.getLogger("sonarmap")
     if not any(type(h).__name__ == "ToStderr" for h in logger.handlers):
-        logger.addHandler(ToStderr())
+        logger.addHandler(ToStderr())  # found first, so Python's last-resort handler is not
         logger.setLevel(logging.INFO)
-        logger.propagate = False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
