@@ -4,41 +4,56 @@ Needs the optional ``rosbags`` library: ``pip install 'sonarmap[ros]'``.
 
 Reading
 -------
-- **Ranges** come from ``sensor_msgs/Range`` messages, one topic per
-  transducer. Transducer indices come from a given ``topics`` mapping (topic ->
-  index, or -> ``(tx, rx)`` for a topic of cross echoes); without one, topics
-  named ``.../<k>`` (and ``.../<tx>_to_<rx>`` for cross echoes, as sonarmap
-  writes them) are numbered by their names, and any other set of Range topics
-  is numbered in sorted order, one transducer each. The stamp of a reading is
-  its message's ``header.stamp``.
+- **Ranges** come from ``sensor_msgs/Range`` messages whose ``radiation_type``
+  is ``ULTRASOUND`` (others are skipped, counted and logged). A transducer is a
+  (topic, ``header.frame_id``) pair: one topic may carry many transducers.
+  Transducers are numbered densely, only those with data, in the order of the
+  trailing numbers of their topic names if these tell them apart, else of their
+  frame names, else sorted; each keeps its topic, frame and original number in
+  :attr:`~sonarmap.SensorArray.labels`. Topics ``.../<tx>_to_<rx>`` are cross
+  echoes. A ``topics`` mapping (topic -> index, or -> ``(tx, rx)``) numbers
+  topics itself; ``topics`` globs only select. A user's ``sensors`` array is
+  indexed by the recorded numbers. The stamp of a reading is its message's
+  ``header.stamp``, kept exactly in :attr:`~sonarmap.Readings.stamp_ns`.
+- **Sonar point clouds** (``sensor_msgs/PointCloud``/``PointCloud2`` on a topic
+  named ``...sonar...``, used when there are no sonar Range topics), as RosAria
+  publishes the Pioneer rings: point ``k`` is sonar ``k`` of the given
+  ``sensors`` array (a Pioneer preset), its range the distance from the mount;
+  a point off its sonar's axis is an error; points at ``no_echo_range`` are
+  ``+inf``.
 - **REP 117**: ``range`` ``+inf`` (no echo), ``-inf`` (too close) and ``NaN``
   (invalid) are kept as they are; a finite range ``r`` becomes the path
-  ``2 r``. Finite ranges outside ``[min_range, max_range]`` are kept and are
-  simply not :attr:`~sonarmap.Readings.valid`.
+  ``2 r``. Finite ranges outside the transducer's ``[min_range, max_range]`` are
+  kept and are simply not :attr:`~sonarmap.Readings.valid`.
 - **Robot poses** at the range stamps come from ``nav_msgs/Odometry`` (the
   only Odometry topic, or ``/odom``, or the one named by ``pose_source``),
   else from ``tf``: the chain of transforms from the root frame to
   ``base_frame`` (dynamic ones interpolated linearly at the stamps, yaw along
-  the shorter way; stamps outside the recorded span take the nearest pose).
+  the shorter way). Readings stamped outside the pose record are dropped
+  (default), or given the nearest pose, or extrapolated within a stated reach.
 - **Mounts**: a given ``sensors`` array, else the JSON sensor array sonarmap
   writes on ``/sonarmap/sensor_array`` (``std_msgs/String``), else the static
-  transforms (``/tf_static``) from ``base_frame`` to each Range message's
-  ``frame_id``, with the transducer model from the Range messages
-  (``field_of_view / 2``, ``min_range``, ``max_range``).
+  transforms (``/tf_static``) from ``base_frame`` to each frame, with each
+  transducer's model from its own Range messages (``field_of_view / 2``,
+  ``min_range``, ``max_range``).
 - Readings come back ordered by stamp, then transmitter, then receiver. The
   direction of interest is not carried by ROS messages: it reads as NaN.
 
 Writing
 -------
 A Run's or Readings' readings are written so that ROS tools can replay them:
-``/sonar/<k>`` (monostatic) and ``/sonar/<tx>_to_<rx>`` (cross echoes) as
-``sensor_msgs/Range`` (``range`` = path / 2, float32, frame ``sonar_<tx>``);
-``/odom`` (``nav_msgs/Odometry``, ``odom`` -> ``base_link``) and ``/tf`` at
-every robot pose; ``/tf_static`` with ``base_link`` -> ``sonar_<k>``; and
-``/sonarmap/sensor_array`` with the exact sensor array as JSON. ``.bag``
-files use ROS 1 Noetic message definitions, ``.db3``/``.mcap`` (a single
-storage file, which rosbags >= 0.11 and recent ``ros2 bag`` read directly)
-and suffix-less paths (a ROS 2 bag directory) use ROS 2 Humble definitions.
+each transducer's readings on its recorded topic and frame (labels), else on
+``/sonar/<k>`` with frame ``sonar_<k>``; cross echoes on
+``/sonar/<tx>_to_<rx>``; all as ``sensor_msgs/Range`` (``range`` = path / 2,
+float32, the transducer's own model); ``/odom`` (``nav_msgs/Odometry``,
+``odom`` -> ``base_link``) and ``/tf`` at every robot pose; ``/tf_static``
+with ``base_link`` -> each frame (mount height kept); and
+``/sonarmap/sensor_array`` with the exact sensor array and its topic table as
+JSON. Stamps are the recorded nanoseconds when known. ``.bag`` files use ROS 1
+Noetic message definitions, ``.db3``/``.mcap`` (a single storage file) and
+suffix-less paths (a ROS 2 bag directory) ROS 2 Humble definitions and rosbag2
+metadata version 5 (see :data:`ROS2_METADATA_VERSION`), latched topics offered
+transient-local.
 Registered as ``rosbag = "sonarmap_formats.rosbag"``.
 """
 
@@ -121,6 +136,10 @@ _log = logging.getLogger("sonarmap.rosbag")
 _NUMBER = re.compile(r"(\d+)$")
 _CROSS = re.compile(r"(?:^|/)[A-Za-z_]*?(\d+)_to_(\d+)$")
 _FLOAT_TYPES = {7: "f4", 8: "f8"}  # sensor_msgs/PointField FLOAT32, FLOAT64
+#: RosAria's sonar cloud frame: it fills it with ARIA's robot-local reading positions
+#: (``getLocalX/Y``; "sonar sensors relative to base_link" in RosAria.cpp) and publishes
+#: no transform for it, so its points are read in the robot frame.
+ROSARIA_SONAR_FRAME = "sonar_frame"
 _AXIS_TOLERANCE = 0.005  # m: a sonar point further than this from its sonar's axis is refused
 Pair = tuple[str, str]  # (topic, frame)
 
@@ -459,8 +478,12 @@ def _from_clouds(
                 f"{path}: {where}: {pts.shape[0]} points, but the sensor array "
                 f"{sensors.name!r} has {n} sonars"
             )
-        if frame != base:
-            found = _static_pose(scan, frame, base)
+        found = None if frame == base else _static_pose(scan, frame, base)
+        if found is None and frame != base and frame.rsplit("/", 1)[-1] == ROSARIA_SONAR_FRAME:
+            if j == 0:
+                _log.warning("%s: %s: the points of RosAria's %r are in the robot frame (as "
+                             "RosAria computes them)", path, topic, frame)  # fmt: skip
+        elif frame != base:
             if found is None:
                 raise FormatError(
                     f"{path}: {where}: no static transform from {base!r} to the cloud's frame "

@@ -140,7 +140,8 @@ class Bag:
         if self.ros1:
             w: Any = Writer1(path)
         else:
-            bag = path.with_suffix("") if path.suffix == ".mcap" else path
+            single = path.suffix in (".mcap", ".db3")
+            bag = path.with_suffix("") if single else path
             plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
             w = Writer2(bag, version=8, storage_plugin=plugin)
         with w:
@@ -152,16 +153,17 @@ class Bag:
                     msg, msgtype
                 )
                 w.write(conns[topic], ns + self.epoch, data)
-        if not self.ros1 and path.suffix == ".mcap":  # the storage file on its own
-            (path.with_suffix("") / f"{path.stem}.mcap").replace(path)
+        if not self.ros1 and path.suffix in (".mcap", ".db3"):  # the storage file on its own
+            (path.with_suffix("") / f"{path.stem}{path.suffix}").replace(path)
         return path
 
 
-LAYOUTS = ["ros1", "ros2-dir", "ros2-mcap"]
+LAYOUTS = ["ros1", "ros2-dir", "ros2-db3", "ros2-mcap"]
 
 
 def _path(tmp_path: Path, layout: str) -> Path:
-    return tmp_path / {"ros1": "rec.bag", "ros2-dir": "rec", "ros2-mcap": "rec.mcap"}[layout]
+    names = {"ros1": "rec.bag", "ros2-dir": "rec", "ros2-db3": "rec.db3", "ros2-mcap": "rec.mcap"}
+    return tmp_path / names[layout]
 
 
 def _poses(bag: Bag, t0: float = 0.0, t1: float = 2.0, hz: float = 10.0, tf: bool = False) -> None:
@@ -307,7 +309,8 @@ def test_rosaria_sonar_point_clouds(tmp_path: Path, layout: str, two: bool, caps
         r = rng.uniform(0.3, 4.5, 16)
         r[k % 16] = 5.0  # ARIA's "no echo"
         pts = m[:, :2] + r[:, None] * np.column_stack([np.cos(m[:, 2]), np.sin(m[:, 2])])
-        bag.cloud(ns, topic, "base_link", pts, two)
+        # RosAria's own frame (robot coordinates, no transform published), or base_link
+        bag.cloud(ns, topic, "sonar_frame" if layout == "ros1" else "base_link", pts, two)
         stamps.append(ns)
         ranges.append(r)
     path = bag.save(_path(tmp_path, layout))
