@@ -87,7 +87,7 @@ from sonarmap.readings import (
 )
 from sonarmap_formats._common import reading, readings_of
 
-__all__ = ["RosbagFormat", "read_bag", "write_bag"]
+__all__ = ["ROS2_METADATA_VERSION", "ROSARIA_SONAR_FRAME", "RosbagFormat", "read_bag", "write_bag"]
 
 RANGE = "sensor_msgs/msg/Range"
 CLOUD = "sensor_msgs/msg/PointCloud"
@@ -781,8 +781,13 @@ class _Messages:
 
 def _where(sensors: SensorArray) -> list[tuple[str, str, float]]:
     """(topic, frame, mount z) each transducer is written with: as recorded, or sonarmap's."""
-    if sensors.labels is not None and all(lab.topic and lab.frame for lab in sensors.labels):
-        return [(lab.topic, lab.frame, lab.z) for lab in sensors.labels]
+    labels = sensors.labels
+    if labels is not None:
+        pairs = {(lab.topic, lab.frame) for lab in labels}
+        if all(lab.topic and lab.frame for lab in labels) and len(pairs) == len(labels):
+            return [(lab.topic, lab.frame, lab.z) for lab in labels]
+        # e.g. a point cloud's sonars share one topic and frame: one Range topic each
+        return [(f"/sonar/{k}", f"sonar_{k}", lab.z) for k, lab in enumerate(labels)]
     return [(f"/sonar/{k}", f"sonar_{k}", 0.0) for k in range(len(sensors))]
 
 

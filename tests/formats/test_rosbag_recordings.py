@@ -333,6 +333,12 @@ def test_rosaria_sonar_point_clouds(tmp_path: Path, layout: str, two: bool, caps
     truth = on_robot(robot(r.t), m[r.tx])
     assert np.abs(r.tx_pose[:, :2] - truth[:, :2]).max() < 1e-5
     assert [lab.topic for lab in r.sensors.labels] == [topic] * 16
+    # written back as one Range topic per sonar, read back the same
+    write(r, tmp_path / "back.bag")
+    back = read(tmp_path / "back.bag")
+    assert np.array_equal(back.tx, r.tx) and np.array_equal(back.stamp_ns, r.stamp_ns)
+    assert np.abs(back.range[fin] - r.range[fin]).max() < F32 * 5
+    assert back.sensors == r.sensors
 
 
 # ---------------------------------------------------------------------------- poses
