@@ -87,7 +87,14 @@ from sonarmap.readings import (
 )
 from sonarmap_formats._common import reading, readings_of
 
-__all__ = ["ROS2_METADATA_VERSION", "ROSARIA_SONAR_FRAME", "RosbagFormat", "read_bag", "write_bag"]
+__all__ = [
+    "ROS2_METADATA_VERSION",
+    "ROSARIA_SONAR_FRAME",
+    "RosbagFormat",
+    "ranges_from_points",
+    "read_bag",
+    "write_bag",
+]
 
 RANGE = "sensor_msgs/msg/Range"
 CLOUD = "sensor_msgs/msg/PointCloud"
@@ -453,6 +460,36 @@ def _from_ranges(
             np.concatenate(tx_parts), np.concatenate(rx_parts))  # fmt: skip
 
 
+def ranges_from_points(
+    points: FloatArray, mounts: FloatArray, tolerance: float = _AXIS_TOLERANCE
+) -> tuple[FloatArray, NDArray[np.intp]]:
+    """Ranges of sonar echoes given as points, one per sonar (as RosAria publishes them).
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (n, 2)
+        Point ``k`` is sonar ``k``'s echo, in the robot frame (metres).
+    mounts : numpy.ndarray, shape (n, 3)
+        The sonars' robot-frame ``(x, y, heading)``.
+    tolerance : float
+        How far (metres) a point may lie off its sonar's axis (or behind it).
+
+    Returns
+    -------
+    ranges : numpy.ndarray, shape (n,)
+        Distance of each point from its sonar's mount (NaN for a NaN point).
+    off : numpy.ndarray of int
+        The points further than ``tolerance`` from their sonar's axis (ray).
+    """
+    d = points - mounts[:, :2]
+    c, s = np.cos(mounts[:, 2]), np.sin(mounts[:, 2])
+    along = d[:, 0] * c + d[:, 1] * s
+    across = -d[:, 0] * s + d[:, 1] * c
+    with np.errstate(invalid="ignore"):
+        off = np.flatnonzero((np.abs(across) > tolerance) | (along < -tolerance))
+    return np.hypot(d[:, 0], d[:, 1]), off
+
+
 def _from_clouds(
     path: Path, scan: _Scan, sensors: SensorArray | None, base: str, no_echo_range: float
 ) -> tuple[SensorArray, NDArray[np.int64], FloatArray, NDArray[np.int64], NDArray[np.int64]]:
@@ -494,20 +531,13 @@ def _from_clouds(
                 np.broadcast_to(found[0], (n, 3)), np.column_stack([pts[:, :2], np.zeros(n)])
             )
             pts = np.column_stack([xy[:, :2], pts[:, 2]])
-        d = pts[:, :2] - m[:, :2]
-        c, s_ = np.cos(m[:, 2]), np.sin(m[:, 2])
-        along = d[:, 0] * c + d[:, 1] * s_
-        across = -d[:, 0] * s_ + d[:, 1] * c
-        with np.errstate(invalid="ignore"):
-            off = np.flatnonzero((np.abs(across) > _AXIS_TOLERANCE) | (along < -_AXIS_TOLERANCE))
+        r, off = ranges_from_points(pts[:, :2], m)
         if off.size:
             k = int(off[0])
             raise FormatError(
                 f"{path}: {where}: point {k} ({pts[k, 0]:.3f}, {pts[k, 1]:.3f}) is "
-                f"{abs(across[k]) * 1000:.0f} mm off the axis of sonar {k} of "
-                f"{sensors.name!r}: wrong --sensors?"
+                f"off the axis of sonar {k} of {sensors.name!r}: wrong --sensors?"
             )
-        r = np.hypot(d[:, 0], d[:, 1])
         r = np.where(r >= no_echo_range - 0.0005, np.inf, r)  # ARIA's no-echo reading (REP 117)
         ns_parts.append(np.full(n, ns, dtype=np.int64))
         r_parts.append(r)
@@ -648,6 +678,8 @@ def read_bag(
     p = Path(path)
     if outside not in ("drop", "nearest", "extrapolate"):
         raise FormatError(f"{p}: outside must be drop, nearest or extrapolate, got {outside!r}")
+    if not (extrapolate_s >= 0.0 and math.isfinite(extrapolate_s)):
+        raise FormatError(f"{p}: extrapolate_s must be >= 0 seconds, got {extrapolate_s!r}")
     if radiation not in ("ultrasound", "any"):
         raise FormatError(f"{p}: radiation must be ultrasound or any, got {radiation!r}")
     sel: Any = [topics] if isinstance(topics, str) else topics

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 pytest.importorskip("rosbags")
 
@@ -26,7 +28,7 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from sonarmap_formats.rosbag import read_bag
+from sonarmap_formats.rosbag import ranges_from_points, read_bag
 
 from sonarmap.cli import main
 from sonarmap.io import read, write
@@ -634,3 +636,25 @@ def test_stray_far_echoes_do_not_blow_up_the_grid(tmp_path: Path, capsys: Any) -
     assert m2 is not None and int(m2.group(1)) * int(m2.group(2)) > int(m.group(1)) * int(
         m.group(2)
     )
+
+
+# ---------------------------------------------------------------------------- geometry
+@given(
+    mount=st.tuples(st.floats(-0.4, 0.4), st.floats(-0.4, 0.4), st.floats(-math.pi, math.pi)),
+    r=st.floats(0.0, 6.0),
+    side=st.floats(-0.05, 0.05),
+)
+def test_ranges_from_points_against_plain_trigonometry(
+    mount: tuple[float, float, float], r: float, side: float
+) -> None:
+    mx, my, h = mount
+    # a point r along the axis and `side` across it
+    px = mx + r * math.cos(h) - side * math.sin(h)
+    py = my + r * math.sin(h) + side * math.cos(h)
+    ranges, off = ranges_from_points(np.array([[px, py]]), np.array([mount]))
+    assert ranges[0] == pytest.approx(math.hypot(r, side), abs=1e-12)
+    # refused exactly when it is more than 5 mm off the axis (1e-9 m slack for rounding)
+    if abs(side) > 0.005 + 1e-9:
+        assert off.tolist() == [0]
+    elif abs(side) < 0.005 - 1e-9:
+        assert off.tolist() == []
