@@ -237,8 +237,9 @@ def _scan(path: Path, rb: Any, topics: Any, radiation: str) -> _Scan:
             or c.msgtype in (ODOMETRY, TF)
             or (c.msgtype == STRING and c.topic == SENSORS_TOPIC)
         ]  # fmt: skip
-        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
-            with reading(path, f"message {k} on {conn.topic}"):
+        k, conn = -1, None
+        try:  # one handler for the whole pass (a context per message costs 15 %)
+            for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):  # noqa: B007
                 msg = reader.deserialize(raw, conn.msgtype)
                 if conn.msgtype == RANGE:
                     if radiation == "ultrasound" and int(msg.radiation_type) != 0:
@@ -284,6 +285,12 @@ def _scan(path: Path, rb: Any, topics: Any, radiation: str) -> _Scan:
                             entry[1].append((_ns(tr.header.stamp), x, y, yaw))
                 else:
                     scan.sensors_json = str(msg.data)
+        except FormatError:
+            raise
+        except Exception as exc:  # name the message, as reading() would
+            detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            topic = conn.topic if conn is not None else "?"
+            raise FormatError(f"{path}: message {k} on {topic}: {detail}") from exc
     return scan
 
 
