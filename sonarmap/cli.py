@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -140,17 +141,87 @@ def _load_run(
 
 
 # ---------------------------------------------------------------------------- read options
+def _topics_type(text: str) -> list[str] | dict[str, int | tuple[int, int]]:
+    """``--topics``: globs ``a,b`` or a mapping ``topic=k,topic=tx:rx``."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("give topics or globs, separated by commas")
+    if not any("=" in t for t in items):
+        return items
+    mapping: dict[str, int | tuple[int, int]] = {}
+    for item in items:
+        name, sep, value = item.rpartition("=")
+        parts = value.split(":")
+        if not sep or not name or len(parts) > 2 or not all(v.isdigit() for v in parts):
+            raise argparse.ArgumentTypeError(f"{item!r} is not TOPIC=K or TOPIC=TX:RX")
+        mapping[name] = int(parts[0]) if len(parts) == 1 else (int(parts[0]), int(parts[1]))
+    return mapping
+
+
+def _outside_type(text: str) -> tuple[str, float | None]:
+    """``--outside``: ``drop``, ``nearest`` or ``extrapolate[=S]``."""
+    how, sep, limit = text.partition("=")
+    if how not in ("drop", "nearest", "extrapolate") or (sep and how != "extrapolate"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not drop, nearest or extrapolate[=S]")
+    if not sep:
+        return how, None
+    try:
+        seconds = float(limit)
+    except ValueError:
+        seconds = math.nan
+    if not (seconds >= 0 and math.isfinite(seconds)):
+        raise argparse.ArgumentTypeError(f"{limit!r} is not a number of seconds >= 0")
+    return how, seconds
+
+
+def _bounds_type(text: str) -> tuple[float, float, float, float] | str:
+    """``--bounds``: ``XMIN,YMIN,XMAX,YMAX`` (metres), ``path`` or ``arcs``."""
+    if text in ("path", "arcs"):
+        return text
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 4 or not all(map(math.isfinite, v)) or not (v[0] < v[2] and v[1] < v[3]):
+        raise argparse.ArgumentTypeError(f"{text!r} is not XMIN,YMIN,XMAX,YMAX, path or arcs")
+    return (v[0], v[1], v[2], v[3])
+
+
+def _resolution_type(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (0 < value < 1e3):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a cell size in metres")
+    return value
+
+
+def _sensors_type(text: str) -> str:
+    """``--sensors``: an array preset's name or an existing file (read later)."""
+    from pathlib import Path
+
+    from sonarmap.readings import ARRAY_PRESETS
+
+    if text not in ARRAY_PRESETS and not Path(text).is_file():
+        known = ", ".join(sorted(ARRAY_PRESETS))
+        raise argparse.ArgumentTypeError(f"{text!r} is no preset ({known}) and no file")
+    return text
+
+
 def _add_read_options(p: argparse.ArgumentParser) -> None:
     """The options for reading recorded data (ROS bags, CSV) and gridding it."""
     g = p.add_argument_group("recorded data (ROS bags, CSV)")
     g.add_argument(
         "--topics",
+        type=_topics_type,
         metavar="SPEC",
         help="topics to read: globs ('/sonar/*,/ir/*') or a mapping "
         "('/front=0,/left=1,/x=0:1' for a cross echo)",
     )
     g.add_argument(
         "--sensors",
+        type=_sensors_type,
         metavar="PRESET|FILE",
         help="sensor array: a preset (nomad200-ring16, pioneer-p3dx, ...) or a JSON file",
     )
@@ -160,58 +231,40 @@ def _add_read_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--base-frame", metavar="FRAME", help="the robot's frame (default base_link)")
     g.add_argument(
         "--outside",
+        type=_outside_type,
         metavar="drop|nearest|extrapolate[=S]",
         help="readings stamped outside the pose record: drop them (default), give them the "
         "nearest pose, or extrapolate up to S seconds (default 0.1)",
     )
-    g.add_argument("--resolution", type=float, metavar="M", help="grid cell size in metres")
+    g.add_argument(
+        "--resolution", type=_resolution_type, metavar="M", help="grid cell size in metres"
+    )
     g.add_argument(
         "--bounds",
+        type=_bounds_type,
         metavar="XMIN,YMIN,XMAX,YMAX|path|arcs",
-        help="grid extent: metres, 'path' (sensor path + a range limit, the default for "
-        "recorded data) or 'arcs' (every arc)",
+        help="grid extent: metres (write --bounds=-3,-2,3,2), 'path' (sensor path + a range "
+        "limit, the default for recorded data) or 'arcs' (every arc)",
     )
 
 
 def _read_options(args: argparse.Namespace | None) -> dict[str, Any]:
     """The reader keyword options the read flags ask for (only those given)."""
-    from sonarmap.errors import FormatError
-
     if args is None:
         return {}
     out: dict[str, Any] = {}
-    topics = getattr(args, "topics", None)
-    if topics:
-        items = [t.strip() for t in topics.split(",") if t.strip()]
-        if any("=" in t for t in items):
-            mapping: dict[str, Any] = {}
-            for item in items:
-                name, sep, value = item.rpartition("=")
-                parts = value.split(":")
-                if not sep or not all(v.isdigit() for v in parts) or len(parts) > 2:
-                    raise FormatError(f"--topics: {item!r} is not TOPIC=K or TOPIC=TX:RX")
-                mapping[name] = int(parts[0]) if len(parts) == 1 else tuple(map(int, parts))
-            out["topics"] = mapping
-        else:
-            out["topics"] = items
-    sensors = getattr(args, "sensors", None)
-    if sensors:
-        out["sensors"] = _sensors_option(sensors)
+    if getattr(args, "topics", None):
+        out["topics"] = args.topics
+    if getattr(args, "sensors", None):
+        out["sensors"] = _sensors_option(args.sensors)
     if getattr(args, "pose_source", None):
         out["pose_source"] = args.pose_source
     if getattr(args, "base_frame", None):
         out["base_frame"] = args.base_frame
-    outside = getattr(args, "outside", None)
-    if outside:
-        how, _, limit = outside.partition("=")
-        if how not in ("drop", "nearest", "extrapolate") or (limit and how != "extrapolate"):
-            raise FormatError(f"--outside: {outside!r} is not drop, nearest or extrapolate[=S]")
-        out["outside"] = how
-        if limit:
-            try:
-                out["extrapolate_s"] = float(limit)
-            except ValueError:
-                raise FormatError(f"--outside: {limit!r} is not a number of seconds") from None
+    if getattr(args, "outside", None):
+        out["outside"], seconds = args.outside
+        if seconds is not None:
+            out["extrapolate_s"] = seconds
     return out
 
 
@@ -225,42 +278,28 @@ def _sensors_option(value: str) -> Any:
     if value in ARRAY_PRESETS:
         return SensorArray.preset(value)
     path = Path(value)
-    if not path.is_file():
-        known = ", ".join(sorted(ARRAY_PRESETS))
-        raise FormatError(f"--sensors: {value!r} is no preset ({known}) and no file")
     try:
-        return SensorArray.from_dict(json.loads(path.read_text(encoding="utf-8")))
-    except (ValueError, ReadingsError, AttributeError) as exc:
-        raise FormatError(f"{path}: not a sensor array: {exc}") from None
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path}: not a JSON sensor array ({exc})") from None
+    if not isinstance(d, dict):
+        raise FormatError(f"{path}: not a JSON sensor array (expected an object)")
+    try:
+        return SensorArray.from_dict(d)
+    except ReadingsError as exc:
+        raise FormatError(f"{path}: {exc}") from None
 
 
 def _grid_options(
     args: argparse.Namespace | None,
 ) -> tuple[float | None, tuple[float, float, float, float] | str | None] | None:
     """(resolution, bounds) from --resolution/--bounds, or None if neither was given."""
-    from sonarmap.errors import FormatError
-
     if args is None:
         return None
     res, bounds = getattr(args, "resolution", None), getattr(args, "bounds", None)
     if res is None and bounds is None:
         return None
-    if res is not None and not (res > 0 and res < 1e3):
-        raise FormatError(f"--resolution: {res!r} is not a cell size in metres")
-    parsed: tuple[float, float, float, float] | str | None = None
-    if bounds == "arcs":
-        parsed = None
-    elif bounds == "path":
-        parsed = "path"
-    elif bounds is not None:
-        try:
-            v = tuple(float(x) for x in bounds.split(","))
-        except ValueError:
-            v = ()
-        if len(v) != 4 or not (v[0] < v[2] and v[1] < v[3]):
-            raise FormatError(f"--bounds: {bounds!r} is not XMIN,YMIN,XMAX,YMAX, path or arcs")
-        parsed = (v[0], v[1], v[2], v[3])
-    return res, "arcs" if bounds == "arcs" else parsed
+    return res, bounds
 
 
 def _write_json_or_table(args: argparse.Namespace, results: Any, *, key: str | None = None) -> None:

@@ -10,6 +10,7 @@ the bag holds (float32), or the command must fail with one line.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import re
@@ -433,8 +434,18 @@ def test_bag_directory_needs_no_from_and_options_reach_the_reader(
     assert len(read(tmp_path / "m.csv").sensors) == 2
     assert main(["convert", str(path), str(tmp_path / "x.csv"), "--pose-source", "tf"]) == 1
     assert "no robot poses" in capsys.readouterr().err
-    assert main(["convert", str(path), str(tmp_path / "x.csv"), "--topics", "/a=b"]) == 1
-    assert "--topics" in capsys.readouterr().err
+    for bad in (["--topics", "/a=b"], ["--outside", "later"], ["--sensors", "no-such-robot"]):
+        with pytest.raises(SystemExit) as exc:  # usage errors: one line, exit 2
+            main(["convert", str(path), str(tmp_path / "x.csv"), *bad])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"argument {bad[0]}" in err[0]
+    with pytest.raises(SystemExit) as exc:
+        main(["map", str(path), "--method", "dm", "--bounds", "3,2,1", "-o", "m.map.npz"])
+    assert exc.value.code == 2 and "--bounds" in capsys.readouterr().err
+    assert main(["convert", str(path), str(tmp_path / "x.csv"), "--resolution", "0.1"]) == 1
+    assert "do not apply" in capsys.readouterr().err
+    assert not (tmp_path / "x.csv").exists()
 
 
 # ---------------------------------------------------------------------------- item 8
@@ -503,6 +514,16 @@ def test_lean_csv_with_a_sensors_preset(tmp_path: Path, capsys: Any) -> None:
     assert main(["convert", str(csv), str(tmp_path / "o.csv"), "--sensors", "nomad200-front3"]) == 0
     r = read(tmp_path / "o.csv")
     assert r.sensors == SensorArray.preset("nomad200-front3") and r.range.tolist() == [1.5, 2.0]
+    # or a file holding the array
+    array = tmp_path / "array.json"
+    array.write_text(json.dumps(SensorArray.preset("pioneer-p3dx-front8").to_dict()))
+    assert main(["convert", str(csv), str(tmp_path / "p.csv"), "--sensors", str(array)]) == 0
+    assert read(tmp_path / "p.csv").sensors == SensorArray.preset("pioneer-p3dx-front8")
+    array.write_text('{"mounts": [[0, 0]]}')
+    capsys.readouterr()
+    assert main(["convert", str(csv), str(tmp_path / "q.csv"), "--sensors", str(array)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "array.json: sensor array: missing key 'transducer'" in err[0]
 
 
 # ---------------------------------------------------------------------------- walk-through
