@@ -27,7 +27,7 @@ from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
-from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
+from sonarmap.readings import Readings, SensorArray, TransducerLabel, TransducerModel, wrap_angle
 from sonarmap.registry import (
     FormatRegistry,
     MethodRegistry,
@@ -70,6 +70,7 @@ __all__ = [
     "Scores",
     "SensorArray",
     "SonarmapError",
+    "TransducerLabel",
     "TransducerModel",
     "UnknownNameError",
     "__version__",
