@@ -171,6 +171,7 @@ class _Scan:
         default_factory=dict
     )
     sensors_json: str | None = None
+    odom_child: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 def _selected(topic: str, topics: Any) -> bool:
@@ -270,6 +271,7 @@ def _scan(path: Path, rb: Any, topics: Any, radiation: str) -> _Scan:
                         _yaw(pose.orientation),
                     )
                     scan.odom.setdefault(conn.topic, []).append(row)
+                    scan.odom_child.setdefault(conn.topic, str(msg.child_frame_id).lstrip("/"))
                 elif conn.msgtype == TF:
                     static = "static" in conn.topic
                     for tr in msg.transforms:
@@ -605,6 +607,16 @@ def _poses(
         rows = np.array(scan.odom[topic], dtype=np.float64)
         stamps = np.array([r[0] for r in scan.odom[topic]], dtype=np.int64)
         pose = _interp(stamps, rows[:, 1:], at, extrapolate)
+        child = scan.odom_child.get(topic, "")
+        if child and child != base:  # the odometry is of another robot frame: go to base
+            found = _static_pose(scan, base, child)
+            if found is None:
+                raise FormatError(
+                    f"{path}: Odometry on {topic} is of frame {child!r}, and no static "
+                    f"transform links it to {base!r}: give --base-frame {child} or record "
+                    "/tf_static"
+                )
+            pose = _compose(pose, np.broadcast_to(found[0], pose.shape))
         return pose, int(stamps.min()), int(stamps.max()), f"Odometry on {topic}"
     # tf: from the root of base's tree down to base
     chain = []

@@ -369,6 +369,38 @@ def test_odometry_10hz_sonar_20hz(tmp_path: Path) -> None:
     check(r, {("/s", "s"): rows}, {"s": (0.25, 0.0, 0.0)})
 
 
+def test_odometry_of_another_frame_goes_through_tf_static(tmp_path: Path, capsys: Any) -> None:
+    bag = Bag(True)
+    bag.tf(0, "base_footprint", "base_link", 0.1, 0.05, 0.2, topic="/tf_static")
+    bag.mount("s", (0.25, 0.0, 0.3))
+    for t in np.arange(0.0, 2.0 + 1e-9, 0.1):  # odometry of base_footprint
+        ns = round(t * 1e9)
+        bag.odom(ns, *robot(np.array([ns / 1e9]))[0])
+    for _, _, msgtype, msg in bag.msgs:
+        if msgtype == "nav_msgs/msg/Odometry":
+            msg.child_frame_id = "base_footprint"
+    rows = [(ns, float(np.float32(r))) for ns, r in _ranges(20)]
+    for ns, r in rows:
+        bag.range(ns, "/s", "s", r)
+    path = bag.save(tmp_path / "fp.bag")
+    r = read(path)
+    ns = np.array([row[0] for row in rows])
+    base = on_robot(robot(ns / 1e9), np.tile([0.1, 0.05, 0.2], (len(rows), 1)))
+    truth = on_robot(base, np.tile([0.25, 0.0, 0.3], (len(rows), 1)))
+    assert np.abs(r.tx_pose[:, :2] - truth[:, :2]).max() < 1e-5
+    assert np.abs(np.angle(np.exp(1j * (r.tx_pose[:, 2] - truth[:, 2])))).max() < 1e-5
+
+    # without the link, one line and exit 1 (never the footprint's pose taken for base_link's)
+    def links_footprint(m: tuple[int, str, str, Any]) -> bool:
+        return m[1] == "/tf_static" and m[3].transforms[0].child_frame_id == "base_link"
+
+    bag.msgs = [m for m in bag.msgs if not links_footprint(m)]
+    path2 = bag.save(tmp_path / "nolink.bag")
+    assert main(["convert", str(path2), str(tmp_path / "o.csv")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is of frame 'base_footprint'" in err[0]
+
+
 # ---------------------------------------------------------------------------- item 3
 def test_ranges_before_the_first_pose(
     tmp_path: Path, caplog: pytest.LogCaptureFixture, capsys: Any
