@@ -11,14 +11,28 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
-from collections.abc import Iterator
+import re
+import secrets
+import shutil
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from sonarmap.errors import FormatError
 
-__all__ = ["Format", "atomic_output", "convert", "find_format", "kind_of", "read", "write"]
+__all__ = [
+    "TEMP_PATTERN",
+    "Format",
+    "atomic_output",
+    "check_distinct",
+    "convert",
+    "files_of",
+    "find_format",
+    "kind_of",
+    "read",
+    "remove_stale_temporaries",
+    "write",
+]
 
 
 @runtime_checkable
@@ -127,6 +141,52 @@ def write(obj: Any, path: str | os.PathLike[str], *, format: str | None = None) 
     fmt.write(obj, p)
 
 
+def files_of(fmt: Any, path: str | os.PathLike[str], *, mode: str) -> list[Path]:
+    """Every file ``fmt`` reads (``mode="read"``) or writes (``"write"``) for ``path``.
+
+    A format whose data spans several files (ROS ``map_server``: a YAML file and
+    the image it names) declares them with a ``files(path, *, mode)`` method;
+    for any other format it is ``path`` alone.
+    """
+    declared = getattr(fmt, "files", None)
+    if callable(declared):
+        return [Path(p) for p in declared(Path(path), mode=mode)]
+    return [Path(path)]
+
+
+def _identity(path: Path) -> tuple[Path, tuple[int, int] | None]:
+    resolved = path.resolve()
+    try:
+        st = os.stat(path)
+    except OSError:
+        return resolved, None
+    return resolved, (st.st_dev, st.st_ino)
+
+
+def check_distinct(
+    inputs: Sequence[str | os.PathLike[str]], outputs: Sequence[str | os.PathLike[str]]
+) -> None:
+    """Refuse outputs that would overwrite an input.
+
+    An output clashes with an input when it is the same file (after resolving
+    links, or the same inode), lies inside an input directory, or is a
+    directory holding an input.
+
+    Raises
+    ------
+    FormatError
+        ``"{output}: refusing to overwrite {input}, an input of this command"``.
+    """
+    ins = [(Path(p), *_identity(Path(p))) for p in inputs]
+    for out in map(Path, outputs):
+        ro, oid = _identity(out)
+        for given, ri, iid in ins:
+            same = ro == ri or (oid is not None and oid == iid)
+            if same or ri in ro.parents or ro in ri.parents:
+                what = "the input file" if out == given else f"{given}, an input of this command"
+                raise FormatError(f"{out}: refusing to overwrite {what}")
+
+
 def convert(
     src: str | os.PathLike[str],
     dst: str | os.PathLike[str],
@@ -136,56 +196,221 @@ def convert(
 ) -> Any:
     """Read ``src`` and write it to ``dst``; returns the object converted.
 
+    No file the conversion writes may be a file it reads: multi-file formats
+    declare all of theirs (:func:`files_of`).
+
     Raises
     ------
     FormatError
-        If ``dst`` is ``src`` (the input is never overwritten) or either side fails.
+        If a file to write is one read (the input is never overwritten) or
+        either side fails.
     """
     s, d = Path(src), Path(dst)
-    if d.exists() and s.exists() and os.path.samefile(s, d):
-        raise FormatError(f"{d}: refusing to overwrite the input file")
-    obj = read(s, format=from_format)
+    if not s.exists():
+        raise FormatError(f"{s}: no such file or directory")
+    reader = find_format(s, mode="read", name=from_format)
+    writer = find_format(d, mode="write", name=to_format)
+    check_distinct(files_of(reader, s, mode="read"), files_of(writer, d, mode="write"))
+    obj = reader.read(s)
     write(obj, d, format=to_format)
     return obj
 
 
+#: Names of the temporary files and directories :func:`atomic_output` creates beside
+#: an output: ``.NAME.sonarmap-tmp-PID-TAG``. Ones left by a process that no longer
+#: runs (killed mid-write) are removed by the next write to the same directory.
+TEMP_PATTERN = re.compile(r"^\..+\.sonarmap-tmp-(\d+)-[0-9a-z]+$")
+
+
+def _temp_name(final: Path) -> Path:
+    return final.with_name(f".{final.name}.sonarmap-tmp-{os.getpid()}-{secrets.token_hex(4)}")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporary outputs left in ``directory`` by writers that were killed.
+
+    Only names of the :data:`TEMP_PATTERN` whose process id no longer runs are
+    removed; returns what was removed.
+    """
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = TEMP_PATTERN.match(entry.name)
+        if m is None or _alive(int(m.group(1))):
+            continue
+        path = Path(entry.path)
+        try:
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        except OSError:
+            continue
+        removed.append(path)
+    return removed
+
+
+def _umask() -> int:
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # no /proc: read it the racy way
+    os.umask(mask)
+    return mask
+
+
+def _anonymous_file(parent: Path) -> int | None:
+    """An unnamed file in ``parent`` (Linux ``O_TMPFILE``), or ``None`` where unsupported."""
+    flag = getattr(os, "O_TMPFILE", None)
+    if flag is None or not Path("/proc/self/fd").is_dir() or _umask() & 0o600:
+        return None  # writers reopen the file by its /proc name: the owner must read and write
+    try:
+        return os.open(parent, flag | os.O_RDWR | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError:
+        return None
+
+
+def _link(fd: int, target: Path) -> None:
+    """``linkat(AT_FDCWD, "/proc/self/fd/FD", dir, name, AT_SYMLINK_FOLLOW)``."""
+    # os.link calls plain link() (which does not follow the /proc link) unless a dir fd is given
+    dirfd = os.open(target.parent if str(target.parent) else ".", os.O_RDONLY)
+    try:
+        os.link(f"/proc/self/fd/{fd}", target.name, dst_dir_fd=dirfd, follow_symlinks=True)
+    finally:
+        os.close(dirfd)
+
+
+def _link_into_place(fd: int, final: Path) -> None:
+    """Give the anonymous file ``fd`` the name ``final`` (replacing what is there)."""
+    if not os.path.lexists(final):
+        try:
+            _link(fd, final)  # the file appears, complete, under its name
+            return
+        except FileExistsError:
+            pass
+    tmp = _temp_name(final)
+    _link(fd, tmp)
+    try:
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def _fail(final: Path, exc: OSError) -> FormatError:
+    """A write error naming the output, never a temporary name."""
+    return FormatError(f"{final}: cannot write: {exc.strerror or type(exc).__name__}")
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike[str], *, directory: bool = False) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+    """Yield a temporary path for ``path``; on success it becomes ``path``, whole.
 
-    On any exception the temporary file (or directory) is removed and ``path``
-    is left as it was, so a failed write never leaves a partial file.
+    Every sonarmap writer goes through here, so a failed or killed write never
+    leaves a partial output and never touches anything but ``path``:
+
+    * a single file is written into an anonymous file (Linux ``O_TMPFILE``; the
+      path yielded is its ``/proc/self/fd`` name) that gets a name only once
+      complete; elsewhere into ``.NAME.sonarmap-tmp-PID-TAG`` renamed at the end;
+    * a directory, or a file a library insists on creating by name (ROS bags), is
+      built inside a directory ``.NAME.sonarmap-tmp-PID-TAG`` and renamed into
+      place; such directories left by a killed process are removed by the next
+      write to the same directory (:func:`remove_stale_temporaries`).
+
+    Files are created with mode ``0o666`` less the umask, as ``open`` would.
 
     Parameters
     ----------
     path : path-like
         The final destination.
     directory : bool
-        Yield a temporary *directory* path that does not yet exist (for formats
-        such as ROS 2 bags that are directories).
+        Yield a path that does not yet exist, to be created by the caller (a
+        directory, such as a ROS 2 bag, or a file written by name).
+
+    Raises
+    ------
+    FormatError
+        If the directory of ``path`` does not exist, ``path`` is an existing
+        directory (for a file), or writing fails (the message names ``path``).
     """
     final = Path(path)
     parent = final.parent if str(final.parent) else Path(".")
     if not parent.is_dir():
         raise FormatError(f"{final}: directory {parent} does not exist")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    if not directory and final.is_dir():
+        raise FormatError(f"{final}: is a directory, not a file")
+    remove_stale_temporaries(parent)
     if directory:
-        tmp.unlink()
+        yield from _build_directory(final)
+        return
+    fd = _anonymous_file(parent)
+    if fd is not None:
+        try:
+            try:
+                yield Path(f"/proc/self/fd/{fd}")
+            except OSError as exc:
+                raise _fail(final, exc) from exc
+            try:
+                _link_into_place(fd, final)
+            except OSError as exc:
+                raise _fail(final, exc) from exc
+        finally:
+            os.close(fd)
+        return
+    tmp = _temp_name(final)
     try:
-        yield tmp
-        if directory and final.exists():
-            import shutil
-
-            shutil.rmtree(final) if final.is_dir() else final.unlink()
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        try:
+            yield tmp
+        except OSError as exc:
+            raise _fail(final, exc) from exc
         os.replace(tmp, final)
-    except BaseException:
-        if tmp.is_dir():
-            import shutil
+    except OSError as exc:
+        raise _fail(final, exc) from exc
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-        raise
+
+def _build_directory(final: Path) -> Iterator[Path]:
+    work = _temp_name(final)
+    try:
+        os.mkdir(work, 0o777)
+    except OSError as exc:
+        raise _fail(final, exc) from exc
+    try:
+        tmp = work / final.name
+        try:
+            yield tmp
+        except OSError as exc:
+            raise _fail(final, exc) from exc
+        if not os.path.lexists(tmp):
+            raise FormatError(f"{final}: the writer produced nothing")
+        try:
+            if os.path.lexists(final):
+                os.replace(final, work / ".old")  # inside the temporary: cleaned up with it
+            os.replace(tmp, final)
+        except OSError as exc:
+            raise _fail(final, exc) from exc
+    finally:
+        shutil.rmtree(work, ignore_errors=True)

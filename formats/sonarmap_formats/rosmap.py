@@ -241,6 +241,23 @@ class RosMapFormat:
     kinds = ("map",)
     description = "ROS map_server YAML + PGM grid maps (trinary: occupied, free, unknown)"
 
+    def files(self, path: str | Path, *, mode: str) -> list[Path]:
+        """The files reading or writing ``path`` touches: the YAML file and its image.
+
+        On reading the image is the one the YAML's ``image:`` names (when the
+        file can be parsed at all); on writing it is ``path`` with suffix ``.pgm``.
+        """
+        p = Path(path)
+        if mode == "write":
+            return [p, p.with_suffix(".pgm")]
+        try:
+            image = parse_yaml(p)[0].get("image")
+        except (OSError, FormatError):
+            return [p]
+        if not isinstance(image, str) or not image:
+            return [p]
+        return [p, (p.parent / image) if not Path(image).is_absolute() else Path(image)]
+
     def write(self, obj: Any, path: str | Path) -> None:
         """Write a grid map as ``path`` (YAML) and ``path`` with suffix ``.pgm``.
 
