@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from sonarmap._version import __version__
-from sonarmap.errors import SonarmapError
+from sonarmap.errors import SonarmapError, UsageError
 from sonarmap.registry import Registries, load_registries, plugin_manager
 
 __all__ = ["main"]
@@ -91,6 +91,49 @@ def _progress(desc: str) -> Callable[[Any], Any]:
     return wrap
 
 
+def _count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer of at least ``minimum`` (a usage error otherwise)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text[:40]!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _data_output(path: str, *, format: str | None = None, inputs: Sequence[str] = ()) -> None:
+    """Check, before any work, that ``path`` can be written and clobbers no input."""
+    from sonarmap.io import check_distinct, check_writable, files_of, find_format
+
+    fmt = find_format(path, mode="write", name=format)
+    outputs = files_of(fmt, path, mode="write")
+    for out in outputs:
+        check_writable(out, directory=not out.suffix)  # a bag may be a directory
+    check_distinct([i for i in inputs if os.path.exists(i)], outputs)
+
+
+def _image_output(path: str | None, *, inputs: Sequence[str] = ()) -> None:
+    """Check, before any work, that the figure ``path`` (if any) can be written."""
+    if path is None:
+        return
+    from sonarmap.io import check_distinct
+    from sonarmap.plot import check_image_path
+
+    check_image_path(path)
+    check_distinct([i for i in inputs if os.path.exists(i)], [path])
+
+
+def _check_methods(reg: Registries, names: Sequence[str]) -> None:
+    """Every name is an installed method (an unknown one is a usage error)."""
+    for name in names:
+        reg.methods[name]
+
+
 def _load_run(source: str, *, seed: int | None = None) -> Any:
     """A Run from a built-in scenario name, a scenario TOML file, or a run file."""
     from pathlib import Path
@@ -129,6 +172,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from sonarmap.compare import compare, default_order
 
     reg = _registries()
+    _check_methods(reg, args.methods or [])
+    _image_output(args.figure, inputs=[args.scenario])
     run = _load_run(args.scenario, seed=args.seed)
     names = args.methods or default_order(reg.methods.names())
     arcs = arcs_from_readings(run.readings)
@@ -179,17 +224,21 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--methods", nargs="+", metavar="NAME", help="methods to run (default: all)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
-    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
-    p.add_argument("--repeats", type=int, default=3, help="builds per method for the CPU time")
+    p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
+    p.add_argument(
+        "--repeats", type=_count(1), default=3, help="builds per method for the CPU time"
+    )
     p.set_defaults(func=_cmd_compare)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from sonarmap.compare import balanced, parse_range, sweep
+    from sonarmap.compare import balanced, check_sweep_values, parse_range, sweep
 
     reg = _registries()
-    key, values = parse_range(args.param)
     method = reg.methods[args.method]
+    key, values = parse_range(args.param)
+    check_sweep_values(method, key, values)
+    _image_output(args.figure, inputs=[args.scenario])
     run = _load_run(args.scenario, seed=args.seed)
     results = sweep(run, method, key, values, repeats=args.repeats, progress=_progress("sweep"))
     if args.figure:  # the whole curve, also when only the balanced value is reported
@@ -221,8 +270,8 @@ def _add_sweep(sub: Any) -> None:
     p.add_argument("--select", choices=["balanced"], help="report only the chosen value")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="plot MAE and CDR_O against the parameter")
-    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
-    p.add_argument("--repeats", type=int, default=1, help="builds per value for the CPU time")
+    p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
+    p.add_argument("--repeats", type=_count(1), default=1, help="builds per value for the CPU time")
     p.set_defaults(func=_cmd_sweep)
 
 
@@ -234,8 +283,11 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
     reg = _registries()
     method = reg.methods[args.method]
+    overrides = parse_assignments(args.set)
+    configure(method, overrides)  # a bad --set is a usage error, before the run is loaded
+    _data_output(args.output, inputs=[args.run])
     run = _load_run(args.run)
-    given = {**run.methods.get(method.name, {}), **parse_assignments(args.set)}
+    given = {**run.methods.get(method.name, {}), **overrides}
     config = configure(method, given)
     arcs = arcs_from_readings(run.readings)
     built = build_map(method, arcs, context=context_for(run), config=config)
@@ -301,6 +353,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from sonarmap.plot import save_map_figure, save_run_figure
     from sonarmap.run import Run
 
+    _image_output(args.output, inputs=[args.input, *([args.run] if args.run else [])])
     obj = read(args.input)
     if isinstance(obj, Run):
         save_run_figure(
@@ -343,7 +396,10 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     from sonarmap.io import convert, find_format, kind_of
 
     src, dst = Path(args.input), Path(args.output)
-    find_format(dst, mode="write", name=args.to_format)  # fail before reading a big input
+    if not src.exists():
+        raise FormatError(f"{src}: no such file or directory")
+    find_format(src, mode="read", name=args.from_format)  # fail before reading a big input
+    _data_output(args.output, format=args.to_format)
     try:
         obj = convert(src, dst, from_format=args.from_format, to_format=args.to_format)
     except (SonarmapError, OSError):
@@ -383,6 +439,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from sonarmap.io import write
     from sonarmap.sim import simulate
 
+    _data_output(args.output, format=args.format, inputs=[args.scenario])
     run = simulate(args.scenario, seed=args.seed)
     write(run, args.output, format=args.format)
     m = run.meta
@@ -411,7 +468,7 @@ def _add_simulate(sub: Any) -> None:
         metavar="RUN",
         help="run file to write (native format: .run.npz)",
     )
-    p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
+    p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument("--format", help="output format name (default: by suffix)")
     p.set_defaults(func=_cmd_simulate)
 
@@ -425,6 +482,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"sonarmap {__version__}")
+    parser.add_argument(
+        "--memory-budget",
+        metavar="SIZE",
+        help="largest memory a run, grid or method may plan to use, e.g. 4G "
+        "(default: $SONARMAP_MEMORY_BUDGET, else half the physical memory)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for kind, help_ in (
@@ -450,8 +513,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from sonarmap.budget import parse_size, set_limits
+
+    previous = None
     try:
+        if args.memory_budget is not None:
+            previous = set_limits(memory=parse_size(args.memory_budget, "--memory-budget"))
         return int(args.func(args))
+    except UsageError as exc:
+        print(f"sonarmap: error: {exc}", file=sys.stderr)
+        return 2
     except SonarmapError as exc:
         print(f"sonarmap: error: {exc}", file=sys.stderr)
         return 1
@@ -466,3 +537,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sonarmap: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            set_limits(**previous)

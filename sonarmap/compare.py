@@ -24,6 +24,7 @@ from sonarmap.run import Run
 __all__ = [
     "Result",
     "balanced",
+    "check_sweep_values",
     "compare",
     "default_order",
     "format_table",
@@ -184,25 +185,52 @@ def _score(
 def parse_range(text: str) -> tuple[str, list[float]]:
     """Parse ``key=lo:hi[:step]`` into the key and its values (``hi`` included).
 
+    The bounds and the step must be finite and the number of values at most
+    :func:`sonarmap.budget.max_sweep_values` (checked before any is made).
+
     Raises
     ------
     ConfigError
-        For a malformed range or a non-positive step.
+        For a malformed range, a non-finite bound, a non-positive step, or too many values.
     """
+    from sonarmap.budget import max_sweep_values
+
+    shown = text if len(text) <= 60 else text[:57] + "..."
     key, sep, rng = text.partition("=")
     parts = rng.split(":")
     if not sep or not key or len(parts) not in (2, 3):
-        raise ConfigError(f"expected key=lo:hi[:step], got {text!r}")
+        raise ConfigError(f"expected key=lo:hi[:step], got {shown!r}")
     try:
         lo, hi = float(parts[0]), float(parts[1])
         step = float(parts[2]) if len(parts) == 3 else 1.0
     except ValueError:
-        raise ConfigError(f"expected numbers in {text!r}") from None
+        raise ConfigError(f"expected numbers in {shown!r}") from None
+    if not all(math.isfinite(v) for v in (lo, hi, step)):
+        raise ConfigError(f"the bounds and step must be finite numbers in {shown!r}")
     if not step > 0 or not hi >= lo:
-        raise ConfigError(f"need lo <= hi and step > 0 in {text!r}")
+        raise ConfigError(f"need lo <= hi and step > 0 in {shown!r}")
+    count = (hi - lo) / step + 1
+    limit = max_sweep_values()
+    if not count <= limit:  # also catches an overflow to inf
+        raise ConfigError(
+            f"{shown!r} gives {count:.3g} values, more than the {limit} a sweep may take "
+            "(SONARMAP_MAX_SWEEP_VALUES)"
+        )
     n = math.floor((hi - lo) / step + 1e-9)
     values = [round(lo + k * step, 12) for k in range(n + 1)]
     return key.strip(), values
+
+
+def check_sweep_values(method: MapMethod, key: str, values: Sequence[float]) -> None:
+    """Check that ``method`` accepts parameter ``key`` at every value, before any map is built.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown parameter or a value outside its range (naming both).
+    """
+    for value in values:
+        configure(method, {key: value})
 
 
 def sweep(

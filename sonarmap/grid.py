@@ -27,15 +27,39 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
+from sonarmap.errors import GridError
 
 if TYPE_CHECKING:
     from sonarmap.arcs import ArcSet
     from sonarmap.doi import Rays
 
-__all__ = ["ArcCells", "GridSpec", "RayCells", "arc_cells", "ray_cells", "vote_grid"]
+__all__ = [
+    "MAX_COORDINATE",
+    "ArcCells",
+    "GridSpec",
+    "RayCells",
+    "arc_cells",
+    "ray_cells",
+    "vote_grid",
+]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+
+#: Largest coordinate a grid may have, in metres: beyond it float64 keeps too few
+#: digits of a centimetre for the geometry (GEOS) to be exact.
+MAX_COORDINATE = 1e7
+
+
+def _finite_pair(value: object) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        raise GridError(f"GridSpec origin must be two numbers (x, y), got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise GridError(f"GridSpec origin must be finite, got {value!r}")
+    return x, y
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -57,16 +81,33 @@ class GridSpec:
     shape: tuple[int, int]
 
     def __post_init__(self) -> None:
-        ox, oy = (float(v) for v in self.origin)
-        if not (math.isfinite(ox) and math.isfinite(oy)):
-            raise ValueError(f"grid origin must be finite, got {self.origin!r}")
-        if not (math.isfinite(self.resolution) and self.resolution > 0):
-            raise ValueError(f"grid resolution must be positive, got {self.resolution!r}")
-        rows, cols = (int(v) for v in self.shape)
+        ox, oy = _finite_pair(self.origin)
+        if max(abs(ox), abs(oy)) > MAX_COORDINATE:
+            raise GridError(
+                f"GridSpec origin must lie within +/-{MAX_COORDINATE:g} m, got {(ox, oy)!r}"
+            )
+        res = self.resolution
+        if isinstance(res, bool) or not isinstance(res, int | float | np.integer | np.floating):
+            raise GridError(f"GridSpec resolution must be a number of metres, got {res!r}")
+        if not (math.isfinite(res) and res > 0):
+            raise GridError(f"GridSpec resolution must be positive and finite, got {res!r}")
+        shape = self.shape
+        if not isinstance(shape, tuple | list) or len(shape) != 2:
+            raise GridError(f"GridSpec shape must be (rows, cols), got {shape!r}")
+        for v in shape:
+            whole = isinstance(v, int | np.integer) or (
+                isinstance(v, float | np.floating) and float(v).is_integer()
+            )
+            if isinstance(v, bool) or not whole:
+                raise GridError(f"GridSpec shape must hold integers, got {shape!r}")
+        rows, cols = (int(v) for v in shape)
         if rows < 1 or cols < 1:
-            raise ValueError(f"grid shape must be positive, got {self.shape!r}")
+            raise GridError(f"GridSpec shape must be positive, got {shape!r}")
+        from sonarmap.budget import check_memory, grid_bytes
+
+        check_memory(grid_bytes(rows * cols), f"a grid of {rows} x {cols} cells")
         object.__setattr__(self, "origin", (ox, oy))
-        object.__setattr__(self, "resolution", float(self.resolution))
+        object.__setattr__(self, "resolution", float(res))
         object.__setattr__(self, "shape", (rows, cols))
 
     @classmethod
@@ -78,8 +119,16 @@ class GridSpec:
         """
         xmin, ymin, xmax, ymax = (float(b) for b in bounds)
         if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"bounds must have xmax > xmin and ymax > ymin, got {bounds!r}")
+            raise GridError(f"bounds must have xmax > xmin and ymax > ymin, got {bounds!r}")
         res = float(resolution)
+        if not (math.isfinite(res) and res > 0):
+            raise GridError(f"GridSpec resolution must be positive and finite, got {resolution!r}")
+        if not all(math.isfinite(b) for b in (xmin, ymin, xmax, ymax)):
+            raise GridError(f"bounds must be finite, got {bounds!r}")
+        cells = ((xmax - xmin) / res + 1) * ((ymax - ymin) / res + 1)
+        from sonarmap.budget import check_memory, grid_bytes
+
+        check_memory(grid_bytes(cells), f"a grid of {cells:.3g} cells of {res:g} m")
         cols = max(1, math.ceil((xmax - xmin) / res - 1e-9))
         rows = max(1, math.ceil((ymax - ymin) / res - 1e-9))
         return cls(origin=(xmin, ymin), resolution=res, shape=(rows, cols))

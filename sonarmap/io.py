@@ -18,13 +18,14 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from sonarmap.errors import FormatError
+from sonarmap.errors import FormatError, UsageError
 
 __all__ = [
     "TEMP_PATTERN",
     "Format",
     "atomic_output",
     "check_distinct",
+    "check_writable",
     "convert",
     "files_of",
     "find_format",
@@ -47,6 +48,29 @@ class Format(Protocol):
 
     @property
     def kinds(self) -> tuple[str, ...]: ...
+
+
+class _UnknownFormat(FormatError, UsageError):
+    """No installed format can read or write this suffix, or the name is unknown."""
+
+
+def check_writable(path: str | os.PathLike[str], *, directory: bool = False) -> None:
+    """Refuse, before any work, an output path that cannot be written.
+
+    Raises
+    ------
+    FormatError
+        When the directory of ``path`` does not exist or is not writable, or
+        ``path`` is an existing directory and ``directory`` is false.
+    """
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise FormatError(f"{p}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise FormatError(f"{p}: directory {parent} is not writable")
+    if not directory and p.is_dir():
+        raise FormatError(f"{p}: is a directory, not a file")
 
 
 def kind_of(obj: Any) -> str:
@@ -87,20 +111,20 @@ def find_format(path: str | os.PathLike[str], *, mode: str, name: str | None = N
     if name is not None:
         fmt = formats[name]
         if not hasattr(fmt, mode):
-            raise FormatError(f"{p}: format {name!r} cannot {mode}")
+            raise _UnknownFormat(f"{p}: format {name!r} cannot {mode}")
         return fmt
     candidates = formats.for_suffix(_suffix(p), mode=mode)
     if not candidates and _suffix(p) != p.suffix.lower():
         candidates = formats.for_suffix(p.suffix.lower(), mode=mode)
     if not candidates:
         known = sorted({s for f in formats.values() if hasattr(f, mode) for s in f.suffixes})
-        raise FormatError(
+        raise _UnknownFormat(
             f"{p}: no installed format can {mode} {p.suffix or 'files without a suffix'!r}; "
             f"known suffixes: {', '.join(known) or 'none'}"
         )
     if len(candidates) > 1:
         names = ", ".join(f.name for f in candidates)
-        raise FormatError(f"{p}: several formats claim {p.suffix!r} ({names}); choose one")
+        raise _UnknownFormat(f"{p}: several formats claim {p.suffix!r} ({names}); choose one")
     return candidates[0]
 
 

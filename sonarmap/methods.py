@@ -17,7 +17,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
-from sonarmap.errors import SonarmapError
+from sonarmap.errors import SonarmapError, UsageError
 from sonarmap.grid import GridSpec
 from sonarmap.maps import Map
 from sonarmap.readings import Readings
@@ -26,15 +26,97 @@ __all__ = [
     "ConfigError",
     "MapMethod",
     "MethodContext",
+    "Range",
     "build_map",
+    "check_ranges",
     "configure",
     "parameter_name",
     "parse_assignments",
+    "ranged",
 ]
 
 
-class ConfigError(SonarmapError, ValueError):
-    """A method parameter is unknown or has a value of the wrong type."""
+class ConfigError(UsageError):
+    """A method parameter is unknown, of the wrong type or out of its range."""
+
+
+@dataclass(frozen=True, slots=True)
+class Range:
+    """The valid values of a numeric method parameter: ``lo``-``hi``, each end open or closed.
+
+    Examples
+    --------
+    >>> r = Range(0.0, 1.0, lo_open=True)
+    >>> str(r), 0.5 in r, 0.0 in r
+    ('(0, 1]', True, False)
+    """
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __contains__(self, value: object) -> bool:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False
+        v = float(value)
+        if math.isnan(v):
+            return False
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        left = "(" if self.lo_open or self.lo == -math.inf else "["
+        right = ")" if self.hi_open or self.hi == math.inf else "]"
+        return f"{left}{self.lo:g}, {self.hi:g}{right}"
+
+
+def ranged(
+    default: Any,
+    *,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> Any:
+    """A config field whose numeric values must lie in a :class:`Range`.
+
+    Use it as the default of a method config's dataclass field; non-numeric
+    values (``None``, ``"auto"``) are left to the field's type.
+    :func:`configure` and :func:`check_ranges` enforce it.
+
+    Examples
+    --------
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class Config:
+    ...     threshold: int = ranged(4, lo=1)
+    >>> check_ranges(Config(threshold=0), "vt")
+    Traceback (most recent call last):
+    ...
+    sonarmap.methods.ConfigError: vt: threshold must be in [1, inf), got 0
+    """
+    bounds = Range(float(lo), float(hi), lo_open, hi_open)
+    return dataclasses.field(default=default, metadata={"range": bounds})
+
+
+def check_ranges(config: Any, method: str) -> None:
+    """Raise :class:`ConfigError` for a numeric field of ``config`` outside its declared range.
+
+    Raises
+    ------
+    ConfigError
+        ``"{method}: {field} must be in {range}, got {value}"``.
+    """
+    for f in dataclasses.fields(config):
+        bounds = f.metadata.get("range")
+        value = getattr(config, f.name)
+        if bounds is None or value is None or isinstance(value, str):
+            continue
+        if isinstance(value, int | float) and not isinstance(value, bool) and value in bounds:
+            continue
+        raise ConfigError(f"{method}: {f.name} must be in {bounds}, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -190,9 +272,13 @@ def configure(method: MapMethod, overrides: Mapping[str, Any] | None = None) -> 
             coerced = float(scale(float(coerced)))
         changes[name] = coerced
     try:
-        return dataclasses.replace(config, **changes)
+        config = dataclasses.replace(config, **changes)
+    except ConfigError:
+        raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method.name}: {exc}") from exc
+    check_ranges(config, method.name)
+    return config
 
 
 def parse_assignments(items: list[str] | None) -> dict[str, str]:

@@ -96,10 +96,46 @@ def _frame(ax: Any, spec: GridSpec, title: str) -> None:
     ax.tick_params(labelsize=7)
 
 
-def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> None:
-    """Write a matplotlib figure atomically; the format follows the suffix."""
+def image_suffixes() -> tuple[str, ...]:
+    """The suffixes (with the dot) of the image formats figures can be saved as."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(sorted(f".{s}" for s in FigureCanvasBase.get_supported_filetypes()))
+
+
+def check_image_path(path: str | os.PathLike[str]) -> None:
+    """Refuse, before any drawing, an image path that cannot be written.
+
+    Raises
+    ------
+    UsageError
+        When the suffix names no image format (the message lists the known ones).
+    FormatError
+        When the directory does not exist or is not writable, or the path is a directory.
+    """
+    from sonarmap.errors import UsageError
+    from sonarmap.io import check_writable
+
     p = Path(path)
-    fmt = p.suffix.lstrip(".").lower() or "png"
+    known = image_suffixes()
+    if p.suffix.lower() not in known:
+        raise UsageError(
+            f"{p}: {p.suffix or 'no suffix'!r} is no image format; use one of {', '.join(known)}"
+        )
+    check_writable(p)
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> None:
+    """Write a matplotlib figure atomically; the format follows the suffix.
+
+    Raises
+    ------
+    UsageError
+        For a suffix that names no image format (see :func:`check_image_path`).
+    """
+    p = Path(path)
+    check_image_path(p)
+    fmt = p.suffix.lstrip(".").lower()
     with atomic_output(p) as tmp:
         fig.savefig(tmp, format=fmt, dpi=dpi)
 

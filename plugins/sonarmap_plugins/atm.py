@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 import sonarmap as sm
 from sonarmap.graph import IntersectionTable, arc_intersections
-from sonarmap.methods import ConfigError, MethodContext
+from sonarmap.methods import ConfigError, MethodContext, check_ranges, ranged
 
 __all__ = ["ATM", "ATMConfig", "atm_points", "auto_min_angle"]
 
@@ -60,15 +60,15 @@ class ATMConfig:
         median of the run's intersection angles, the paper's proposal (section 4.3).
     """
 
-    min_angle: float | Literal["auto"] = math.radians(13.0)
+    min_angle: float | Literal["auto"] = ranged(math.radians(13.0), lo=0.0, hi=math.pi / 2)
 
     def __post_init__(self) -> None:
         a = self.min_angle
         if isinstance(a, str):
             if a != "auto":
                 raise ConfigError(f"min_angle must be a number of radians or 'auto', got {a!r}")
-        elif not (0.0 <= a <= math.pi / 2):
-            raise ConfigError(f"min_angle must be in [0, pi/2] radians (0-90 degrees), got {a!r}")
+        else:
+            check_ranges(self, "atm")
 
 
 def auto_min_angle(table: IntersectionTable) -> float:

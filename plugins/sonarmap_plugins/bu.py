@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
-from sonarmap.methods import ConfigError
+from sonarmap.methods import ConfigError, check_ranges, ranged
 
 __all__ = [
     "BU",
@@ -81,9 +81,9 @@ class BUConfig:
         elliptical range, or use monostatic arcs only.
     """
 
-    threshold: float = 0.999
-    r_eps: float = 0.02
-    r_min: float | None = None
+    threshold: float = ranged(0.999, lo=0.0, hi=1.0)
+    r_eps: float = ranged(0.02, lo=0.0, hi=10.0, lo_open=True)
+    r_min: float | None = ranged(None, lo=0.0, hi=10.0)
     bistatic: Literal["ellipse", "skip"] = "ellipse"
 
     def __post_init__(self) -> None:
@@ -106,6 +106,7 @@ class BUConfig:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, float(value))
+        check_ranges(self, "bu")
 
 
 def near_field_limit(transducer: sm.TransducerModel, *, speed: float = SPEED_OF_SOUND) -> float:

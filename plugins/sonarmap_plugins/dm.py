@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 import sonarmap as sm
 from sonarmap.doi import make_rays
 from sonarmap.grid import ray_cells, vote_grid
-from sonarmap.methods import ConfigError
+from sonarmap.methods import ConfigError, check_ranges, ranged
 
 __all__ = ["DM", "DMConfig", "directional_maxima", "doi_rays"]
 
@@ -46,8 +46,8 @@ class DMConfig:
     Attributes
     ----------
     threshold : int, default 4
-        Smallest vote count a kept cell may have (the paper's choice, Tables 1, 7).
-        A threshold below 1 behaves as 1.
+        Smallest vote count a kept cell may have (the paper's choice, Tables 1, 7);
+        at least 1.
     doi : {'auto', 'fixed', 'wall', 'los', 'estimated'}, default 'auto'
         Where the DOI rays come from; ``auto`` is the run's rays
         (``context.rays``), else ``estimated``.
@@ -59,15 +59,16 @@ class DMConfig:
         even number), as in paper section 3.3.
     """
 
-    threshold: int = 4
+    threshold: int = ranged(4, lo=1)
     doi: DoiKind = "auto"
-    angle: float = math.pi / 2
+    angle: float = ranged(math.pi / 2, lo=-2 * math.pi, hi=2 * math.pi)
     tie: Literal["median"] = "median"
 
     def __post_init__(self) -> None:
         if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):
             raise ConfigError(f"dm: threshold must be an integer, got {self.threshold!r}")
         object.__setattr__(self, "threshold", int(self.threshold))
+        check_ranges(self, "dm")
         if self.doi not in ("auto", "fixed", "wall", "los", "estimated"):
             raise ConfigError(
                 f"dm: doi must be one of auto, fixed, wall, los, estimated, got {self.doi!r}"

@@ -21,9 +21,13 @@ from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
 from sonarmap.grid import vote_grid
-from sonarmap.methods import ConfigError
+from sonarmap.methods import ConfigError, check_ranges, ranged
 
 __all__ = ["MP", "MPConfig", "neighbour_counts", "thin"]
+
+
+#: Most thinning passes a config may ask for.
+MAX_ITERATIONS = 100
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -36,11 +40,12 @@ class MPConfig:
         Thinning order, 0 to 8: a set cell with fewer than ``m`` set
         8-neighbours is cleared (the paper's choice for the rooms, Tables 7-8).
     iterations : int, default 1
-        Thinning passes; the paper applies one.
+        Thinning passes, 1 to 100; the paper applies one (each pass visits
+        every cell, so the count is bounded).
     """
 
-    m: int = 7
-    iterations: int = 1
+    m: int = ranged(7, lo=0, hi=8)
+    iterations: int = ranged(1, lo=1, hi=MAX_ITERATIONS)
 
     def __post_init__(self) -> None:
         for name in ("m", "iterations"):
@@ -48,10 +53,7 @@ class MPConfig:
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                 raise ConfigError(f"mp: {name} must be an integer, got {value!r}")
             object.__setattr__(self, name, int(value))
-        if not 0 <= self.m <= 8:
-            raise ConfigError(f"mp: m must be between 0 and 8, got {self.m!r}")
-        if self.iterations < 1:
-            raise ConfigError(f"mp: iterations must be at least 1, got {self.iterations!r}")
+        check_ranges(self, "mp")
 
 
 def neighbour_counts(image: ArrayLike) -> NDArray[np.uint8]:

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 import sonarmap as sm
 from sonarmap.arcs import ArcKind
-from sonarmap.methods import ConfigError, MethodContext
+from sonarmap.methods import ConfigError, MethodContext, check_ranges, ranged
 from sonarmap.triangulation import (
     FusedReadings,
     PairTriangulation,
@@ -101,24 +101,25 @@ class TBFConfig:
         Variance added to a landmark per observation, in square metres.
     """
 
-    min_triangulations: int = 2
-    columns: int = 20
+    min_triangulations: int = ranged(2, lo=1, hi=10_000)
+    columns: int = ranged(20, lo=1, hi=10_000)
     edges_only: bool = False
-    max_deviation: float = 0.06
+    max_deviation: float = ranged(0.06, lo=0.0, hi=100.0, lo_open=True)
     deviation: Literal["diameter", "mean"] = "diameter"
-    range_sigma: float = 0.002
-    min_baseline: float = 0.10
-    max_baseline: float = 0.60
-    min_angle: float = math.radians(5.0)
-    max_sigma: float = 0.02
-    beam_margin: float = 0.0
-    max_range_margin: float = 0.05
+    range_sigma: float = ranged(0.002, lo=0.0, hi=10.0, lo_open=True)
+    min_baseline: float = ranged(0.10, lo=0.0, hi=100.0)
+    max_baseline: float = ranged(0.60, lo=0.0, hi=100.0)
+    min_angle: float = ranged(math.radians(5.0), lo=0.0, hi=math.pi / 2)
+    max_sigma: float = ranged(0.02, lo=0.0, hi=100.0, lo_open=True)
+    beam_margin: float = ranged(0.0, lo=0.0, hi=math.pi / 2)
+    max_range_margin: float = ranged(0.05, lo=0.0, hi=100.0)
     track: bool = False
-    track_gate: float = 9.210340371976184
-    track_confirm: int = 3
-    track_process_noise: float = 0.0
+    track_gate: float = ranged(9.210340371976184, lo=0.0, hi=1e6, lo_open=True)
+    track_confirm: int = ranged(3, lo=1, hi=10_000)
+    track_process_noise: float = ranged(0.0, lo=0.0, hi=1e6)
 
     def __post_init__(self) -> None:
+        check_ranges(self, "tbf")
         if self.min_triangulations < 1:
             raise ConfigError(f"min_triangulations must be >= 1, got {self.min_triangulations!r}")
         if self.columns < 1:

@@ -16,7 +16,7 @@ from typing import Literal
 
 import sonarmap as sm
 from sonarmap.grid import vote_grid
-from sonarmap.methods import ConfigError
+from sonarmap.methods import ConfigError, check_ranges, ranged
 
 __all__ = ["VT", "VTConfig"]
 
@@ -30,15 +30,16 @@ class VTConfig:
     threshold : int, default 4
         Smallest vote count (distinct arcs through a cell) that keeps a cell;
         the paper's choice for the curved surface and the room (Tables 1, 7).
-        A threshold below 1 behaves as 1: a cell no arc crosses is never occupied.
+        At least 1: a cell no arc crosses is never occupied.
     """
 
-    threshold: int = 4
+    threshold: int = ranged(4, lo=1)
 
     def __post_init__(self) -> None:
         if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):
             raise ConfigError(f"vt: threshold must be an integer, got {self.threshold!r}")
         object.__setattr__(self, "threshold", int(self.threshold))
+        check_ranges(self, "vt")
 
 
 class VT:

@@ -35,7 +35,7 @@ from shapely.geometry.base import BaseGeometry
 
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.doi import Rays, estimated_rays, fixed_rays, los_rays, pose_rays
-from sonarmap.errors import ScenarioError, UnknownNameError
+from sonarmap.errors import ScenarioError, UnknownNameError, UnknownScenarioError
 from sonarmap.grid import GridSpec
 from sonarmap.readings import Readings
 from sonarmap.run import Run
@@ -77,7 +77,7 @@ def resolve_scenario(scenario: str | os.PathLike[str] | Scenario) -> Scenario:
     try:
         item = load_registries().scenarios[text]
     except UnknownNameError as exc:
-        raise ScenarioError(f"{exc} (or give a path to a .toml scenario file)") from None
+        raise UnknownScenarioError(f"{exc} (or give a path to a .toml scenario file)") from None
     if isinstance(item, Scenario):
         return item
     load = getattr(item, "load", None)

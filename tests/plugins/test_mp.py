@@ -100,8 +100,8 @@ def test_mp_defaults_are_the_papers_single_pass_of_order_7():
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
-        ({"m": 9}, "m must be between"),
-        ({"m": -1}, "m must be between"),
+        ({"m": 9}, "m must be in \\[0, 8\\]"),
+        ({"m": -1}, "m must be in \\[0, 8\\]"),
         ({"iterations": 0}, "iterations"),
     ],
 )

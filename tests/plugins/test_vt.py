@@ -17,7 +17,7 @@ from sonarmap.methods import ConfigError, configure
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 10_000), threshold=st.integers(-1, 8))
+@given(seed=st.integers(0, 10_000), threshold=st.integers(1, 8))
 def test_vt_keeps_exactly_the_cells_with_enough_votes(gm, seed, threshold):
     arcs = gm.random_arcs(seed)
     result = vt.VT().build(arcs, vt.VTConfig(threshold=threshold), context=gm.context())

@@ -108,19 +108,20 @@ def test_map_then_evaluate_round_trip(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    ("argv", "needle"),
+    ("argv", "needle", "code"),
     [
-        (["compare", "no-such-scenario"], "no-such-scenario"),
-        (["compare", "curved-surface", "--methods", "nope"], "no method named 'nope'"),
+        (["compare", "no-such-scenario"], "no-such-scenario", 2),
+        (["compare", "curved-surface", "--methods", "nope"], "no method named 'nope'", 2),
         (
             ["sweep", "curved-surface", "--method", "vt", "--param", "colour=1:2"],
             "unknown parameter",
+            2,
         ),
-        (["evaluate", "missing.map.npz", "--run", "curved-surface"], "missing.map.npz"),
+        (["evaluate", "missing.map.npz", "--run", "curved-surface"], "missing.map.npz", 1),
     ],
 )
-def test_bad_input_is_one_line_and_exit_1(argv, needle, capsys):
-    assert main(argv) == 1
+def test_bad_input_is_one_line_and_exit_1_or_2_for_usage(argv, needle, code, capsys):
+    assert main(argv) == code
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0]
 
