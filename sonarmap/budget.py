@@ -14,7 +14,8 @@ memory
 work
     Elementary operations (one echo candidate tested for one reading, one cell
     visited by a method pass). ``SONARMAP_WORK_BUDGET`` or :func:`set_limits`;
-    default ``2e10``, a few minutes of CPU.
+    default ``1e9``, about three minutes of CPU at the simulator's measured
+    5e6 operations a second.
 sweep values
     ``SONARMAP_MAX_SWEEP_VALUES`` or :func:`set_limits`; default 1000.
 
@@ -59,7 +60,7 @@ __all__ = [
 #: an int32 vote count, masks and the DOI indexing) -- the unit of :func:`grid_bytes`.
 GRID_BYTES_PER_CELL = 32
 
-_DEFAULT_WORK = 2e10
+_DEFAULT_WORK = 1e9
 _DEFAULT_SWEEP = 1000
 _MEMORY_FRACTION = 0.5
 

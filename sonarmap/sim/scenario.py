@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -62,8 +63,9 @@ from typing import Any
 import numpy as np
 import shapely
 
+from sonarmap.budget import BudgetError
 from sonarmap.errors import ReadingsError, ScenarioError
-from sonarmap.grid import GridSpec
+from sonarmap.grid import MAX_COORDINATE, GridSpec
 from sonarmap.readings import ARRAY_PRESETS, TRANSDUCER_PRESETS, SensorArray, TransducerModel
 from sonarmap.sim.echoes import EchoModel
 from sonarmap.sim.environment import Environment
@@ -168,6 +170,26 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 
 
 # ---------------------------------------------------------------------- parsing
+#: Largest size of any number in a scenario file unless its key says otherwise.
+MAX_MAGNITUDE = 1e7
+#: Largest angle in degrees a scenario may give (ten turns).
+MAX_DEGREES = 3600.0
+#: Smallest step, facet and cell a scenario may ask for, in metres and degrees: below
+#: them float64 positions and headings stop being distinct.
+MIN_LENGTH_M, MIN_ANGLE_DEG = 1e-4, 1e-3
+#: Largest grid cell, in metres (the paper's cells are 1 cm; arcs are accurate to a few cm).
+MAX_RESOLUTION_M = 1.0
+
+
+_NON_FINITE = re.compile(r"(?<![A-Za-z])(nan|inf|infinity)(?![A-Za-z])", re.IGNORECASE)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class _Table:
     """One table of a scenario file; every read is checked and recorded."""
 
@@ -196,21 +218,32 @@ class _Table:
         default: float | None = None,
         *,
         min: float | None = None,
+        max: float | None = None,
         positive: bool = False,
         required: bool = False,
     ) -> float:
+        """A finite number; at most :data:`MAX_MAGNITUDE` in size unless ``max`` says otherwise."""
         v = self.raw(name)
         if v is None:
             if required or default is None:
                 raise self.fail(name, "is required")
             return default
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.fail(name, f"expected a number, got {v!r}")
+            raise self.fail(name, f"expected a number, got {_short(v)}")
         if positive and v <= 0:
             raise self.fail(name, f"must be > 0, got {v!r}")
         if min is not None and v < min:
-            raise self.fail(name, f"must be >= {min}, got {v!r}")
+            raise self.fail(name, f"must be >= {min:g}, got {v!r}")
+        if max is not None and v > max:
+            raise self.fail(name, f"must be <= {max:g}, got {v!r}")
+        if max is None and abs(v) > MAX_MAGNITUDE:
+            raise self.fail(name, f"must be within +/-{MAX_MAGNITUDE:g}, got {v!r}")
         return float(v)
+
+    def angle(self, name: str, default: float | None = None, *, required: bool = False) -> float:
+        """An angle in degrees (within +/-:data:`MAX_DEGREES`), returned in radians."""
+        value = self.number(name, default, min=-MAX_DEGREES, max=MAX_DEGREES, required=required)
+        return math.radians(value)
 
     def optional_number(self, name: str, *, positive: bool = False) -> float | None:
         if self.has(name):
@@ -223,9 +256,11 @@ class _Table:
         if v is None:
             return default
         if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(name, f"expected an integer, got {v!r}")
+            raise self.fail(name, f"expected an integer, got {_short(v)}")
         if min is not None and v < min:
             raise self.fail(name, f"must be >= {min}, got {v!r}")
+        if abs(v) > 2**63 - 1:
+            raise self.fail(name, f"must be within +/-(2**63 - 1), got {_short(v)}")
         return int(v)
 
     def boolean(self, name: str, default: bool) -> bool:
@@ -257,7 +292,9 @@ class _Table:
         ok = isinstance(v, list) and len(v) == size
         ok = ok and all(not isinstance(c, bool) and isinstance(c, int | float) for c in v)
         if not ok or not all(math.isfinite(c) for c in v):
-            raise self.fail(name, f"expected a list of {size} numbers, got {v!r}")
+            raise self.fail(name, f"expected a list of {size} numbers, got {_short(v)}")
+        if any(abs(c) > MAX_COORDINATE for c in v):
+            raise self.fail(name, f"coordinates must be within +/-{MAX_COORDINATE:g} m, got {v!r}")
         return tuple(float(c) for c in v)
 
     def sub(self, name: str) -> _Table:
@@ -302,7 +339,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
     if doi_kind == "fixed":
         default = motion.heading if isinstance(motion, StraightMotion) else None
         if doi.has("direction_deg") or default is None:
-            direction = math.radians(doi.number("direction_deg", required=True))
+            direction = doi.angle("direction_deg", required=True)
         else:
             direction = default
     elif doi.has("direction_deg"):
@@ -345,7 +382,7 @@ def _sensor(t: _Table) -> TransducerModel:
         ("aperture_radius_m", "aperture_radius", 1.0),
     ):
         if t.has(key):
-            over[fieldname] = t.number(key, min=0.0) * scale
+            over[fieldname] = t.number(key, min=0.0, max=1e7) * scale
     t.finish()
     try:
         return TransducerModel.preset(preset, **over)
@@ -365,9 +402,9 @@ def _array(t: _Table, transducer: TransducerModel) -> SensorArray:
             s = _Table(row, t.source, f"{t.key('sensors')}[{i}]")
             mounts.append(
                 (
-                    s.number("x", required=True),
-                    s.number("y", required=True),
-                    math.radians(s.number("heading_deg", required=True)),
+                    s.number("x", required=True, min=-100.0, max=100.0),
+                    s.number("y", required=True, min=-100.0, max=100.0),
+                    s.angle("heading_deg", required=True),
                 )
             )
             s.finish()
@@ -393,16 +430,28 @@ def _environment(t: _Table) -> Environment:
     for i, row in enumerate(cyl_rows):
         c = _Table(row, t.source, f"{t.key('cylinders')}[{i}]")
         cx, cy = c.point("center")
-        cylinders.append((cx, cy, c.number("radius", positive=True, required=True)))
+        radius = c.number("radius", positive=True, required=True, min=1e-3, max=MAX_COORDINATE)
+        cylinders.append((cx, cy, radius))
         c.finish()
-    smooth = math.radians(t.number("smooth_turn_deg", 20.0, min=0.0))
+    smooth = math.radians(t.number("smooth_turn_deg", 20.0, min=0.0, max=90.0))
     t.finish()
     geoms = []
     for i, text in enumerate(surfaces):
+        if _NON_FINITE.search(text):  # GEOS would warn and build a geometry with NaN in it
+            raise t.fail(f"surfaces[{i}]", f"has a NaN or infinite coordinate: {_short(text)}")
         try:
             g = shapely.from_wkt(text)
         except shapely.errors.GEOSException as exc:
             raise t.fail(f"surfaces[{i}]", f"not valid WKT: {exc}") from None
+        coords = shapely.get_coordinates(g)
+        if not np.all(np.isfinite(coords)):
+            raise t.fail(f"surfaces[{i}]", f"has a NaN or infinite coordinate: {_short(text)}")
+        if coords.size and float(np.abs(coords).max()) > MAX_COORDINATE:
+            raise t.fail(
+                f"surfaces[{i}]", f"has a coordinate beyond +/-{MAX_COORDINATE:g} m: {_short(text)}"
+            )
+        if g.is_empty:
+            raise t.fail(f"surfaces[{i}]", f"is empty: {_short(text)}")
         if g.geom_type not in (
             "LineString",
             "LinearRing",
@@ -491,13 +540,15 @@ def _noise(t: _Table) -> NoiseModel:
 
 def _physics(t: _Table) -> EchoModel:
     edge_half = t.optional_number("edge_half_angle_deg", positive=True)
+    if edge_half is not None and edge_half > 90.0:
+        raise t.fail("edge_half_angle_deg", f"must be <= 90, got {edge_half!r}")
     model = EchoModel(
         mode=t.string("model", "cone", choices=("cone", "amplitude")),  # type: ignore[arg-type]
         beam=t.string("beam", "piston", choices=("piston", "gaussian")),  # type: ignore[arg-type]
         detect_range=t.optional_number("detect_range_m", positive=True),
         absorption=t.number("absorption_db_per_m", 1.6, min=0.0),
-        roughness=math.radians(t.number("roughness_deg", 0.0, min=0.0)),
-        facet_spacing=t.number("facet_m", 0.02, positive=True),
+        roughness=math.radians(t.number("roughness_deg", 0.0, min=0.0, max=90.0)),
+        facet_spacing=t.number("facet_m", 0.02, positive=True, min=MIN_LENGTH_M),
         edge_gain=t.number("edge_gain", 0.1, min=0.0),
         edge_half_angle=None if edge_half is None else math.radians(edge_half),
         edge_max_range=t.number("edge_max_range_m", 3.0, min=0.0),
@@ -516,25 +567,25 @@ def _motion(t: _Table) -> Motion:
         motion = StraightMotion(
             start=t.point("start"),  # type: ignore[arg-type]
             end=t.point("end"),  # type: ignore[arg-type]
-            step=t.number("step_m", 0.025, positive=True),
-            heading=math.radians(t.number("heading_deg", required=True)),
+            step=t.number("step_m", 0.025, positive=True, min=MIN_LENGTH_M),
+            heading=t.angle("heading_deg", required=True),
         )
     elif kind == "rotate":
         motion = RotateMotion(
             position=t.point("position"),  # type: ignore[arg-type]
-            start_angle=math.radians(t.number("from_deg", required=True)),
-            stop_angle=math.radians(t.number("to_deg", required=True)),
-            step=math.radians(t.number("step_deg", 1.0, positive=True)),
+            start_angle=t.angle("from_deg", required=True),
+            stop_angle=t.angle("to_deg", required=True),
+            step=math.radians(t.number("step_deg", 1.0, min=MIN_ANGLE_DEG, max=360.0)),
         )
     else:
         motion = WallFollowMotion(
             start=t.point("start"),  # type: ignore[arg-type]
-            heading=math.radians(t.number("heading_deg", required=True)),
+            heading=t.angle("heading_deg", required=True),
             side=t.string("side", "left", choices=("left", "right")),  # type: ignore[arg-type]
             distance=t.number("distance_m", 0.6, positive=True),
-            step=t.number("step_m", 0.025, positive=True),
+            step=t.number("step_m", 0.025, positive=True, min=MIN_LENGTH_M),
             max_steps=t.integer("max_steps", 2000, min=1),
-            turn_step=math.radians(t.number("turn_step_deg", 10.0, positive=True)),
+            turn_step=math.radians(t.number("turn_step_deg", 10.0, min=MIN_ANGLE_DEG, max=180.0)),
             gap=t.number("gap_m", 1.2, min=0.0),
             robot_radius=t.number("robot_radius_m", 0.225, positive=True),
             lap_tolerance=t.number("lap_tolerance_m", 0.5, positive=True),
@@ -544,7 +595,7 @@ def _motion(t: _Table) -> Motion:
 
 
 def _grid(t: _Table, env: Environment) -> GridSpec:
-    res = t.number("resolution_m", 0.01, positive=True)
+    res = t.number("resolution_m", 0.01, min=MIN_LENGTH_M, max=MAX_RESOLUTION_M)
     if t.has("bounds"):
         xmin, ymin, xmax, ymax = t.point("bounds", size=4)
         if not (xmax > xmin and ymax > ymin):
@@ -553,7 +604,7 @@ def _grid(t: _Table, env: Environment) -> GridSpec:
         xmin, ymin, xmax, ymax = env.bounds()
         xmin, ymin, xmax, ymax = xmin - 0.25, ymin - 0.25, xmax + 0.25, ymax + 0.25
     t.finish()
-    spec = GridSpec.from_bounds((xmin, ymin, xmax, ymax), res)
-    if spec.size > 50_000_000:
-        raise t.fail("resolution_m", f"gives a {spec.shape[0]} x {spec.shape[1]} grid; too large")
-    return spec
+    try:
+        return GridSpec.from_bounds((xmin, ymin, xmax, ymax), res)
+    except BudgetError as exc:
+        raise t.fail("resolution_m", str(exc)) from None

@@ -119,12 +119,20 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ScenarioError(f"seed must be a non-negative integer, got {seed!r}")
         sc = sc.with_seed(int(seed))
+    from sonarmap.sim.cost import check
+
+    check(sc)  # refuse, before allocating, a run over the memory or work budget
     control_seq, noise_seq = np.random.SeedSequence(sc.seed).spawn(2)
     env, tr = sc.environment, sc.sensors.transducer
     if isinstance(sc.motion, WallFollowMotion):
-        traj = wall_follow(
-            sc.motion, env, sc.physics, tr, sc.noise, np.random.default_rng(control_seq)
-        )
+        try:
+            traj = wall_follow(
+                sc.motion, env, sc.physics, tr, sc.noise, np.random.default_rng(control_seq)
+            )
+        except ScenarioError as exc:
+            if str(exc).startswith(sc.source):
+                raise
+            raise ScenarioError(f"{sc.source}: motion: {exc}") from None
     else:
         traj = sc.motion.trajectory()
     readings, kinds = _fire(sc, traj, np.random.default_rng(noise_seq))
