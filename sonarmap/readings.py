@@ -40,6 +40,27 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+#: Largest coordinate a reading's poses may have, in metres (as a grid's, see
+#: :data:`sonarmap.grid.MAX_COORDINATE`): beyond it float64 keeps too few digits.
+MAX_POSITION = 1e7
+
+
+def _real(name: str, value: Any) -> NDArray[Any]:
+    """``value`` as an array of real numbers (bool, integer or float), or a ReadingsError."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ReadingsError(f"{name} must be an array of numbers: {exc}") from None
+    if a.dtype.kind == "O":
+        try:
+            a = a.astype(np.float64)
+        except (TypeError, ValueError):
+            raise ReadingsError(f"{name} must hold real numbers, got objects") from None
+    if a.dtype.kind not in "biuf":
+        raise ReadingsError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    return a
+
+
 def wrap_angle(angle: ArrayLike) -> FloatArray:
     """Wrap angles to (-pi, pi].
 
@@ -86,6 +107,17 @@ class TransducerModel:
     aperture_radius: float = 0.02
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ReadingsError(f"transducer name must be a string, got {self.name!r}"[:120])
+        for key in ("half_beamwidth", "min_range", "max_range", "frequency", "aperture_radius"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise ReadingsError(f"transducer {key} must be a number, got {value!r}"[:120])
+            if not math.isfinite(value):
+                raise ReadingsError(f"transducer {key} must be finite, got {value!r}")
+        for key in ("frequency", "aperture_radius"):
+            if not getattr(self, key) > 0:
+                raise ReadingsError(f"transducer {key} must be > 0, got {getattr(self, key)!r}")
         if not (0.0 < self.half_beamwidth < math.pi / 2):
             deg = math.degrees(self.half_beamwidth)
             raise ReadingsError(f"half_beamwidth must be in (0, 90) degrees, got {deg:g}")
@@ -186,7 +218,7 @@ class SensorArray:
     name: str = "custom"
 
     def __post_init__(self) -> None:
-        m = np.asarray(self.mounts, dtype=np.float64)
+        m = _real("mounts", self.mounts).astype(np.float64)
         if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] < 1:
             raise ReadingsError(f"mounts must have shape (n, 3) with n >= 1, got {m.shape}")
         if not np.all(np.isfinite(m)):
@@ -316,14 +348,21 @@ class Readings:
     doi: FloatArray
 
     def __post_init__(self) -> None:
-        t = np.asarray(self.t, dtype=np.float64)
+        t = _real("t", self.t).astype(np.float64, copy=False)
         if t.ndim != 1:
             raise ReadingsError(f"t must be 1-D, got shape {t.shape}")
         n = t.shape[0]
+        lengths = {"t": n}
+        for name in ("tx", "rx", "pose", "tx_pose", "rx_pose", "path", "doi"):
+            shape = np.shape(getattr(self, name))
+            lengths[name] = shape[0] if shape else -1
+        if len(set(lengths.values())) > 1:
+            listed = ", ".join(f"{k} {v if v >= 0 else 'scalar'}" for k, v in lengths.items())
+            raise ReadingsError(f"every column needs the same number of rows; got {listed}")
         n_sensors = len(self.sensors)
         arrays: dict[str, NDArray[Any]] = {"t": t}
         for name in ("tx", "rx"):
-            raw = np.asarray(getattr(self, name))
+            raw = _real(name, getattr(self, name))
             if raw.shape != (n,):
                 raise ReadingsError(f"{name} must have shape ({n},), got {raw.shape}")
             if raw.dtype.kind == "f":
@@ -340,17 +379,22 @@ class Readings:
                 )
             arrays[name] = idx
         for name in ("pose", "tx_pose", "rx_pose"):
-            a = np.asarray(getattr(self, name), dtype=np.float64)
+            a = _real(name, getattr(self, name)).astype(np.float64, copy=False)
             if a.shape != (n, 3):
                 raise ReadingsError(f"{name} must have shape ({n}, 3), got {a.shape}")
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
             if bad.size:
                 raise ReadingsError(f"{name}[{bad[0]}] is not finite: {a[bad[0]].tolist()}")
+            far = np.flatnonzero(np.any(np.abs(a[:, :2]) > MAX_POSITION, axis=1))
+            if far.size:
+                raise ReadingsError(
+                    f"{name}[{far[0]}] = {a[far[0]].tolist()} lies beyond +/-{MAX_POSITION:g} m"
+                )
             a = a.copy()
             a[:, 2] = wrap_angle(a[:, 2])
             arrays[name] = a
         for name in ("path", "doi"):
-            a = np.asarray(getattr(self, name), dtype=np.float64)
+            a = _real(name, getattr(self, name)).astype(np.float64, copy=False)
             if a.shape != (n,):
                 raise ReadingsError(f"{name} must have shape ({n},), got {a.shape}")
             arrays[name] = a
@@ -361,6 +405,12 @@ class Readings:
             raise ReadingsError(
                 f"path[{neg[0]}] = {float(arrays['path'][neg[0]])!r} is negative "
                 "(use -inf for 'too close', +inf for 'no echo', NaN for 'invalid')"
+            )
+        far = np.flatnonzero(np.isfinite(arrays["path"]) & (arrays["path"] > 2 * MAX_POSITION))
+        if far.size:
+            raise ReadingsError(
+                f"path[{far[0]}] = {float(arrays['path'][far[0]])!r} is longer than "
+                f"{2 * MAX_POSITION:g} m (use +inf for 'no echo')"
             )
         if np.any(np.isinf(arrays["doi"])):
             raise ReadingsError("doi must be finite or NaN")

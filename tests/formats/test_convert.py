@@ -144,7 +144,7 @@ def test_usage_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         main(["convert", str(tmp_path / "only-one.csv")])
     assert info.value.code == 2
     (tmp_path / "a.csv").write_text("x")
-    assert main(["convert", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), "--to", "nope"]) == 1
+    assert main(["convert", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), "--to", "nope"]) == 2
     assert "no format named 'nope'" in capsys.readouterr().err
 
 

@@ -128,7 +128,7 @@ def test_foreign_file_points(tmp_path: Path) -> None:
          '"geometry": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}}', "must be a Point"),
         ('{"type": "Feature", "properties": {"kind": "map_points", "spec": {"origin_m": [0, 0], '
          '"resolution_m": -1, "shape": [2, 2]}}, "geometry": {"type": "Point", '
-         '"coordinates": [0, 0]}}', "properties.spec: grid resolution"),
+         '"coordinates": [0, 0]}}', "properties.spec: GridSpec resolution"),
         ('{"type": "Feature", "properties": {"kind": "map_points", "method": 3}, '
          '"geometry": {"type": "Point", "coordinates": [0, 0]}}', "bad method"),
         ('{"type": "Feature", "properties": 7, "geometry": null}', "properties: expected"),

@@ -48,14 +48,15 @@ def test_header_names_the_units(tmp_path: Path, fx: SimpleNamespace) -> None:
 
 
 finite = st.floats(-1e9, 1e9, allow_nan=False)
+position = st.floats(-9e6, 9e6, allow_nan=False)  # within Readings' +/-1e7 m (sensor offsets)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     rows=st.lists(
         st.tuples(
-            finite, finite, finite, finite,
-            st.one_of(st.floats(0, 1e300), st.sampled_from([math.inf, -math.inf, math.nan])),
+            finite, position, position, finite,
+            st.one_of(st.floats(0, 2e7), st.sampled_from([math.inf, -math.inf, math.nan])),
             st.one_of(finite, st.just(math.nan)),
         ),
         max_size=25,

@@ -83,9 +83,12 @@ def test_negative_path_is_rejected_with_its_index():
     ("kwargs", "message"),
     [
         ({"tx": np.array([0, 7])}, r"tx\[1\] = 7 is not a transducer index"),
-        ({"t": np.zeros(3)}, r"tx must have shape \(3,\)"),
+        ({"t": np.zeros(3)}, r"same number of rows; got t 3, tx 2, rx 2"),
         ({"pose": np.zeros((2, 2))}, r"pose must have shape \(2, 3\)"),
-        ({"path": np.zeros(3)}, r"path must have shape \(2,\)"),
+        ({"path": np.zeros(3)}, r"rows; got t 2, .* path 3"),
+        ({"path": np.array([1 + 2j, 1])}, "path must hold real numbers, got dtype complex"),
+        ({"path": np.array(["a", "b"])}, "path must hold real numbers, got dtype <U1"),
+        ({"tx_pose": np.full((2, 3), -1e300)}, r"tx_pose\[0\] = .* lies beyond"),
         ({"tx": np.array([0.5, 1.0])}, "integer transducer indices"),
     ],
 )
