@@ -354,8 +354,9 @@ class Readings:
         n = t.shape[0]
         lengths = {"t": n}
         for name in ("tx", "rx", "pose", "tx_pose", "rx_pose", "path", "doi"):
-            shape = np.shape(getattr(self, name))
-            lengths[name] = shape[0] if shape else -1
+            value = getattr(self, name)
+            scalar = isinstance(value, np.ndarray) and value.ndim == 0
+            lengths[name] = -1 if scalar or not hasattr(value, "__len__") else len(value)
         if len(set(lengths.values())) > 1:
             listed = ", ".join(f"{k} {v if v >= 0 else 'scalar'}" for k, v in lengths.items())
             raise ReadingsError(f"every column needs the same number of rows; got {listed}")

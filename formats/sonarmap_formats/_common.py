@@ -24,6 +24,9 @@ from sonarmap.io import kind_of
 from sonarmap.readings import Readings, wrap_angle
 
 __all__ = [
+    "MAX_QUOTE",
+    "cut",
+    "describe",
     "from_json",
     "interpolate_poses",
     "kind_to_write",
@@ -62,8 +65,44 @@ def reading(
         raise
     except (Exception, RecursionError) as exc:  # a reader boundary: report, do not crash
         where = f"{what}: " if what else ""
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise FormatError(f"{path}: {where}{detail}") from exc
+        raise FormatError(f"{path}: {where}{describe(exc)}") from exc
+
+
+#: Longest offending value or message quoted in an error, in characters.
+MAX_QUOTE = 120
+
+
+def cut(text: str, limit: int = MAX_QUOTE) -> str:
+    """``text`` shortened to ``limit`` characters (with an ellipsis), on one line."""
+    one = " ".join(str(text).split())
+    return one if len(one) <= limit else one[: limit - 3] + "..."
+
+
+def describe(exc: BaseException) -> str:
+    """What went wrong, in words: an exception a library raised, for a reader's message.
+
+    Libraries signal a corrupt file with exceptions whose text alone says
+    nothing (a ``KeyError`` is just the key, a ``MemoryError`` usually nothing);
+    each kind gets a sentence, and any text is cut to :data:`MAX_QUOTE`.
+    """
+    text = str(exc).splitlines()[0] if str(exc).strip() else ""
+    if isinstance(exc, MemoryError):
+        return "a size in the file is too large to allocate (corrupt or truncated file?)"
+    if isinstance(exc, RecursionError):
+        return "data nested too deeply to read (corrupt file?)"
+    if isinstance(exc, KeyError):
+        key = exc.args[0] if exc.args else "?"
+        return f"missing or unknown entry {cut(repr(key), 60)} (corrupt or incomplete file?)"
+    if isinstance(exc, AssertionError):
+        detail = f" ({cut(text, 60)})" if text else ""
+        return f"malformed data: an internal consistency check failed{detail}"
+    if isinstance(exc, IndexError | EOFError) or type(exc).__name__ == "error":  # struct.error
+        return f"truncated or malformed data ({cut(text, 80) or type(exc).__name__})"
+    if isinstance(exc, OverflowError):
+        return f"a number in the file is out of range ({cut(text, 80)})"
+    if not text:
+        return f"malformed data ({type(exc).__name__})"
+    return cut(text)
 
 
 def readings_of(obj: Any, path: str | os.PathLike[str], holds: str) -> Readings:

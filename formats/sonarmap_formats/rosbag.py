@@ -566,14 +566,20 @@ class RosbagFormat:
         self.pose_source, self.base_frame = pose_source, base_frame
 
     def read(self, path: str | Path) -> Readings:
-        """Read readings from a bag (see :func:`read_bag`)."""
-        return read_bag(
-            path,
-            topics=self.topics,
-            sensors=self.sensors,
-            pose_source=self.pose_source,
-            base_frame=self.base_frame,
-        )
+        """Read readings from a bag (see :func:`read_bag`).
+
+        Whatever rosbags raises on a corrupt bag (``MemoryError`` for an absurd
+        record length, ``AssertionError``, a bare ``KeyError``...) becomes a
+        :class:`~sonarmap.FormatError` that says in words what is wrong.
+        """
+        with reading(path):  # the reader's boundary (see _common.describe)
+            return read_bag(
+                path,
+                topics=self.topics,
+                sensors=self.sensors,
+                pose_source=self.pose_source,
+                base_frame=self.base_frame,
+            )
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) as a bag (see :func:`write_bag`)."""

@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import json
 import math
+import re
 import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -46,7 +47,7 @@ from sonarmap.errors import FormatError
 from sonarmap.hookspecs import hookimpl
 from sonarmap.io import atomic_output
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
-from sonarmap_formats._common import reading, readings_of
+from sonarmap_formats._common import cut, reading, readings_of
 
 __all__ = ["COLUMNS", "VERSION", "TabularFormat"]
 
@@ -197,7 +198,10 @@ def _data_lines(path: Path, pre: _Preamble, delimiter: str) -> Iterator[tuple[in
             text = line.strip()
             if not text or text.startswith("#"):
                 continue
-            yield lineno, next(csv.reader([text], delimiter=delimiter))
+            try:
+                yield lineno, next(csv.reader([text], delimiter=delimiter))
+            except csv.Error as exc:
+                raise FormatError(f"{path}:{lineno}: {cut(str(exc))}") from None
 
 
 def _diagnose(path: Path, pre: _Preamble, delimiter: str, cause: str) -> FormatError:
@@ -207,11 +211,20 @@ def _diagnose(path: Path, pre: _Preamble, delimiter: str, cause: str) -> FormatE
         if len(fields) != ncols:
             return FormatError(f"{path}:{lineno}: expected {ncols} columns, got {len(fields)}")
         for name, value in zip(pre.names, fields):
-            try:
-                float(value)
-            except ValueError:
-                return FormatError(f"{path}:{lineno}: column {name}: {value!r} is not a number")
-    return FormatError(f"{path}: {cause}")
+            if not _NUMBER.fullmatch(value.strip()):
+                return FormatError(
+                    f"{path}:{lineno}: column {name}: {cut(repr(value), 60)} is not a number"
+                )
+    return FormatError(f"{path}: {cut(_ROW.sub('', cause))}")
+
+
+#: A number as numpy's text parser takes it (ASCII digits only: Python's float() would
+#: also take other scripts' digits, which numpy refuses).
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)",
+    re.IGNORECASE | re.ASCII,
+)
+_ROW = re.compile(r" at row \d+.*")  # numpy counts data rows, not the file's lines
 
 
 def _line_of_row(path: Path, pre: _Preamble, delimiter: str, row: int) -> int:
