@@ -274,20 +274,33 @@ def _cases(base: dict[str, bytes]) -> dict[str, Case]:
         )
     # 8. usage errors exit 2 before any simulation
     for name, argv, needle in (
-        ("unknown-method", ["map", "curved-surface", "--method", "nope", "-o", "x.map.npz"], "nope"),
+        (
+            "unknown-method",
+            ["map", "curved-surface", "--method", "nope", "-o", "x.map.npz"],
+            "nope",
+        ),
         ("unknown-scenario", ["compare", "no-such-scenario"], "no-such-scenario"),
         ("unknown-format", ["convert", run, "x.csv", "--to", "nosuch"], "nosuch"),
         ("from-nosuch", ["convert", run, "x.csv", "--from", "nosuch"], "nosuch"),
-        ("unknown-parameter", ["map", run, "--method", "vt", "--set", "colour=1", "-o", "x.map.npz"],
-         "unknown parameter"),
-        ("set-without-equals", ["map", run, "--method", "dm", "--set", "threshold", "-o", "x.map.npz"],
-         "expected key=value"),
+        (
+            "unknown-parameter",
+            ["map", run, "--method", "vt", "--set", "colour=1", "-o", "x.map.npz"],
+            "unknown parameter",
+        ),
+        (
+            "set-without-equals",
+            ["map", run, "--method", "dm", "--set", "threshold", "-o", "x.map.npz"],
+            "expected key=value",
+        ),
         ("repeats-0", ["compare", "curved-surface", "--repeats", "0"], "--repeats"),
         ("seed-minus-1", ["compare", "curved-surface", "--seed", "-1"], "--seed"),
-        ("bad-methods-before-simulating", ["compare", "step-m-budget.toml", "--methods", "nope"],
-         "nope"),
+        (
+            "bad-methods-before-simulating",
+            ["compare", "step-m-budget.toml", "--methods", "nope"],
+            "nope",
+        ),
         ("memory-budget", ["--memory-budget", "lots", "compare"], "--memory-budget"),
-    ):  # fmt: skip
+    ):
         files = {"step-m-budget.toml": SCENARIOS["step-m-budget"]} if "budget" in name else {}
         cases[f"8-{name}"] = Case(argv, 2, needle, files)
     # 9. no warning text, on success either
@@ -307,9 +320,11 @@ def _cases(base: dict[str, bytes]) -> dict[str, Case]:
     # 10. reader messages: PATH:LINE, words, long values cut, no temporary names
     bad_digit = [*csv_lines[:4], csv_lines[4].replace("0.0,", "\u0663,", 1), *csv_lines[5:]]
     cases["10-csv-arabic-digit"] = Case(
-        ["convert", "digit.csv", "d.run.npz"], 1, "digit.csv:5: column t_s: '\u0663' is not a number",
+        ["convert", "digit.csv", "d.run.npz"],
+        1,
+        "digit.csv:5: column t_s: '\u0663' is not a number",
         {"digit.csv": "".join(bad_digit)},
-    )  # fmt: skip
+    )
     no_mounts = csv_lines[1].replace('"mounts"', '"mountz"')
     cases["10-csv-sensors-without-mounts"] = Case(
         ["convert", "mounts.csv", "d.run.npz"],
@@ -477,7 +492,7 @@ def test_a_robot_starting_inside_a_wall_names_the_scenario_file(tmp_path: Path) 
 def test_the_budget_is_settable_and_restorable() -> None:
     previous = set_limits(memory=1e6)
     try:
-        with pytest.raises(BudgetError, match="a grid of 1000 x 1000 cells needs about 32.0 MB"):
+        with pytest.raises(BudgetError, match=r"a grid of 1000 x 1000 cells needs about 32\.0 MB"):
             sm.GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(1000, 1000))
     finally:
         set_limits(**previous)
