@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
 from sonarmap.errors import ReadingsError
-from sonarmap.readings import Readings, wrap_angle
+from sonarmap.readings import MAX_POSITION, Readings, wrap_angle
 
 __all__ = [
     "Arc",
@@ -184,6 +184,11 @@ class ArcSet:
         for name in ("tx_xy", "rx_xy", "path", "phi_lo", "phi_hi"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ReadingsError(f"ArcSet.{name} must be finite")
+        for name in ("tx_xy", "rx_xy"):
+            if np.any(np.abs(getattr(self, name)) > MAX_POSITION):
+                raise ReadingsError(f"ArcSet.{name} must lie within +/-{MAX_POSITION:g} m")
+        if np.any(self.path > 2 * MAX_POSITION):
+            raise ReadingsError(f"ArcSet.path must be at most {2 * MAX_POSITION:g} m")
         if np.any(self.phi_hi < self.phi_lo) or np.any(self.phi_hi - self.phi_lo >= math.pi):
             raise ReadingsError("ArcSet needs phi_lo <= phi_hi < phi_lo + pi")
         focal = np.linalg.norm(self.rx_xy - self.tx_xy, axis=1)

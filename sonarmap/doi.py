@@ -64,11 +64,12 @@ class Rays:
 
     def __post_init__(self) -> None:
         o = frozen(self.origins, dtype=np.float64, reshape=(-1, 2))
-        a = frozen(wrap_angle(np.asarray(self.angles, dtype=np.float64).reshape(-1)), copy=None)
-        if a.shape[0] != o.shape[0]:
-            raise ValueError(f"{o.shape[0]} ray origins but {a.shape[0]} angles")
-        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(a))):
+        raw = np.asarray(self.angles, dtype=np.float64).reshape(-1)
+        if raw.shape[0] != o.shape[0]:
+            raise ValueError(f"{o.shape[0]} ray origins but {raw.shape[0]} angles")
+        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(raw))):  # before wrapping them
             raise ValueError("ray origins and angles must be finite")
+        a = frozen(wrap_angle(raw), copy=None)
         for name, arr in (("origins", o), ("angles", a)):
             object.__setattr__(self, name, arr)
 

@@ -22,8 +22,31 @@ __all__ = [
 ]
 
 
+#: Longest word (a run of non-blank characters) an error message keeps whole; longer ones
+#: (a 200 kB field echoed from a corrupt file) keep their first :data:`KEEP_CHARS`.
+LONG_WORD, KEEP_CHARS = 200, 60
+
+
+def _cut_long_words(message: str) -> str:
+    words = message.split(" ")
+    for i, word in enumerate(words[1:], start=1):  # the first word is the path: keep it
+        if len(word) > LONG_WORD:
+            words[i] = f"{word[:KEEP_CHARS]}...({len(word)} characters)"
+    return " ".join(words)
+
+
 class SonarmapError(Exception):
-    """Root of every error sonarmap raises on purpose."""
+    """Root of every error sonarmap raises on purpose.
+
+    Its message is one line: newlines become spaces and any word longer than
+    :data:`LONG_WORD` characters (but the first, usually the path) is cut.
+    """
+
+    def __init__(self, *args: object) -> None:
+        if args and isinstance(args[0], str):
+            text = " ".join(args[0].splitlines())
+            args = (_cut_long_words(text) if len(text) > LONG_WORD else text, *args[1:])
+        super().__init__(*args)
 
 
 class UsageError(SonarmapError, ValueError):

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -58,7 +59,11 @@ def reading(
         Exceptions to let through unchanged (the caller handles them).
     """
     try:
-        yield
+        with warnings.catch_warnings():
+            # a warning while parsing (numpy's "invalid value", a SyntaxWarning from a
+            # corrupt .npy header) means the data is not what it claims: an error
+            warnings.simplefilter("error")
+            yield
     except FormatError:
         raise
     except keep:

@@ -364,7 +364,8 @@ class NativeFormat:
         with reading(p):
             if not zipfile.is_zipfile(p):
                 raise FormatError(f"{p}: not a sonarmap native file (not an .npz/zip archive)")
-            with np.load(p, allow_pickle=False) as npz:
+            # our own handle: numpy leaks the one it opens when the archive is corrupt
+            with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
                 r = _Reader(p, npz)
                 if "header" not in r.names:
                     raise FormatError(f"{p}: not a sonarmap native file (no 'header' member)")
