@@ -406,7 +406,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         raise
     except Exception as exc:  # a plugin's reader or writer failed unexpectedly: one line, exit 1
         detail = " ".join(str(exc).split())[:120] or "no detail"
-        raise FormatError(f"{dst}: conversion failed ({type(exc).__name__}: {detail})") from exc
+        raise FormatError(f"{dst}: conversion failed: {type(exc).__name__}: {detail}") from exc
     kind = kind_of(obj)
     to = args.to_format or find_format(dst, mode="write").name
     size = f"{len(obj)} " if kind in ("readings", "arcs") else ""
