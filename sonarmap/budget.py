@@ -45,6 +45,7 @@ __all__ = [
     "BudgetError",
     "Limits",
     "check_memory",
+    "check_method",
     "check_work",
     "format_bytes",
     "grid_bytes",
@@ -217,3 +218,34 @@ def grid_bytes(cells: float) -> float:
     ``cells`` times :data:`GRID_BYTES_PER_CELL`.
     """
     return float(cells) * GRID_BYTES_PER_CELL
+
+
+#: Bytes per cell an arc's rasterisation holds (row, column and arc index).
+ARC_CELL_BYTES = 24
+#: Working layers a grid method holds at once (votes, probabilities, masks, output).
+METHOD_LAYERS = 4
+
+
+def check_method(name: str, *, cells: int, arc_cells: float, passes: int = 1) -> None:
+    """Refuse building a map over the budget, before it starts.
+
+    Parameters
+    ----------
+    name : str
+        The method (first in the message).
+    cells : int
+        Cells of the run's grid.
+    arc_cells : float
+        Cells the arcs cover, summed over the arcs (their rasterisation).
+    passes : int
+        Passes over the grid (e.g. ``mp``'s ``iterations``).
+
+    Raises
+    ------
+    BudgetError
+        ``"{name}: building a map of ... needs about ..."``.
+    """
+    memory = METHOD_LAYERS * grid_bytes(cells) + ARC_CELL_BYTES * arc_cells
+    what = f"{name}: building a map ({cells} cells, {arc_cells:.3g} arc cells, {passes} passes)"
+    check_memory(memory, what)
+    check_work(float(cells) * passes + arc_cells, what)

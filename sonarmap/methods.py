@@ -15,6 +15,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
+import numpy as np
+
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
 from sonarmap.errors import SonarmapError, UsageError
@@ -325,7 +327,28 @@ def build_map(
         config = configure(method, overrides)
     elif overrides:
         config = dataclasses.replace(config, **overrides)
+    _check_budget(method, arcs, context, config)
     result = method.build(arcs, config, context=context)
     if not isinstance(result, Map):
         raise SonarmapError(f"method {method.name!r} returned {type(result).__name__}, not a Map")
     return result
+
+
+def _check_budget(method: MapMethod, arcs: ArcSet, context: MethodContext, config: Any) -> None:
+    """Estimate what building the map will take and refuse it over the budget.
+
+    Grid methods rasterise the arcs, about ``sum(radius * angular width) /
+    resolution`` cells, and a config field ``iterations`` counts their passes
+    over the grid; every method's map lives on the run's grid.
+    """
+    from sonarmap.budget import check_method
+
+    spec = context.spec
+    arc_cells = 0.0
+    if method.kind == "grid":
+        width = np.asarray(arcs.phi_hi - arcs.phi_lo, dtype=np.float64)
+        radius = np.asarray(arcs.path, dtype=np.float64) / 2.0
+        arc_cells = float(np.sum(radius * width) / spec.resolution) + 3.0 * len(arcs)
+    passes = getattr(config, "iterations", 1)
+    passes = passes if isinstance(passes, int) and not isinstance(passes, bool) else 1
+    check_method(method.name, cells=spec.size, arc_cells=arc_cells, passes=max(1, passes))

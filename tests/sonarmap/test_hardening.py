@@ -213,6 +213,12 @@ def _cases(base: dict[str, bytes]) -> dict[str, Case]:
             {toml: text},
             must_not_exist=("out.run.npz",),
         )
+    cases["3-method-over-the-budget"] = Case(
+        ["--memory-budget", "5M", "map", run, "--method", "vt", "-o", "x.map.npz"],
+        1,
+        "vt: building a map (90000 cells",
+        must_not_exist=("x.map.npz",),
+    )
     # 4. sweep ranges
     for rng, needle in (
         ("threshold=1:inf", "must be finite numbers"),
@@ -524,3 +530,31 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None
     assert left == sorted(["r.csv", alive.name])
     alive.unlink()
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_the_default_budget_refuses_a_300_sensor_array_before_simulating(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    for name in ("SONARMAP_MEMORY_BUDGET", "SONARMAP_WORK_BUDGET"):
+        monkeypatch.delenv(name, raising=False)
+    p = tmp_path / "many.toml"
+    p.write_text(SCENARIOS["300-sensors"])
+    from sonarmap.sim.cost import estimate
+    from sonarmap.sim.scenario import load_scenario
+
+    cost = estimate(load_scenario(p))
+    assert cost.readings == 61 * 300**2
+    with pytest.raises(BudgetError, match=r"many\.toml: simulating .* over the work budget"):
+        sm.simulate(p)
+
+
+def test_the_estimate_covers_what_a_small_run_holds() -> None:
+    """The readings the estimate counts are the readings the simulation makes."""
+    from sonarmap.sim.cost import estimate
+    from sonarmap.sim.simulation import resolve_scenario
+
+    sc = resolve_scenario("curved-surface")
+    cost = estimate(sc)
+    run = sm.simulate(sc)
+    assert cost.poses == run.meta["poses"] and cost.readings == len(run.readings)
+    assert cost.memory > run.readings.t.nbytes * 14  # every reading column, and more
