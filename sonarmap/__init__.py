@@ -15,12 +15,14 @@ from sonarmap.arcs import Arc, ArcKind, ArcSamples, ArcSet, ArcStats, arcs_from_
 from sonarmap.doi import Rays, estimated_rays, fixed_rays, los_rays, make_rays, pose_rays
 from sonarmap.errors import (
     FormatError,
+    GridError,
     PluginLoadError,
     ReadingsError,
     RegistryError,
     ScenarioError,
     SonarmapError,
     UnknownNameError,
+    UsageError,
 )
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
@@ -48,6 +50,7 @@ __all__ = [
     "ArcStats",
     "FormatError",
     "FormatRegistry",
+    "GridError",
     "GridSpec",
     "IntersectionTable",
     "Landmarks",
@@ -72,6 +75,7 @@ __all__ = [
     "SonarmapError",
     "TransducerModel",
     "UnknownNameError",
+    "UsageError",
     "__version__",
     "arc_cells",
     "arc_intersections",
