@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
 from sonarmap.arcs import ArcSet, arcs_from_readings
-from sonarmap.grid import GridSpec, ray_cells, vote_grid
+from sonarmap.grid import MAX_COORDINATE, GridSpec, ray_cells, vote_grid
 from sonarmap.readings import Readings, wrap_angle
 
 __all__ = [
@@ -69,6 +69,8 @@ class Rays:
             raise ValueError(f"{o.shape[0]} ray origins but {raw.shape[0]} angles")
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(raw))):  # before wrapping them
             raise ValueError("ray origins and angles must be finite")
+        if o.size and float(np.abs(o).max()) > MAX_COORDINATE:
+            raise ValueError(f"ray origins must lie within +/-{MAX_COORDINATE:g} m")
         a = frozen(wrap_angle(raw), copy=None)
         for name, arr in (("origins", o), ("angles", a)):
             object.__setattr__(self, name, arr)

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
 from sonarmap._version import __version__
-from sonarmap.grid import GridSpec
+from sonarmap.grid import MAX_COORDINATE, GridSpec
 
 __all__ = ["Landmarks", "Map", "Provenance"]
 
@@ -132,6 +132,8 @@ class Map:
             c = frozen(self.coords, dtype=np.float64, reshape=(-1, 2))
             if not np.all(np.isfinite(c)):
                 raise ValueError("Map.coords must be finite")
+            if c.size and float(np.abs(c).max()) > MAX_COORDINATE:
+                raise ValueError(f"Map.coords must lie within +/-{MAX_COORDINATE:g} m")
             object.__setattr__(self, "coords", c)
         if (self.grid is not None or self.layers) and self.spec is None:
             raise ValueError("a Map with a grid or layers needs its GridSpec")
