@@ -34,16 +34,6 @@ STRAIGHT = (
 )
 
 
-def _scenario(**edits: str) -> Callable[[str], str]:
-    def make(text: str) -> str:
-        for old, new in edits.items():
-            assert old in text, old
-            text = text.replace(old, new)
-        return text
-
-    return make
-
-
 def _curved(*pairs: tuple[str, str]) -> str:
     text = CURVED.read_text()
     for old, new in pairs:
@@ -558,3 +548,53 @@ def test_the_estimate_covers_what_a_small_run_holds() -> None:
     run = sm.simulate(sc)
     assert cost.poses == run.meta["poses"] and cost.readings == len(run.readings)
     assert cost.memory > run.readings.t.nbytes * 14  # every reading column, and more
+
+
+@pytest.fixture(params=["anonymous", "named"])
+def write_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Both ways a single file is written: O_TMPFILE, and the named fallback."""
+    if request.param == "named":
+        monkeypatch.setattr(io, "_anonymous_file", lambda parent: None)
+    return str(request.param)
+
+
+def test_single_files_appear_whole_or_not_at_all(tmp_path: Path, write_path: str) -> None:
+    target = tmp_path / "out.txt"
+    with io.atomic_output(target) as tmp:
+        tmp.write_text("first")
+        assert not target.exists()  # no name until complete
+    assert target.read_text() == "first"
+    with pytest.raises(RuntimeError), io.atomic_output(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("the writer failed")
+    assert target.read_text() == "first"  # the old output stays
+    with io.atomic_output(target) as tmp:
+        tmp.write_text("second")  # replacing an existing output
+    assert target.read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+    old = os.umask(0o077)
+    try:
+        with io.atomic_output(tmp_path / "private.txt") as tmp:
+            tmp.write_text("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "private.txt").stat().st_mode & 0o777 == 0o600
+
+
+def test_directories_appear_whole_or_not_at_all(tmp_path: Path) -> None:
+    target = tmp_path / "bag"
+    with pytest.raises(RuntimeError), io.atomic_output(target, directory=True) as tmp:
+        tmp.mkdir()
+        (tmp / "part.db3").write_text("half")
+        raise RuntimeError("the writer failed")
+    assert list(tmp_path.iterdir()) == []
+    for content in ("one", "two"):  # the second replaces the first
+        with io.atomic_output(target, directory=True) as tmp:
+            assert TEMP_PATTERN_NAME in str(tmp.parent.name)
+            tmp.mkdir()
+            (tmp / "data.db3").write_text(content)
+    assert (target / "data.db3").read_text() == "two"
+    assert [p.name for p in tmp_path.iterdir()] == ["bag"]
+
+
+TEMP_PATTERN_NAME = ".bag.sonarmap-tmp-"
