@@ -119,24 +119,12 @@ class TBFConfig:
     track_process_noise: float = ranged(0.0, lo=0.0, hi=1e6)
 
     def __post_init__(self) -> None:
-        check_ranges(self, "tbf")
-        if self.min_triangulations < 1:
-            raise ConfigError(f"min_triangulations must be >= 1, got {self.min_triangulations!r}")
-        if self.columns < 1:
-            raise ConfigError(f"columns must be >= 1, got {self.columns!r}")
-        if not 0 <= self.min_baseline <= self.max_baseline:
+        check_ranges(self, "tbf")  # each field's own range, declared above
+        if not self.min_baseline <= self.max_baseline:
             raise ConfigError(
                 f"need 0 <= min_baseline <= max_baseline, got {self.min_baseline!r}, "
                 f"{self.max_baseline!r}"
             )
-        for name in ("max_deviation", "range_sigma", "max_sigma", "track_gate"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("min_angle", "beam_margin", "max_range_margin", "track_process_noise"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.track_confirm < 1:
-            raise ConfigError(f"track_confirm must be >= 1, got {self.track_confirm!r}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
