@@ -107,3 +107,26 @@ def test_a_killed_conversion_leaves_only_its_input(
     # the next write to the directory removes what a killed writer left
     io.write(fx.make_readings(10), tmp_path / "next.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.npz", "next.csv"]
+
+
+def test_concurrent_conversions_to_one_output_leave_one_whole_file(
+    tmp_path: Path, fx: SimpleNamespace
+) -> None:
+    """Four writers race for ``out.csv``: each succeeds, one wins whole, nothing else is left."""
+    src = tmp_path / "in.npz"
+    io.write(fx.make_readings(5_000), src)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "sonarmap", "convert", src.name, "out.csv"],
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(4)
+    ]
+    for proc in procs:
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.npz", "out.csv"]
+    assert len(io.read(tmp_path / "out.csv")) == 5_000
