@@ -1012,7 +1012,12 @@ class RosbagFormat:
         radiation: str | None = None,
         no_echo_range: float | None = None,
     ) -> Readings:
-        """Read readings from a bag (see :func:`read_bag`; options given here win)."""
+        """Read readings from a bag (see :func:`read_bag`; options given here win).
+
+        Whatever rosbags raises on a corrupt bag (``MemoryError`` for an absurd
+        record length, ``AssertionError``, a bare ``KeyError``...) becomes a
+        :class:`~sonarmap.FormatError` that says in words what is wrong.
+        """
         given = {
             "topics": topics,
             "sensors": sensors,
@@ -1024,7 +1029,8 @@ class RosbagFormat:
             "no_echo_range": no_echo_range,
         }
         options = self.options | {k: v for k, v in given.items() if v is not None}
-        return read_bag(path, **options)
+        with reading(path):  # the reader's boundary (see _common.describe)
+            return read_bag(path, **options)
 
     def write(self, obj: Any, path: str | Path) -> None:
         """Write readings (or a Run's readings) as a bag (see :func:`write_bag`)."""

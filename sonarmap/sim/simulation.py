@@ -35,7 +35,7 @@ from shapely.geometry.base import BaseGeometry
 
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.doi import Rays, estimated_rays, fixed_rays, los_rays, pose_rays
-from sonarmap.errors import ScenarioError, UnknownNameError
+from sonarmap.errors import ScenarioError, UnknownNameError, UnknownScenarioError
 from sonarmap.grid import GridSpec
 from sonarmap.readings import Readings
 from sonarmap.run import Run
@@ -77,7 +77,7 @@ def resolve_scenario(scenario: str | os.PathLike[str] | Scenario) -> Scenario:
     try:
         item = load_registries().scenarios[text]
     except UnknownNameError as exc:
-        raise ScenarioError(f"{exc} (or give a path to a .toml scenario file)") from None
+        raise UnknownScenarioError(f"{exc} (or give a path to a .toml scenario file)") from None
     if isinstance(item, Scenario):
         return item
     load = getattr(item, "load", None)
@@ -119,12 +119,20 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ScenarioError(f"seed must be a non-negative integer, got {seed!r}")
         sc = sc.with_seed(int(seed))
+    from sonarmap.sim.cost import check
+
+    check(sc)  # refuse, before allocating, a run over the memory or work budget
     control_seq, noise_seq = np.random.SeedSequence(sc.seed).spawn(2)
     env, tr = sc.environment, sc.sensors.transducer
     if isinstance(sc.motion, WallFollowMotion):
-        traj = wall_follow(
-            sc.motion, env, sc.physics, tr, sc.noise, np.random.default_rng(control_seq)
-        )
+        try:
+            traj = wall_follow(
+                sc.motion, env, sc.physics, tr, sc.noise, np.random.default_rng(control_seq)
+            )
+        except ScenarioError as exc:
+            if str(exc).startswith(sc.source):
+                raise
+            raise ScenarioError(f"{sc.source}: motion: {exc}") from None
     else:
         traj = sc.motion.trajectory()
     readings, kinds = _fire(sc, traj, np.random.default_rng(noise_seq))
