@@ -4,10 +4,13 @@ Run with ``python benchmarks/bench_vote_grid.py``. Prints seconds and the ratio
 naive / vectorised, both measured in this run:
 
 - ``vote_grid``: 10,000 random circular arcs of radius 1-3 m (25 degree beams)
-  on a 1 cm grid of 10 m x 10 m (1000 x 1000 cells). The baseline is a Python
-  loop over arcs with per-arc numpy (sample, ``rowcol``, ``np.unique``, add),
-  timed on the first 1,000 arcs and extrapolated linearly to 10,000; its votes
-  on that subset are checked equal to ``vote_grid``'s.
+  on a 1 cm grid of 10 m x 10 m (1000 x 1000 cells), and 10,000 elliptical
+  arcs (foci up to 30 cm apart) on the same grid. Timed for both cell rules:
+  the exact supercover (the default) and the sampled 8-connected chain (the
+  rule before the supercover), with the ratio supercover / chain. The naive
+  baseline is a Python loop over arcs with per-arc numpy (sample, ``rowcol``,
+  ``np.unique``, add), timed on the first 1,000 arcs and extrapolated linearly
+  to 10,000; its votes on that subset are checked equal to the chain's.
 - ``ray_cells``: 10,000 random rays on the same grid. The baseline is a pure
   Python Amanatides-Woo supercover walk, one ray at a time, timed on the first
   200 rays and extrapolated; its cells are checked equal on that subset.
@@ -114,16 +117,33 @@ def main() -> None:
         phi_lo=heading - hb,
         phi_hi=heading + hb,
     )
-    first, best, votes = timed(lambda: vote_grid(arcs, spec), args.repeat)
+    first, best, votes = timed(lambda: vote_grid(arcs, spec, cells="chain"), args.repeat)
     sub = min(1_000, m)
     t = time.perf_counter()
     ref = naive_votes(arcs[:sub], spec)
     naive = (time.perf_counter() - t) * m / sub
-    assert np.array_equal(ref, vote_grid(arcs[:sub], spec)), "baseline disagrees"
+    assert np.array_equal(ref, vote_grid(arcs[:sub], spec, cells="chain")), "baseline disagrees"
     print(f"vote_grid: {m} arcs, radius 1-3 m, grid {spec.shape} at {spec.resolution} m")
-    print(f"  vectorised     first {first:.3f} s   best of {args.repeat} {best:.3f} s")
+    print(f"  chain          first {first:.3f} s   best of {args.repeat} {best:.3f} s")
     print(f"  naive per-arc  {naive:.3f} s  (timed on {sub} arcs, extrapolated)")
-    print(f"  ratio naive / vectorised(best) = {naive / best:.1f}x; votes cast {int(votes.sum())}")
+    print(f"  ratio naive / chain(best) = {naive / best:.1f}x; votes cast {int(votes.sum())}")
+    sfirst, sbest, svotes = timed(lambda: vote_grid(arcs, spec), args.repeat)
+    assert np.all(svotes >= votes), "the supercover holds every chain cell"
+    print(f"  supercover     first {sfirst:.3f} s   best of {args.repeat} {sbest:.3f} s")
+    print(f"  ratio supercover / chain (best) = {sbest / best:.2f}; votes cast {int(svotes.sum())}")
+    tx = rng.uniform(-2.0, 2.0, (m, 2))
+    rx = tx + rng.uniform(-0.3, 0.3, (m, 2))
+    ell = ArcSet.from_arrays(
+        tx_xy=tx,
+        rx_xy=rx,
+        path=np.linalg.norm(rx - tx, axis=1) + 2.0 * rng.uniform(1.0, 3.0, m),
+        phi_lo=heading - hb,
+        phi_hi=heading + hb,
+    )
+    _, ebest, _ = timed(lambda: vote_grid(ell, spec, cells="chain"), args.repeat)
+    _, esbest, _ = timed(lambda: vote_grid(ell, spec), args.repeat)
+    print(f"vote_grid: {m} elliptical arcs, chain {ebest:.3f} s, supercover {esbest:.3f} s,")
+    print(f"  ratio supercover / chain (best) = {esbest / ebest:.2f}")
 
     n = args.rays
     rays = Rays(origins=rng.uniform(-5.0, 5.0, (n, 2)), angles=rng.uniform(-math.pi, math.pi, n))

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from sonarmap.arcs import ArcSet
     from sonarmap.doi import Rays
 
-__all__ = ["ArcCells", "GridSpec", "RayCells", "arc_cells", "ray_cells", "vote_grid"]
+__all__ = ["ArcCells", "CellRule", "GridSpec", "RayCells", "arc_cells", "ray_cells", "vote_grid"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -161,8 +161,32 @@ class ArcCells:
         return int(self.arc.shape[0])
 
 
-#: Arcs sampled at a time by :func:`arc_cells` and :func:`vote_grid`.
+#: Arcs sampled at a time by the ``"chain"`` rule of :func:`arc_cells` and :func:`vote_grid`.
 _CHUNK_ARCS = 2048
+#: Largest number of candidate grid-line crossings handled at a time by the supercover.
+_CHUNK_CROSSINGS = 400_000
+#: Crossings of one arc closer than this along it, in cells, are one crossing:
+#: an arc through a grid vertex goes straight to the diagonal cell, and a cell
+#: the arc enters for less than this length may be left out.
+_ARC_TOL = 1e-9
+
+#: A stretch shorter than _ARC_TOL whose middle is this close to a grid vertex
+#: (in cells, along both axes) is the arc passing through the vertex.
+_VERTEX_NEAR = 1e-7
+
+#: The two rules that turn an arc into cells.
+CellRule = Literal["supercover", "chain"]
+
+
+def _check_rule(cells: str, spec: GridSpec, spacing: float | None) -> float:
+    """Validate ``cells`` and ``spacing``; the sample spacing for ``"chain"`` (0 otherwise)."""
+    if cells == "supercover":
+        if spacing is not None:
+            raise ValueError("spacing applies to cells='chain' only; the supercover is exact")
+        return 0.0
+    if cells != "chain":
+        raise ValueError(f"cells must be 'supercover' or 'chain', got {cells!r}")
+    return _check_spacing(spec, spacing)
 
 
 def _check_spacing(spec: GridSpec, spacing: float | None) -> float:
@@ -175,17 +199,20 @@ def _check_spacing(spec: GridSpec, spacing: float | None) -> float:
     return step
 
 
-def _arc_cell_keys(arcs: ArcSet, spec: GridSpec, spacing: float | None) -> IntArray:
+def _check_keys(arcs: ArcSet, spec: GridSpec) -> None:
+    if len(arcs) * spec.size >= 2**62:
+        raise ValueError(f"{len(arcs)} arcs on a {spec.shape} grid overflow the int64 cell keys")
+
+
+def _chain_keys(arcs: ArcSet, spec: GridSpec, step: float) -> IntArray:
     """Keys ``arc * size + row * cols + col`` of the cells hit by samples, in sample order.
 
     Cells outside the grid are dropped and runs of equal consecutive keys are
     collapsed; an arc that leaves a cell and comes back still repeats its key.
     """
-    step = _check_spacing(spec, spacing)
     if len(arcs) == 0:
         return np.zeros(0, dtype=np.int64)
-    if len(arcs) * spec.size >= 2**62:
-        raise ValueError(f"{len(arcs)} arcs on a {spec.shape} grid overflow the int64 cell keys")
+    _check_keys(arcs, spec)
     # Arcs go in chunks of about _CHUNK_ARCS, so the sample buffers stay small
     # and are reused (cold page faults on one huge buffer cost more than the work).
     parts = []
@@ -202,22 +229,253 @@ def _arc_cell_keys(arcs: ArcSet, spec: GridSpec, spacing: float | None) -> IntAr
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
 
-def arc_cells(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> ArcCells:
+def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[FloatArray, ...]:
+    """Exact bounding box of each arc in cell units: ``(umin, umax, vmin, vmax)``.
+
+    The box is spanned by the arc's end points and by those of the curve's four
+    extreme points (leftmost, rightmost, lowest, highest) that lie on the arc.
+    In the centred form ``P(t) = C + a cos t e1 + b sin t e2`` of the ellipse
+    (``e1`` along the focal axis), ``x`` peaks at ``C + (Rx, f**2 sin cos / Rx)``
+    with ``Rx = hypot(a cos alpha, b sin alpha)``, and ``y`` likewise.
+    """
+    m = len(arcs)
+    ox, oy = spec.origin
+    res = spec.resolution
+    a, f, b2, alpha = arcs.semi_major, arcs.focal_half, arcs.semi_minor_sq, arcs.axis_angle
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    b = np.sqrt(b2)
+    centre = (arcs.tx_xy + arcs.rx_xy) / 2.0
+    shear = f * f * sa * ca
+    rx_amp = np.hypot(a * ca, b * sa)
+    ry_amp = np.hypot(a * sa, b * ca)
+    offsets = [
+        np.column_stack([rx_amp, shear / rx_amp]),
+        np.column_stack([-rx_amp, -shear / rx_amp]),
+        np.column_stack([shear / ry_amp, ry_amp]),
+        np.column_stack([-shear / ry_amp, -ry_amp]),
+    ]
+    ends = [arcs.points_at(arcs.phi_lo), arcs.points_at(arcs.phi_hi)]
+    us = [(p[:, 0] - ox) / res for p in ends]
+    vs = [(p[:, 1] - oy) / res for p in ends]
+    idx = np.arange(m)
+    for k, off in enumerate(offsets):
+        p = centre + off
+        d = p - arcs.tx_xy
+        on = arcs.contains_angle(np.arctan2(d[:, 1], d[:, 0]), idx)
+        u, v = (p[:, 0] - ox) / res, (p[:, 1] - oy) / res
+        if k < 2:  # an x extreme: only u matters
+            us.append(np.where(on, u, us[0]))
+        else:
+            vs.append(np.where(on, v, vs[0]))
+    uu, vv = np.stack(us), np.stack(vs)
+    return uu.min(axis=0), uu.max(axis=0), vv.min(axis=0), vv.max(axis=0)
+
+
+def _lines_within(lo: FloatArray, hi: FloatArray, n: int) -> tuple[IntArray, IntArray]:
+    """First grid line strictly inside ``(lo, hi)`` and how many, limited to lines ``0..n``."""
+    first = np.maximum(np.floor(lo).astype(np.int64) + 1, 0)
+    last = np.minimum(np.ceil(hi).astype(np.int64) - 1, n)
+    return first, np.maximum(last - first + 1, 0)
+
+
+def _ragged(first: IntArray, count: IntArray) -> tuple[IntArray, IntArray]:
+    """``(owner, value)`` listing ``first[k], first[k] + 1, ...`` (``count[k]`` values) per k."""
+    owner = np.repeat(np.arange(first.shape[0]), count)
+    start = np.cumsum(count) - count
+    return owner, first[owner] + np.arange(owner.shape[0]) - start[owner]
+
+
+def _on_curve(
+    arcs: ArcSet, fc: FloatArray, fs: FloatArray, wx: FloatArray, wy: FloatArray, k: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """Points ``(x, y)`` of arcs ``k`` in unit directions ``(wx, wy)`` from their transmitters."""
+    if np.any(fc) or np.any(fs):
+        rho = arcs.semi_minor_sq[k] / (arcs.semi_major[k] - (wx * fc[k] + wy * fs[k]))
+    else:  # circles only: rho = a
+        rho = arcs.semi_major[k]
+    return arcs.tx_xy[k, 0] + rho * wx, arcs.tx_xy[k, 1] + rho * wy
+
+
+def _unit(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    n = np.sqrt(x * x + y * y)
+    return x / n, y / n
+
+
+def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[FloatArray, ...]) -> IntArray:
+    """Keys ``arc * size + cell`` of the supercover cells of ``arcs`` (local arc index).
+
+    Keys are grouped by arc and ordered along it; an arc that leaves a cell and
+    comes back repeats the key. Angles are carried as unit vectors (no
+    trigonometry per crossing): a crossing is the direction ``w`` from the
+    transmitter, ordered along the arc by a pseudo-angle from ``phi_lo``.
+    """
+    m = len(arcs)
+    rows, cols = spec.shape
+    ox, oy = spec.origin
+    res = spec.resolution
+    a, f, b2, alpha = arcs.semi_major, arcs.focal_half, arcs.semi_minor_sq, arcs.axis_angle
+    fc, fs = f * np.cos(alpha), f * np.sin(alpha)
+    tx, ty = arcs.tx_xy[:, 0], arcs.tx_xy[:, 1]
+    span = arcs.phi_hi - arcs.phi_lo
+    cl, sl = np.cos(arcs.phi_lo), np.sin(arcs.phi_lo)
+    ch, sh = np.cos(arcs.phi_hi), np.sin(arcs.phi_hi)
+    umin, umax, vmin, vmax = boxes
+    # Where P(phi) = T + rho(phi) (cos phi, sin phi) meets x = X (d = X - Tx):
+    #   (b2 + d fc) cos phi + d fs sin phi = d a,
+    # and y = Y (e = Y - Ty):  e fc cos phi + (b2 + e fs) sin phi = e a.
+    # Each is A cos phi + B sin phi = C: with S = sqrt(A**2 + B**2 - C**2) the
+    # roots have (cos, sin) along (A C + B S, B C - A S) and (A C - B S, B C + A S),
+    # none where S is not real.
+    xk, xline = _ragged(*_lines_within(umin, umax, cols))
+    yk, yline = _ragged(*_lines_within(vmin, vmax, rows))
+    d = ox + xline * res - tx[xk]
+    e = oy + yline * res - ty[yk]
+    owner = np.concatenate([xk, yk])
+    ca = np.concatenate([b2[xk] + d * fc[xk], e * fc[yk]])
+    cb = np.concatenate([d * fs[xk], b2[yk] + e * fs[yk]])
+    cc = np.concatenate([d * a[xk], e * a[yk]])
+    with np.errstate(invalid="ignore"):  # NaN where the line misses the curve
+        sq = np.sqrt(ca * ca + cb * cb - cc * cc)
+    acc, bcc, asq, bsq = ca * cc, cb * cc, ca * sq, cb * sq
+    wx = np.concatenate([acc + bsq, acc - bsq])
+    wy = np.concatenate([bcc - asq, bcc + asq])
+    owner = np.concatenate([owner, owner])
+    # On the arc: counter-clockwise from phi_lo and clockwise from phi_hi
+    # (span < pi makes the two tests together exact; NaN fails both).
+    on = wy * cl[owner] - wx * sl[owner] >= 0.0
+    on &= wx * sh[owner] - wy * ch[owner] >= 0.0
+    owner = owner[on]
+    wx, wy = _unit(wx[on], wy[on])
+    # Each arc's crossings with its two end points, sorted along the arc by the
+    # pseudo-angle p in [0, 2] (monotone in the angle from phi_lo over [0, pi]):
+    # arc k's keys are 4k + p, so one sort orders them arc by arc.
+    idx = np.arange(m)
+    owner = np.concatenate([idx, owner, idx])
+    wx = np.concatenate([cl, wx, ch])
+    wy = np.concatenate([sl, wy, sh])
+    c_rel = wx * cl[owner] + wy * sl[owner]
+    s_rel = np.maximum(wy * cl[owner] - wx * sl[owner], 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(c_rel >= 0.0, s_rel / (c_rel + s_rel), 1.0 - c_rel / (s_rel - c_rel))
+    order = np.argsort(owner * 4.0 + p)
+    owner, wx, wy = owner[order], wx[order], wy[order]
+    # The stretches between consecutive crossings each lie in one cell: the
+    # cell of their middle point. Stretches shorter than _ARC_TOL cells go
+    # (their length is at most sin(angle) / 0.64 times the speed bound).
+    k = owner[:-1]
+    w0x, w0y, w1x, w1y = wx[:-1], wy[:-1], wx[1:], wy[1:]
+    sin_gap = w0x * w1y - w0y * w1x
+    gap = np.where(w0x * w1x + w0y * w1y > 0.0, sin_gap, 1.0)
+    speed = arcs._speed_bound()[k] / res  # cells per radian, an upper bound
+    # (An arc shorter than _ARC_TOL altogether keeps its stretches: a point has a cell.)
+    same = owner[1:] == k
+    long = (gap * speed > _ARC_TOL) | (span[k] * speed <= _ARC_TOL)
+    keep = np.flatnonzero(same & long)
+    short = np.flatnonzero(same & ~long)
+    kk = k[keep]
+    w0x, w0y, w1x, w1y = w0x[keep], w0y[keep], w1x[keep], w1y[keep]
+    # The bisector of two directions less than pi apart (span < pi).
+    mx, my = _unit(w0x + w1x, w0y + w1y)
+    x, y = _on_curve(arcs, fc, fs, mx, my, kk)
+    u, v = (x - ox) / res, (y - oy) / res
+    # A middle point on a grid line is where the arc touches the line without
+    # crossing it (a tangent); the point a quarter of the way along is then off it.
+    on_u = np.abs(u - np.rint(u)) <= _ARC_TOL
+    on_v = np.abs(v - np.rint(v)) <= _ARC_TOL
+    redo = np.flatnonzero(on_u | on_v)
+    if redo.shape[0]:
+        qx, qy = _unit(w0x[redo] + mx[redo], w0y[redo] + my[redo])
+        x, y = _on_curve(arcs, fc, fs, qx, qy, kk[redo])
+        u[redo] = np.where(on_u[redo], (x - ox) / res, u[redo])
+        v[redo] = np.where(on_v[redo], (y - oy) / res, v[redo])
+    col, row = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    at = keep
+    # A short stretch at a grid vertex is the arc passing through the vertex:
+    # all four cells around it count (both side cells, as in ray_cells), so two
+    # arcs crossing at a vertex share a cell. Other short stretches add nothing.
+    if short.shape[0]:
+        ks = k[short]
+        mx, my = _unit(wx[:-1][short] + wx[1:][short], wy[:-1][short] + wy[1:][short])
+        x, y = _on_curve(arcs, fc, fs, mx, my, ks)
+        u, v = (x - ox) / res, (y - oy) / res
+        ru, rv = np.rint(u), np.rint(v)
+        vert = np.flatnonzero((np.abs(u - ru) <= _VERTEX_NEAR) & (np.abs(v - rv) <= _VERTEX_NEAR))
+        if vert.shape[0]:
+            vc = (ru[vert].astype(np.int64)[:, None] + np.array([[-1, 0, -1, 0]])).reshape(-1)
+            vr = (rv[vert].astype(np.int64)[:, None] + np.array([[-1, -1, 0, 0]])).reshape(-1)
+            at = np.concatenate([keep, np.repeat(short[vert], 4)])
+            kk = np.concatenate([kk, np.repeat(ks[vert], 4)])
+            col = np.concatenate([col, vc])
+            row = np.concatenate([row, vr])
+            order = np.argsort(at, kind="stable")
+            kk, col, row = kk[order], col[order], row[order]
+    inside = spec.inside(row, col)
+    return np.asarray(kk[inside] * spec.size + row[inside] * cols + col[inside])
+
+
+def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
+    """Keys ``arc * size + cell`` of every arc's supercover, grouped by arc, along each arc."""
+    if len(arcs) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _check_keys(arcs, spec)
+    umin, umax, vmin, vmax = _arc_boxes(arcs, spec)
+    _, nx = _lines_within(umin, umax, spec.shape[1])
+    _, ny = _lines_within(vmin, vmax, spec.shape[0])
+    # Chunks of arcs with a bounded number of candidate crossings keep memory flat.
+    work = np.cumsum(2 * (nx + ny) + 2)
+    cuts = np.searchsorted(work, np.arange(_CHUNK_CROSSINGS, int(work[-1]), _CHUNK_CROSSINGS))
+    edges = np.unique(np.concatenate([[0], cuts, [len(arcs)]])).astype(np.int64)
+    parts = []
+    for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
+        sl = slice(lo, hi)
+        boxes = (umin[sl], umax[sl], vmin[sl], vmax[sl])
+        parts.append(_supercover_chunk(arcs.take(sl), spec, boxes) + lo * spec.size)
+    return np.concatenate(parts)
+
+
+def _arc_keys(arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None) -> IntArray:
+    step = _check_rule(cells, spec, spacing)
+    if cells == "chain":
+        return _chain_keys(arcs, spec, step)
+    return _supercover_keys(arcs, spec)
+
+
+def arc_cells(
+    arcs: ArcSet,
+    spec: GridSpec,
+    *,
+    cells: CellRule = "supercover",
+    spacing: float | None = None,
+) -> ArcCells:
     """The grid cells each arc passes through.
 
-    Each arc is sampled with :meth:`ArcSet.sample` at most ``spacing`` apart
-    along the arc; every sample is mapped to its cell with
-    :meth:`GridSpec.rowcol`, cells outside the grid are dropped and each
-    ``(arc, cell)`` pair is kept once.
+    Two rules, chosen with ``cells``:
 
-    Because consecutive samples of an arc are at most ``spacing`` apart (the
-    chord is never longer than the arc between them) and ``spacing`` is less
-    than the cell side, consecutive samples differ by less than one cell in x
-    and in y, so their floor indices differ by at most one in each axis: they
-    fall in the same or in 8-adjacent cells. An arc's cells therefore form an
-    8-connected chain without gaps (within each stretch of the arc inside the
-    grid). A cell the arc only clips at a corner, between two samples, may be
-    left out; its two neighbours on the chain are then diagonal to each other.
+    ``"supercover"`` (default; paper section 3.2, "the number of arcs crossing
+    a cell")
+        Every cell whose interior the arc passes through, exactly. The
+        crossings of the analytic arc (circle or ellipse, as :class:`ArcSet`
+        describes it) with every vertical and horizontal grid line inside its
+        bounding box are solved in closed form, sorted along the arc, and each
+        stretch between two consecutive crossings (or an end point) gives the
+        cell holding its middle point (or, where the arc touches a grid line
+        there without crossing it, its quarter point). Crossings less than
+        ``1e-9`` cells apart along the arc are one crossing: a cell the arc
+        enters for less than ``1e-9`` cells of length, or touches without
+        entering, may go either way. The one exception is an arc through a
+        grid vertex (crossings merged within ``1e-7`` cells of it): like
+        :func:`ray_cells`, it takes all four cells around the vertex, so two
+        arcs that cross exactly at a vertex share a cell. A cell holding only
+        an end point of the arc counts.
+    ``"chain"``
+        The cells of samples ``spacing`` apart along the arc
+        (:meth:`ArcSet.sample`). Consecutive samples differ by less than one
+        cell in x and in y, so an arc's cells form an 8-connected chain
+        without gaps, but a cell the arc only clips at a corner, between two
+        samples, may be left out. Kept for comparison with earlier results.
+
+    Cells outside the grid are dropped and each ``(arc, cell)`` pair is kept
+    once. Both rules are vectorised over arcs, chunked for bounded memory.
 
     Parameters
     ----------
@@ -225,24 +483,43 @@ def arc_cells(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> 
         The arcs (circular and elliptical).
     spec : GridSpec
         The raster.
+    cells : {"supercover", "chain"}
+        The rule, see above.
     spacing : float, optional
-        Largest distance between samples along an arc, in metres; must be
-        positive and less than ``spec.resolution``. Default ``resolution / 2``.
+        ``"chain"`` only: largest distance between samples along an arc, in
+        metres, in ``(0, spec.resolution)``; default ``resolution / 2``.
 
     Returns
     -------
     ArcCells
         Unique ``(arc, row, col)`` triples; each arc's cells contiguous and in
-        the order the arc reaches them (increasing ``phi``).
+        the order the arc first reaches them (increasing ``phi``).
 
     Raises
     ------
     ValueError
-        If ``spacing`` is not in ``(0, resolution)``.
+        If ``cells`` is unknown, ``spacing`` is given with ``"supercover"`` or
+        is not in ``(0, resolution)``.
+
+    Examples
+    --------
+    A circular arc that clips the corner of cell (1, 2) by 0.004 cell sides:
+    the supercover counts it, samples half a cell apart step over it.
+
+    >>> from sonarmap.arcs import ArcSet
+    >>> spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    >>> arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[2 * 2.24], phi_lo=[0.3],
+    ...                           phi_hi=[0.6])
+    >>> c = arc_cells(arcs, spec)
+    >>> list(zip(c.row.tolist(), c.col.tolist()))
+    [(0, 2), (1, 2), (1, 1)]
+    >>> c = arc_cells(arcs, spec, cells="chain")
+    >>> list(zip(c.row.tolist(), c.col.tolist()))
+    [(0, 2), (1, 1)]
     """
-    key = _arc_cell_keys(arcs, spec, spacing)
+    key = _arc_keys(arcs, spec, cells, spacing)
     if key.shape[0]:
-        # First occurrence of each key, kept in sample order (a sort-based
+        # First occurrence of each key, kept in order along the arcs (a sort-based
         # unique; numpy's hash-based np.unique is several times slower here).
         order = np.argsort(key)
         sk = key[order]
@@ -253,14 +530,22 @@ def arc_cells(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> 
     return ArcCells(arc=arc, row=row, col=col)
 
 
-def vote_grid(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> NDArray[np.int32]:
+def vote_grid(
+    arcs: ArcSet,
+    spec: GridSpec,
+    *,
+    cells: CellRule = "supercover",
+    spacing: float | None = None,
+) -> NDArray[np.int32]:
     """The ultrasonic arc map as an array of votes (paper section 3.2).
 
-    Each cell holds the number of *distinct* arcs passing through it: an arc
-    counts at most once per cell, however many of its samples fall there. The
-    cells of an arc are those of :func:`arc_cells` (an 8-connected chain). The
-    work is one sampling pass, one sort of the ``(arc, cell)`` keys and one
-    :func:`numpy.bincount`; there is no loop over arcs.
+    Each cell holds the number of *distinct* arcs crossing it: an arc counts
+    at most once per cell. The cells of an arc are those of :func:`arc_cells`
+    under the same ``cells`` rule: by default the exact supercover (every cell
+    whose interior the arc passes through), or the sampled 8-connected
+    ``"chain"``. The work is one vectorised pass, one sort of the
+    ``(arc, cell)`` keys and one :func:`numpy.bincount`; there is no loop over
+    arcs.
 
     Parameters
     ----------
@@ -268,16 +553,18 @@ def vote_grid(arcs: ArcSet, spec: GridSpec, *, spacing: float | None = None) -> 
         The arcs.
     spec : GridSpec
         The raster.
+    cells : {"supercover", "chain"}
+        How an arc becomes cells, see :func:`arc_cells`.
     spacing : float, optional
-        Largest distance between samples along an arc, in metres, in
-        ``(0, resolution)``; default ``resolution / 2``.
+        ``"chain"`` only: largest distance between samples along an arc, in
+        metres, in ``(0, resolution)``; default ``resolution / 2``.
 
     Returns
     -------
     numpy.ndarray of int32, shape ``spec.shape``
         ``votes[row, col]``, the number of arcs through each cell.
     """
-    key = np.sort(_arc_cell_keys(arcs, spec, spacing))
+    key = np.sort(_arc_keys(arcs, spec, cells, spacing))
     if key.shape[0]:
         key = key[np.concatenate([[True], key[1:] != key[:-1]])]
     counts = np.bincount(key % spec.size, minlength=spec.size)

@@ -78,8 +78,25 @@ def test_pm_is_registered_by_the_projects_entry_point():
     assert registries.methods.provider("pm") == "plugin 'pm'"
 
 
+#: Since votes count every cell an arc crosses (the supercover, paper section 3.2), VT's
+#: band at threshold 4 is wider than with the sampled chain, and VT's MAE reaches PM's.
+VT_SUPERCOVER_DEVIATION = (
+    "measured with supercover votes, MAE to the environment: curved-surface PM 2.39, "
+    "VT 2.47, DM 1.80 cm; room PM 3.25, VT 3.29, DM 0.91 cm (with the 8-connected chain VT "
+    "was 2.15 / 2.69 cm); the replicas lack the paper's clutter (issue 12, items 5-8)"
+)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["curved-surface", "room"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            "curved-surface", marks=pytest.mark.xfail(strict=True, reason=VT_SUPERCOVER_DEVIATION)
+        ),
+        pytest.param("room", marks=pytest.mark.xfail(strict=True, reason=VT_SUPERCOVER_DEVIATION)),
+    ],
+)
 def test_pm_has_the_largest_mae_of_pm_vt_and_dm(gm, name):
     """Paper Tables 1, 7, 8: point marking is the least accurate of the three."""
     registries = sm.load_registries()

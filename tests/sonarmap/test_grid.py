@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
-from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
+from sonarmap.grid import ArcCells, CellRule, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
@@ -89,8 +89,8 @@ def connected(cells: list[tuple[int, int]], *, diagonal: bool) -> bool:
 
 @SETTINGS
 @given(arc_sets(), grids)
-def test_vote_grid_matches_slow_reference(arcs: ArcSet, spec: GridSpec) -> None:
-    votes = vote_grid(arcs, spec)
+def test_chain_vote_grid_matches_slow_reference(arcs: ArcSet, spec: GridSpec) -> None:
+    votes = vote_grid(arcs, spec, cells="chain")
     assert votes.shape == spec.shape and votes.dtype == np.int32
     np.testing.assert_array_equal(votes, reference_votes(arcs, spec, spec.resolution / 2))
 
@@ -101,7 +101,8 @@ def test_vote_grid_counts_an_arc_once_per_cell() -> None:
     arcs = ArcSet.from_arrays(
         tx_xy=[[0.52, 0.55]] * 3, path=[0.04] * 3, phi_lo=[-0.1] * 3, phi_hi=[0.1] * 3
     )
-    votes = vote_grid(arcs, spec, spacing=0.0001)
+    assert vote_grid(arcs, spec).sum() == 3 and vote_grid(arcs, spec)[5, 5] == 3
+    votes = vote_grid(arcs, spec, cells="chain", spacing=0.0001)
     assert votes.sum() == 3 and votes[5, 5] == 3
 
 
@@ -140,7 +141,7 @@ def test_spacing_must_be_below_the_resolution(spacing: float) -> None:
     spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 4))
     arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[0.4], phi_lo=[0.0], phi_hi=[0.3])
     with pytest.raises(ValueError, match="spacing"):
-        vote_grid(arcs, spec, spacing=spacing)
+        vote_grid(arcs, spec, cells="chain", spacing=spacing)
 
 
 # ---------------------------------------------------------------------------- arc cells
@@ -164,8 +165,8 @@ def test_arc_cells_are_unique_grouped_and_agree_with_votes(arcs: ArcSet, spec: G
 
 @SETTINGS
 @given(arc_sets(), grids)
-def test_every_sampled_point_cell_is_an_arc_cell(arcs: ArcSet, spec: GridSpec) -> None:
-    cells = arc_cells(arcs, spec)
+def test_every_sampled_point_cell_is_a_chain_cell(arcs: ArcSet, spec: GridSpec) -> None:
+    cells = arc_cells(arcs, spec, cells="chain")
     have = set(zip(cells.arc.tolist(), cells.row.tolist(), cells.col.tolist()))
     samples = arcs.sample(spec.resolution / 2)
     rows, cols = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
@@ -175,13 +176,13 @@ def test_every_sampled_point_cell_is_an_arc_cell(arcs: ArcSet, spec: GridSpec) -
 
 
 @SETTINGS
-@given(arc_sets(max_arcs=4))
-def test_arc_cells_form_an_8_connected_chain(arcs: ArcSet) -> None:
+@given(arc_sets(max_arcs=4), st.sampled_from(["supercover", "chain"]))
+def test_arc_cells_form_an_8_connected_chain(arcs: ArcSet, rule: CellRule) -> None:
     # A grid that holds every arc entirely: each arc's cells must be one
     # 8-connected chain, and in the returned order every cell after the first
     # touches (8-adjacency) a cell already reached.
     spec = GridSpec.from_bounds((-1.6, -1.6, 1.6, 1.6), 0.02)
-    cells = arc_cells(arcs, spec)
+    cells = arc_cells(arcs, spec, cells=rule)
     for i in range(len(arcs)):
         sel = cells.arc == i
         chain = list(zip(cells.row[sel].tolist(), cells.col[sel].tolist()))
@@ -198,27 +199,171 @@ def test_arc_cells_form_an_8_connected_chain(arcs: ArcSet) -> None:
         )
 
 
+# ---------------------------------------------------------------------------- supercover
+
+
+@st.composite
+def analytic_arcs(draw: st.DrawFn) -> ArcSet:
+    """One circular or elliptical arc drawn from floats: centre, foci, path, angles."""
+    tx = (draw(st.floats(-0.6, 0.6)), draw(st.floats(-0.6, 0.6)))
+    if draw(st.booleans()):
+        rx = tx
+        path = 2.0 * draw(st.floats(0.01, 1.5))
+    else:
+        dist = draw(st.floats(0.001, 0.4))
+        ang = draw(st.floats(-math.pi, math.pi))
+        rx = (tx[0] + dist * math.cos(ang), tx[1] + dist * math.sin(ang))
+        path = dist + draw(st.floats(0.005, 1.5))
+    lo = draw(st.floats(-math.pi, math.pi))
+    span = draw(st.one_of(st.just(0.0), st.floats(0.0, 0.99 * math.pi)))
+    return ArcSet.from_arrays(tx_xy=[tx], rx_xy=[rx], path=[path], phi_lo=[lo], phi_hi=[lo + span])
+
+
+float_grids = st.builds(
+    lambda ox, oy, res, rows, cols: GridSpec(origin=(ox, oy), resolution=res, shape=(rows, cols)),
+    st.floats(-2.3, -0.2),
+    st.floats(-2.3, -0.2),
+    st.floats(0.02, 0.25),
+    st.integers(1, 150),
+    st.integers(1, 150),
+)
+
+#: Tolerance of the slow reference, in cells: points closer than this to a grid
+#: line decide nothing, and a cell counts as entered within this depth.
+REF_TOL = 1e-6
+
+
+def cell_units(spec: GridSpec, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (pts[:, 0] - spec.origin[0]) / spec.resolution, (
+        pts[:, 1] - spec.origin[1]
+    ) / spec.resolution
+
+
+def slow_supercover_check(arcs: ArcSet, spec: GridSpec, got: set[tuple[int, int]]) -> None:
+    """Compare one arc's supercover with dense sampling (1/500 cell) and exact corner checks.
+
+    - Every cell holding a sample farther than REF_TOL from all grid lines is in ``got``.
+    - Every cell of ``got`` that no sample fell in is a corner clip: refining the
+      arc 1000-fold around its closest sample finds a point inside the cell
+      (to within REF_TOL cells).
+    """
+    s = arcs.sample(spec.resolution / 500)
+    u, v = cell_units(spec, s.points)
+    col, row = np.floor(u), np.floor(v)
+    depth = np.minimum.reduce([u - col, col + 1 - u, v - row, row + 1 - v])
+    inside = spec.inside(row, col)
+    sure = {(int(r), int(c)) for r, c, ok in zip(row, col, inside & (depth > REF_TOL)) if ok}
+    assert sure <= got, sorted(sure - got)
+    seen = {(int(r), int(c)) for r, c, ok in zip(row, col, inside) if ok}
+    for r, c in got - seen:
+        signed = np.minimum.reduce([u - c, c + 1 - u, v - r, r + 1 - v])
+        j = int(np.argmax(signed))
+        a, b = s.phi[max(j - 1, 0)], s.phi[min(j + 1, len(s.phi) - 1)]
+        fine = arcs.points_at(np.linspace(a, b, 4001), np.zeros(4001, dtype=np.int64))
+        fu, fv = cell_units(spec, fine)
+        best = np.max(np.minimum.reduce([fu - c, c + 1 - fu, fv - r, r + 1 - fv]))
+        assert best > -REF_TOL, ((r, c), best)
+
+
+@settings(max_examples=150, deadline=None)
+@given(analytic_arcs(), float_grids)
+def test_supercover_holds_exactly_the_cells_the_arc_enters(arcs: ArcSet, spec: GridSpec) -> None:
+    cells = arc_cells(arcs, spec)
+    got = set(zip(cells.row.tolist(), cells.col.tolist()))
+    assert len(got) == len(cells)
+    slow_supercover_check(arcs, spec, got)
+    votes = vote_grid(arcs, spec)
+    assert votes.sum() == len(got) and all(votes[r, c] == 1 for r, c in got)
+
+
 @SETTINGS
-@given(arc_sets(max_arcs=3), grids)
-def test_finer_sampling_only_adds_corner_clips(arcs: ArcSet, spec: GridSpec) -> None:
-    # Against a 50x finer sampling, arc_cells misses at most cells the arc
-    # clips at a corner: each such cell is 4-adjacent to two of the arc's cells
-    # that are diagonal to each other.
-    # A grid holding the arcs entirely, so no corner clip is cut off by its edge.
-    big = GridSpec(
-        origin=(spec.origin[0] - 1.0, spec.origin[1] - 1.0),
-        resolution=spec.resolution,
-        shape=(math.ceil(3.6 / spec.resolution),) * 2,
+@given(arc_sets(), grids)
+def test_supercover_contains_the_chain(arcs: ArcSet, spec: GridSpec) -> None:
+    # Every cell a sample falls in is crossed by the arc, so the chain is a
+    # subset of the supercover (up to samples within 1e-9 cells of a grid line).
+    exact = arc_cells(arcs, spec)
+    have = set(zip(exact.arc.tolist(), exact.row.tolist(), exact.col.tolist()))
+    samples = arcs.sample(spec.resolution / 2)
+    u, v = cell_units(spec, samples.points)
+    far = np.minimum(np.abs(u - np.rint(u)), np.abs(v - np.rint(v))) > 1e-9
+    rows, cols = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
+    ok = spec.inside(rows, cols) & far
+    want = set(zip(samples.arc[ok].tolist(), rows[ok].tolist(), cols[ok].tolist()))
+    assert want <= have
+
+
+def test_supercover_exact_cases() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+
+    def cells(tx: list[float], r: float, lo: float, hi: float) -> list[tuple[int, int]]:
+        arcs = ArcSet.from_arrays(tx_xy=[tx], path=[2 * r], phi_lo=[lo], phi_hi=[hi])
+        c = arc_cells(arcs, spec)
+        return list(zip(c.row.tolist(), c.col.tolist()))
+
+    # Tangent to a grid line from one side: no cell on the other side.
+    assert cells([1.0, 0.5], 1.0, -0.2, 0.2) == [(0, 1)]  # touches x = 2 at phi = 0
+    assert cells([1.5, 1.0], 1.0, 1.2, 1.9) == [(1, 1)]  # touches y = 2 at phi = pi / 2
+    assert cells([1.0, 0.0], 1.0, -0.5, 0.5) == [(0, 1)]  # and the grid's lower edge
+    # A point arc (zero span) has the cell of its point.
+    assert cells([0.5, 0.5], 1.0, 0.3, 0.3) == [(0, 1)]
+    # Through the vertex (2, 1) (radius sqrt(5) about the origin): all four cells
+    # around it, like ray_cells; just outside / inside it: the clipped side cell.
+    assert sorted(cells([0.0, 0.0], math.sqrt(5.0), 0.3, 0.6)) == [(0, 1), (0, 2), (1, 1), (1, 2)]
+    assert cells([0.0, 0.0], 2.24, 0.3, 0.6) == [(0, 2), (1, 2), (1, 1)]
+    assert cells([0.0, 0.0], 2.232, 0.3, 0.6) == [(0, 2), (0, 1), (1, 1)]
+
+
+@SETTINGS
+@given(
+    st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.integers(1, 9), st.integers(1, 9),
+    st.floats(0.0, 0.5), st.floats(0.0, 0.5),
+)  # fmt: skip
+def test_an_arc_through_a_vertex_takes_the_four_cells_around_it(
+    cx: float, cy: float, i: int, j: int, before: float, after: float
+) -> None:
+    spec = GridSpec(origin=(-5.0, -5.0), resolution=1.0, shape=(20, 20))
+    vx, vy = float(i), float(j)  # a grid vertex
+    r = math.hypot(vx - cx, vy - cy)
+    if r < 0.5:
+        return
+    at = math.atan2(vy - cy, vx - cx)
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[cx, cy]], path=[2 * r], phi_lo=[at - before - 1e-3], phi_hi=[at + after + 1e-3]
     )
-    cells = arc_cells(arcs, big)
-    fine = arc_cells(arcs, big, spacing=big.resolution / 100)
-    for i in range(len(arcs)):
-        have = set(zip(cells.row[cells.arc == i].tolist(), cells.col[cells.arc == i].tolist()))
-        more = set(zip(fine.row[fine.arc == i].tolist(), fine.col[fine.arc == i].tolist()))
-        for r, c in more - have:
-            nbrs = [n for n in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)) if n in have]
-            assert any(chebyshev(a, b) == 1 and a[0] != b[0] and a[1] != b[1]
-                       for a in nbrs for b in nbrs), ((r, c), sorted(have))  # fmt: skip
+    cells = arc_cells(arcs, spec)
+    got = set(zip(cells.row.tolist(), cells.col.tolist()))
+    r0, c0 = j + 5, i + 5  # the cell whose lower-left corner is the vertex
+    assert {(r0 - 1, c0 - 1), (r0 - 1, c0), (r0, c0 - 1), (r0, c0)} <= got
+    slow_supercover_check(arcs, spec, got)
+
+
+def test_cell_rule_validation() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(4, 4))
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[0.4], phi_lo=[0.0], phi_hi=[0.3])
+    with pytest.raises(ValueError, match="cells must be"):
+        vote_grid(arcs, spec, cells="dense")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="spacing applies"):
+        arc_cells(arcs, spec, spacing=0.01)
+
+
+def test_supercover_chunking_does_not_change_the_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(3)
+    m = 200
+    tx = rng.uniform(-1, 1, (m, 2))
+    lo = rng.uniform(-3, 3, m)
+    arcs = ArcSet.from_arrays(
+        tx_xy=tx,
+        rx_xy=tx + rng.uniform(-0.1, 0.1, (m, 2)),
+        path=rng.uniform(0.5, 2.0, m),
+        phi_lo=lo,
+        phi_hi=lo + 0.4,
+    )
+    spec = GridSpec.from_bounds((-2.0, -2.0, 2.0, 2.0), 0.02)
+    whole = arc_cells(arcs, spec)
+    monkeypatch.setattr("sonarmap.grid._CHUNK_CROSSINGS", 500)
+    parts = arc_cells(arcs, spec)
+    for name in ("arc", "row", "col"):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(parts, name))
 
 
 # ---------------------------------------------------------------------------- ray cells
