@@ -18,10 +18,20 @@ with ``numpy.bincount``. The final map combines the two grids into
 ``p = (M + 1) / 2`` in [0, 1] (research/algorithms.md section 3.3); a cell is
 occupied when ``p >= threshold`` (and ``p > 0.5``).
 
-Elliptical (bistatic) arcs, which Elfes' model does not cover, use the
-transmitter's beam sector and the elliptical range ``sigma = (|P - T| + |P - R|) / 2``
-against ``r = path / 2`` (so the occupied band is the ellipse itself); a
-circle is the case ``T = R``. ``bistatic="skip"`` uses monostatic arcs only.
+Elliptical (bistatic) arcs, which Elfes' model does not cover (Elfes 1987 and
+paper section 3.5 model one transducer that both emits and receives), use the
+elliptical range ``sigma = (|P - T| + |P - R|) / 2`` against ``r = path / 2``
+(so the occupied band is the ellipse itself) and, by default
+(``bistatic_sector="common"``), only the cells inside *both* beams: within
+``theta0`` of the transmitter's line of sight and of the receiver's. That is
+the region the reading says something about -- a reflector outside the
+receiver's beam sends it no echo, and a cell outside it is not shown empty
+either -- and the same common-beam clipping that limits the elliptical arcs
+(:func:`sonarmap.arcs_from_readings`, ``bistatic_span="both"``). The angular
+weight stays the transmitter's ``1 - (theta / theta0)**2``.
+``bistatic_sector="transmitter"`` is the earlier rule: the transmitter's whole
+sector. A circle is the case ``T = R`` (its two cones coincide).
+``bistatic="skip"`` uses monostatic arcs only.
 
 Registered in pyproject.toml as ``bu = "sonarmap_plugins.bu"`` under the
 ``sonarmap`` entry point group.
@@ -77,14 +87,19 @@ class BUConfig:
         (:func:`near_field_limit`; 5.76 cm for the Polaroid 6500, the paper's
         5.7 cm).
     bistatic : {'ellipse', 'skip'}, default 'ellipse'
-        Update elliptical arcs with the transmitter's sector and the
-        elliptical range, or use monostatic arcs only.
+        Update elliptical arcs with the elliptical range, or use monostatic
+        arcs only.
+    bistatic_sector : {'common', 'transmitter'}, default 'common'
+        Which cells an elliptical arc updates: those inside both the
+        transmitter's and the receiver's beam (the arcs' own common-beam
+        clipping), or the transmitter's whole sector (the earlier rule).
     """
 
     threshold: float = 0.999
     r_eps: float = 0.02
     r_min: float | None = None
     bistatic: Literal["ellipse", "skip"] = "ellipse"
+    bistatic_sector: Literal["common", "transmitter"] = "common"
 
     def __post_init__(self) -> None:
         def real(value: object) -> bool:
@@ -102,6 +117,11 @@ class BUConfig:
             raise ConfigError(f"bu: r_min must be None or a length >= 0, got {self.r_min!r}")
         if self.bistatic not in ("ellipse", "skip"):
             raise ConfigError(f"bu: bistatic must be 'ellipse' or 'skip', got {self.bistatic!r}")
+        if self.bistatic_sector not in ("common", "transmitter"):
+            raise ConfigError(
+                "bu: bistatic_sector must be 'common' or 'transmitter', "
+                f"got {self.bistatic_sector!r}"
+            )
         for name in ("threshold", "r_eps", "r_min"):
             value = getattr(self, name)
             if value is not None:
@@ -177,6 +197,7 @@ def elfes_grids(
     half_beamwidth: float,
     r_min: float,
     r_eps: float = 0.02,
+    bistatic_sector: Literal["common", "transmitter"] = "common",
 ) -> tuple[FloatArray, FloatArray]:
     """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
 
@@ -194,6 +215,9 @@ def elfes_grids(
         Near-field limit, in metres.
     r_eps : float
         Maximum range error, in metres.
+    bistatic_sector : {"common", "transmitter"}
+        Cells an elliptical arc updates: inside both beams (``rx_heading`` +/-
+        ``theta0`` seen from ``rx_xy`` too), or the transmitter's sector only.
 
     Returns
     -------
@@ -220,6 +244,8 @@ def elfes_grids(
         dx0, dy0 = x_first - t_xy[arc, 0], y_row - t_xy[arc, 1]
         ex0, ey0 = x_first - r_xy[arc, 0], y_row - r_xy[arc, 1]
         ux, uy = np.cos(psi)[arc], np.sin(psi)[arc]
+        vx, vy = np.cos(arcs.rx_heading)[arc], np.sin(arcs.rx_heading)[arc]
+        common = bistatic_sector == "common"
         rp = r[arc]
         span = rp - r_eps - r_min
         has_e = span > 0
@@ -240,14 +266,19 @@ def elfes_grids(
             dy = dy0[a:b, None]
             sigma = np.sqrt(dx * dx + dy * dy)
             e = np.flatnonzero(ell[a:b])
-            if e.size:
-                ex = ex0[a:b][e, None] + jr
-                sigma[e] = 0.5 * (sigma[e] + np.sqrt(ex * ex + ey0[a:b][e, None] ** 2))
             cx, cy = ux[a:b, None], uy[a:b, None]
             theta = np.arctan2(cx * dy - cy * dx, cx * dx + cy * dy)  # off the line of sight
             theta /= half_beamwidth
             ang = 1.0 - theta * theta
             ang = np.where(valid & (ang > 0.0), ang, 0.0)  # padding and rounding: no update
+            if e.size:
+                ex = ex0[a:b][e, None] + jr
+                ey = ey0[a:b][e, None]
+                sigma[e] = 0.5 * (sigma[e] + np.sqrt(ex * ex + ey * ey))
+                if common:  # outside the receiver's beam: no update
+                    wx, wy = vx[a:b][e, None], vy[a:b][e, None]
+                    theta_r = np.arctan2(wx * ey - wy * ex, wx * ex + wy * ey)
+                    ang[e] = np.where(np.abs(theta_r) <= half_beamwidth, ang[e], 0.0)
             u = (sigma - r_min) * inv_span[a:b, None]
             in_e = (sigma >= r_min) & (sigma <= top_e[a:b, None])
             q_e = np.where(in_e, 1.0 - u * u, 0.0) * ang
@@ -340,6 +371,7 @@ class BU:
             half_beamwidth=_half_beamwidth(arcs, context),
             r_min=r_min,
             r_eps=float(config.r_eps),
+            bistatic_sector=config.bistatic_sector,
         )
         p = occupancy_from_grids(p_e, p_o)
         grid = (p >= config.threshold) & (p > 0.5)

@@ -14,11 +14,12 @@ from sonarmap.grid import GridSpec
 from sonarmap.methods import ConfigError, configure
 
 
-def _reference(arcs, spec, *, theta0, r_min, r_eps, bistatic="ellipse"):
+def _reference(arcs, spec, *, theta0, r_min, r_eps, bistatic="ellipse", sector="common"):
     """Elfes' update reading by reading and cell by cell, from the paper's eqs. (1)-(8).
 
-    Elliptical arcs follow the documented choice: the transmitter's sector and
-    the elliptical range (|P - T| + |P - R|) / 2 against path / 2.
+    Elliptical arcs follow the documented choice: the elliptical range
+    (|P - T| + |P - R|) / 2 against path / 2, in the transmitter's sector and,
+    with ``sector="common"``, also within theta0 of the receiver's heading.
     """
     rows, cols = spec.shape
     p_e = [[0.0] * cols for _ in range(rows)]
@@ -38,6 +39,10 @@ def _reference(arcs, spec, *, theta0, r_min, r_eps, bistatic="ellipse"):
                 theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
                 if abs(theta) > theta0:
                     continue
+                if sector == "common" and arcs.kind[i] == int(ArcKind.ELLIPSE):
+                    theta_r = math.atan2(y - ry, x - rx) - float(arcs.rx_heading[i])
+                    if abs((theta_r + math.pi) % (2.0 * math.pi) - math.pi) > theta0:
+                        continue
                 sigma = (math.hypot(x - tx, y - ty) + math.hypot(x - rx, y - ry)) / 2.0
                 angular = 1.0 - (theta / theta0) ** 2  # eqs. (3), (6)
                 if r_min <= sigma <= r - r_eps:  # eqs. (1)-(2), update (7)
@@ -65,21 +70,24 @@ def small(gm):
     return readings, arcs
 
 
-@pytest.mark.parametrize("bistatic", ["ellipse", "skip"])
-def test_bu_equals_a_per_reading_per_cell_reference(small, bistatic):
+@pytest.mark.parametrize(
+    ("bistatic", "sector"), [("ellipse", "common"), ("ellipse", "transmitter"), ("skip", "common")]
+)
+def test_bu_equals_a_per_reading_per_cell_reference(small, bistatic, sector):
     readings, arcs = small
-    config = bu.BUConfig(bistatic=bistatic, threshold=0.6)
+    config = bu.BUConfig(bistatic=bistatic, bistatic_sector=sector, threshold=0.6)
     result = bu.BU().build(arcs, config, context=sm.MethodContext(spec=SPEC, readings=readings))
     r_min = bu.near_field_limit(readings.sensors.transducer)
     ref_e, ref_o, ref_p = _reference(
         arcs, SPEC, theta0=readings.sensors.half_beamwidth, r_min=r_min, r_eps=0.02,
-        bistatic=bistatic,
+        bistatic=bistatic, sector=sector,
     )  # fmt: skip
     p_e, p_o = bu.elfes_grids(
         arcs if bistatic == "ellipse" else arcs.take(arcs.kind == int(ArcKind.CIRCLE)),
         SPEC,
         half_beamwidth=readings.sensors.half_beamwidth,
         r_min=r_min,
+        bistatic_sector=sector,
     )
     assert np.max(np.abs(p_e - ref_e)) < 1e-9
     assert np.max(np.abs(p_o - ref_o)) < 1e-9
@@ -87,6 +95,46 @@ def test_bu_equals_a_per_reading_per_cell_reference(small, bistatic):
     assert np.max(np.abs(occupancy - ref_p)) < 1e-9
     assert ref_p.max() > 0.6 and ref_p.min() < 0.4  # the test exercises both regions
     assert np.array_equal(result.grid, (ref_p >= 0.6) & (ref_p > 0.5))
+
+
+def test_bu_bistatic_reading_updates_only_the_common_beam():
+    # Transmitter at the origin looking up (+y); receiver 0.2 m to its right, turned
+    # 15 degrees towards it (left). Half-beamwidth 12.5 degrees: the receiver's beam
+    # leaves out the left part of the transmitter's sector (and its near part).
+    theta0 = math.radians(12.5)
+    tx, rx = np.array([0.0, 0.0]), np.array([0.2, 0.0])
+    psi_t, psi_r = math.pi / 2, math.pi / 2 + math.radians(15.0)
+    path = 1.2
+    arcs = ArcSet.from_arrays(
+        tx_xy=[tx], rx_xy=[rx], path=[path], phi_lo=[psi_t - theta0], phi_hi=[psi_t + theta0],
+        tx_heading=[psi_t], rx_heading=[psi_r],
+    )  # fmt: skip
+    kw = {"half_beamwidth": theta0, "r_min": 0.05}
+    common = bu.elfes_grids(arcs, SPEC, **kw)
+    old = bu.elfes_grids(arcs, SPEC, **kw, bistatic_sector="transmitter")
+    x, y = (a.ravel() for a in np.moveaxis(SPEC.cell_centers(), -1, 0))
+    bearing_t = np.arctan2(y - tx[1], x - tx[0]) - psi_t
+    bearing_r = np.arctan2(y - rx[1], x - rx[0]) - psi_r
+    in_t = np.abs(bearing_t) < theta0 - 1e-6
+    in_r = np.abs(bearing_r) < theta0 - 1e-6
+    out_r = np.abs(bearing_r) > theta0 + 1e-6
+    for p_new, p_old in zip(common, old):
+        p_new, p_old = p_new.ravel(), p_old.ravel()
+        # Inside both beams: as before; in the transmitter's beam only: untouched now.
+        np.testing.assert_array_equal(p_new[in_t & in_r], p_old[in_t & in_r])
+        assert np.all(p_new[in_t & out_r] == 0.0)
+        assert np.any(p_old[in_t & out_r] > 0.0)  # the old rule did update them
+        assert np.any(p_new[in_t & in_r] > 0.0)
+    # A hand-picked cell on the ellipse, left of the transmitter's line of sight
+    # (outside the receiver's beam), and one on the ellipse inside both beams.
+    occ_new = bu.occupancy_from_grids(*common)
+    occ_old = bu.occupancy_from_grids(*old)
+    left = SPEC.rowcol(-0.1, 0.557)  # |P - T| + |P - R| = 1.2 m
+    a, f = path / 2, 0.1
+    y_mid = math.sqrt(a * a - f * f)  # the ellipse above the midpoint of T and R
+    mid = SPEC.rowcol(0.1, y_mid)
+    assert occ_new[left] == 0.5 and occ_old[left] != 0.5
+    assert occ_new[mid] > 0.5 and occ_new[mid] == occ_old[mid]
 
 
 def test_bu_without_readings_uses_the_arcs_span_and_the_polaroid_near_field(gm):
@@ -153,6 +201,7 @@ def test_occupancy_from_grids_maps_the_elfes_combination_to_0_1():
         ({"r_eps": 0}, "r_eps"),
         ({"r_min": -0.1}, "r_min"),
         ({"bistatic": "both"}, "bistatic"),
+        ({"bistatic_sector": "both"}, "bistatic_sector"),
     ],
 )
 def test_bu_rejects_bad_parameters(overrides, match):
