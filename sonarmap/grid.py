@@ -462,8 +462,9 @@ def arc_cells(
         there without crossing it, its quarter point). Crossings less than
         ``1e-9`` cells apart along the arc are one crossing: a cell the arc
         enters for less than ``1e-9`` cells of length, or touches without
-        entering, may go either way. The one exception is an arc through a
-        grid vertex (crossings merged within ``1e-7`` cells of it): like
+        entering, may go either way. The one exception is an arc crossing
+        both grid lines at a vertex (crossings merged within ``1e-7`` cells of
+        it; not an arc tangent to one of the lines there): like
         :func:`ray_cells`, it takes all four cells around the vertex, so two
         arcs that cross exactly at a vertex share a cell. A cell holding only
         an end point of the arc counts.

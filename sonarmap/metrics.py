@@ -1,9 +1,10 @@
 """Stage 4 of the pipeline: scoring a map against the truth (paper section 3.8).
 
 * **MAE** -- the mean, over the map's occupied points (cell centres for grid
-  maps), of the distance to the nearest surface inside the grid (paper section
-  3.8): the run's environment when it has one, else its reference profile
-  (see :func:`evaluate`).
+  maps), of the distance to the nearest point of the reference profile
+  (``run.truth``) inside the grid (paper section 3.8: "the nearest point in the
+  structured-light profile (taken as reference)"); ``mae_reference="environment"``
+  measures to every surface of a simulated run instead (see :func:`reference_of`).
 * **CDR** -- correct detection rates over the directions of interest (paper
   eqs. 9-11): a ray is *full* in the truth when the reference profile crosses it
   inside the grid, else *empty*; a map calls it full when any occupied map cell
@@ -200,7 +201,7 @@ class Reference:
 
 
 def reference_of(
-    run: Run, *, mae_reference: Literal["environment", "truth"] = "environment"
+    run: Run, *, mae_reference: Literal["environment", "truth"] = "truth"
 ) -> Reference:
     """The :class:`Reference` of a run, to score many maps of it with :func:`evaluate`.
 
@@ -208,21 +209,27 @@ def reference_of(
     ----------
     run : Run
         Supplies ``truth`` (the reference profile), ``environment``, ``grid`` and ``doi``.
-    mae_reference : {"environment", "truth"}
-        What MAE measures distances to. ``"environment"`` (default): every surface
-        of the run's environment inside the grid, when the run has one (a simulated
-        run), else the truth. ``"truth"``: the reference profile only.
+    mae_reference : {"truth", "environment"}
+        What MAE measures distances to. ``"truth"`` (default): the reference
+        profile, as CDR. ``"environment"``: every surface of the run's
+        environment inside the grid, when the run has one (a simulated run),
+        else the truth.
 
     Notes
     -----
-    CDR always uses the reference profile, so that rays the robot's reference
-    sensor never saw do not count as missed (design.md section 4). MAE uses the
-    whole environment by default: the paper measured distances to the surface
-    profile itself (a polynomial fitted through the structured-light data,
-    section 4.2), and a simulated environment is that surface exactly; scoring
-    against the reference profile alone would charge a correct point on a real
-    surface outside the reference sensor's view with its distance to the
-    profile's end. Pass ``mae_reference="truth"`` for the stricter reading.
+    One reference for both criteria, as the paper measured them (section 3.8):
+    MAE to "the nearest point in the structured-light profile (taken as
+    reference)", CDR from whether "the actual profile revealed by the
+    structured-light data" crosses a DOI, so that rays the reference sensor
+    never saw do not count as missed (design.md section 4). What the profile is
+    comes with the run: a simulated scenario says so in its ``[truth]`` table
+    (``reference = "seen"``, what the light saw, gaps included, as the paper's
+    rooms; ``"span"``, the surface between the first and last point seen, gaps
+    bridged, as the paper's curved surface, whose 9th-order polynomial was
+    fitted across the gap in its data, section 4.1, Fig. 2b). A point on a
+    real surface outside the reference is charged its distance to the
+    reference, as it was in the paper; ``mae_reference="environment"`` is the
+    lenient reading.
 
     Raises
     ------
@@ -251,7 +258,7 @@ def evaluate(
     map_: Map,
     run: Run,
     *,
-    mae_reference: Literal["environment", "truth"] = "environment",
+    mae_reference: Literal["environment", "truth"] = "truth",
     reference: Reference | None = None,
 ) -> Scores:
     """Score a map against a run's ground truth and DOI rays.
@@ -262,8 +269,9 @@ def evaluate(
         Any method's output; vector maps are rasterized to the run's grid for CDR.
     run : Run
         Supplies ``truth`` (the reference profile), ``environment``, ``grid`` and ``doi``.
-    mae_reference : {"environment", "truth"}
-        What MAE measures distances to (see :func:`reference_of`).
+    mae_reference : {"truth", "environment"}
+        What MAE measures distances to (see :func:`reference_of`); default the
+        reference profile, as CDR.
     reference : Reference, optional
         ``reference_of(run, mae_reference=...)``, to score many maps of one run
         without recomputing it; ``mae_reference`` is then not used.

@@ -21,13 +21,17 @@ Lengths are in metres.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sonarmap.sim.environment import Environment
 
-__all__ = ["Slats", "StructuredLight"]
+__all__ = ["ReferenceKind", "Slats", "StructuredLight"]
+
+#: How the reference profile is made from what the light saw (see :class:`StructuredLight`).
+ReferenceKind = Literal["seen", "span"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -83,16 +87,29 @@ class StructuredLight:
         dark upholstery).
     slats : tuple of Slats
         Slatted surfaces, seen only on their slat faces.
+    reference : {"seen", "span"}
+        What the reference profile (``run.truth``) is made of. ``"seen"``
+        (default): exactly what the light saw, gaps included, as the paper's
+        room references (§4.3, Fig. 9a). ``"span"``: on every line string
+        (or ring) of a surface, the whole stretch from the first to the last
+        point the light saw, gaps bridged by the true surface -- the
+        equivalent of the paper's curved-surface reference, a 9th-order
+        polynomial fitted across the large gap in its structured-light data
+        over the span the robot passed (§4.1, Fig. 2b). On a ring the
+        stretch runs from the ring's first point; cylinders keep what was seen.
 
     The default sees everything.
     """
 
     invisible: tuple[int, ...] = ()
     slats: tuple[Slats, ...] = ()
+    reference: ReferenceKind = "seen"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "invisible", tuple(int(i) for i in self.invisible))
         object.__setattr__(self, "slats", tuple(self.slats))
+        if self.reference not in ("seen", "span"):
+            raise ValueError(f"reference must be 'seen' or 'span', got {self.reference!r}")
 
     @property
     def sees_everything(self) -> bool:
@@ -142,3 +159,42 @@ class StructuredLight:
             seen[mine] &= s.seen(along[mine])
         ok[on_seg] = seen
         return ok
+
+    def bridge(
+        self, env: Environment, part: IntArray, param: FloatArray, seen: BoolArray
+    ) -> BoolArray:
+        """The samples of the reference profile, given the samples the light saw.
+
+        With ``reference="seen"`` that is ``seen`` itself; with ``"span"`` every
+        sample of a line string (or ring) between its first and last seen
+        sample, measured along it, is added (see the class docstring).
+
+        Parameters
+        ----------
+        env : Environment
+        part, param : numpy.ndarray, shape (N,)
+            As returned by ``env.samples``.
+        seen : numpy.ndarray of bool, shape (N,)
+            Samples the light saw over the run.
+        """
+        seen = np.asarray(seen, dtype=bool)
+        part = np.asarray(part, dtype=np.int64)
+        on_seg = part < env.n_segments
+        if self.reference == "seen" or not on_seg.any():
+            return seen
+        # A line string (or ring) starts where the distance along it is zero again.
+        starts = np.asarray(env.seg_offset == 0.0)
+        line_of_seg = np.cumsum(starts) - 1
+        idx = np.flatnonzero(on_seg)
+        seg = part[idx]
+        line = line_of_seg[seg]
+        along = env.seg_offset[seg] + np.asarray(param, dtype=np.float64)[idx]
+        n_lines = int(line_of_seg[-1]) + 1 if line_of_seg.shape[0] else 0
+        lo = np.full(n_lines, np.inf)
+        hi = np.full(n_lines, -np.inf)
+        hit = seen[idx]
+        np.minimum.at(lo, line[hit], along[hit])
+        np.maximum.at(hi, line[hit], along[hit])
+        out = seen.copy()
+        out[idx] |= (along >= lo[line]) & (along <= hi[line])
+        return out

@@ -44,7 +44,11 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
     ``environment.surfaces`` of surfaces it does not see (glass, dark
     upholstery); ``slats = [{surface = i, period_m = 0.15, gap_m = 0.075,
     offset_m = 0.0}]``, surfaces seen only on their slat faces (a vertical
-    shade: the light passes between the slats).
+    shade: the light passes between the slats); ``reference`` (``seen`` |
+    ``span``, default ``seen``): the reference profile is what the light saw,
+    gaps included, or on each surface the whole stretch between the first and
+    last point it saw (a profile fitted across the gaps, as the paper's
+    curved-surface reference).
 ``[methods.NAME]``
     Parameters for method ``NAME``, passed on unchanged in ``Run.methods``.
 """
@@ -462,8 +466,13 @@ def _truth(t: _Table, env: Environment) -> StructuredLight:
             raise s.fail("gap_m", f"must be < period_m ({period!r}), got {gap!r}")
         slats.append(Slats(surface=index, period=period, gap=gap, offset=s.number("offset_m", 0.0)))
         s.finish()
+    reference = t.raw("reference")
+    if reference is None:
+        reference = "seen"
+    if reference not in ("seen", "span"):
+        raise t.fail("reference", f"expected 'seen' or 'span', got {reference!r}")
     t.finish()
-    return StructuredLight(invisible=invisible, slats=tuple(slats))
+    return StructuredLight(invisible=invisible, slats=tuple(slats), reference=reference)
 
 
 def _noise(t: _Table) -> NoiseModel:

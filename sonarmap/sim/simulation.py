@@ -18,7 +18,9 @@ or a scenario file) into a :class:`~sonarmap.Run`:
   within +/-30 degrees of the array's forward heading, with a clear line of
   sight (the paper's Sensus 500 structured light), and that the structured
   light can see at all (the scenario's ``[truth]`` table,
-  :class:`~sonarmap.sim.light.StructuredLight`).
+  :class:`~sonarmap.sim.light.StructuredLight`); with ``reference = "span"``
+  the gaps between the first and last point seen on each surface are bridged
+  (the paper's fitted curved-surface profile, section 4.1).
 """
 
 from __future__ import annotations
@@ -136,7 +138,7 @@ def simulate(scenario: str | os.PathLike[str] | Scenario, *, seed: int | None = 
     length = float(truth.length)
     # the sonar hears what the light cannot see: the density is per metre of surface in view
     in_view = length
-    if not sc.truth.sees_everything:
+    if not sc.truth.sees_everything or sc.truth.reference != "seen":
         in_view = float(reference_profile(env, traj.poses).length)
     meta: dict[str, Any] = {
         "scenario": sc.name,
@@ -252,7 +254,9 @@ def reference_profile(
         Sampling step along the surfaces, in metres; gaps in the light's view
         are resolved to within it.
     light : StructuredLight, optional
-        Which surfaces the light sees (default: all of them).
+        Which surfaces the light sees (default: all of them), and whether the
+        profile is what it saw or the span between its first and last sight
+        of each surface (``light.reference``).
 
     Returns
     -------
@@ -282,6 +286,8 @@ def reference_profile(
             continue
         blocked = occluded(env, chunk[pi, :2], pts[todo[si]])
         seen[np.unique(todo[si[~blocked]])] = True
+    if light is not None:
+        seen = light.bridge(env, part, param, seen)
     lines = []
     for k in np.unique(part):
         idx = np.flatnonzero(part == k)

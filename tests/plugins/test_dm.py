@@ -225,8 +225,25 @@ def test_dm_registers_through_its_hook(gm):
     assert isinstance(sm.load_registries().methods["dm"], dm.DM)
 
 
+#: MAE is measured to run.truth (paper section 3.8), and the curved-surface reference spans
+#: only what the structured light saw (x from -1.18 to 1.25 m), narrower than the five sonars'
+#: reach: DM keeps a cell in every column where the surface was heard, and those beyond the
+#: reference's ends are charged their distance to it.
+SPAN_DEVIATION = (
+    "measured on curved-surface, MAE to run.truth: threshold 3 DM 5.37 / VT 5.03 cm, 4 DM 4.15 "
+    "/ VT 3.63 cm; within the reference's x-span DM 0.83 / VT 2.08 cm (threshold 4), beyond it "
+    "(31 DM, 83 VT cells) 26.3 / 21.2 cm; to the environment DM <= VT at 1-4"
+)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["curved-surface", "room"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param("curved-surface", marks=pytest.mark.xfail(strict=True, reason=SPAN_DEVIATION)),
+        "room",
+    ],
+)
 def test_dm_is_at_least_as_accurate_as_vt_at_thresholds_1_to_4(gm, name):
     """Paper Table 2 and section 4.3: DM's MAE is at most VT's for thresholds 1-4."""
     arcs, run = gm.scenario(name)

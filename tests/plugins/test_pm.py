@@ -81,9 +81,10 @@ def test_pm_is_registered_by_the_projects_entry_point():
 #: Since votes count every cell an arc crosses (the supercover, paper section 3.2), VT's
 #: band at threshold 4 is wider than with the sampled chain, and VT's MAE reaches PM's.
 VT_SUPERCOVER_DEVIATION = (
-    "measured with supercover votes, MAE to the environment: curved-surface PM 2.39, "
-    "VT 2.47, DM 1.80 cm; room PM 3.25, VT 3.29, DM 0.91 cm (with the 8-connected chain VT "
-    "was 2.15 / 2.69 cm); the replicas lack the paper's clutter (issue 12, items 5-8)"
+    "measured with supercover votes, MAE to run.truth: curved-surface PM 3.18, VT 3.63, DM 4.15 "
+    "cm (DM and VT charged for cells beyond the reference's ends, see test_dm); room PM 3.25, "
+    "VT 3.29, DM 0.91 cm (with the 8-connected chain VT was 2.69 cm); the replicas lack the "
+    "paper's clutter (issue 12, items 5-8)"
 )
 
 

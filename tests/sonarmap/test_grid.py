@@ -244,7 +244,7 @@ def slow_supercover_check(arcs: ArcSet, spec: GridSpec, got: set[tuple[int, int]
 
     - Every cell holding a sample farther than REF_TOL from all grid lines is in ``got``.
     - Every cell of ``got`` that no sample fell in is a corner clip: refining the
-      arc 1000-fold around its closest sample finds a point inside the cell
+      arc 2000-fold around the samples nearest the cell finds a point inside it
       (to within REF_TOL cells).
     """
     s = arcs.sample(spec.resolution / 500)
@@ -255,13 +255,18 @@ def slow_supercover_check(arcs: ArcSet, spec: GridSpec, got: set[tuple[int, int]
     sure = {(int(r), int(c)) for r, c, ok in zip(row, col, inside & (depth > REF_TOL)) if ok}
     assert sure <= got, sorted(sure - got)
     seen = {(int(r), int(c)) for r, c, ok in zip(row, col, inside) if ok}
+    step = 1.0 / 500  # sample spacing, in cells
     for r, c in got - seen:
         signed = np.minimum.reduce([u - c, c + 1 - u, v - r, r + 1 - v])
-        j = int(np.argmax(signed))
-        a, b = s.phi[max(j - 1, 0)], s.phi[min(j + 1, len(s.phi) - 1)]
-        fine = arcs.points_at(np.linspace(a, b, 4001), np.zeros(4001, dtype=np.int64))
-        fu, fv = cell_units(spec, fine)
-        best = np.max(np.minimum.reduce([fu - c, c + 1 - fu, fv - r, r + 1 - fv]))
+        # refine between the neighbours of every sample near the cell (the 50 nearest)
+        near = np.flatnonzero(signed > -2 * step)
+        near = near[np.argsort(-signed[near])][:50] if near.size else [int(np.argmax(signed))]
+        best = -np.inf
+        for j in near:
+            a, b = s.phi[max(j - 1, 0)], s.phi[min(j + 1, len(s.phi) - 1)]
+            fine = arcs.points_at(np.linspace(a, b, 4001), np.zeros(4001, dtype=np.int64))
+            fu, fv = cell_units(spec, fine)
+            best = max(best, np.max(np.minimum.reduce([fu - c, c + 1 - fu, fv - r, r + 1 - fv])))
         assert best > -REF_TOL, ((r, c), best)
 
 
@@ -327,6 +332,8 @@ def test_an_arc_through_a_vertex_takes_the_four_cells_around_it(
     if r < 0.5:
         return
     at = math.atan2(vy - cy, vx - cx)
+    if min(abs(math.cos(at)), abs(math.sin(at))) < 0.05:
+        return  # tangent to a grid line at the vertex: it enters only two of the cells
     arcs = ArcSet.from_arrays(
         tx_xy=[[cx, cy]], path=[2 * r], phi_lo=[at - before - 1e-3], phi_hi=[at + after + 1e-3]
     )

@@ -74,7 +74,7 @@ def test_vector_maps_are_rasterized_for_cdr():
     assert s.mae == pytest.approx(0.1)
 
 
-def test_mae_measures_to_the_environment_and_cdr_to_the_reference_profile():
+def test_mae_and_cdr_both_measure_to_the_reference_profile():
     spec = sm.GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
     rays = fixed_rays(spec, math.pi / 2)
     wall = LineString([(0.0, 2.5), (4.0, 2.5)])
@@ -88,8 +88,10 @@ def test_mae_measures_to_the_environment_and_cdr_to_the_reference_profile():
         environment=wall,
     )
     m = sm.Map(coords=[(3.5, 2.5)], provenance=sm.Provenance(method="pts"))
-    assert evaluate(m, run).mae == pytest.approx(0.0)  # on a real surface
+    # paper section 3.8: to the nearest point of the reference profile, 2.5 m from its end
+    assert evaluate(m, run).mae == pytest.approx(2.5)
     assert evaluate(m, run, mae_reference="truth").mae == pytest.approx(2.5)
+    assert evaluate(m, run, mae_reference="environment").mae == pytest.approx(0.0)  # on a wall
     s = evaluate(m, run)
     assert (s.n_full, s.n_empty) == (1, 3) and s.cdr_e == pytest.approx(2 / 3)
 

@@ -208,3 +208,64 @@ def test_slat_gaps_have_the_given_period(tmp_path):
         plain.truth.length * (1 - gap / period), abs=2 * period
     )
     np.testing.assert_array_equal(run.readings.path, plain.readings.path)
+
+
+# ------------------------------------------------------------------ scoring against the reference
+# the light misses 0.4 m in the middle of the wall (x in [-0.2, 0.2)): a slat "period" longer
+# than the wall puts one gap there, s = 1.3-1.7 m along the wall from x = -1.5
+GAP = "slats = [{surface = 0, period_m = 3.0, gap_m = 0.4, offset_m = 1.7}]\n"
+
+
+def test_mae_and_cdr_are_scored_against_a_reference_with_a_gap(tmp_path):
+    seen = sonarmap.simulate(load_scenario(write(tmp_path, SHADE + "[truth]\n" + GAP, "a.toml")))
+    gap = shapely.LineString([(-0.19, 1.0), (0.19, 1.0)])
+    assert on(seen.truth, gap) == 0.0
+    assert on(seen.environment, gap) == pytest.approx(0.38, abs=0.003)
+    spec = seen.grid
+    # A perfect map of the whole wall in view, and a single point in the middle of the gap.
+    xs = np.arange(-1.0, 1.0, spec.resolution) + spec.resolution / 2
+    wall = sonarmap.Map(coords=np.column_stack([xs, np.ones_like(xs)]),
+                        provenance=sonarmap.Provenance(method="hand"))  # fmt: skip
+    point = sonarmap.Map(coords=[(0.0, 1.0)], provenance=sonarmap.Provenance(method="hand"))
+    # MAE: by default to run.truth (0.2 m to the gap's edge), to the environment on request.
+    assert sonarmap.evaluate(point, seen).mae == pytest.approx(0.2, abs=0.006)
+    assert sonarmap.evaluate(point, seen, mae_reference="environment").mae == pytest.approx(0.0)
+    # CDR against the same reference: the 40 DOIs (+y, one per 1 cm column) through the gap
+    # are empty, so a map that fills them gets those 40 wrong.
+    s_seen = sonarmap.evaluate(wall, seen)
+    # "span": the reference bridges the gap, as the paper's fitted curved-surface profile.
+    table = "[truth]\n" + GAP + 'reference = "span"\n'
+    span = sonarmap.simulate(load_scenario(write(tmp_path, SHADE + table, "b.toml")))
+    assert on(span.truth, gap) == pytest.approx(0.38, abs=0.003)
+    assert span.truth.length == pytest.approx(seen.truth.length + 0.4, abs=0.011)
+    assert sonarmap.evaluate(point, span).mae == pytest.approx(0.0, abs=1e-9)
+    s_span = sonarmap.evaluate(wall, span)
+    assert len(span.doi) == len(seen.doi)
+
+    def right(sc: sonarmap.Scores) -> tuple[int, int]:
+        return round(sc.cdr_f * sc.n_full), round(sc.cdr_e * sc.n_empty)
+
+    assert s_seen.n_empty - s_span.n_empty == pytest.approx(40, abs=1)
+    assert right(s_span)[0] - right(s_seen)[0] == pytest.approx(40, abs=1)  # now right
+    assert right(s_span)[1] == right(s_seen)[1]  # the other empty DOIs as before
+    # the readings are the same: only the reference changed
+    np.testing.assert_array_equal(seen.readings.path, span.readings.path)
+
+
+def test_truth_reference_key(tmp_path):
+    light = load_scenario(write(tmp_path, SHADE + '[truth]\nreference = "span"\n')).truth
+    assert light.reference == "span"
+    assert load_scenario(write(tmp_path, SHADE, "p.toml")).truth.reference == "seen"
+    path = write(tmp_path, SHADE + '[truth]\nreference = "fitted"\n', "bad.toml")
+    with pytest.raises(ScenarioError, match=r"bad\.toml: truth\.reference: expected 'seen'"):
+        load_scenario(path)
+    with pytest.raises(ValueError, match="reference"):
+        StructuredLight(reference="fitted")  # type: ignore[arg-type]
+
+
+def test_builtin_scenarios_say_what_their_reference_is():
+    from sonarmap.sim import resolve_scenario
+
+    assert resolve_scenario("curved-surface").truth.reference == "span"
+    for name in ("room", "room-cylinder", "corner-90"):
+        assert resolve_scenario(name).truth.reference == "seen"
