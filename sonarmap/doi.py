@@ -16,6 +16,21 @@ its cells are :func:`sonarmap.grid.ray_cells`. The builders:
 
 Every builder but :func:`fixed_rays` (whose rays all cross the grid) drops rays
 that have no cell in the grid: such a ray could be neither full nor empty.
+
+**How far a ray reaches** (:attr:`Rays.reach`). A DOI is scored, and DM
+inspects it, from its origin out to ``reach`` metres or the grid edge,
+whichever comes first. The paper scores a DOI against "the actual profile
+revealed by the structured-light data" (section 3.8), whose "operating range
+... is from 30.5 cm to 3.05 m" (section 5): beyond 3.05 m from the sensor the
+reference reveals nothing, so a direction can be called full or empty only
+that far. Rays that start at the sensor (``wall``: the robot centre; ``los``
+and ``estimated``: the transmitter) therefore reach :data:`REFERENCE_RANGE`
+(3.05 m) by default (:func:`make_rays`); ``fixed`` rays start at the grid's
+edge, not at a sensor, and reach across the grid (on the curved surface the
+3.05 m from the path lie beyond the grid's far edge anyway). DM uses the same
+rays as CDR, which keeps the paper's CDR(DM) = CDR(VT) (section 4.3): a
+maximum picked beyond the scored part of a ray would empty a direction that
+VT fills. The low-level builders default to ``reach=inf`` (the grid edge).
 """
 
 from __future__ import annotations
@@ -33,6 +48,7 @@ from sonarmap.readings import Readings, wrap_angle
 
 __all__ = [
     "DOI_KINDS",
+    "REFERENCE_RANGE",
     "Rays",
     "estimated_rays",
     "fixed_rays",
@@ -56,11 +72,16 @@ class Rays:
         Ray directions, in radians (wrapped to (-pi, pi]).
     kind : str
         Where the rays came from: ``fixed``, ``wall``, ``los`` or ``estimated``.
+    reach : numpy.ndarray, shape (K,)
+        How far each ray is scored and inspected from its origin, in metres
+        (``inf``: to the grid edge, the default). A scalar is broadcast. See
+        the module docstring for the paper's reason to stop at 3.05 m.
     """
 
     origins: FloatArray
     angles: FloatArray
     kind: str = "fixed"
+    reach: FloatArray | float = math.inf
 
     def __post_init__(self) -> None:
         o = frozen(self.origins, dtype=np.float64, reshape=(-1, 2))
@@ -69,7 +90,14 @@ class Rays:
             raise ValueError(f"{o.shape[0]} ray origins but {a.shape[0]} angles")
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(a))):
             raise ValueError("ray origins and angles must be finite")
-        for name, arr in (("origins", o), ("angles", a)):
+        r = np.asarray(self.reach, dtype=np.float64)
+        if r.ndim == 0:
+            r = np.full(o.shape[0], float(r))
+        if r.shape != (o.shape[0],):
+            raise ValueError(f"{o.shape[0]} rays but reach has shape {r.shape}")
+        if not np.all(r > 0):  # NaN fails too
+            raise ValueError("ray reach must be positive (inf: to the grid edge)")
+        for name, arr in (("origins", o), ("angles", a), ("reach", frozen(r))):
             object.__setattr__(self, name, arr)
 
     def __len__(self) -> int:
@@ -82,6 +110,7 @@ class Rays:
             self.kind == other.kind
             and np.array_equal(self.origins, other.origins)
             and np.array_equal(self.angles, other.angles)
+            and np.array_equal(self.reach, other.reach)
         )
 
     __hash__ = None  # type: ignore[assignment]
@@ -91,8 +120,18 @@ class Rays:
         """Unit direction vectors, shape (K, 2)."""
         return np.column_stack([np.cos(self.angles), np.sin(self.angles)])
 
+    def with_reach(self, reach: ArrayLike) -> Rays:
+        """The same rays reaching ``reach`` metres (scalar or one per ray; ``inf``: grid edge)."""
+        r = np.asarray(reach, dtype=np.float64)
+        return Rays(origins=self.origins, angles=self.angles, kind=self.kind, reach=r)
+
 
 DOI_KINDS = ("fixed", "wall", "los", "estimated")
+
+#: Largest range of the paper's reference sensor, the Nomad's Sensus 500
+#: structured light ("from 30.5 cm to 3.05 m", section 5), in metres: how far
+#: the DOIs that start at a sensor are scored by default (see the module docstring).
+REFERENCE_RANGE = 3.05
 
 #: Direction components smaller than this are taken as zero (as in :func:`ray_cells`).
 _SNAP = 1e-12
@@ -102,8 +141,10 @@ def _empty(kind: str) -> Rays:
     return Rays(origins=np.zeros((0, 2)), angles=np.zeros(0), kind=kind)
 
 
-def _hitting(spec: GridSpec, origins: FloatArray, angles: FloatArray) -> NDArray[np.bool_]:
-    """True for the rays that have at least one cell in ``spec`` (see :func:`ray_cells`).
+def _hitting(
+    spec: GridSpec, origins: FloatArray, angles: FloatArray, reach: float = math.inf
+) -> NDArray[np.bool_]:
+    """True for the rays that have at least one cell in ``spec`` within ``reach`` (metres).
 
     A slab test settles almost every ray; rays that only graze the grid's
     boundary are decided by :func:`ray_cells` itself, so the answer is exact.
@@ -114,7 +155,7 @@ def _hitting(spec: GridSpec, origins: FloatArray, angles: FloatArray) -> NDArray
     xmin, ymin, xmax, ymax = spec.bounds
     d = np.column_stack([np.cos(angles), np.sin(angles)])
     d[np.abs(d) < _SNAP] = 0.0
-    t0, t1 = np.zeros(n), np.full(n, np.inf)
+    t0, t1 = np.zeros(n), np.full(n, float(reach))
     miss = np.zeros(n, dtype=bool)
     for axis, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
         p, dp = origins[:, axis], d[:, axis]
@@ -134,12 +175,12 @@ def _hitting(spec: GridSpec, origins: FloatArray, angles: FloatArray) -> NDArray
     out = clear.copy()
     unsure = np.flatnonzero(~miss & ~clear)
     if unsure.size:
-        cells = ray_cells(spec, Rays(origins=origins[unsure], angles=angles[unsure]))
+        cells = ray_cells(spec, Rays(origins=origins[unsure], angles=angles[unsure], reach=reach))
         out[unsure] = np.diff(cells.offsets) > 0
     return out
 
 
-def fixed_rays(spec: GridSpec, angle: float) -> Rays:
+def fixed_rays(spec: GridSpec, angle: float, *, reach: float = math.inf) -> Rays:
     """One direction for the whole run: parallel rays one cell apart covering the grid.
 
     The rays are the lines in direction ``angle`` spaced ``spec.resolution``
@@ -157,6 +198,9 @@ def fixed_rays(spec: GridSpec, angle: float) -> Rays:
         The raster.
     angle : float
         Direction of the rays, in radians.
+    reach : float
+        How far each ray is scored from where it enters the grid, in metres
+        (default: across the grid).
 
     Returns
     -------
@@ -197,10 +241,17 @@ def fixed_rays(spec: GridSpec, angle: float) -> Rays:
             origins[:, axis] = s * nrm[axis]
         elif d[1 - axis] == 0.0:
             origins[:, axis] = (xmin, ymin)[axis] if d[axis] > 0 else (xmax, ymax)[axis]
-    return Rays(origins=origins, angles=np.full(count, a), kind="fixed")
+    return Rays(origins=origins, angles=np.full(count, a), kind="fixed", reach=reach)
 
 
-def pose_rays(origins: ArrayLike, angles: ArrayLike, *, spec: GridSpec, kind: str = "wall") -> Rays:
+def pose_rays(
+    origins: ArrayLike,
+    angles: ArrayLike,
+    *,
+    spec: GridSpec,
+    kind: str = "wall",
+    reach: float = math.inf,
+) -> Rays:
     """Per-pose rays, densified along the path so neighbouring origins are at most one cell apart.
 
     Between consecutive poses ``i`` and ``i + 1`` that are ``d`` apart,
@@ -221,6 +272,8 @@ def pose_rays(origins: ArrayLike, angles: ArrayLike, *, spec: GridSpec, kind: st
         The raster (its resolution sets the density).
     kind : str
         The kind recorded on the rays, ``"wall"`` by default.
+    reach : float
+        How far each ray is scored, in metres (default: to the grid edge).
 
     Returns
     -------
@@ -248,11 +301,11 @@ def pose_rays(origins: ArrayLike, angles: ArrayLike, *, spec: GridSpec, kind: st
     turn = wrap_angle(a[1:] - a[:-1])
     dense_o = np.concatenate([o[seg] + frac[:, None] * (o[seg + 1] - o[seg]), o[-1:]])
     dense_a = np.concatenate([a[seg] + frac * turn[seg], a[-1:]])
-    hits = _hitting(spec, dense_o, wrap_angle(dense_a))
-    return Rays(origins=dense_o[hits], angles=dense_a[hits], kind=kind)
+    hits = _hitting(spec, dense_o, wrap_angle(dense_a), reach)
+    return Rays(origins=dense_o[hits], angles=dense_a[hits], kind=kind, reach=reach)
 
 
-def los_rays(readings: Readings, *, spec: GridSpec) -> Rays:
+def los_rays(readings: Readings, *, spec: GridSpec, reach: float = math.inf) -> Rays:
     """One ray per valid reading, from the transmitter along its line of sight.
 
     The paper's practical DOI (section 3.3): the direction the transmitter
@@ -266,6 +319,8 @@ def los_rays(readings: Readings, *, spec: GridSpec) -> Rays:
         The readings; only valid ones (``readings.valid``) give rays.
     spec : GridSpec
         The raster.
+    reach : float
+        How far each ray is scored, in metres (default: to the grid edge).
 
     Returns
     -------
@@ -277,8 +332,8 @@ def los_rays(readings: Readings, *, spec: GridSpec) -> Rays:
         return _empty("los")
     _, first = np.unique(pose, axis=0, return_index=True)
     pose = pose[np.sort(first)]
-    hits = _hitting(spec, pose[:, :2], pose[:, 2])
-    return Rays(origins=pose[hits, :2], angles=pose[hits, 2], kind="los")
+    hits = _hitting(spec, pose[:, :2], pose[:, 2], reach)
+    return Rays(origins=pose[hits, :2], angles=pose[hits, 2], kind="los", reach=reach)
 
 
 def _window_moments(
@@ -338,7 +393,12 @@ def _window_moments(
 
 
 def estimated_rays(
-    arcs: ArcSet, spec: GridSpec, *, radius: float = 0.15, min_votes: int = 1
+    arcs: ArcSet,
+    spec: GridSpec,
+    *,
+    radius: float = 0.15,
+    min_votes: int = 1,
+    reach: float = math.inf,
 ) -> Rays:
     """DOIs estimated from the data alone (the paper's proposal, section 3.3).
 
@@ -369,6 +429,8 @@ def estimated_rays(
         Radius of the window around each arc's midpoint, in metres.
     min_votes : int
         Cells with fewer votes do not take part.
+    reach : float
+        How far each ray is scored, in metres (default: to the grid edge).
 
     Returns
     -------
@@ -397,8 +459,8 @@ def estimated_rays(
     angle = np.where(ok, spread + 0.5 * np.pi, los)
     toward = np.cos(angle) * sight[:, 0] + np.sin(angle) * sight[:, 1]
     angle = wrap_angle(np.where(toward < 0, angle + np.pi, angle))
-    hits = _hitting(spec, arcs.tx_xy, angle)
-    return Rays(origins=arcs.tx_xy[hits], angles=angle[hits], kind="estimated")
+    hits = _hitting(spec, arcs.tx_xy, angle, reach)
+    return Rays(origins=arcs.tx_xy[hits], angles=angle[hits], kind="estimated", reach=reach)
 
 
 def make_rays(
@@ -410,6 +472,7 @@ def make_rays(
     angle: float | None = None,
     origins: ArrayLike | None = None,
     angles: ArrayLike | None = None,
+    reach: float | None = None,
 ) -> Rays:
     """Build the DOI rays of one kind (design.md section 4).
 
@@ -424,19 +487,27 @@ def make_rays(
         The raster.
     readings, arcs, angle, origins, angles
         The inputs the kind needs (angles in radians, origins in metres).
+    reach : float, optional
+        How far the rays are scored, in metres (``inf``: to the grid edge). By
+        default :data:`REFERENCE_RANGE` (3.05 m, the paper's reference
+        sensor) for the rays that start at a sensor (``wall``, ``los``,
+        ``estimated``) and the grid edge for ``fixed`` (see the module docstring).
 
     Raises
     ------
     ValueError
         For an unknown kind, or when the input the kind needs is missing.
     """
+    if reach is not None and not reach > 0:
+        raise ValueError(f"DOI reach must be positive (inf: to the grid edge), got {reach!r}")
     if kind == "fixed":
         if angle is None:
             raise ValueError("fixed DOI rays need angle= (the direction, in radians)")
-        return fixed_rays(spec, angle)
+        return fixed_rays(spec, angle, reach=math.inf if reach is None else reach)
+    far = REFERENCE_RANGE if reach is None else float(reach)
     if kind == "wall":
         if origins is not None and angles is not None:
-            return pose_rays(origins, angles, spec=spec, kind="wall")
+            return pose_rays(origins, angles, spec=spec, kind="wall", reach=far)
         if origins is not None or angles is not None:
             missing = "angles=" if angles is None else "origins="
             raise ValueError(f"wall DOI rays need {missing} as well")
@@ -447,15 +518,17 @@ def make_rays(
         known = np.isfinite(readings.doi)
         if not np.any(known):
             raise ValueError("wall DOI rays need origins= and angles=: the readings record no doi")
-        return pose_rays(readings.pose[known, :2], readings.doi[known], spec=spec, kind="wall")
+        return pose_rays(
+            readings.pose[known, :2], readings.doi[known], spec=spec, kind="wall", reach=far
+        )
     if kind == "los":
         if readings is None:
             raise ValueError("los DOI rays need readings=")
-        return los_rays(readings, spec=spec)
+        return los_rays(readings, spec=spec, reach=far)
     if kind == "estimated":
         if arcs is None:
             if readings is None:
                 raise ValueError("estimated DOI rays need arcs= (or readings= to make them)")
             arcs = arcs_from_readings(readings)
-        return estimated_rays(arcs, spec)
+        return estimated_rays(arcs, spec, reach=far)
     raise ValueError(f"unknown DOI kind {kind!r}; choose from: {', '.join(DOI_KINDS)}")

@@ -761,7 +761,9 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
 
     A ray's cells are every cell whose interior the ray crosses, from its
     origin (or from where it enters the grid, when the origin is outside) to
-    the grid edge, ordered by distance from the origin. Two choices settle the
+    the grid edge or to ``rays.reach`` metres from the origin, whichever comes
+    first (the cell holding the end point included), ordered by distance from
+    the origin. Two choices settle the
     measure-zero cases:
 
     - *Exact corner crossings*: when the ray passes exactly through a grid
@@ -806,7 +808,7 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     du, dv = _unit_directions(rays.angles)
     # Clip to the grid box padded by one cell: the padding absorbs every
     # rounding question at the grid edge; padded cells are dropped at the end.
-    t0, t1 = np.zeros(n), np.full(n, np.inf)
+    t0, t1 = np.zeros(n), np.asarray(rays.reach / res, dtype=np.float64)
     t0, t1, miss_u = _clip(u0, du, -1.0, cols + 1.0, t0, t1)
     t0, t1, miss_v = _clip(v0, dv, -1.0, rows + 1.0, t0, t1)
     hit = np.flatnonzero(~miss_u & ~miss_v & (t0 < t1))

@@ -7,10 +7,12 @@
   measures to every surface of a simulated run instead (see :func:`reference_of`).
 * **CDR** -- correct detection rates over the directions of interest (paper
   eqs. 9-11): a ray is *full* in the truth when the reference profile crosses it
-  inside the grid, else *empty*; a map calls it full when any occupied map cell
-  lies on the ray's cells. ``CDR_F`` is the share of truly full rays called
-  full, ``CDR_E`` the share of truly empty rays called empty, ``CDR_O`` the
-  share of all rays called right. Rays with no cell inside the grid are not scored.
+  inside the grid and within the ray's reach (3.05 m, the reference sensor's
+  range, for rays from a sensor; :mod:`sonarmap.doi`), else *empty*; a map
+  calls it full when any occupied map cell lies on the ray's cells (the same
+  reach). ``CDR_F`` is the share of truly full rays called full, ``CDR_E`` the
+  share of truly empty rays called empty, ``CDR_O`` the share of all rays
+  called right. Rays with no cell inside the grid are not scored.
 * **CPU time** -- process time of a method's ``build``, median of repeats, I/O
   excluded (:func:`time_build`).
 """
@@ -106,14 +108,14 @@ def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) ->
 
 
 def ray_segments(spec: GridSpec, rays: Rays) -> NDArray[np.object_]:
-    """Each ray clipped to the grid, as shapely LineStrings (empty where it misses).
+    """Each ray clipped to the grid and to its reach, as shapely LineStrings (empty: a miss).
 
-    Clipping is Liang-Barsky on the grid rectangle, for ``t >= 0`` from the origin.
+    Clipping is Liang-Barsky on the grid rectangle, for ``0 <= t <= reach`` from the origin.
     """
     xmin, ymin, xmax, ymax = spec.bounds
     o, d = rays.origins, rays.directions
     t0 = np.zeros(len(rays))
-    t1 = np.full(len(rays), np.inf)
+    t1 = np.array(rays.reach, dtype=np.float64)  # a ray is scored only this far (doi module)
     with np.errstate(divide="ignore", invalid="ignore"):
         for axis, lo, hi in ((0, xmin, xmax), (1, ymin, ymax)):
             dv, ov = d[:, axis], o[:, axis]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -127,6 +128,7 @@ class _Writer:
     def run(self, run: Run, prefix: str) -> dict[str, Any]:
         self.put(f"{prefix}/doi_origins", run.doi.origins)
         self.put(f"{prefix}/doi_angles", run.doi.angles)
+        self.put(f"{prefix}/doi_reach", run.doi.reach)
         return {
             "name": run.name,
             "grid": _spec_json(run.grid),
@@ -251,10 +253,13 @@ class _Reader:
         where = f"header {prefix}"
         readings = self.readings(_field(self, head, "readings", Mapping, where), "readings")
         with reading(self.path, f"member {prefix}/doi"):
+            # files written before DOIs had a reach score them to the grid edge
+            reach_key = f"{prefix}/doi_reach"
             doi = Rays(
                 origins=self.float_array(f"{prefix}/doi_origins"),
                 angles=self.float_array(f"{prefix}/doi_angles"),
                 kind=_field(self, head, "doi_kind", str, where),
+                reach=self.float_array(reach_key) if reach_key in self.names else math.inf,
             )
         truth = (
             self.geometry(f"{prefix}/truth_wkb")

@@ -57,12 +57,19 @@ class DMConfig:
         How equal maxima on a ray are resolved: the median tied cell by
         position along the ray (one of the two middle ones, seeded, for an
         even number), as in paper section 3.3.
+    reach : float or None, default None
+        How far along each ray DM looks, in metres (``inf``: to the grid
+        edge), for the rays DM makes itself (``doi`` other than ``auto`` with
+        run rays); ``None`` is :func:`sonarmap.doi.make_rays`' default, the
+        reach CDR scores: 3.05 m (the reference sensor's range) for rays from
+        a sensor, the grid edge for ``fixed``. The run's rays carry their own.
     """
 
     threshold: int = 4
     doi: DoiKind = "auto"
     angle: float = math.pi / 2
     tie: Literal["median"] = "median"
+    reach: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):
@@ -79,6 +86,14 @@ class DMConfig:
         object.__setattr__(self, "angle", float(self.angle))
         if self.tie != "median":
             raise ConfigError(f"dm: tie must be 'median', got {self.tie!r}")
+        if self.reach is not None:
+            if isinstance(self.reach, bool) or not (
+                isinstance(self.reach, numbers.Real) and self.reach > 0
+            ):
+                raise ConfigError(
+                    f"dm: reach must be a positive length in metres, got {self.reach!r}"
+                )
+            object.__setattr__(self, "reach", float(self.reach))
 
 
 def directional_maxima(
@@ -149,7 +164,12 @@ def directional_maxima(
 
 
 def doi_rays(
-    arcs: sm.ArcSet, *, kind: DoiKind, context: sm.MethodContext, angle: float = math.pi / 2
+    arcs: sm.ArcSet,
+    *,
+    kind: DoiKind,
+    context: sm.MethodContext,
+    angle: float = math.pi / 2,
+    reach: float | None = None,
 ) -> sm.Rays:
     """The DOI rays DM uses for ``kind`` (see :class:`DMConfig`).
 
@@ -166,7 +186,9 @@ def doi_rays(
     if kind in ("wall", "los") and context.readings is None:
         raise ConfigError(f"dm: doi={kind!r} needs the run's readings, and the context has none")
     try:
-        return make_rays(kind, spec=context.spec, readings=context.readings, arcs=arcs, angle=angle)
+        return make_rays(
+            kind, spec=context.spec, readings=context.readings, arcs=arcs, angle=angle, reach=reach
+        )
     except ValueError as exc:
         raise ConfigError(f"dm: doi={kind!r}: {exc}") from exc
 
@@ -206,7 +228,9 @@ class DM:
         """
         spec = context.spec
         votes = vote_grid(arcs, spec)
-        rays = doi_rays(arcs, kind=config.doi, context=context, angle=config.angle)
+        rays = doi_rays(
+            arcs, kind=config.doi, context=context, angle=config.angle, reach=config.reach
+        )
         cells = ray_cells(spec, rays)
         keep = directional_maxima(
             votes.ravel()[cells.row * spec.shape[1] + cells.col],

@@ -37,7 +37,10 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
 ``[doi]``
     ``kind`` (``fixed`` | ``wall`` | ``los`` | ``estimated``; default by motion:
     straight -> fixed, rotate -> los, wall-follow -> wall) and
-    ``direction_deg`` (fixed only; default the straight motion's heading).
+    ``direction_deg`` (fixed only; default the straight motion's heading);
+    ``reach_m``, how far each DOI is scored and inspected by DM, in metres, or
+    ``"grid"`` (to the grid edge); default 3.05 m (the structured light's
+    range) for rays from a sensor and the grid edge for ``fixed``.
 ``[truth]``
     What the reference structured light sees (it changes ``run.truth`` only,
     never the readings): ``invisible = [i, ...]``, indices into
@@ -111,6 +114,10 @@ class Scenario:
         One of :data:`DOI_KINDS`.
     doi_direction : float or None
         Direction of ``fixed`` DOIs, in radians.
+    doi_reach : float or None
+        How far the DOIs are scored, in metres (``inf``: to the grid edge);
+        ``None``: :func:`sonarmap.doi.make_rays`' default for the kind (3.05 m,
+        the reference sensor's range, for rays from a sensor).
     methods : mapping
         ``{method: {key: value}}`` from the ``[methods.NAME]`` tables.
     truth : StructuredLight
@@ -130,6 +137,7 @@ class Scenario:
     grid: GridSpec
     doi_kind: str = "fixed"
     doi_direction: float | None = None
+    doi_reach: float | None = None
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     truth: StructuredLight = field(default_factory=StructuredLight)
     source: str = "<memory>"
@@ -311,6 +319,11 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
             direction = default
     elif doi.has("direction_deg"):
         raise doi.fail("direction_deg", f"only applies to kind = 'fixed', not {doi_kind!r}")
+    reach: float | None = None
+    if doi.raw("reach_m") == "grid":
+        reach = math.inf
+    elif doi.has("reach_m"):
+        reach = doi.number("reach_m", positive=True)
     doi.finish()
     methods = top.sub("methods")
     table: dict[str, dict[str, Any]] = {}
@@ -332,6 +345,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
         grid=grid,
         doi_kind=doi_kind,
         doi_direction=direction,
+        doi_reach=reach,
         methods=table,
         truth=light,
         source=source,

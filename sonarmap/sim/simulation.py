@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from shapely.geometry.base import BaseGeometry
 
 from sonarmap.arcs import ArcSet, arcs_from_readings
-from sonarmap.doi import Rays, estimated_rays, fixed_rays, los_rays, pose_rays
+from sonarmap.doi import Rays, make_rays
 from sonarmap.errors import ScenarioError, UnknownNameError
 from sonarmap.grid import GridSpec
 from sonarmap.readings import Readings
@@ -218,12 +218,14 @@ def _doi_rays(sc: Scenario, traj: Trajectory, readings: Readings, arcs: ArcSet) 
     spec: GridSpec = sc.grid
     if sc.doi_kind == "fixed":
         angle = sc.doi_direction if sc.doi_direction is not None else float(traj.doi[0])
-        return fixed_rays(spec, angle)
+        return make_rays("fixed", spec=spec, angle=angle, reach=sc.doi_reach)
     if sc.doi_kind == "wall":
-        return pose_rays(traj.centres, traj.doi, spec=spec, kind="wall")
+        return make_rays(
+            "wall", spec=spec, origins=traj.centres, angles=traj.doi, reach=sc.doi_reach
+        )
     if sc.doi_kind == "los":
-        return los_rays(readings, spec=spec)
-    return estimated_rays(arcs, spec)
+        return make_rays("los", spec=spec, readings=readings, reach=sc.doi_reach)
+    return make_rays("estimated", spec=spec, arcs=arcs, reach=sc.doi_reach)
 
 
 def reference_profile(

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sonarmap_plugins import dm, vt
@@ -254,3 +255,45 @@ def test_dm_is_at_least_as_accurate_as_vt_at_thresholds_1_to_4(gm, name):
         s_dm, s_vt = evaluate(by_dm, run), evaluate(by_vt, run)
         assert s_dm.mae <= s_vt.mae, (threshold, s_dm.mae, s_vt.mae)
         assert s_dm.cdr_o == s_vt.cdr_o
+
+
+def test_dm_looks_along_a_ray_only_as_far_as_it_reaches():
+    # Four arcs cross at (0.55, 2.0), six at (0.55, 4.0), on one ray up from (0.55, 0).
+    # To the grid edge DM keeps the far crossing; with the reference sensor's 3.05 m it keeps
+    # the near one, and its CDR equals VT's either way (paper section 4.3).
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(60, 12))
+
+    def crossing(x: float, y: float, n: int) -> ArcSet:
+        centres = np.column_stack([x + np.linspace(-0.3, 0.3, n), np.zeros(n)])
+        d = np.array([x, y]) - centres
+        at = np.arctan2(d[:, 1], d[:, 0])
+        return ArcSet.from_arrays(
+            tx_xy=centres, path=2 * np.hypot(d[:, 0], d[:, 1]), phi_lo=at - 0.04, phi_hi=at + 0.04
+        )
+
+    near, far = crossing(0.55, 2.0, 4), crossing(0.55, 4.0, 6)
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.vstack([near.tx_xy, far.tx_xy]),
+        path=np.concatenate([near.path, far.path]),
+        phi_lo=np.concatenate([near.phi_lo, far.phi_lo]),
+        phi_hi=np.concatenate([near.phi_hi, far.phi_hi]),
+    )
+    ray = sm.Rays(origins=[(0.55, 0.0)], angles=[math.pi / 2], kind="wall")
+    wall = shapely.LineString([(0.0, 2.0), (1.2, 2.0)])
+    for reach, want_y in ((math.inf, 4.0), (3.05, 2.0)):
+        rays = ray.with_reach(reach)
+        ctx = sm.MethodContext(spec=spec, rays=rays, seed=0)
+        got = dm.DM().build(arcs, dm.DMConfig(threshold=4), context=ctx)
+        rows, cols = np.nonzero(got.grid)
+        assert rows.size == 1
+        assert spec.xy(rows, cols)[1][0] == pytest.approx(want_y, abs=0.1)
+        run = sm.Run(
+            name="hand", readings=sm.Readings.empty(sm.SensorArray.preset("nomad200-front3")),
+            grid=spec, doi=rays, truth=wall,
+        )  # fmt: skip
+        by_vt = vt.VT().build(arcs, vt.VTConfig(threshold=4), context=ctx)
+        assert evaluate(got, run).cdr_o == evaluate(by_vt, run).cdr_o
+    # DM's own rays: doi="wall" from the readings would reach 3.05 m; reach= overrides
+    with pytest.raises(ConfigError, match="reach"):
+        dm.DMConfig(reach=0.0)
+    assert dm.DMConfig(reach=np.float64(2)).reach == 2.0

@@ -250,12 +250,17 @@ def test_estimated_rays_fall_back_to_line_of_sight_without_votes() -> None:
 def test_make_rays_dispatches_and_names_missing_inputs() -> None:
     assert make_rays("fixed", spec=SPEC, angle=math.pi / 2) == fixed_rays(SPEC, math.pi / 2)
     o, a = np.array([[0.0, 0.0], [0.05, 0.0]]), np.array([math.pi / 2] * 2)
-    assert make_rays("wall", spec=SPEC, origins=o, angles=a) == pose_rays(o, a, spec=SPEC)
+    # rays from a sensor reach the reference sensor's 3.05 m by default (see the doi module)
+    assert make_rays("wall", spec=SPEC, origins=o, angles=a) == pose_rays(
+        o, a, spec=SPEC, reach=3.05
+    )
     pose = np.array([[0.0, 0.0, math.pi / 2]] * 3)
     readings = _readings(pose, np.array([2.0, 2.0, 2.0]), np.array([0, 1, 2]))
-    assert make_rays("los", spec=SPEC, readings=readings) == los_rays(readings, spec=SPEC)
+    assert make_rays("los", spec=SPEC, readings=readings) == los_rays(
+        readings, spec=SPEC, reach=3.05
+    )
     arcs = _wall_arcs(0.0)
-    assert make_rays("estimated", spec=SPEC, arcs=arcs) == estimated_rays(arcs, SPEC)
+    assert make_rays("estimated", spec=SPEC, arcs=arcs) == estimated_rays(arcs, SPEC, reach=3.05)
     assert len(make_rays("estimated", spec=SPEC, readings=readings)) == 3
     with_doi = Readings(
         sensors=readings.sensors, t=readings.t, tx=readings.tx, rx=readings.rx,
@@ -276,3 +281,27 @@ def test_make_rays_dispatches_and_names_missing_inputs() -> None:
         with pytest.raises(ValueError, match=needle):
             make_rays(kind, spec=SPEC, **kwargs)
     assert set(DOI_KINDS) == {"fixed", "wall", "los", "estimated"}
+
+
+def test_rays_from_a_sensor_reach_the_reference_range_by_default() -> None:
+    from sonarmap.doi import REFERENCE_RANGE, make_rays
+
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(80, 80))
+    assert REFERENCE_RANGE == 3.05  # the Sensus 500's 3.05 m (paper section 5)
+    fixed = make_rays("fixed", spec=spec, angle=math.pi / 2)
+    assert np.all(np.isinf(fixed.reach))
+    wall = make_rays("wall", spec=spec, origins=[[1.0, 1.0], [1.0, 1.5]], angles=[0.0, 0.0])
+    assert np.all(wall.reach == 3.05)
+    wide = make_rays("wall", spec=spec, origins=[[1.0, 1.0]], angles=[0.0], reach=math.inf)
+    assert np.all(np.isinf(wide.reach))
+    assert np.all(make_rays("fixed", spec=spec, angle=0.0, reach=2.0).reach == 2.0)
+    with pytest.raises(ValueError, match="reach"):
+        make_rays("wall", spec=spec, origins=[[1.0, 1.0]], angles=[0.0], reach=0.0)
+    with pytest.raises(ValueError, match="reach"):
+        Rays(origins=[[0.0, 0.0]], angles=[0.0], reach=[math.nan])
+    with pytest.raises(ValueError, match="reach"):
+        Rays(origins=[[0.0, 0.0]], angles=[0.0], reach=[1.0, 2.0])
+    # a ray whose reach ends before the grid has no cell, and pose_rays drops it
+    off = make_rays("wall", spec=spec, origins=[[-4.0, 1.0]], angles=[0.0])
+    assert len(off) == 0
+    assert len(make_rays("wall", spec=spec, origins=[[-2.0, 1.0]], angles=[0.0])) == 1

@@ -480,6 +480,28 @@ def test_ray_points_fall_in_ray_cells(data: st.DataObject) -> None:
         assert set(zip(r[ok].tolist(), c[ok].tolist())) <= set(cells_of(rc, k))
 
 
+@SETTINGS
+@given(st.data())
+def test_a_ray_with_a_reach_keeps_the_cells_it_enters_before_it(data: st.DataObject) -> None:
+    spec = data.draw(small_grids)
+    full = data.draw(ray_sets(spec))
+    reach = data.draw(st.lists(st.floats(1e-3, 30.0), min_size=len(full), max_size=len(full)))
+    short = ray_cells(spec, full.with_reach(reach))
+    whole = ray_cells(spec, full)
+    for k in range(len(full)):
+        got, all_cells = cells_of(short, k), cells_of(whole, k)
+        # a prefix of the whole ray's cells: those it enters before its reach
+        assert got == all_cells[: len(got)]
+        o, d = full.origins[k], full.directions[k]
+        d = np.where(np.abs(d) < 1e-12, 0.0, d)
+        for r, c in all_cells:
+            x0, y0 = spec.origin[0] + c * spec.resolution, spec.origin[1] + r * spec.resolution
+            span = clip_to_cell(o, d, (x0, y0, x0 + spec.resolution, y0 + spec.resolution))
+            if span is None or abs(span[0] - reach[k]) < 1e-9 * (1 + reach[k]):
+                continue  # corner touches and ties: either way
+            assert ((r, c) in got) == (span[0] < reach[k]), ((r, c), span, reach[k])
+
+
 def test_ray_cells_exact_cases() -> None:
     spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 5))
     rays = Rays(

@@ -107,3 +107,22 @@ def test_a_reference_computed_once_scores_like_evaluate_alone():
     for coords in ([(0.5, 2.5)], [(3.5, 0.5), (1.5, 2.4)]):
         m = sm.Map(coords=coords, provenance=sm.Provenance(method="pts"))
         assert evaluate(m, run, reference=ref) == evaluate(m, run)
+
+
+def test_a_doi_is_scored_only_as_far_as_it_reaches():
+    # One ray up the middle of a 1 x 6 m grid from its bottom edge; a wall 4 m up. With the
+    # reference sensor's 3.05 m the wall is out of reach: the direction is empty in the truth,
+    # and a map cell on the wall does not make it full either (paper sections 3.8 and 5).
+    spec = sm.GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(60, 10))
+    wall = LineString([(0.0, 4.0), (1.0, 4.0)])
+    ray = sm.Rays(origins=[(0.55, 0.0)], angles=[math.pi / 2], kind="wall")
+    on_wall = sm.Map(coords=[(0.55, 4.0)], provenance=sm.Provenance(method="pts"))
+    near = sm.Map(coords=[(0.55, 2.0)], provenance=sm.Provenance(method="pts"))
+    far = evaluate(on_wall, _run(wall, spec, ray))
+    assert (far.n_full, far.n_empty, far.cdr_f) == (1, 0, 1.0)
+    short = _run(wall, spec, ray.with_reach(3.05))
+    s = evaluate(on_wall, short)
+    assert (s.n_full, s.n_empty, s.cdr_e) == (0, 1, 1.0)  # out of reach: empty, called empty
+    assert evaluate(near, short).cdr_e == 0.0  # within reach: a cell there calls it full
+    assert not truth_full_rays(wall, spec, ray.with_reach(3.95))[0]
+    assert truth_full_rays(wall, spec, ray.with_reach(4.05))[0]

@@ -269,3 +269,17 @@ def test_builtin_scenarios_say_what_their_reference_is():
     assert resolve_scenario("curved-surface").truth.reference == "span"
     for name in ("room", "room-cylinder", "corner-90"):
         assert resolve_scenario(name).truth.reference == "seen"
+
+
+def test_doi_reach_key(tmp_path):
+    def run(doi: str) -> sonarmap.Run:
+        return sonarmap.simulate(load_scenario(write(tmp_path, SHADE + "[doi]\n" + doi)))
+
+    assert np.all(np.isinf(run('kind = "fixed"\n').doi.reach))  # fixed: across the grid
+    assert np.all(run('kind = "fixed"\nreach_m = 2.0\n').doi.reach == 2.0)
+    assert np.all(run('kind = "los"\n').doi.reach == 3.05)  # from a sensor: the light's range
+    assert np.all(np.isinf(run('kind = "los"\nreach_m = "grid"\n').doi.reach))
+    for bad, what in (("reach_m = 0", "must be > 0"), ('reach_m = "far"', "expected a number")):
+        path = write(tmp_path, SHADE + "[doi]\n" + bad + "\n", "bad.toml")
+        with pytest.raises(ScenarioError, match=rf"bad\.toml: doi\.reach_m: {what}"):
+            load_scenario(path)
