@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -229,8 +229,12 @@ def _chain_keys(arcs: ArcSet, spec: GridSpec, step: float) -> IntArray:
     return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
 
-def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[FloatArray, ...]:
-    """Exact bounding box of each arc in cell units: ``(umin, umax, vmin, vmax)``.
+def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[NDArray[Any], ...]:
+    """Exact bounding box of each arc in cell units, and where it turns.
+
+    Returns ``(umin, umax, vmin, vmax, turn_u, turn_v, up_u, up_v)``:
+    ``turn_u`` is True where an extreme of ``x`` lies on the arc (else the arc
+    is monotone in ``x``, rising where ``up_u``), and likewise for ``y``.
 
     The box is spanned by the arc's end points and by those of the curve's four
     extreme points (leftmost, rightmost, lowest, highest) that lie on the arc.
@@ -258,6 +262,8 @@ def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[FloatArray, ...]:
     us = [(p[:, 0] - ox) / res for p in ends]
     vs = [(p[:, 1] - oy) / res for p in ends]
     idx = np.arange(m)
+    turn_u, turn_v = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
+    up_u, up_v = us[1] > us[0], vs[1] > vs[0]
     for k, off in enumerate(offsets):
         p = centre + off
         d = p - arcs.tx_xy
@@ -265,10 +271,15 @@ def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[FloatArray, ...]:
         u, v = (p[:, 0] - ox) / res, (p[:, 1] - oy) / res
         if k < 2:  # an x extreme: only u matters
             us.append(np.where(on, u, us[0]))
+            turn_u |= on
         else:
             vs.append(np.where(on, v, vs[0]))
+            turn_v |= on
     uu, vv = np.stack(us), np.stack(vs)
-    return uu.min(axis=0), uu.max(axis=0), vv.min(axis=0), vv.max(axis=0)
+    return (
+        uu.min(axis=0), uu.max(axis=0), vv.min(axis=0), vv.max(axis=0),
+        turn_u, turn_v, up_u, up_v,
+    )  # fmt: skip
 
 
 def _lines_within(lo: FloatArray, hi: FloatArray, n: int) -> tuple[IntArray, IntArray]:
@@ -301,7 +312,7 @@ def _unit(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     return x / n, y / n
 
 
-def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[FloatArray, ...]) -> IntArray:
+def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...]) -> IntArray:
     """Keys ``arc * size + cell`` of the supercover cells of ``arcs`` (local arc index).
 
     Keys are grouped by arc and ordered along it; an arc that leaves a cell and
@@ -319,7 +330,7 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[FloatArray, ...
     span = arcs.phi_hi - arcs.phi_lo
     cl, sl = np.cos(arcs.phi_lo), np.sin(arcs.phi_lo)
     ch, sh = np.cos(arcs.phi_hi), np.sin(arcs.phi_hi)
-    umin, umax, vmin, vmax = boxes
+    umin, umax, vmin, vmax, turn_u, turn_v, up_u, up_v = boxes
     # Where P(phi) = T + rho(phi) (cos phi, sin phi) meets x = X (d = X - Tx):
     #   (b2 + d fc) cos phi + d fs sin phi = d a,
     # and y = Y (e = Y - Ty):  e fc cos phi + (b2 + e fs) sin phi = e a.
@@ -334,18 +345,29 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[FloatArray, ...
     ca = np.concatenate([b2[xk] + d * fc[xk], e * fc[yk]])
     cb = np.concatenate([d * fs[xk], b2[yk] + e * fs[yk]])
     cc = np.concatenate([d * a[xk], e * a[yk]])
-    with np.errstate(invalid="ignore"):  # NaN where the line misses the curve
-        sq = np.sqrt(ca * ca + cb * cb - cc * cc)
-    acc, bcc, asq, bsq = ca * cc, cb * cc, ca * sq, cb * sq
-    wx = np.concatenate([acc + bsq, acc - bsq])
-    wy = np.concatenate([bcc - asq, bcc + asq])
-    owner = np.concatenate([owner, owner])
+    disc = ca * ca + cb * cb - cc * cc
+    # The first root is where the coordinate rises through the line, the second
+    # where it falls. An arc monotone in x (no extreme of x on it) crosses every
+    # x-line inside its box once, at the root of its sense; others try both.
+    turns = np.concatenate([turn_u[xk], turn_v[yk]])
+    rising = np.concatenate([up_u[xk], up_v[yk]])
+    real = disc >= 0.0
+    one, two = np.flatnonzero(real & ~turns), np.flatnonzero(real & turns)
+    sq = np.sqrt(disc[one])
+    sense = np.where(rising[one], 1.0, -1.0) * sq
+    wx1 = ca[one] * cc[one] + cb[one] * sense
+    wy1 = cb[one] * cc[one] - ca[one] * sense
+    sq = np.sqrt(disc[two])
+    acc, bcc, asq, bsq = ca[two] * cc[two], cb[two] * cc[two], ca[two] * sq, cb[two] * sq
+    wx2 = np.concatenate([acc + bsq, acc - bsq])
+    wy2 = np.concatenate([bcc - asq, bcc + asq])
+    own2 = np.concatenate([owner[two], owner[two]])
     # On the arc: counter-clockwise from phi_lo and clockwise from phi_hi
-    # (span < pi makes the two tests together exact; NaN fails both).
-    on = wy * cl[owner] - wx * sl[owner] >= 0.0
-    on &= wx * sh[owner] - wy * ch[owner] >= 0.0
-    owner = owner[on]
-    wx, wy = _unit(wx[on], wy[on])
+    # (span < pi makes the two tests together exact).
+    on = wy2 * cl[own2] - wx2 * sl[own2] >= 0.0
+    on &= wx2 * sh[own2] - wy2 * ch[own2] >= 0.0
+    owner = np.concatenate([owner[one], own2[on]])
+    wx, wy = _unit(np.concatenate([wx1, wx2[on]]), np.concatenate([wy1, wy2[on]]))
     # Each arc's crossings with its two end points, sorted along the arc by the
     # pseudo-angle p in [0, 2] (monotone in the angle from phi_lo over [0, pi]):
     # arc k's keys are 4k + p, so one sort orders them arc by arc.
@@ -418,7 +440,8 @@ def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
     if len(arcs) == 0:
         return np.zeros(0, dtype=np.int64)
     _check_keys(arcs, spec)
-    umin, umax, vmin, vmax = _arc_boxes(arcs, spec)
+    boxes = _arc_boxes(arcs, spec)
+    umin, umax, vmin, vmax = boxes[:4]
     _, nx = _lines_within(umin, umax, spec.shape[1])
     _, ny = _lines_within(vmin, vmax, spec.shape[0])
     # Chunks of arcs with a bounded number of candidate crossings keep memory flat.
@@ -428,8 +451,8 @@ def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
     parts = []
     for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
         sl = slice(lo, hi)
-        boxes = (umin[sl], umax[sl], vmin[sl], vmax[sl])
-        parts.append(_supercover_chunk(arcs.take(sl), spec, boxes) + lo * spec.size)
+        chunk = tuple(b[sl] for b in boxes)
+        parts.append(_supercover_chunk(arcs.take(sl), spec, chunk) + lo * spec.size)
     return np.concatenate(parts)
 
 
