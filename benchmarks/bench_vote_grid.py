@@ -44,6 +44,16 @@ def timed(fn: Callable[[], Any], repeat: int) -> tuple[float, float, Any]:
     return first, best, out
 
 
+def cpu(fn: Callable[[], Any], repeat: int) -> float:
+    """Best process time of ``repeat`` calls, in seconds (steadier on a shared machine)."""
+    best = math.inf
+    for _ in range(repeat):
+        t = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t)
+    return best
+
+
 def naive_votes(arcs: ArcSet, spec: GridSpec) -> np.ndarray:
     votes = np.zeros(spec.shape, dtype=np.int32)
     flat = votes.reshape(-1)
@@ -131,6 +141,10 @@ def main() -> None:
     assert np.all(svotes >= votes), "the supercover holds every chain cell"
     print(f"  supercover     first {sfirst:.3f} s   best of {args.repeat} {sbest:.3f} s")
     print(f"  ratio supercover / chain (best) = {sbest / best:.2f}; votes cast {int(svotes.sum())}")
+    c_chain = cpu(lambda: vote_grid(arcs, spec, cells="chain"), args.repeat)
+    c_super = cpu(lambda: vote_grid(arcs, spec), args.repeat)
+    print(f"  process time: chain {c_chain:.3f} s, supercover {c_super:.3f} s, "
+          f"ratio {c_super / c_chain:.2f}")  # fmt: skip
     tx = rng.uniform(-2.0, 2.0, (m, 2))
     rx = tx + rng.uniform(-0.3, 0.3, (m, 2))
     ell = ArcSet.from_arrays(
@@ -144,6 +158,10 @@ def main() -> None:
     _, esbest, _ = timed(lambda: vote_grid(ell, spec), args.repeat)
     print(f"vote_grid: {m} elliptical arcs, chain {ebest:.3f} s, supercover {esbest:.3f} s,")
     print(f"  ratio supercover / chain (best) = {esbest / ebest:.2f}")
+    c_chain = cpu(lambda: vote_grid(ell, spec, cells="chain"), args.repeat)
+    c_super = cpu(lambda: vote_grid(ell, spec), args.repeat)
+    print(f"  process time: chain {c_chain:.3f} s, supercover {c_super:.3f} s, "
+          f"ratio {c_super / c_chain:.2f}")  # fmt: skip
 
     n = args.rays
     rays = Rays(origins=rng.uniform(-5.0, 5.0, (n, 2)), angles=rng.uniform(-math.pi, math.pi, n))

@@ -379,7 +379,7 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], .
     s_rel = np.maximum(wy * cl[owner] - wx * sl[owner], 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         p = np.where(c_rel >= 0.0, s_rel / (c_rel + s_rel), 1.0 - c_rel / (s_rel - c_rel))
-    order = np.argsort(owner * 4.0 + p)
+    order = np.argsort(owner * 4.0 + p, kind="stable")  # runs of sorted keys: timsort
     owner, wx, wy = owner[order], wx[order], wy[order]
     # The stretches between consecutive crossings each lie in one cell: the
     # cell of their middle point. Stretches shorter than _ARC_TOL cells go
