@@ -382,8 +382,9 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], .
     order = np.argsort(owner * 4.0 + p, kind="stable")  # runs of sorted keys: timsort
     owner, wx, wy = owner[order], wx[order], wy[order]
     # The stretches between consecutive crossings each lie in one cell: the
-    # cell of their middle point. Stretches shorter than _ARC_TOL cells go
-    # (their length is at most sin(angle) / 0.64 times the speed bound).
+    # cell of their middle point. Stretches shorter than about _ARC_TOL cells go
+    # (measured as sin(angle between their ends) times the speed bound, within
+    # a factor pi / 2 of an upper bound on their length).
     k = owner[:-1]
     w0x, w0y, w1x, w1y = wx[:-1], wy[:-1], wx[1:], wy[1:]
     sin_gap = w0x * w1y - w0y * w1x
