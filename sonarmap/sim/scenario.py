@@ -37,14 +37,21 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
 ``[doi]``
     ``kind`` (``fixed`` | ``wall`` | ``los`` | ``estimated``; default by motion:
     straight -> fixed, rotate -> los, wall-follow -> wall) and
-    ``direction_deg`` (fixed only; default the straight motion's heading).
+    ``direction_deg`` (fixed only; default the straight motion's heading);
+    ``reach_m``, how far each DOI is scored and inspected by DM, in metres, or
+    ``"grid"`` (to the grid edge); default 3.05 m (the structured light's
+    range) for rays from a sensor and the grid edge for ``fixed``.
 ``[truth]``
     What the reference structured light sees (it changes ``run.truth`` only,
     never the readings): ``invisible = [i, ...]``, indices into
     ``environment.surfaces`` of surfaces it does not see (glass, dark
     upholstery); ``slats = [{surface = i, period_m = 0.15, gap_m = 0.075,
     offset_m = 0.0}]``, surfaces seen only on their slat faces (a vertical
-    shade: the light passes between the slats).
+    shade: the light passes between the slats); ``reference`` (``seen`` |
+    ``span``, default ``seen``): the reference profile is what the light saw,
+    gaps included, or on each surface the whole stretch between the first and
+    last point it saw (a profile fitted across the gaps, as the paper's
+    curved-surface reference).
 ``[methods.NAME]``
     Parameters for method ``NAME``, passed on unchanged in ``Run.methods``.
 """
@@ -109,6 +116,10 @@ class Scenario:
         One of :data:`DOI_KINDS`.
     doi_direction : float or None
         Direction of ``fixed`` DOIs, in radians.
+    doi_reach : float or None
+        How far the DOIs are scored, in metres (``inf``: to the grid edge);
+        ``None``: :func:`sonarmap.doi.make_rays`' default for the kind (3.05 m,
+        the reference sensor's range, for rays from a sensor).
     methods : mapping
         ``{method: {key: value}}`` from the ``[methods.NAME]`` tables.
     truth : StructuredLight
@@ -128,6 +139,7 @@ class Scenario:
     grid: GridSpec
     doi_kind: str = "fixed"
     doi_direction: float | None = None
+    doi_reach: float | None = None
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     truth: StructuredLight = field(default_factory=StructuredLight)
     source: str = "<memory>"
@@ -344,6 +356,11 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
             direction = default
     elif doi.has("direction_deg"):
         raise doi.fail("direction_deg", f"only applies to kind = 'fixed', not {doi_kind!r}")
+    reach: float | None = None
+    if doi.raw("reach_m") == "grid":
+        reach = math.inf
+    elif doi.has("reach_m"):
+        reach = doi.number("reach_m", positive=True)
     doi.finish()
     methods = top.sub("methods")
     table: dict[str, dict[str, Any]] = {}
@@ -365,6 +382,7 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
         grid=grid,
         doi_kind=doi_kind,
         doi_direction=direction,
+        doi_reach=reach,
         methods=table,
         truth=light,
         source=source,
@@ -511,8 +529,13 @@ def _truth(t: _Table, env: Environment) -> StructuredLight:
             raise s.fail("gap_m", f"must be < period_m ({period!r}), got {gap!r}")
         slats.append(Slats(surface=index, period=period, gap=gap, offset=s.number("offset_m", 0.0)))
         s.finish()
+    reference = t.raw("reference")
+    if reference is None:
+        reference = "seen"
+    if reference not in ("seen", "span"):
+        raise t.fail("reference", f"expected 'seen' or 'span', got {reference!r}")
     t.finish()
-    return StructuredLight(invisible=invisible, slats=tuple(slats))
+    return StructuredLight(invisible=invisible, slats=tuple(slats), reference=reference)
 
 
 def _noise(t: _Table) -> NoiseModel:
