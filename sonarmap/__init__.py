@@ -23,12 +23,23 @@ from sonarmap.errors import (
     UnknownNameError,
 )
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
+from sonarmap.extractors import Extractor, ExtractorContext, extract
+from sonarmap.features import (
+    Circles,
+    FeatureProvenance,
+    FeatureScores,
+    FeatureSet,
+    Points,
+    Segments,
+    evaluate_features,
+)
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
 from sonarmap.registry import (
+    ExtractorRegistry,
     FormatRegistry,
     MethodRegistry,
     Registries,
@@ -46,6 +57,13 @@ __all__ = [
     "ArcSamples",
     "ArcSet",
     "ArcStats",
+    "Circles",
+    "Extractor",
+    "ExtractorContext",
+    "ExtractorRegistry",
+    "FeatureProvenance",
+    "FeatureScores",
+    "FeatureSet",
     "FormatError",
     "FormatRegistry",
     "GridSpec",
@@ -56,6 +74,7 @@ __all__ = [
     "MethodContext",
     "MethodRegistry",
     "PluginLoadError",
+    "Points",
     "Provenance",
     "RayCells",
     "Rays",
@@ -68,11 +87,11 @@ __all__ = [
     "ScenarioError",
     "ScenarioRegistry",
     "Scores",
+    "Segments",
     "SensorArray",
     "SonarmapError",
     "TransducerModel",
     "UnknownNameError",
-    "__version__",
     "arc_cells",
     "arc_intersections",
     "arcs_from_readings",
@@ -81,6 +100,8 @@ __all__ = [
     "configure",
     "estimated_rays",
     "evaluate",
+    "evaluate_features",
+    "extract",
     "fixed_rays",
     "hookimpl",
     "intersection_graph",
@@ -95,6 +116,7 @@ __all__ = [
     "simulate",
     "vote_grid",
     "wrap_angle",
+    "__version__",
 ]
 
 if TYPE_CHECKING:

@@ -84,6 +84,7 @@ from sonarmap.arcs import DEFAULT_GEOMETRY_RESOLUTION, ArcSet
 from sonarmap.readings import wrap_angle
 
 __all__ = [
+    "ArcGraph",
     "ArcIntersections",
     "IntersectionTable",
     "arc_intersections",
@@ -748,3 +749,85 @@ def intersection_graph(
         if enabled:
             gc.enable()
     return graph
+
+
+class ArcGraph:
+    """A run's arc intersections, built on first use and cached, for feature grouping.
+
+    Methods and extractors receive one ``ArcGraph`` through their context
+    (:class:`sonarmap.extractors.ExtractorContext`), so the intersections of a
+    run are computed once however many consumers ask. ATM and TBF keep working
+    on the vectorised :class:`IntersectionTable` (:meth:`table`), which is far
+    faster than walking graph edges; the ``networkx`` graph (:meth:`graph`) is
+    for grouping arcs by the reflector they share (:meth:`reflector_groups`).
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The arcs.
+
+    Examples
+    --------
+    Three arcs through one point from three positions form one group:
+
+    >>> import numpy as np
+    >>> from sonarmap.arcs import ArcSet
+    >>> c = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, -0.5]])
+    >>> p = np.array([0.5, 1.0])
+    >>> d = p - c
+    >>> mid = np.arctan2(d[:, 1], d[:, 0])
+    >>> arcs = ArcSet.from_arrays(tx_xy=c, path=2 * np.linalg.norm(d, axis=1),
+    ...                           phi_lo=mid - 0.2, phi_hi=mid + 0.2)
+    >>> g = ArcGraph(arcs)
+    >>> [sorted(x.tolist()) for x in g.reflector_groups(min_angle=np.radians(10), agree=0.01)]
+    [[0, 1, 2]]
+    """
+
+    def __init__(self, arcs: ArcSet) -> None:
+        self.arcs = arcs
+        self._table: IntersectionTable | None = None
+        self._graphs: dict[float, nx.Graph] = {}
+
+    def table(self) -> IntersectionTable:
+        """:func:`arc_intersections` of the arcs (computed once)."""
+        if self._table is None:
+            self._table = arc_intersections(self.arcs)
+        return self._table
+
+    def graph(self, min_angle: float = 0.0) -> nx.Graph:
+        """:func:`intersection_graph` at ``min_angle`` (radians; one graph per angle, cached)."""
+        key = float(min_angle)
+        if key not in self._graphs:
+            self._graphs[key] = intersection_graph(self.arcs, table=self.table(), min_angle=key)
+        return self._graphs[key]
+
+    def reflector_groups(
+        self, *, min_angle: float, agree: float, min_size: int = 3
+    ) -> list[IntArray]:
+        """Groups of arcs that cross transversally at one common reflector.
+
+        An edge of :meth:`graph` at ``min_angle`` (the paper's theta_t) is kept
+        when one of its crossing points has at least ``min_size - 2`` other
+        crossing points within ``agree`` metres: the arcs then agree on one
+        reflector rather than merely crossing. The groups are the connected
+        components of the kept edges with at least ``min_size`` arcs, largest
+        first; each is an array of arc indices.
+        """
+        g = self.graph(min_angle)
+        t = self.table()
+        sel = np.flatnonzero(t.angles >= min_angle)
+        if sel.size == 0:
+            return []
+        pts = t.points[sel]
+        tree = shapely.STRtree(shapely.points(pts))
+        q, _ = tree.query(shapely.points(pts), predicate="dwithin", distance=agree)
+        dense = np.bincount(q, minlength=sel.size) - 1 >= max(min_size - 2, 1)
+        keep = nx.Graph()
+        keep.add_edges_from(
+            (a, b) for a, b in zip(t.i[sel][dense].tolist(), t.j[sel][dense].tolist())
+            if g.has_edge(a, b)
+        )
+        groups = [np.array(sorted(c), dtype=np.int64) for c in nx.connected_components(keep)]
+        groups = [x for x in groups if x.size >= min_size]
+        groups.sort(key=lambda x: (-x.size, int(x[0])))
+        return groups

@@ -14,7 +14,12 @@ from typing import TYPE_CHECKING
 import pluggy
 
 if TYPE_CHECKING:
-    from sonarmap.registry import FormatRegistry, MethodRegistry, ScenarioRegistry
+    from sonarmap.registry import (
+        ExtractorRegistry,
+        FormatRegistry,
+        MethodRegistry,
+        ScenarioRegistry,
+    )
 
 __all__ = ["PROJECT", "hookimpl", "hookspec"]
 
@@ -62,4 +67,18 @@ def sonarmap_register_scenarios(scenarios: ScenarioRegistry) -> None:
     scenarios : ScenarioRegistry
         Call ``scenarios.add(scenario)`` for each scenario (an object with a
         ``name`` and a ``description``).
+    """
+
+
+@hookspec
+def sonarmap_register_extractors(extractors: ExtractorRegistry) -> None:
+    """Register feature extractors (walls, corners, edges, cylinders).
+
+    Called once per :func:`sonarmap.load_registries` call, for every plugin.
+
+    Parameters
+    ----------
+    extractors : ExtractorRegistry
+        Call ``extractors.add(extractor)`` for each :class:`~sonarmap.extractors.Extractor`
+        this plugin provides. Names are unique across all plugins.
     """

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib.metadata
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Generic, Protocol, TypeVar
 
 import pluggy
@@ -20,6 +20,7 @@ from sonarmap.errors import PluginLoadError, RegistryError, UnknownNameError
 from sonarmap.hookspecs import PROJECT
 
 __all__ = [
+    "ExtractorRegistry",
     "FormatRegistry",
     "MethodRegistry",
     "Registries",
@@ -133,6 +134,13 @@ class ScenarioRegistry(Registry[Any]):
         super().__init__("scenario")
 
 
+class ExtractorRegistry(Registry[Any]):
+    """Registry of feature extractors (:class:`sonarmap.extractors.Extractor`)."""
+
+    def __init__(self) -> None:
+        super().__init__("extractor")
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Registries:
     """Everything the installed plugins provide."""
@@ -141,6 +149,7 @@ class Registries:
     formats: FormatRegistry
     scenarios: ScenarioRegistry
     plugins: tuple[str, ...]
+    extractors: ExtractorRegistry = field(default_factory=ExtractorRegistry)
 
 
 def plugin_manager(
@@ -206,7 +215,7 @@ def plugin_manager(
 
 
 def load_registries(pm: pluggy.PluginManager | None = None) -> Registries:
-    """Ask every plugin to register its methods, formats and scenarios.
+    """Ask every plugin to register its methods, formats, scenarios and extractors.
 
     Parameters
     ----------
@@ -222,10 +231,12 @@ def load_registries(pm: pluggy.PluginManager | None = None) -> Registries:
     """
     pm = pm or plugin_manager()
     methods, formats, scenarios = MethodRegistry(), FormatRegistry(), ScenarioRegistry()
+    extractors = ExtractorRegistry()
     calls: tuple[tuple[str, str, Registry[Any]], ...] = (
         ("sonarmap_register_methods", "methods", methods),
         ("sonarmap_register_formats", "formats", formats),
         ("sonarmap_register_scenarios", "scenarios", scenarios),
+        ("sonarmap_register_extractors", "extractors", extractors),
     )
     for hook, arg, registry in calls:
         # Call each implementation ourselves (in registration order) so that a
@@ -245,5 +256,9 @@ def load_registries(pm: pluggy.PluginManager | None = None) -> Registries:
                 registry._current_provider = "<direct>"
     names = [pm.get_name(p) or repr(p) for p in pm.get_plugins()]
     return Registries(
-        methods=methods, formats=formats, scenarios=scenarios, plugins=tuple(sorted(names))
+        methods=methods,
+        formats=formats,
+        scenarios=scenarios,
+        plugins=tuple(sorted(names)),
+        extractors=extractors,
     )

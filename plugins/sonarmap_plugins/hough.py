@@ -1,0 +1,457 @@
+"""hough: the arc-based Hough transform for sonar (Tardós, Neira, Newman & Leonard,
+"Robust mapping and localization in indoor environments using sonar data",
+IJRR 21(4), 2002).
+
+A specular echo off a wall means the wall is tangent to the echo's arc, so
+every arc votes, in a line space ``(alpha, rho)``, for each line tangent to it
+inside its beam: at polar angle ``phi`` of the arc the tangent line has the
+curve's outward normal ``n`` and ``rho = P(phi) . n`` (for a circle
+``n = (cos phi, sin phi)`` and ``rho = s . n + r``; an ellipse of a bistatic
+reading likewise, with ``n`` the gradient of ``|P - T| + |P - R|``). An edge or a
+corner lies *on* the arc, so the arcs left over once the walls are taken also
+vote for points along themselves; a cylinder of radius ``R`` has its centre at
+``P + R n``, so the same vote, dilated by a set of radii, finds cylinders
+(a point is the case ``R = 0``).
+
+Peaks are taken greedily, the largest first. A peak's support is every
+remaining arc consistent with it (tangency residual, or range residual, within
+``gate``, and the tangent point or the target inside the beam); it is accepted
+only when that support comes from at least ``min_poses`` distinct sensor
+positions spanning ``min_baseline`` ("perceptual grouping": one position
+cannot fix where on the arc the reflector is). The feature is then refined by
+least squares on its support (:mod:`sonarmap.fitting`: one tangency constraint
+per arc for a line, one range constraint per arc for a point or a circle),
+which gives its covariance; the support is re-gathered around the refined
+estimate and the arcs are removed before the next peak. A point peak is also
+fitted as a circle; it becomes a cylinder when the fitted radius is at least
+``min_radius`` and three standard deviations. Segment end points are the
+extreme tangent points of the support; point subtypes come from the segments
+that end at them (:func:`sonarmap.fitting.point_subtypes`).
+
+Everything is vectorised over arcs and samples: each vote space is one
+``numpy.unique``/``bincount`` per peak over at most a few hundred thousand votes.
+Registered as ``hough = "sonarmap_plugins.hough"``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sonarmap as sm
+from sonarmap.arcs import ArcSet
+from sonarmap.extractors import ExtractorContext
+from sonarmap.features import Circles, FeatureProvenance, FeatureSet, Points, Segments
+from sonarmap.fitting import (
+    Fit,
+    fit_circle_to_arcs,
+    fit_line_to_arcs,
+    fit_point_to_arcs,
+    in_beam,
+    line_tangency,
+    point_subtypes,
+)
+from sonarmap.methods import ConfigError
+from sonarmap.registry import ExtractorRegistry
+
+__all__ = ["Hough", "HoughConfig"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: 99.9 % quantile of chi-square with 1 degree of freedom (the cylinder-vs-point test).
+_F_CRIT = 10.83
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HoughConfig:
+    """Parameters of the hough extractor.
+
+    Attributes
+    ----------
+    alpha_step : float, default 1 degree
+        Cell size of the line space in normal angle, in radians.
+    rho_step : float, default 0.02
+        Cell size of the line space in distance, in metres.
+    xy_step : float, default 0.03
+        Cell size of the point and cylinder space, in metres.
+    radii : float, default 0.5
+        Largest cylinder radius searched, in metres (0 searches points only).
+    radius_step : float, default 0.025
+        Step of the radii searched, in metres.
+    min_radius : float, default 0.04
+        Smallest radius a cylinder may have; below it a point peak stays a point.
+    gate : float, default 0.03
+        Largest residual (tangency or range) of a supporting arc, in metres.
+    beam_slack : float, default 3 degrees
+        How far outside its beam a supporting arc's tangent point or target may
+        lie, in radians.
+    min_votes : int, default 5
+        Fewest supporting arcs of a feature.
+    min_poses : int, default 3
+        Fewest distinct sensor positions (``pose_spacing`` apart) among the support.
+    pose_spacing : float, default 0.02
+        Sensor positions closer than this count as one, in metres.
+    min_baseline : float, default 0.15
+        Smallest extent of the supporting sensor positions, in metres.
+    min_length : float, default 0.2
+        Shortest segment kept, in metres.
+    range_sigma : float, default 0.005
+        Smallest range noise assumed for the covariances, in metres.
+    corner_gap : float, default 0.05
+        Segments whose lines pass this close to a point decide its subtype, in metres.
+    corner_reach : float, default 1.2
+        ... when they end at most this far from it, in metres
+        (:func:`sonarmap.fitting.point_subtypes`).
+    max_features : int, default 200
+        Most peaks examined in each vote space.
+    """
+
+    alpha_step: float = math.radians(1.0)
+    rho_step: float = 0.02
+    xy_step: float = 0.03
+    radii: float = 0.5
+    radius_step: float = 0.025
+    min_radius: float = 0.04
+    gate: float = 0.03
+    beam_slack: float = math.radians(3.0)
+    min_votes: int = 5
+    min_poses: int = 3
+    pose_spacing: float = 0.02
+    min_baseline: float = 0.15
+    min_length: float = 0.2
+    range_sigma: float = 0.005
+    corner_gap: float = 0.05
+    corner_reach: float = 1.2
+    max_features: int = 200
+
+    def __post_init__(self) -> None:
+        for name in ("alpha_step", "rho_step", "xy_step", "radius_step", "gate", "pose_spacing"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"hough: {name} must be a positive number, got {v!r}")
+        for name in ("radii", "min_radius", "beam_slack", "min_baseline", "min_length"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"hough: {name} must be a number >= 0, got {v!r}")
+        for name in ("min_votes", "min_poses", "max_features"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"hough: {name} must be at least 1")
+
+
+def _distinct_positions(xy: FloatArray, spacing: float) -> int:
+    return int(np.unique(np.floor(xy / spacing).astype(np.int64), axis=0).shape[0])
+
+
+def _baseline(xy: FloatArray) -> float:
+    if len(xy) < 2:
+        return 0.0
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    return float(np.linalg.norm(hi - lo))
+
+
+def _grouped(arcs: ArcSet, idx: IntArray, config: HoughConfig) -> bool:
+    xy = arcs.tx_xy[idx]
+    return (
+        len(idx) >= config.min_votes
+        and _distinct_positions(xy, config.pose_spacing) >= config.min_poses
+        and _baseline(xy) >= config.min_baseline
+    )
+
+
+def _samples(arcs: ArcSet, step: float) -> tuple[IntArray, FloatArray]:
+    """Arc index and polar angle of samples at most ``step`` radians apart across each beam."""
+    width = arcs.phi_hi - arcs.phi_lo
+    k = np.ceil(width / step).astype(np.int64) + 1
+    arc = np.repeat(np.arange(len(arcs)), k)
+    first = np.repeat(np.cumsum(k) - k, k)
+    j = np.arange(arc.shape[0]) - first
+    phi = arcs.phi_lo[arc] + width[arc] * j / np.maximum(k[arc] - 1, 1)
+    return arc, phi
+
+
+def _outward_normals(arcs: ArcSet, arc: IntArray, phi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Curve points and their outward unit normals (gradient of |P - T| + |P - R|)."""
+    p = arcs.points_at(phi, arc)
+    dt = p - arcs.tx_xy[arc]
+    dr = p - arcs.rx_xy[arc]
+    g = dt / np.linalg.norm(dt, axis=1, keepdims=True)
+    g = g + dr / np.maximum(np.linalg.norm(dr, axis=1, keepdims=True), 1e-12)
+    # a circle's receiver is its transmitter: dr == dt, the sum is twice the radial direction
+    n = g / np.linalg.norm(g, axis=1, keepdims=True)
+    return p, n
+
+
+class _Votes:
+    """Distinct (arc, cell) votes with a running count per cell."""
+
+    def __init__(self, arc: IntArray, cell: IntArray) -> None:
+        key = np.unique(np.column_stack([arc, cell]), axis=0) if arc.size else np.zeros((0, 2))
+        self.arc = key[:, 0].astype(np.int64)
+        self.cell = key[:, 1].astype(np.int64)
+        self.cells, inverse = np.unique(self.cell, return_inverse=True)
+        self.inv = inverse.reshape(-1)
+        self.count = np.bincount(self.inv, minlength=self.cells.shape[0]).astype(np.int64)
+
+    def best(self) -> tuple[int, int]:
+        """(cell, votes) of the fullest cell."""
+        if self.count.size == 0:
+            return -1, 0
+        k = int(np.argmax(self.count))
+        return int(self.cells[k]), int(self.count[k])
+
+    def drop_cell(self, cell: int) -> None:
+        k = int(np.searchsorted(self.cells, cell))
+        self.count[k] = 0
+
+    def remove(self, arcs_removed: NDArray[np.bool_]) -> None:
+        gone = arcs_removed[self.arc]
+        np.subtract.at(self.count, self.inv[gone], 1)
+        self.arc[gone] = -1  # counted out; never removed twice
+
+
+class Hough:
+    """Walls, edges, corners and cylinders by the arc-based Hough transform (Tardós et al. 2002)."""
+
+    name = "hough"
+    input = "arcs"
+
+    def default_config(self) -> HoughConfig:
+        return HoughConfig()
+
+    def extract(
+        self, arcs: ArcSet, config: HoughConfig, /, *, context: ExtractorContext
+    ) -> FeatureSet:
+        """Features of ``arcs``: segments, then points and circles from the arcs left."""
+        used = np.zeros(len(arcs), dtype=bool)
+        segs = self._lines(arcs, config, used)
+        pts, circ = self._points(arcs, config, used)
+        a = np.array([s[0] for s in segs]).reshape(-1, 2)
+        b = np.array([s[1] for s in segs]).reshape(-1, 2)
+        source = arcs.source
+        support_of = (lambda idx: source[idx]) if np.all(source >= 0) else (lambda idx: idx)
+        segments = (
+            Segments(
+                a=a,
+                b=b,
+                alpha=[s[2].x[0] for s in segs],
+                rho=[s[2].x[1] for s in segs],
+                cov=np.array([s[2].cov for s in segs]),
+                support=[support_of(s[3]) for s in segs],
+            )
+            if segs
+            else Segments.empty()
+        )
+        if pts:
+            xy = np.array([p[0].x for p in pts])
+            observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts])
+            sub = point_subtypes(xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach)
+            points = Points(
+                xy=xy,
+                subtype=sub,
+                cov=np.array([p[0].cov for p in pts]),
+                support=[support_of(p[1]) for p in pts],
+            )
+        else:
+            points = Points.empty()
+        circles = (
+            Circles(
+                center=np.array([c[0].x[:2] for c in circ]),
+                radius=np.array([c[0].x[2] for c in circ]),
+                cov=np.array([c[0].cov for c in circ]),
+                support=[support_of(c[1]) for c in circ],
+            )
+            if circ
+            else Circles.empty()
+        )
+        prov = FeatureProvenance(
+            extractor=self.name,
+            params=sm.Provenance.of(self.name, config).params,
+            source="arcs",
+            support="readings" if np.all(source >= 0) else "none",
+        )
+        return FeatureSet(provenance=prov, segments=segments, points=points, circles=circles)
+
+    # ------------------------------------------------------------------ lines
+    def _lines(
+        self, arcs: ArcSet, config: HoughConfig, used: NDArray[np.bool_]
+    ) -> list[tuple[FloatArray, FloatArray, Fit, IntArray]]:
+        if len(arcs) == 0:
+            return []
+        arc, phi = _samples(arcs, config.alpha_step / 2)
+        p, n = _outward_normals(arcs, arc, phi)
+        rho = np.einsum("kd,kd->k", p, n)
+        alpha = np.arctan2(n[:, 1], n[:, 0])
+        flip = rho < 0
+        alpha = np.where(flip, alpha + math.pi, alpha)
+        rho = np.abs(rho)
+        alpha = np.mod(alpha + math.pi, 2 * math.pi) - math.pi
+        n_alpha = int(math.ceil(2 * math.pi / config.alpha_step))
+        ia = np.minimum(((alpha + math.pi) / config.alpha_step).astype(np.int64), n_alpha - 1)
+        ir = (rho / config.rho_step).astype(np.int64)
+        votes = _Votes(arc, ir * n_alpha + ia)
+        out = []
+        for _ in range(config.max_features):
+            cell, count = votes.best()
+            if count < config.min_votes:
+                break
+            votes.drop_cell(cell)
+            a0 = (cell % n_alpha + 0.5) * config.alpha_step - math.pi
+            r0 = (cell // n_alpha + 0.5) * config.rho_step
+            free = np.flatnonzero(~used)
+            fit, support = self._refine_line(arcs, free, a0, r0, config)
+            if fit is None or not _grouped(arcs, support, config):
+                continue
+            _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
+            # physical model choice: arcs through one point (an edge or a corner) are also
+            # nearly tangent to a line through it; leave them to the point stage when a
+            # point explains them at least as well (same number of parameters: compare RSS)
+            pfit = fit_point_to_arcs(arcs, support, tan.mean(axis=0), sigma=config.range_sigma)
+            if float(pfit.residuals @ pfit.residuals) <= float(fit.residuals @ fit.residuals):
+                continue
+            t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
+            nrm = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
+            t = tan @ t_dir
+            lo, hi = float(t.min()), float(t.max())
+            if hi - lo < config.min_length:
+                continue
+            foot = nrm * fit.x[1]
+            used[support] = True
+            gone = np.zeros(len(arcs), dtype=bool)
+            gone[support] = True
+            votes.remove(gone)
+            out.append((foot + lo * t_dir, foot + hi * t_dir, fit, support))
+        return out
+
+    def _refine_line(
+        self, arcs: ArcSet, free: IntArray, a0: float, r0: float, config: HoughConfig
+    ) -> tuple[Fit | None, IntArray]:
+        alpha, rho = a0, r0
+        gate = config.gate + config.rho_step
+        support = free[:0]
+        fit = None
+        for _ in range(3):
+            res, tan, _ = line_tangency(arcs, free, alpha, rho)
+            ok = (np.abs(res) <= gate) & in_beam(arcs, free, tan, config.beam_slack)
+            support = free[ok]
+            if len(support) < max(config.min_votes, 3):
+                return None, support
+            fit = fit_line_to_arcs(arcs, support, alpha, rho, sigma=config.range_sigma)
+            alpha, rho = float(fit.x[0]), float(fit.x[1])
+            gate = config.gate
+        return fit, support
+
+    # ------------------------------------------------------------------ points and circles
+    def _points(
+        self, arcs: ArcSet, config: HoughConfig, used: NDArray[np.bool_]
+    ) -> tuple[list[tuple[Fit, IntArray]], list[tuple[Fit, IntArray]]]:
+        free = np.flatnonzero(~used)
+        if free.size == 0:
+            return [], []
+        sub = arcs.take(free)
+        radius_steps = int(math.floor(config.radii / config.radius_step + 1e-9))
+        radii = np.concatenate(
+            [[0.0], config.radius_step * np.arange(1, radius_steps + 1)]
+        )
+        radii = radii[(radii == 0) | (radii >= config.min_radius - config.radius_step / 2)]
+        mean_r = float(np.mean(sub.semi_major))
+        arc, phi = _samples(sub, config.xy_step / 2 / max(mean_r, 0.1))
+        p, n = _outward_normals(sub, arc, phi)
+        nr = radii.shape[0]
+        centres = (p[:, None, :] + radii[None, :, None] * n[:, None, :]).reshape(-1, 2)
+        ir = np.tile(np.arange(nr), p.shape[0])
+        arc_all = np.repeat(free[arc], nr)
+        ij = np.floor(centres / config.xy_step).astype(np.int64)
+        ij -= ij.min(axis=0)
+        width = int(ij[:, 0].max()) + 1
+        height = int(ij[:, 1].max()) + 1
+        cell = (ij[:, 1] * width + ij[:, 0]) * nr + ir
+        origin = np.floor(centres.min(axis=0) / config.xy_step) * config.xy_step
+        votes = _Votes(arc_all, cell)
+        del height
+        points: list[tuple[Fit, IntArray]] = []
+        circles: list[tuple[Fit, IntArray]] = []
+        for _ in range(config.max_features):
+            c, count = votes.best()
+            if count < config.min_votes:
+                break
+            votes.drop_cell(c)
+            k_r, rest = c % nr, c // nr
+            xy0 = origin + (np.array([rest % width, rest // width]) + 0.5) * config.xy_step
+            free = np.flatnonzero(~used)
+            found = self._refine_point(arcs, free, xy0, float(radii[k_r]), config)
+            if found is None:
+                continue
+            fit, support, is_circle = found
+            if not _grouped(arcs, support, config):
+                continue
+            used[support] = True
+            gone = np.zeros(len(arcs), dtype=bool)
+            gone[support] = True
+            votes.remove(gone)
+            (circles if is_circle else points).append((fit, support))
+        return points, circles
+
+    def _support_point(
+        self, arcs: ArcSet, free: IntArray, xy: FloatArray, radius: float, gate: float, slack: float
+    ) -> IntArray:
+        d = np.linalg.norm(arcs.tx_xy[free] - xy, axis=1) + np.linalg.norm(
+            arcs.rx_xy[free] - xy, axis=1
+        )
+        res = d / 2 - radius - arcs.semi_major[free]
+        # the bearing to the surface point nearest the transmitter: towards the centre
+        ok = (np.abs(res) <= gate) & in_beam(arcs, free, np.broadcast_to(xy, (len(free), 2)), slack)
+        return free[ok]
+
+    def _refine_point(
+        self, arcs: ArcSet, free: IntArray, xy0: FloatArray, r0: float, config: HoughConfig
+    ) -> tuple[Fit, IntArray, bool] | None:
+        gate0 = config.gate + config.xy_step
+        slack = config.beam_slack + (math.atan2(r0, 0.3) if r0 > 0 else 0.0)
+        support = self._support_point(arcs, free, xy0, r0, gate0, slack)
+        if len(support) < max(config.min_votes, 3):
+            return None
+        if r0 > 0:
+            fit = fit_circle_to_arcs(arcs, support, xy0, r0, sigma=config.range_sigma)
+            for _ in range(2):
+                support = self._support_point(arcs, free, fit.x[:2], float(fit.x[2]), config.gate, slack)
+                if len(support) < max(config.min_votes, 3):
+                    return None
+                fit = fit_circle_to_arcs(
+                    arcs, support, fit.x[:2], float(fit.x[2]), sigma=config.range_sigma
+                )
+            r, sr = float(fit.x[2]), math.sqrt(max(float(fit.cov[2, 2]), 0.0))
+            plausible = (
+                config.min_radius <= r <= config.radii + config.radius_step
+                and r >= 3 * sr
+                and float(np.linalg.norm(fit.x[:2] - xy0)) <= r0 + 3 * config.xy_step
+                and bool(np.all(np.isfinite(fit.cov)))
+            )
+            if plausible:
+                # nested models: a cylinder must explain its arcs significantly better
+                # than a point (F-test on the radius, 99.9 %: chi-square(1) = 10.83)
+                pfit = fit_point_to_arcs(arcs, support, fit.x[:2], sigma=config.range_sigma)
+                rss_c = float(fit.residuals @ fit.residuals)
+                rss_p = float(pfit.residuals @ pfit.residuals)
+                dof = max(len(support) - 3, 1)
+                if (rss_p - rss_c) / max(rss_c / dof, config.range_sigma**2) >= _F_CRIT:
+                    return fit, support, True
+            xy0 = fit.x[:2] + 0.0
+            r0 = 0.0
+        pfit = fit_point_to_arcs(arcs, support, xy0, sigma=config.range_sigma)
+        for _ in range(2):
+            support = self._support_point(arcs, free, pfit.x, 0.0, config.gate, config.beam_slack)
+            if len(support) < max(config.min_votes, 3):
+                return None
+            pfit = fit_point_to_arcs(arcs, support, pfit.x, sigma=config.range_sigma)
+        if not np.all(np.isfinite(pfit.cov)):
+            return None
+        return pfit, support, False
+
+
+@sm.hookimpl
+def sonarmap_register_extractors(extractors: ExtractorRegistry) -> None:
+    extractors.add(Hough())
