@@ -61,6 +61,8 @@ def _listing(kind: str) -> Callable[[argparse.Namespace], int]:
             row["description"] = doc.splitlines()[0] if doc else ""
             if kind == "methods":
                 row["kind"] = item.kind
+            if kind == "extractors":
+                row["input"] = item.input
             if kind == "formats":
                 row["suffixes"] = list(item.suffixes)
                 row["kinds"] = list(item.kinds)
@@ -147,7 +149,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         f"{len(run.doi)} {run.doi.kind} DOI rays",
         file=sys.stderr,
     )
-    _write_json_or_table(args, results)
+    if getattr(args, "features", False):
+        _compare_features(args, reg, run, arcs, results)
+    else:
+        _write_json_or_table(args, results)
     if args.figure:
         from sonarmap.plot import save_compare_figure
 
@@ -155,6 +160,65 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         save_compare_figure(args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps)
         print(f"wrote {args.figure}", file=sys.stderr)
     return 0
+
+
+def _compare_features(args: argparse.Namespace, reg: Registries, run: Any, arcs: Any, results: Any) -> None:
+    """``compare --features``: the maps' table, then one row per extractor and source."""
+    import time
+
+    from sonarmap.compare import format_table, results_to_json
+    from sonarmap.extractors import ExtractorContext, run_extractor
+    from sonarmap.features import evaluate_features
+
+    context = ExtractorContext.of(arcs=arcs, readings=run.readings, spec=run.grid)
+    rows = []
+    for name in reg.extractors.names():
+        ex = reg.extractors[name]
+        sources = [("arcs", arcs)] if ex.input == "arcs" else [(r.method, r.map) for r in results]
+        for label, data in sources:
+            t0 = time.process_time()
+            fs = run_extractor(ex, data, context=context)
+            cpu = time.process_time() - t0
+            scores = evaluate_features(fs, run) if run.environment is not None else None
+            rows.append(
+                {
+                    "extractor": name,
+                    "source": label,
+                    "counts": fs.counts(),
+                    "cpu_s": cpu,
+                    "scores": None if scores is None else scores.to_json(),
+                }
+            )
+    if args.json:
+        _print_json({"maps": results_to_json(results), "features": rows})
+        return
+    print(format_table(results))
+    print()
+
+    def f(v: Any, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    print(
+        f"{'extractor':<10} {'source':<8} {'seg P/R':>9} {'orient':>6} {'offset':>6} "
+        f"{'corner P/R':>10} {'edge P/R':>9} {'circle':>6} {'cpu_s':>6}"
+    )
+    for r in rows:
+        k = {row["kind"]: row for row in r["scores"] or []}
+
+        def pr(kind: str) -> str:
+            row = k.get(kind)
+            if row is None:
+                return "-"
+            return f"{f(row['precision'], '.2f')}/{f(row['recall'], '.2f')}"
+
+        seg = k.get("segment", {})
+        circ = k.get("circle", {})
+        print(
+            f"{r['extractor']:<10} {r['source']:<8} {pr('segment'):>9} "
+            f"{f(seg.get('orientation_deg'), '.2f'):>6} {f(seg.get('offset_cm'), '.2f'):>6} "
+            f"{pr('corner'):>10} {pr('edge'):>9} {f(circ.get('position_cm'), '.1f'):>6} "
+            f"{r['cpu_s']:>6.3f}"
+        )
 
 
 def _short(overrides: Any) -> str:
@@ -181,6 +245,11 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
     p.add_argument("--seed", type=int, help="simulation seed (overrides the scenario's)")
     p.add_argument("--repeats", type=int, default=3, help="builds per method for the CPU time")
+    p.add_argument(
+        "--features",
+        action="store_true",
+        help="also run every feature extractor (map extractors on every map) and score them",
+    )
     p.set_defaults(func=_cmd_compare)
 
 
@@ -416,6 +485,96 @@ def _add_simulate(sub: Any) -> None:
     p.set_defaults(func=_cmd_simulate)
 
 
+def _cmd_features(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sonarmap.extractors import extract
+    from sonarmap.features import evaluate_features, features_to_geojson, write_features
+    from sonarmap.methods import ConfigError, parse_assignments
+
+    reg = _registries()
+    extractor = reg.extractors[args.extractor]
+    if args.output:
+        from sonarmap.features import _kind_of_path
+
+        _kind_of_path(Path(args.output))  # an unknown suffix fails before any work
+    if extractor.input == "map" and not args.from_map:
+        raise ConfigError(
+            f"extractor {extractor.name!r} works on a map: give --from-map METHOD "
+            "(see 'sonarmap methods')"
+        )
+    if extractor.input == "arcs" and args.from_map:
+        raise ConfigError(f"extractor {extractor.name!r} works on arcs; drop --from-map")
+    if args.from_map:
+        reg.methods[args.from_map]
+    params = parse_assignments(args.set)
+    run = _load_run(args.run)
+    fs = extract(run, extractor, from_map=args.from_map, registries=reg, **params)
+    scores = None
+    if run.environment is not None:
+        scores = evaluate_features(fs, run)
+    if args.output:
+        write_features(fs, args.output)
+    counts = ", ".join(f"{v} {k}s" for k, v in fs.counts().items())
+    print(
+        f"{run.name}: {extractor.name}: {counts}" + (f" -> {args.output}" if args.output else ""),
+        file=sys.stderr,
+    )
+    if args.json:
+        _print_json(
+            {
+                "features": features_to_geojson(fs),
+                "scores": None if scores is None else scores.to_json(),
+            }
+        )
+    elif scores is not None:
+        print(_features_table(scores))
+    return 0
+
+
+def _features_table(scores: Any) -> str:
+    def f(v: Any, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    lines = [
+        f"{'kind':<8} {'true':>4} {'found':>5} {'prec':>5} {'recall':>6} {'orient':>7} "
+        f"{'offset':>7} {'endpt':>7} {'pos':>7} {'radius':>7} {'NEES':>8}",
+        f"{'':<8} {'':>4} {'':>5} {'':>5} {'':>6} {'deg':>7} {'cm':>7} {'cm':>7} {'cm':>7} "
+        f"{'cm':>7} {'':>8}",
+    ]
+    for row in scores.to_json():
+        lines.append(
+            f"{row['kind']:<8} {row['n_true']:>4} {row['n_found']:>5} "
+            f"{f(row['precision'], '.2f'):>5} {f(row['recall'], '.2f'):>6} "
+            f"{f(row.get('orientation_deg'), '.2f'):>7} {f(row.get('offset_cm'), '.2f'):>7} "
+            f"{f(row.get('endpoint_cm'), '.1f'):>7} {f(row.get('position_cm'), '.2f'):>7} "
+            f"{f(row.get('radius_cm'), '.2f'):>7} {f(row['nees'], '.2f'):>8}"
+        )
+    return "\n".join(lines)
+
+
+def _add_features(sub: Any) -> None:
+    p = sub.add_parser(
+        "features",
+        help="extract walls, corners, edges and cylinders from a run",
+        description="Extract geometric features (segments, points, circles) from a run with a "
+        "registered extractor and, when the run has an environment, score them against it.",
+        epilog="examples:\n  sonarmap features room\n"
+        "  sonarmap features room-cylinder -o features.geojson --json\n"
+        "  sonarmap features room --extractor fit --from-map dm -o walls.csv",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("run", metavar="RUN|SCENARIO", help="run file, scenario TOML or scenario name")
+    p.add_argument("--extractor", default="hough", help="extractor name (default: hough)")
+    p.add_argument("--from-map", metavar="METHOD", help="method whose map a map extractor uses")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="extractor parameter")
+    p.add_argument(
+        "-o", "--output", help="write the features (.geojson, .csv or native .features.npz)"
+    )
+    p.add_argument("--json", action="store_true", help="print features and scores as JSON")
+    p.set_defaults(func=_cmd_features)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = _Parser(
@@ -431,6 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("methods", "list installed map-building methods"),
         ("formats", "list installed file formats"),
         ("scenarios", "list built-in and plugin scenarios"),
+        ("extractors", "list installed feature extractors"),
     ):
         p = sub.add_parser(kind, help=help_, description=help_)
         p.add_argument("--json", action="store_true", help="print JSON to stdout")
@@ -443,6 +603,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_map(sub)
     _add_evaluate(sub)
     _add_plot(sub)
+    _add_features(sub)
     return parser
 
 

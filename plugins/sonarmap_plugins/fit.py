@@ -1,0 +1,328 @@
+"""fit: walls, corners and cylinders fitted to any map's points.
+
+For maps of points (DM, ATM, TBF, VT... ; a grid map gives its occupied cell
+centres) the usual line extractor on *unordered* points is RANSAC followed by
+total least squares (Nguyen et al., "A comparison of line extraction
+algorithms using 2D laser rangefinder", IROS 2005, rank split-and-merge first
+on *ordered* scans, which a map is not). Each round draws ``hypotheses``
+point pairs at once (seeded with ``context.seed``), keeps the line with most
+points within ``tol``, refits it by total least squares
+(:func:`sonarmap.fitting.tls_line`, which gives the ``(alpha, rho)``
+covariance), re-selects its inliers and splits them where consecutive points
+along the line are more than ``max_gap`` apart; every piece with at least
+``min_points`` points and ``min_length`` metres becomes a segment (end points:
+the extreme projections of its points) and its points are removed.
+
+Corners and edges are where two segments meet: two segments whose directions
+differ by at least ``min_corner_angle`` and whose lines cross within ``join``
+of an end of each give a vertex at the crossing, with the covariance
+propagated from both lines; it is a ``corner`` when the nearest robot position
+(``context.readings``) is inside the angle smaller than 180 degrees, an
+``edge`` otherwise (``unknown`` without readings). Circles: RANSAC on triples
+of the points left, refined by the geometric fit
+(:func:`sonarmap.fitting.circle_fit`); radii within ``[min_radius,
+max_radius]``. A map's landmarks (TBF's tracked edges) become ``edge`` points
+(:meth:`sonarmap.features.Points.from_landmarks`). numpy only: every round is
+one vectorised inlier count over all hypotheses and points.
+Registered as ``fit = "sonarmap_plugins.fit"``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+import sonarmap as sm
+from sonarmap.extractors import ExtractorContext
+from sonarmap.features import (
+    POINT_SUBTYPES,
+    Circles,
+    FeatureProvenance,
+    FeatureSet,
+    Points,
+    Segments,
+)
+from sonarmap.fitting import Fit as LSFit
+from sonarmap.fitting import circle_fit, tls_line
+from sonarmap.maps import Map
+from sonarmap.methods import ConfigError
+from sonarmap.registry import ExtractorRegistry
+
+__all__ = ["FitConfig", "MapFit"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FitConfig:
+    """Parameters of the fit extractor.
+
+    Attributes
+    ----------
+    tol : float, default 0.02
+        Largest distance of an inlier from a line or circle, in metres.
+    max_gap : float, default 0.25
+        Inliers further apart than this along a line split it, in metres.
+    min_points : int, default 15
+        Fewest points of a segment or circle.
+    min_length : float, default 0.3
+        Shortest segment, in metres.
+    hypotheses : int, default 400
+        Point pairs (triples for circles) drawn per RANSAC round.
+    join : float, default 1.2
+        Two segments meet when their lines cross within this of an end of each, in metres.
+    min_corner_angle : float, default 30 degrees
+        Smallest angle between two segments that meet at a vertex, in radians.
+    circles : bool, default True
+        Look for circles in the points no segment took.
+    min_radius, max_radius : float, default 0.04, 0.5
+        Radii a circle may have, in metres.
+    point_sigma : float, default 0.005
+        Smallest position noise of a map point assumed for the covariances, in metres.
+    """
+
+    tol: float = 0.02
+    max_gap: float = 0.25
+    min_points: int = 15
+    min_length: float = 0.3
+    hypotheses: int = 400
+    join: float = 1.2
+    min_corner_angle: float = math.radians(30.0)
+    circles: bool = True
+    min_radius: float = 0.04
+    max_radius: float = 0.5
+    point_sigma: float = 0.005
+
+    def __post_init__(self) -> None:
+        for name in ("tol", "max_gap", "join", "point_sigma", "max_radius"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"fit: {name} must be a positive number, got {v!r}")
+        if self.min_points < 3 or self.hypotheses < 1:
+            raise ConfigError("fit: min_points must be >= 3 and hypotheses >= 1")
+
+
+def _segments(
+    p: FloatArray, config: FitConfig, rng: np.random.Generator
+) -> tuple[list[tuple[FloatArray, FloatArray, LSFit, IntArray]], NDArray[np.bool_]]:
+    left = np.ones(len(p), dtype=bool)
+    out = []
+    while left.sum() >= config.min_points:
+        idx = np.flatnonzero(left)
+        q = p[idx]
+        i = rng.integers(0, len(q), config.hypotheses)
+        j = rng.integers(0, len(q), config.hypotheses)
+        d = q[j] - q[i]
+        norm = np.linalg.norm(d, axis=1)
+        ok = norm > config.tol
+        if not ok.any():
+            break
+        n = np.column_stack([-d[ok, 1], d[ok, 0]]) / norm[ok, None]
+        rho = np.einsum("hd,hd->h", q[i[ok]], n)
+        counts = (np.abs(q @ n.T - rho[None, :]) <= config.tol).sum(axis=0)
+        best = int(np.argmax(counts))
+        if counts[best] < config.min_points:
+            break
+        inl = np.abs(q @ n[best] - rho[best]) <= config.tol
+        fit = tls_line(q[inl], sigma=config.point_sigma)
+        for _ in range(2):
+            nn = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
+            inl = np.abs(q @ nn - fit.x[1]) <= config.tol
+            if inl.sum() < 3:
+                break
+            fit = tls_line(q[inl], sigma=config.point_sigma)
+        nn = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
+        tdir = np.array([-nn[1], nn[0]])
+        members = idx[inl]
+        t = p[members] @ tdir
+        order = np.argsort(t)
+        members, t = members[order], t[order]
+        cuts = np.flatnonzero(np.diff(t) > config.max_gap) + 1
+        took = False
+        for piece, tp in zip(np.split(members, cuts), np.split(t, cuts)):
+            if len(piece) < config.min_points or tp[-1] - tp[0] < config.min_length:
+                continue
+            pf = tls_line(p[piece], sigma=config.point_sigma)
+            pn = np.array([math.cos(pf.x[0]), math.sin(pf.x[0])])
+            pt = np.array([-pn[1], pn[0]])
+            ts = p[piece] @ pt
+            foot = pn * pf.x[1]
+            out.append((foot + ts.min() * pt, foot + ts.max() * pt, pf, piece))
+            left[piece] = False
+            took = True
+        if not took:
+            left[members] = False  # a line of scattered points: none of them forms a wall
+    return out, left
+
+
+def _intersection(l1: FloatArray, l2: FloatArray) -> FloatArray:
+    m = np.array([[math.cos(l1[0]), math.sin(l1[0])], [math.cos(l2[0]), math.sin(l2[0])]])
+    return np.asarray(np.linalg.solve(m, np.array([l1[1], l2[1]])), dtype=np.float64)
+
+
+def _vertices(
+    segs: list[tuple[FloatArray, FloatArray, LSFit, IntArray]],
+    config: FitConfig,
+    observers: FloatArray | None,
+) -> tuple[list[FloatArray], list[FloatArray], list[int], list[IntArray]]:
+    xy, cov, sub, sup = [], [], [], []
+    for s in range(len(segs)):
+        for t in range(s + 1, len(segs)):
+            a1, b1, f1, p1 = segs[s]
+            a2, b2, f2, p2 = segs[t]
+            diff = abs(math.remainder(float(f1.x[0] - f2.x[0]), math.pi))
+            if diff < config.min_corner_angle:
+                continue
+            v = _intersection(f1.x, f2.x)
+            e1 = min(np.linalg.norm(a1 - v), np.linalg.norm(b1 - v))
+            e2 = min(np.linalg.norm(a2 - v), np.linalg.norm(b2 - v))
+            if e1 > config.join or e2 > config.join:
+                continue
+            # the vertex must not lie inside either segment (then they cross, not meet)
+            if _inside(v, a1, b1, config.tol * 5) or _inside(v, a2, b2, config.tol * 5):
+                continue
+            x = np.concatenate([f1.x, f2.x])
+            jac = np.zeros((2, 4))
+            for k in range(4):
+                h = 1e-7
+                xp = x.copy()
+                xp[k] += h
+                jac[:, k] = (_intersection(xp[:2], xp[2:]) - v) / h
+            c = np.zeros((4, 4))
+            c[:2, :2], c[2:, 2:] = f1.cov, f2.cov
+            xy.append(v)
+            cov.append(jac @ c @ jac.T)
+            if observers is None or len(observers) == 0:
+                sub.append(POINT_SUBTYPES.index("unknown"))
+            else:
+                o = observers[int(np.argmin(np.linalg.norm(observers - v, axis=1)))]
+                r1 = (a1 if np.linalg.norm(a1 - v) > np.linalg.norm(b1 - v) else b1) - v
+                r2 = (a2 if np.linalg.norm(a2 - v) > np.linalg.norm(b2 - v) else b2) - v
+                sub.append(POINT_SUBTYPES.index("corner" if _wedge(o - v, r1, r2) else "edge"))
+            sup.append(np.concatenate([p1, p2]))
+    return xy, cov, sub, sup
+
+
+def _inside(v: FloatArray, a: FloatArray, b: FloatArray, margin: float) -> bool:
+    d = b - a
+    t = float((v - a) @ d / (d @ d))
+    length = float(np.linalg.norm(d))
+    return margin / length < t < 1 - margin / length
+
+
+def _wedge(w: FloatArray, e1: FloatArray, e2: FloatArray) -> bool:
+    c12 = e1[0] * e2[1] - e1[1] * e2[0]
+    s = 1.0 if c12 > 0 else -1.0
+    return bool(s * (e1[0] * w[1] - e1[1] * w[0]) > 0 and s * (w[0] * e2[1] - w[1] * e2[0]) > 0)
+
+
+def _circles(
+    p: FloatArray, left: NDArray[np.bool_], config: FitConfig, rng: np.random.Generator
+) -> list[tuple[LSFit, IntArray]]:
+    out = []
+    left = left.copy()
+    for _ in range(10):
+        idx = np.flatnonzero(left)
+        if len(idx) < config.min_points:
+            break
+        q = p[idx]
+        tri = rng.integers(0, len(q), (config.hypotheses, 3))
+        a, b, c = q[tri[:, 0]], q[tri[:, 1]], q[tri[:, 2]]
+        d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]))
+        d = d + 2 * c[:, 0] * (a[:, 1] - b[:, 1])
+        ok = np.abs(d) > 1e-9
+        a, b, c, d = a[ok], b[ok], c[ok], d[ok]
+        sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
+        ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
+        uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
+        centre = np.column_stack([ux, uy])
+        r = np.linalg.norm(a - centre, axis=1)
+        keep = (r >= config.min_radius) & (r <= config.max_radius)
+        if not keep.any():
+            break
+        centre, r = centre[keep], r[keep]
+        dist = np.linalg.norm(q[:, None, :] - centre[None], axis=2)
+        counts = (np.abs(dist - r[None]) <= config.tol).sum(axis=0)
+        best = int(np.argmax(counts))
+        if counts[best] < config.min_points:
+            break
+        inl = np.abs(dist[:, best] - r[best]) <= config.tol
+        fit = circle_fit(q[inl], sigma=config.point_sigma)
+        inl = np.abs(np.linalg.norm(q - fit.x[:2], axis=1) - fit.x[2]) <= config.tol
+        if inl.sum() >= config.min_points:
+            fit = circle_fit(q[inl], sigma=config.point_sigma)
+            if config.min_radius <= fit.x[2] <= config.max_radius:
+                out.append((fit, idx[inl]))
+        left[idx[inl]] = False
+    return out
+
+
+class MapFit:
+    """Walls, corners and cylinders fitted to a map's points (RANSAC + total least squares)."""
+
+    name = "fit"
+    input = "map"
+
+    def default_config(self) -> FitConfig:
+        return FitConfig()
+
+    def extract(self, map_: Map, config: FitConfig, /, *, context: ExtractorContext) -> FeatureSet:
+        """Features of ``map_``'s points (and its landmarks)."""
+        p = map_.points()
+        rng = np.random.default_rng(context.seed)
+        segs, left = _segments(p, config, rng)
+        observers = None if context.readings is None else context.readings.pose[:, :2]
+        vxy, vcov, vsub, vsup = _vertices(segs, config, observers)
+        circ = _circles(p, left, config, rng) if config.circles else []
+        segments = (
+            Segments(
+                a=[s[0] for s in segs],
+                b=[s[1] for s in segs],
+                alpha=[s[2].x[0] for s in segs],
+                rho=[s[2].x[1] for s in segs],
+                cov=[s[2].cov for s in segs],
+                support=[s[3] for s in segs],
+            )
+            if segs
+            else Segments.empty()
+        )
+        points = Points(
+            xy=np.array(vxy).reshape(-1, 2),
+            subtype=np.array(vsub, dtype=np.int8),
+            cov=np.array(vcov).reshape(-1, 2, 2),
+            support=vsup,
+        )
+        if map_.landmarks is not None and len(map_.landmarks):
+            lm = Points.from_landmarks(map_.landmarks)
+            points = Points(
+                xy=np.concatenate([points.xy, lm.xy]),
+                subtype=np.concatenate([points.subtype, lm.subtype]),
+                cov=np.concatenate([points.cov, lm.cov]),
+                support=[*points.support, *lm.support],
+            )
+        circles = (
+            Circles(
+                center=[c[0].x[:2] for c in circ],
+                radius=[c[0].x[2] for c in circ],
+                cov=[c[0].cov for c in circ],
+                support=[c[1] for c in circ],
+            )
+            if circ
+            else Circles.empty()
+        )
+        prov = FeatureProvenance(
+            extractor=self.name,
+            params=sm.Provenance.of(self.name, config).params,
+            source=f"map:{map_.method}",
+            support="points",
+        )
+        return FeatureSet(provenance=prov, segments=segments, points=points, circles=circles)
+
+
+@sm.hookimpl
+def sonarmap_register_extractors(extractors: ExtractorRegistry) -> None:
+    extractors.add(MapFit())
