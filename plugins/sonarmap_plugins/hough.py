@@ -207,6 +207,11 @@ class _Votes:
         k = int(np.searchsorted(self.cells, cell))
         self.count[k] = 0
 
+    def drop_cells(self, cells: IntArray) -> None:
+        """Zero the given cells (those that hold votes)."""
+        hit = np.isin(self.cells, cells)
+        self.count[hit] = 0
+
     def remove(self, arcs_removed: NDArray[np.bool_]) -> None:
         gone = arcs_removed[self.arc]
         np.subtract.at(self.count, self.inv[gone], 1)
@@ -304,6 +309,11 @@ class Hough:
             free = np.flatnonzero(~used)
             fit, support = self._refine_line(arcs, free, a0, r0, config)
             if fit is None or not _grouped(arcs, support, config):
+                # non-maximum suppression: the cells around a rejected peak hold the same arcs
+                ia0, ir0 = cell % n_alpha, cell // n_alpha
+                da, dr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
+                near = (ir0 + dr.ravel()) * n_alpha + (ia0 + da.ravel()) % n_alpha
+                votes.drop_cells(near)
                 continue
             _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
             # physical model choice: arcs through one point (an edge or a corner) are also
@@ -383,11 +393,15 @@ class Hough:
             xy0 = origin + (np.array([rest % width, rest // width]) + 0.5) * config.xy_step
             free = np.flatnonzero(~used)
             found = self._refine_point(arcs, free, xy0, float(radii[k_r]), config)
-            if found is None:
+            if found is None or not _grouped(arcs, found[1], config):
+                # non-maximum suppression over the 3 x 3 x 3 neighbourhood of the peak
+                gx, gy, gr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2), np.arange(-1, 2))
+                ix0, iy0 = rest % width + gx.ravel(), rest // width + gy.ravel()
+                kr = k_r + gr.ravel()
+                near = (iy0 * width + ix0) * nr + kr
+                votes.drop_cells(near[(kr >= 0) & (kr < nr) & (ix0 >= 0) & (ix0 < width)])
                 continue
             fit, support, is_circle = found
-            if not _grouped(arcs, support, config):
-                continue
             used[support] = True
             gone = np.zeros(len(arcs), dtype=bool)
             gone[support] = True
