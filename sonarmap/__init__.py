@@ -22,7 +22,6 @@ from sonarmap.errors import (
     SonarmapError,
     UnknownNameError,
 )
-from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.extractors import Extractor, ExtractorContext, extract
 from sonarmap.features import (
     Circles,
@@ -33,6 +32,7 @@ from sonarmap.features import (
     Segments,
     evaluate_features,
 )
+from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
@@ -92,6 +92,7 @@ __all__ = [
     "SonarmapError",
     "TransducerModel",
     "UnknownNameError",
+    "__version__",
     "arc_cells",
     "arc_intersections",
     "arcs_from_readings",
@@ -116,7 +117,6 @@ __all__ = [
     "simulate",
     "vote_grid",
     "wrap_angle",
-    "__version__",
 ]
 
 if TYPE_CHECKING:

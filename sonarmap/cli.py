@@ -162,7 +162,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compare_features(args: argparse.Namespace, reg: Registries, run: Any, arcs: Any, results: Any) -> None:
+def _compare_features(
+    args: argparse.Namespace, reg: Registries, run: Any, arcs: Any, results: Any
+) -> None:
     """``compare --features``: the maps' table, then one row per extractor and source."""
     import time
 
@@ -171,7 +173,7 @@ def _compare_features(args: argparse.Namespace, reg: Registries, run: Any, arcs:
     from sonarmap.features import evaluate_features
 
     context = ExtractorContext.of(arcs=arcs, readings=run.readings, spec=run.grid)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in reg.extractors.names():
         ex = reg.extractors[name]
         sources = [("arcs", arcs)] if ex.input == "arcs" else [(r.method, r.map) for r in results]
@@ -205,7 +207,7 @@ def _compare_features(args: argparse.Namespace, reg: Registries, run: Any, arcs:
     for r in rows:
         k = {row["kind"]: row for row in r["scores"] or []}
 
-        def pr(kind: str) -> str:
+        def pr(kind: str, k: dict[str, Any] = k) -> str:
             row = k.get(kind)
             if row is None:
                 return "-"
@@ -507,7 +509,7 @@ def _cmd_features(args: argparse.Namespace) -> int:
         raise ConfigError(f"extractor {extractor.name!r} works on arcs; drop --from-map")
     if args.from_map:
         reg.methods[args.from_map]
-    params = parse_assignments(args.set)
+    params: dict[str, Any] = dict(parse_assignments(args.set))
     run = _load_run(args.run)
     fs = extract(run, extractor, from_map=args.from_map, registries=reg, **params)
     scores = None

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import itertools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -145,8 +146,10 @@ class Segments:
         where ``cov`` is omitted."""
         pa = np.asarray(a, dtype=np.float64).reshape(-1, 2)
         alpha, rho = line_of(pa, b)
-        c = np.zeros((pa.shape[0], 2, 2)) if cov is None else cov
-        return cls(a=pa, b=b, alpha=alpha, rho=rho, cov=c, support=support or ())
+        c = np.zeros((pa.shape[0], 2, 2)) if cov is None else np.asarray(cov, dtype=np.float64)
+        sup = tuple(np.asarray(x, dtype=np.int64) for x in support) if support else ()
+        pb = np.asarray(b, dtype=np.float64)
+        return cls(a=pa, b=pb, alpha=alpha, rho=rho, cov=c, support=sup)
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
@@ -187,10 +190,10 @@ class Points:
         n = xy.shape[0]
         sub = np.asarray(self.subtype)
         if sub.dtype.kind in "US":
-            bad = [s for s in sub.reshape(-1).tolist() if s not in POINT_SUBTYPES]
+            bad = [str(s) for s in sub.reshape(-1).tolist() if str(s) not in POINT_SUBTYPES]
             if bad:
                 raise ValueError(f"point subtype {bad[0]!r} is not one of {list(POINT_SUBTYPES)}")
-            sub = np.asarray([POINT_SUBTYPES.index(s) for s in sub.reshape(-1).tolist()])
+            sub = np.asarray([POINT_SUBTYPES.index(str(s)) for s in sub.reshape(-1).tolist()])
         sub = np.asarray(sub, dtype=np.int8).reshape(n)
         if np.any((sub < 0) | (sub >= len(POINT_SUBTYPES))):
             raise ValueError("point subtype codes must be 0 (unknown), 1 (edge) or 2 (corner)")
@@ -499,7 +502,7 @@ def features_from_geojson(doc: Mapping[str, Any], *, where: str = "GeoJSON") -> 
             alpha=np.array(seg["alpha"]),
             rho=np.array(seg["rho"]),
             cov=np.array(seg["cov"]),
-            support=seg["sup"],
+            support=tuple(seg["sup"]),
         )
         if seg["a"]
         else Segments.empty()
@@ -509,7 +512,7 @@ def features_from_geojson(doc: Mapping[str, Any], *, where: str = "GeoJSON") -> 
             xy=np.array(pts["xy"]),
             subtype=np.array(pts["sub"]),
             cov=np.array(pts["cov"]),
-            support=pts["sup"],
+            support=tuple(pts["sup"]),
         )
         if pts["xy"]
         else Points.empty()
@@ -520,7 +523,7 @@ def features_from_geojson(doc: Mapping[str, Any], *, where: str = "GeoJSON") -> 
                 center=np.array(cir["c"]),
                 radius=np.array(cir["r"]),
                 cov=np.array(cir["cov"]),
-                support=cir["sup"],
+                support=tuple(cir["sup"]),
             )
             if cir["c"]
             else Circles.empty()
@@ -633,16 +636,16 @@ def _from_native(path: Path) -> FeatureSet:
                 alpha=d["seg_alpha"],
                 rho=d["seg_rho"],
                 cov=d["seg_cov"],
-                support=unpack("seg"),
+                support=tuple(unpack("seg")),
             ),
             points=Points(
-                xy=d["pt_xy"], subtype=d["pt_subtype"], cov=d["pt_cov"], support=unpack("pt")
+                xy=d["pt_xy"], subtype=d["pt_subtype"], cov=d["pt_cov"], support=tuple(unpack("pt"))
             ),
             circles=Circles(
                 center=d["cir_center"],
                 radius=d["cir_radius"],
                 cov=d["cir_cov"],
-                support=unpack("cir"),
+                support=tuple(unpack("cir")),
             ),
         )
     except FormatError:
@@ -660,9 +663,7 @@ def _kind_of_path(path: Path) -> str:
         return "csv"
     if name.endswith(".npz"):
         return "native"
-    raise FormatError(
-        f"{path}: unknown feature file suffix; use .geojson, .csv or .features.npz"
-    )
+    raise FormatError(f"{path}: unknown feature file suffix; use .geojson, .csv or .features.npz")
 
 
 def write_features(fs: FeatureSet, path: str | Path) -> None:
@@ -805,9 +806,7 @@ def environment_features(
             xy = np.asarray(g.coords, dtype=np.float64)[:, :2]
             closed = len(xy) > 3 and np.allclose(xy[0], xy[-1])
             circ = (
-                _circle_of_ring(xy, min_vertices=circle_min_vertices, rtol=1e-3)
-                if closed
-                else None
+                _circle_of_ring(xy, min_vertices=circle_min_vertices, rtol=1e-3) if closed else None
             )
             if circ is not None:
                 circles.append(circ)
@@ -850,11 +849,10 @@ def environment_features(
         if closed and breaks.size == 0:
             breaks = np.array([0])
         order = list(breaks) + ([breaks[0] + n] if closed else [])
-        for s, e in zip(order[:-1], order[1:]):
+        for s, e in itertools.pairwise(order):
             seg_a.append(pts[s % n])
             seg_b.append(pts[e % n])
         for k in breaks.tolist():
-            at_end = not closed and k in (0, n - 1)
             vertices.append(
                 (
                     pts[k],
@@ -862,7 +860,6 @@ def environment_features(
                     None if (not closed and k == n - 1) else pts[(k + 1) % n],
                 )
             )
-            del at_end
     a = np.asarray(seg_a, dtype=np.float64).reshape(-1, 2)
     b = np.asarray(seg_b, dtype=np.float64).reshape(-1, 2)
     # --- what the reference saw of each wall
@@ -897,7 +894,9 @@ def environment_features(
             psub.append(POINT_SUBTYPES.index("corner" if _inside_wedge(o, v, p, q) else "edge"))
         pxy.append(v)
     if truth is not None:
-        circles = [c for c in circles if abs(truth.distance(shapely.Point(c[0], c[1])) - c[2]) <= seen_tol]
+        circles = [
+            c for c in circles if abs(truth.distance(shapely.Point(c[0], c[1])) - c[2]) <= seen_tol
+        ]
     circ = np.asarray(circles, dtype=np.float64).reshape(-1, 3)
     fs = FeatureSet(
         provenance=FeatureProvenance(extractor="environment", source="run", support="none"),
@@ -936,7 +935,7 @@ def _visible_observer(
 
 
 def _inside_wedge(o: FloatArray, v: FloatArray, p: FloatArray, q: FloatArray) -> bool:
-    """Is ``o`` inside the angle smaller than 180 degrees at ``v`` between rays to ``p`` and ``q``?"""
+    """Is ``o`` inside the angle below 180 degrees at ``v`` between the rays to ``p`` and ``q``?"""
     e1, e2, w = p - v, q - v, o - v
 
     def cross(x: FloatArray, y: FloatArray) -> float:
@@ -1096,9 +1095,9 @@ def _score_segments(found: Segments, true: Segments, rule: MatchRule) -> KindSco
             nees=math.nan,
         )
     # orientation difference of the lines (mod pi), midpoint offset, overlap fraction
-    dang = np.abs(
-        np.angle(np.exp(2j * (found.alpha[:, None] - true.alpha[None, :])))
-    ) / 2.0  # (F, T) in [0, pi/2]
+    dang = (
+        np.abs(np.angle(np.exp(2j * (found.alpha[:, None] - true.alpha[None, :])))) / 2.0
+    )  # (F, T) in [0, pi/2]
     mid = (found.a + found.b) / 2
     n_true = np.column_stack([np.cos(true.alpha), np.sin(true.alpha)])
     off = np.abs(mid @ n_true.T - true.rho[None, :])

@@ -158,9 +158,7 @@ def fit_line_to_arcs(
     return Fit(x=x, cov=cov, residuals=res, sigma=s)
 
 
-def _point_residual(
-    arcs: ArcSet, i: IntArray, p: FloatArray
-) -> tuple[FloatArray, FloatArray]:
+def _point_residual(arcs: ArcSet, i: IntArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
     dt = p[None, :] - arcs.tx_xy[i]
     dr = p[None, :] - arcs.rx_xy[i]
     nt = np.maximum(np.linalg.norm(dt, axis=1), 1e-12)
@@ -235,7 +233,7 @@ def tls_line(points: ArrayLike, *, sigma: float = 0.0) -> Fit:
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     mean = p.mean(axis=0)
     q = p - mean
-    w, v = np.linalg.eigh(q.T @ q)
+    _, v = np.linalg.eigh(q.T @ q)
     normal = v[:, 0]
     rho = float(mean @ normal)
     if rho < 0:
@@ -251,7 +249,9 @@ def tls_line(points: ArrayLike, *, sigma: float = 0.0) -> Fit:
     if spread <= 0:
         cov = np.full((2, 2), np.inf)
     else:
-        cov = np.array([[s2 / spread, -tm * s2 / spread], [-tm * s2 / spread, s2 / n + tm**2 * s2 / spread]])
+        cov = np.array(
+            [[s2 / spread, -tm * s2 / spread], [-tm * s2 / spread, s2 / n + tm**2 * s2 / spread]]
+        )
     return Fit(x=np.array([alpha, rho]), cov=cov, residuals=res, sigma=math.sqrt(s2))
 
 

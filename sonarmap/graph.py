@@ -824,7 +824,8 @@ class ArcGraph:
         dense = np.bincount(q, minlength=sel.size) - 1 >= max(min_size - 2, 1)
         keep = nx.Graph()
         keep.add_edges_from(
-            (a, b) for a, b in zip(t.i[sel][dense].tolist(), t.j[sel][dense].tolist())
+            (a, b)
+            for a, b in zip(t.i[sel][dense].tolist(), t.j[sel][dense].tolist())
             if g.has_edge(a, b)
         )
         groups = [np.array(sorted(c), dtype=np.int64) for c in nx.connected_components(keep)]

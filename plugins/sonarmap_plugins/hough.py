@@ -253,7 +253,9 @@ class Hough:
         if pts:
             xy = np.array([p[0].x for p in pts])
             observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts])
-            sub = point_subtypes(xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach)
+            sub = point_subtypes(
+                xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach
+            )
             points = Points(
                 xy=xy,
                 subtype=sub,
@@ -294,7 +296,7 @@ class Hough:
         alpha = np.where(flip, alpha + math.pi, alpha)
         rho = np.abs(rho)
         alpha = np.mod(alpha + math.pi, 2 * math.pi) - math.pi
-        n_alpha = int(math.ceil(2 * math.pi / config.alpha_step))
+        n_alpha = math.ceil(2 * math.pi / config.alpha_step)
         ia = np.minimum(((alpha + math.pi) / config.alpha_step).astype(np.int64), n_alpha - 1)
         ir = (rho / config.rho_step).astype(np.int64)
         votes = _Votes(arc, ir * n_alpha + ia)
@@ -362,10 +364,8 @@ class Hough:
         if free.size == 0:
             return [], []
         sub = arcs.take(free)
-        radius_steps = int(math.floor(config.radii / config.radius_step + 1e-9))
-        radii = np.concatenate(
-            [[0.0], config.radius_step * np.arange(1, radius_steps + 1)]
-        )
+        radius_steps = math.floor(config.radii / config.radius_step + 1e-9)
+        radii = np.concatenate([[0.0], config.radius_step * np.arange(1, radius_steps + 1)])
         radii = radii[(radii == 0) | (radii >= config.min_radius - config.radius_step / 2)]
         mean_r = float(np.mean(sub.semi_major))
         arc, phi = _samples(sub, config.xy_step / 2 / max(mean_r, 0.1))
@@ -431,7 +431,9 @@ class Hough:
         if r0 > 0:
             fit = fit_circle_to_arcs(arcs, support, xy0, r0, sigma=config.range_sigma)
             for _ in range(2):
-                support = self._support_point(arcs, free, fit.x[:2], float(fit.x[2]), config.gate, slack)
+                support = self._support_point(
+                    arcs, free, fit.x[:2], float(fit.x[2]), config.gate, slack
+                )
                 if len(support) < max(config.min_votes, 3):
                     return None
                 fit = fit_circle_to_arcs(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -83,7 +84,7 @@ def test_a_wall_seen_from_five_poses_is_one_segment_exact_within_the_noise(regis
         covs.append(seg.cov[0])
     # each pose added shrinks the covariance: P_k - P_k+1 is positive semi-definite (up to
     # the change of linearisation point, 1e-4 of the trace) and the trace falls
-    for before, after in zip(covs, covs[1:]):
+    for before, after in itertools.pairwise(covs):
         assert np.all(np.linalg.eigvalsh(before - after) >= -1e-4 * np.trace(before))
         assert np.trace(after) < np.trace(before)
 
@@ -201,8 +202,12 @@ def _readings_at(xy: list[list[float]]) -> sm.Readings:
     n = len(xy)
     pose = np.column_stack([np.asarray(xy, dtype=float), np.zeros(n)])
     return sm.Readings.from_robot(
-        sensors=sensors, t=np.arange(n, dtype=float), tx=np.zeros(n, int), rx=np.zeros(n, int),
-        pose=pose, path=np.full(n, 2.0),
+        sensors=sensors,
+        t=np.arange(n, dtype=float),
+        tx=np.zeros(n, int),
+        rx=np.zeros(n, int),
+        pose=pose,
+        path=np.full(n, 2.0),
     )
 
 
@@ -228,7 +233,9 @@ def test_environment_features_of_a_room_with_a_recess_and_pillars():
     env = environment_features(room, observers=obs).features
     # 8 walls of the room (4 of them around the recess) + 4 faces of the square pillar
     assert len(env.segments) == 12
-    assert np.allclose(sorted(np.round(env.segments.length, 6)), sorted([6, 4, 2, 1, 2, 1, 2, 4] + [0.4] * 4))
+    assert np.allclose(
+        sorted(np.round(env.segments.length, 6)), sorted([6, 4, 2, 1, 2, 1, 2, 4] + [0.4] * 4)
+    )
     sub = env.points.subtypes()
     corners = {tuple(p) for p, s in zip(env.points.xy.round(6).tolist(), sub) if s == "corner"}
     edges = {tuple(p) for p, s in zip(env.points.xy.round(6).tolist(), sub) if s == "edge"}
@@ -380,7 +387,10 @@ def _cli(*args: str, pythonpath: Path | None = None):
     if pythonpath is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), env.get("PYTHONPATH", "")])
     return subprocess.run(
-        [sys.executable, "-m", "sonarmap", *args], capture_output=True, text=True, env=env,
+        [sys.executable, "-m", "sonarmap", *args],
+        capture_output=True,
+        text=True,
+        env=env,
         timeout=300,
     )
 
@@ -394,8 +404,16 @@ def test_a_third_party_extractor_is_discovered_and_runs_from_the_cli(tmp_path):
     assert rows["nearest_demo"]["input"] == "arcs"
     out = tmp_path / "demo.geojson"
     res = _cli(
-        "features", "corner-90", "--extractor", "nearest_demo", "--set", "scale=1", "-o",
-        str(out), "--json", pythonpath=DATA / "extractorplugin",
+        "features",
+        "corner-90",
+        "--extractor",
+        "nearest_demo",
+        "--set",
+        "scale=1",
+        "-o",
+        str(out),
+        "--json",
+        pythonpath=DATA / "extractorplugin",
     )
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
