@@ -36,6 +36,7 @@ __all__ = [
     "in_beam",
     "line_tangency",
     "point_subtypes",
+    "segment_vertices",
     "tls_line",
 ]
 
@@ -352,3 +353,96 @@ def point_subtypes(
                 out[k] = corner if inside else edge
                 break
     return out
+
+
+def _crossing(l1: FloatArray, l2: FloatArray) -> FloatArray:
+    m = np.array([[math.cos(l1[0]), math.sin(l1[0])], [math.cos(l2[0]), math.sin(l2[0])]])
+    return np.asarray(np.linalg.solve(m, np.array([l1[1], l2[1]])), dtype=np.float64)
+
+
+def _wedge(w: FloatArray, e1: FloatArray, e2: FloatArray) -> bool:
+    c12 = e1[0] * e2[1] - e1[1] * e2[0]
+    s = 1.0 if c12 > 0 else -1.0
+    return bool(s * (e1[0] * w[1] - e1[1] * w[0]) > 0 and s * (w[0] * e2[1] - w[1] * e2[0]) > 0)
+
+
+def segment_vertices(
+    seg_a: ArrayLike,
+    seg_b: ArrayLike,
+    lines: ArrayLike,
+    covs: ArrayLike,
+    *,
+    observers: ArrayLike | None,
+    join: float,
+    min_angle: float = math.radians(30.0),
+    margin: float = 0.1,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int8], list[tuple[int, int]]]:
+    """Vertices where pairs of segments meet.
+
+    Two segments meet when their directions differ by at least ``min_angle``
+    and their lines cross within ``join`` of an end of each, but not inside
+    either (more than ``margin`` from its ends). The vertex is the crossing of
+    the lines; its covariance is propagated from the two ``(alpha, rho)``
+    covariances (numerical Jacobian). Its subtype is ``corner`` when the
+    observer nearest to it is inside the angle below 180 degrees the two
+    segments make, ``edge`` otherwise, ``unknown`` without observers.
+
+    Returns
+    -------
+    xy : numpy.ndarray, shape (V, 2)
+    cov : numpy.ndarray, shape (V, 2, 2)
+    subtype : numpy.ndarray of int8, shape (V,)
+    pairs : list of (int, int)
+        The two segments of each vertex.
+    """
+    a = np.asarray(seg_a, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(seg_b, dtype=np.float64).reshape(-1, 2)
+    ln = np.asarray(lines, dtype=np.float64).reshape(-1, 2)
+    cv = np.asarray(covs, dtype=np.float64).reshape(-1, 2, 2)
+    obs = None if observers is None else np.asarray(observers, dtype=np.float64).reshape(-1, 2)
+    xy: list[FloatArray] = []
+    cov: list[FloatArray] = []
+    sub: list[int] = []
+    pairs: list[tuple[int, int]] = []
+
+    def inside(v: FloatArray, p: FloatArray, q: FloatArray) -> bool:
+        d = q - p
+        length = float(np.linalg.norm(d))
+        t = float((v - p) @ d) / length**2
+        return margin / length < t < 1 - margin / length
+
+    for s in range(len(a)):  # segments number in the tens: pairs are a few hundred
+        for t in range(s + 1, len(a)):
+            if abs(math.remainder(float(ln[s, 0] - ln[t, 0]), math.pi)) < min_angle:
+                continue
+            v = _crossing(ln[s], ln[t])
+            ends_s = np.linalg.norm(np.stack([a[s], b[s]]) - v, axis=1)
+            ends_t = np.linalg.norm(np.stack([a[t], b[t]]) - v, axis=1)
+            if ends_s.min() > join or ends_t.min() > join:
+                continue
+            if inside(v, a[s], b[s]) or inside(v, a[t], b[t]):
+                continue
+            x = np.concatenate([ln[s], ln[t]])
+            jac = np.zeros((2, 4))
+            for k in range(4):
+                xp = x.copy()
+                xp[k] += 1e-7
+                jac[:, k] = (_crossing(xp[:2], xp[2:]) - v) / 1e-7
+            c = np.zeros((4, 4))
+            c[:2, :2], c[2:, 2:] = cv[s], cv[t]
+            xy.append(v)
+            cov.append(jac @ c @ jac.T)
+            pairs.append((s, t))
+            if obs is None or len(obs) == 0:
+                sub.append(POINT_SUBTYPES.index("unknown"))
+                continue
+            o = obs[int(np.argmin(np.linalg.norm(obs - v, axis=1)))]
+            r1 = (a[s] if ends_s[0] > ends_s[1] else b[s]) - v
+            r2 = (a[t] if ends_t[0] > ends_t[1] else b[t]) - v
+            sub.append(POINT_SUBTYPES.index("corner" if _wedge(o - v, r1, r2) else "edge"))
+    return (
+        np.asarray(xy, dtype=np.float64).reshape(-1, 2),
+        np.asarray(cov, dtype=np.float64).reshape(-1, 2, 2),
+        np.asarray(sub, dtype=np.int8),
+        pairs,
+    )

@@ -38,7 +38,6 @@ from numpy.typing import NDArray
 import sonarmap as sm
 from sonarmap.extractors import ExtractorContext
 from sonarmap.features import (
-    POINT_SUBTYPES,
     Circles,
     FeatureProvenance,
     FeatureSet,
@@ -46,7 +45,7 @@ from sonarmap.features import (
     Segments,
 )
 from sonarmap.fitting import Fit as LSFit
-from sonarmap.fitting import circle_fit, tls_line
+from sonarmap.fitting import circle_fit, segment_vertices, tls_line
 from sonarmap.maps import Map
 from sonarmap.methods import ConfigError
 from sonarmap.registry import ExtractorRegistry
@@ -159,67 +158,6 @@ def _segments(
     return out, left
 
 
-def _intersection(l1: FloatArray, l2: FloatArray) -> FloatArray:
-    m = np.array([[math.cos(l1[0]), math.sin(l1[0])], [math.cos(l2[0]), math.sin(l2[0])]])
-    return np.asarray(np.linalg.solve(m, np.array([l1[1], l2[1]])), dtype=np.float64)
-
-
-def _vertices(
-    segs: list[tuple[FloatArray, FloatArray, LSFit, IntArray]],
-    config: FitConfig,
-    observers: FloatArray | None,
-) -> tuple[list[FloatArray], list[FloatArray], list[int], list[IntArray]]:
-    xy, cov, sub, sup = [], [], [], []
-    for s in range(len(segs)):
-        for t in range(s + 1, len(segs)):
-            a1, b1, f1, p1 = segs[s]
-            a2, b2, f2, p2 = segs[t]
-            diff = abs(math.remainder(float(f1.x[0] - f2.x[0]), math.pi))
-            if diff < config.min_corner_angle:
-                continue
-            v = _intersection(f1.x, f2.x)
-            e1 = min(np.linalg.norm(a1 - v), np.linalg.norm(b1 - v))
-            e2 = min(np.linalg.norm(a2 - v), np.linalg.norm(b2 - v))
-            if e1 > config.join or e2 > config.join:
-                continue
-            # the vertex must not lie inside either segment (then they cross, not meet)
-            if _inside(v, a1, b1, config.tol * 5) or _inside(v, a2, b2, config.tol * 5):
-                continue
-            x = np.concatenate([f1.x, f2.x])
-            jac = np.zeros((2, 4))
-            for k in range(4):
-                h = 1e-7
-                xp = x.copy()
-                xp[k] += h
-                jac[:, k] = (_intersection(xp[:2], xp[2:]) - v) / h
-            c = np.zeros((4, 4))
-            c[:2, :2], c[2:, 2:] = f1.cov, f2.cov
-            xy.append(v)
-            cov.append(jac @ c @ jac.T)
-            if observers is None or len(observers) == 0:
-                sub.append(POINT_SUBTYPES.index("unknown"))
-            else:
-                o = observers[int(np.argmin(np.linalg.norm(observers - v, axis=1)))]
-                r1 = (a1 if np.linalg.norm(a1 - v) > np.linalg.norm(b1 - v) else b1) - v
-                r2 = (a2 if np.linalg.norm(a2 - v) > np.linalg.norm(b2 - v) else b2) - v
-                sub.append(POINT_SUBTYPES.index("corner" if _wedge(o - v, r1, r2) else "edge"))
-            sup.append(np.concatenate([p1, p2]))
-    return xy, cov, sub, sup
-
-
-def _inside(v: FloatArray, a: FloatArray, b: FloatArray, margin: float) -> bool:
-    d = b - a
-    t = float((v - a) @ d / (d @ d))
-    length = float(np.linalg.norm(d))
-    return margin / length < t < 1 - margin / length
-
-
-def _wedge(w: FloatArray, e1: FloatArray, e2: FloatArray) -> bool:
-    c12 = e1[0] * e2[1] - e1[1] * e2[0]
-    s = 1.0 if c12 > 0 else -1.0
-    return bool(s * (e1[0] * w[1] - e1[1] * w[0]) > 0 and s * (w[0] * e2[1] - w[1] * e2[0]) > 0)
-
-
 def _circles(
     p: FloatArray, left: NDArray[np.bool_], config: FitConfig, rng: np.random.Generator
 ) -> list[tuple[LSFit, IntArray]]:
@@ -276,7 +214,18 @@ class MapFit:
         rng = np.random.default_rng(context.seed)
         segs, left = _segments(p, config, rng)
         observers = None if context.readings is None else context.readings.pose[:, :2]
-        vxy, vcov, vsub, vsup = _vertices(segs, config, observers)
+        lines = np.array([s[2].x for s in segs]).reshape(-1, 2)
+        vxy, vcov, vsub, pairs = segment_vertices(
+            np.array([s[0] for s in segs]).reshape(-1, 2),
+            np.array([s[1] for s in segs]).reshape(-1, 2),
+            lines,
+            np.array([s[2].cov for s in segs]).reshape(-1, 2, 2),
+            observers=observers,
+            join=config.join,
+            min_angle=config.min_corner_angle,
+            margin=5 * config.tol,
+        )
+        vsup = [np.concatenate([segs[i][3], segs[j][3]]) for i, j in pairs]
         circ = _circles(p, left, config, rng) if config.circles else []
         segments = (
             Segments(
@@ -290,12 +239,7 @@ class MapFit:
             if segs
             else Segments.empty()
         )
-        points = Points(
-            xy=np.array(vxy).reshape(-1, 2),
-            subtype=np.array(vsub, dtype=np.int8),
-            cov=np.array(vcov).reshape(-1, 2, 2),
-            support=vsup,
-        )
+        points = Points(xy=vxy, subtype=vsub, cov=vcov, support=tuple(vsup))
         if map_.landmarks is not None and len(map_.landmarks):
             lm = Points.from_landmarks(map_.landmarks)
             points = Points(

@@ -44,7 +44,14 @@ from numpy.typing import NDArray
 import sonarmap as sm
 from sonarmap.arcs import ArcSet
 from sonarmap.extractors import ExtractorContext
-from sonarmap.features import Circles, FeatureProvenance, FeatureSet, Points, Segments
+from sonarmap.features import (
+    POINT_SUBTYPES,
+    Circles,
+    FeatureProvenance,
+    FeatureSet,
+    Points,
+    Segments,
+)
 from sonarmap.fitting import (
     Fit,
     fit_circle_to_arcs,
@@ -53,6 +60,7 @@ from sonarmap.fitting import (
     in_beam,
     line_tangency,
     point_subtypes,
+    segment_vertices,
 )
 from sonarmap.methods import ConfigError
 from sonarmap.registry import ExtractorRegistry
@@ -108,6 +116,12 @@ class HoughConfig:
         (:func:`sonarmap.fitting.point_subtypes`).
     max_features : int, default 200
         Most peaks examined in each vote space.
+    vertices : bool, default True
+        Also report vertices where two segments meet
+        (:func:`sonarmap.fitting.segment_vertices`, within ``corner_reach``) that no
+        point peak found within ``2 * corner_gap``; an inferred *corner* is kept only
+        when at least ``min_poses`` arcs pass through it (a concave corner
+        retro-reflects, so it is heard; an edge diffracts weakly and may not be).
     """
 
     alpha_step: float = math.radians(1.0)
@@ -127,6 +141,7 @@ class HoughConfig:
     corner_gap: float = 0.05
     corner_reach: float = 1.2
     max_features: int = 200
+    vertices: bool = True
 
     def __post_init__(self) -> None:
         for name in ("alpha_step", "rho_step", "xy_step", "radius_step", "gate", "pose_spacing"):
@@ -250,20 +265,37 @@ class Hough:
             if segs
             else Segments.empty()
         )
-        if pts:
-            xy = np.array([p[0].x for p in pts])
-            observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts])
-            sub = point_subtypes(
-                xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach
+        xy = np.array([p[0].x for p in pts]).reshape(-1, 2)
+        observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts]).reshape(-1, 2)
+        sub = point_subtypes(xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach)
+        pcov = np.array([p[0].cov for p in pts]).reshape(-1, 2, 2)
+        psup = [support_of(p[1]) for p in pts]
+        if config.vertices and len(segs) >= 2:
+            vxy, vcov, vsub, pairs = segment_vertices(
+                a,
+                b,
+                np.array([s[2].x for s in segs]),
+                np.array([s[2].cov for s in segs]),
+                observers=arcs.tx_xy,
+                join=config.corner_reach,
+                margin=config.corner_gap,
             )
-            points = Points(
-                xy=xy,
-                subtype=sub,
-                cov=np.array([p[0].cov for p in pts]),
-                support=[support_of(p[1]) for p in pts],
-            )
-        else:
-            points = Points.empty()
+            corner = POINT_SUBTYPES.index("corner")
+            for k in range(len(vxy)):
+                if len(xy) and np.min(np.linalg.norm(xy - vxy[k], axis=1)) <= 2 * config.corner_gap:
+                    continue
+                if vsub[k] == corner:
+                    heard = self._support_point(
+                        arcs, np.arange(len(arcs)), vxy[k], 0.0, config.gate, config.beam_slack
+                    )
+                    if len(heard) < config.min_poses:
+                        continue
+                i, j = pairs[k]
+                xy = np.vstack([xy, vxy[k]])
+                sub = np.append(sub, vsub[k])
+                pcov = np.concatenate([pcov, vcov[k : k + 1]])
+                psup.append(np.union1d(support_of(segs[i][3]), support_of(segs[j][3])))
+        points = Points(xy=xy, subtype=sub, cov=pcov, support=tuple(psup))
         circles = (
             Circles(
                 center=np.array([c[0].x[:2] for c in circ]),
