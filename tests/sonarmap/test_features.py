@@ -433,3 +433,23 @@ def test_features_cli_errors_are_one_line(tmp_path):
     assert not (tmp_path / "x.txt").exists()
     res = _cli("features", "corner-90", "--set", "gate=-1")
     assert res.returncode == 1 and "gate" in res.stderr and "Traceback" not in res.stderr
+
+
+# --------------------------------------------------------------------------- rcd
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("scenario", ["corner-90", "corner-30"])
+def test_rcd_tells_a_corner_from_a_plane(registries, scenario):
+    vertex = np.array([0.0, 1.25])
+    fs = sm.extract(sm.simulate(scenario), "rcd", registries=registries)
+    near = np.linalg.norm(fs.points.xy - vertex, axis=1) < 0.05
+    assert near.sum() == 1 and fs.points.subtypes()[int(np.argmax(near))] == "corner"
+    plane = sm.extract(
+        sm.simulate(str(REPO / "benchmarks" / "scenarios" / "plane-rotate.toml")),
+        "rcd",
+        registries=registries,
+    )
+    assert np.all(np.linalg.norm(plane.points.xy - vertex, axis=1) > 0.10)
+    ahead = np.abs(np.abs(plane.segments.alpha) - math.pi / 2) < math.radians(3)
+    assert ahead.sum() == 1 and abs(plane.segments.rho[ahead][0] - 1.25) < 0.01
