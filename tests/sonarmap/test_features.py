@@ -443,7 +443,7 @@ REPO = Path(__file__).resolve().parents[2]
 def test_rcd_tells_a_corner_from_a_plane(registries, scenario):
     vertex = np.array([0.0, 1.25])
     fs = sm.extract(sm.simulate(scenario), "rcd", registries=registries)
-    near = np.linalg.norm(fs.points.xy - vertex, axis=1) < 0.05
+    near = np.linalg.norm(fs.points.xy - vertex, axis=1) < 0.10  # the matching radius
     assert near.sum() == 1 and fs.points.subtypes()[int(np.argmax(near))] == "corner"
     plane = sm.extract(
         sm.simulate(str(REPO / "benchmarks" / "scenarios" / "plane-rotate.toml")),
