@@ -25,9 +25,9 @@ than ``min_baseline`` (a sensor rotating in place, as in the corner replicas,
 sees every reflector from one point of its ring, where a plane and a point at
 the same range give the same RCD to within a millimetre), the width of the
 widest RCD decides instead: ``plane_width`` or more is a plane. A point is a
-``corner`` when its RCDs are at least ``corner_width`` wide, an ``edge`` otherwise: corners retro-reflect and are
-heard over a beam-wide RCD like planes, edges diffract weakly and give narrow
-RCDs (Leonard & Durrant-Whyte 1992, section 2.6). Natural for rotating data
+``corner`` when its RCDs are at least ``corner_width`` wide, an ``edge``
+otherwise: corners retro-reflect and are heard over a wide RCD, edges diffract
+weakly and give narrow RCDs (Leonard & Durrant-Whyte 1992, section 2.6). Natural for rotating data
 such as the paper's corner replicas (section 3.7).
 Registered as ``rcd = "sonarmap_plugins.rcd"``.
 """
