@@ -993,7 +993,8 @@ class KindScores:
     errors : dict
         Means over matches (NaN when none): ``orientation_deg``, ``offset_cm``,
         ``endpoint_cm`` (segments); ``position_cm`` (points, circles);
-        ``radius_cm`` (circles).
+        ``radius_cm`` (circles); and the largest, ``orientation_deg_max``,
+        ``offset_cm_max``, ``position_cm_max``, ``radius_cm_max``.
     nees : float
         Mean normalised estimation error squared of the matches (expected: the
         dimension, 2 or 3, for a consistent covariance); NaN when no match has
@@ -1054,6 +1055,12 @@ def _mean(x: Sequence[float] | FloatArray) -> float:
     return float(arr.mean()) if arr.size else math.nan
 
 
+def _max(x: Sequence[float] | FloatArray) -> float:
+    arr = np.asarray(x, dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.max()) if arr.size else math.nan
+
+
 def _nees(err: FloatArray, cov: FloatArray) -> FloatArray:
     """``e^T P^-1 e`` per row; NaN where ``P`` is singular."""
     out = np.full(len(err), np.nan)
@@ -1091,7 +1098,11 @@ def _score_segments(found: Segments, true: Segments, rule: MatchRule) -> KindSco
             n_found=nf,
             precision=_ratio(0, nf),
             recall=_ratio(0, int(required.sum())),
-            errors={"orientation_deg": math.nan, "offset_cm": math.nan, "endpoint_cm": math.nan},
+            errors=dict.fromkeys(
+                ("orientation_deg", "offset_cm", "endpoint_cm", "orientation_deg_max")
+                + ("offset_cm_max",),
+                math.nan,
+            ),
             nees=math.nan,
         )
     # orientation difference of the lines (mod pi), midpoint offset, overlap fraction
@@ -1138,6 +1149,8 @@ def _score_segments(found: Segments, true: Segments, rule: MatchRule) -> KindSco
             "orientation_deg": _mean(or_err),
             "offset_cm": _mean(off_err),
             "endpoint_cm": _mean(end_err),
+            "orientation_deg_max": _max(or_err),
+            "offset_cm_max": _max(off_err),
         },
         nees=_mean(nees),
     )
@@ -1161,7 +1174,10 @@ def _score_points(
         n_found=nf,
         precision=_ratio(len(pairs), nf),
         recall=_ratio(len(pairs), nt),
-        errors={"position_cm": _mean(100.0 * np.linalg.norm(err, axis=1))},
+        errors={
+            "position_cm": _mean(100.0 * np.linalg.norm(err, axis=1)),
+            "position_cm_max": _max(100.0 * np.linalg.norm(err, axis=1)),
+        },
         nees=_mean(_nees(err, cov)),
     )
 
@@ -1182,6 +1198,8 @@ def _score_circles(found: Circles, true: Circles, rule: MatchRule) -> KindScores
         errors={
             "position_cm": _mean(100.0 * np.linalg.norm(err[:, :2], axis=1)),
             "radius_cm": _mean(100.0 * np.abs(err[:, 2])),
+            "position_cm_max": _max(100.0 * np.linalg.norm(err[:, :2], axis=1)),
+            "radius_cm_max": _max(100.0 * np.abs(err[:, 2])),
         },
         nees=_mean(_nees(err, cov)),
     )

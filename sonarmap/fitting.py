@@ -66,6 +66,16 @@ class Fit:
     sigma: float
 
 
+def _gn_step(jac: FloatArray, res: FloatArray) -> FloatArray:
+    """Gauss-Newton step ``-(J^T J)^-1 J^T r`` (normal equations: a 2 x 2 or 3 x 3 solve)."""
+    jtj = jac.T @ jac
+    try:
+        return np.asarray(np.linalg.solve(jtj, -(jac.T @ res)), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        return np.asarray(step, dtype=np.float64)
+
+
 def _cov(jac: FloatArray, res: FloatArray, floor: float) -> tuple[FloatArray, float]:
     n, p = jac.shape
     dof = max(n - p, 1)
@@ -145,7 +155,7 @@ def fit_line_to_arcs(
         res, tan, sign = line_tangency(arcs, i, float(x[0]), float(x[1]))
         dn = np.array([-math.sin(x[0]), math.cos(x[0])])
         jac = np.column_stack([sign * (tan @ dn), -sign])
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gn_step(jac, res)
         x = x + step
         if np.all(np.abs(step) < 1e-10):
             break
@@ -178,7 +188,7 @@ def fit_point_to_arcs(
     p = np.asarray(xy, dtype=np.float64).reshape(2).copy()
     for _ in range(iterations):
         res, jac = _point_residual(arcs, i, p)
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gn_step(jac, res)
         p = p + step
         if np.all(np.abs(step) < 1e-10):
             break
@@ -204,7 +214,7 @@ def fit_circle_to_arcs(
         res, jac = _point_residual(arcs, i, x[:2])
         res = res - x[2]
         jac = np.column_stack([jac, -np.ones(len(i))])
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gn_step(jac, res)
         x = x + step
         if np.all(np.abs(step) < 1e-10):
             break
@@ -283,7 +293,7 @@ def circle_fit(points: ArrayLike, *, sigma: float = 0.0, iterations: int = 20) -
 
     for _ in range(iterations):
         res, jac = rj(x)
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gn_step(jac, res)
         x = x + step
         if np.all(np.abs(step) < 1e-12):
             break

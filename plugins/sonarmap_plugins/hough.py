@@ -204,9 +204,11 @@ class _Votes:
     """Distinct (arc, cell) votes with a running count per cell."""
 
     def __init__(self, arc: IntArray, cell: IntArray) -> None:
-        key = np.unique(np.column_stack([arc, cell]), axis=0) if arc.size else np.zeros((0, 2))
-        self.arc = key[:, 0].astype(np.int64)
-        self.cell = key[:, 1].astype(np.int64)
+        # one vote per (arc, cell): unique of a 1-D key (arc-major), far faster than axis=0
+        span = int(cell.max()) + 1 if cell.size else 1
+        key = np.unique(arc.astype(np.int64) * span + cell)
+        self.arc = key // span
+        self.cell = key % span
         self.cells, inverse = np.unique(self.cell, return_inverse=True)
         self.inv = inverse.reshape(-1)
         self.count = np.bincount(self.inv, minlength=self.cells.shape[0]).astype(np.int64)
