@@ -49,7 +49,11 @@ def rooms(reg: sm.Registries, repeats: int) -> list[dict[str, Any]]:
         dm = reg.methods["dm"]
         config = sm.configure(dm, run.methods.get("dm", {}))
         mctx = context_for(run)
-        dm_map, dm_cpu = _median_cpu(lambda: dm.build(arcs, config, context=mctx), repeats)
+
+        def build_dm(dm: Any = dm, arcs: Any = arcs, config: Any = config, mctx: Any = mctx) -> Any:
+            return dm.build(arcs, config, context=mctx)
+
+        dm_map, dm_cpu = _median_cpu(build_dm, repeats)
         ctx = sm.ExtractorContext.of(arcs=arcs, readings=run.readings, spec=run.grid)
         for ex_name in reg.extractors.names():
             ex = reg.extractors[ex_name]

@@ -1088,6 +1088,15 @@ def _greedy(dist: FloatArray, limit: float) -> list[tuple[int, int]]:
     return pairs
 
 
+_SEGMENT_ERRORS = (
+    "orientation_deg",
+    "offset_cm",
+    "endpoint_cm",
+    "orientation_deg_max",
+    "offset_cm_max",
+)
+
+
 def _score_segments(found: Segments, true: Segments, rule: MatchRule) -> KindScores:
     nf, nt = len(found), len(true)
     required = true.length >= rule.min_length
@@ -1098,11 +1107,7 @@ def _score_segments(found: Segments, true: Segments, rule: MatchRule) -> KindSco
             n_found=nf,
             precision=_ratio(0, nf),
             recall=_ratio(0, int(required.sum())),
-            errors=dict.fromkeys(
-                ("orientation_deg", "offset_cm", "endpoint_cm", "orientation_deg_max")
-                + ("offset_cm_max",),
-                math.nan,
-            ),
+            errors=dict.fromkeys(_SEGMENT_ERRORS, math.nan),
             nees=math.nan,
         )
     # orientation difference of the lines (mod pi), midpoint offset, overlap fraction
