@@ -527,11 +527,24 @@ def _cmd_features(args: argparse.Namespace) -> int:
             {
                 "features": features_to_geojson(fs),
                 "scores": None if scores is None else scores.to_json(),
+                "ray_error": None if scores is None else _finite(scores.ray_error),
             }
         )
     elif scores is not None:
         print(_features_table(scores))
+        if scores.ray_error:
+            r = scores.ray_error
+            print(
+                f"along the DOI rays: ray error {r['ray_error_m'] * 100:.2f} cm "
+                f"(MAE {r['mae_m'] * 100:.2f} cm, CDR_O {r['cdr_o']:.3f})"
+            )
     return 0
+
+
+def _finite(values: Any) -> dict[str, float | None]:
+    import math
+
+    return {k: (float(v) if math.isfinite(v) else None) for k, v in values.items()}
 
 
 def _features_table(scores: Any) -> str:

@@ -59,6 +59,7 @@ __all__ = [
     "features_from_geojson",
     "features_to_geojson",
     "line_of",
+    "ray_error",
     "read_features",
     "write_features",
 ]
@@ -778,8 +779,11 @@ def environment_features(
         missed give nothing), and vertices and cylinders count only within
         ``seen_tol`` of it.
     smooth_turn : float
-        Consecutive pieces turning by less than this (radians) are one wall
-        (their shared vertex is no feature).
+        Consecutive pieces turning by less than this (radians) meet at a smooth
+        vertex, which is no feature. A chain of pieces between sharp vertices is
+        one wall when it is straight (no vertex more than ``seen_tol`` off its
+        chord); otherwise it is a curved surface, which has no feature kind
+        and gives nothing.
     seen_tol : float
         Distance from ``truth`` that counts as seen, in metres.
 
@@ -850,8 +854,13 @@ def environment_features(
             breaks = np.array([0])
         order = list(breaks) + ([breaks[0] + n] if closed else [])
         for s, e in itertools.pairwise(order):
-            seg_a.append(pts[s % n])
-            seg_b.append(pts[e % n])
+            chain = pts[np.arange(s, e + 1) % n]
+            d = chain[-1] - chain[0]
+            off = np.abs(d[0] * (chain[:, 1] - chain[0, 1]) - d[1] * (chain[:, 0] - chain[0, 0]))
+            if float(off.max()) > seen_tol * float(np.linalg.norm(d)):
+                continue  # a curved surface (smooth vertices bending away): no wall
+            seg_a.append(chain[0])
+            seg_b.append(chain[-1])
         for k in breaks.tolist():
             vertices.append(
                 (
@@ -1035,10 +1044,14 @@ class FeatureScores:
     kinds : dict of str to KindScores
         ``segment``, ``point`` (any subtype), ``corner``, ``edge``, ``circle``.
     rule : MatchRule
+    ray_error : dict
+        :func:`ray_error` of the features (MAE and CDR along the DOI rays folded
+        into one number), when the run has truth, a grid and DOI rays; else empty.
     """
 
     kinds: Mapping[str, KindScores]
     rule: MatchRule
+    ray_error: Mapping[str, float] = field(default_factory=dict)
 
     def to_json(self) -> list[dict[str, Any]]:
         """One JSON row per kind."""
@@ -1239,6 +1252,9 @@ def evaluate_features(
       match only detections of that subtype against true vertices of that subtype.
     * **circles**: one-to-one by centre distance within ``rule.radius``.
 
+    With a run that has truth and DOI rays, the scores also carry
+    :func:`ray_error`, the single MAE-and-CDR criterion.
+
     NEES is ``e^T P^-1 e`` of the matched errors (``(alpha, rho)``,
     position, ``(cx, cy, radius)``) with each detection's covariance, averaged.
 
@@ -1271,4 +1287,72 @@ def evaluate_features(
         fm, tm = f.points.subtype == code, t.points.subtype == code
         kinds[name] = _score_points(name, f.points.xy[fm], f.points.cov[fm], t.points.xy[tm], rule)
     kinds["circle"] = _score_circles(f.circles, t.circles, rule)
-    return FeatureScores(kinds=kinds, rule=rule)
+    rays: dict[str, float] = {}
+    if run is not None and getattr(run, "truth", None) is not None and len(run.doi):
+        rays = ray_error(f, run)
+    return FeatureScores(kinds=kinds, rule=rule, ray_error=rays)
+
+
+def _first_hit(segs: NDArray[np.object_], origins: FloatArray, geom: BaseGeometry) -> FloatArray:
+    """Distance from each ray's origin to its first crossing of ``geom`` (inf: none)."""
+    hits = shapely.intersection(segs, geom)
+    coords, which = shapely.get_coordinates(hits, return_index=True)
+    out = np.full(len(segs), np.inf)
+    if len(coords):
+        d = np.linalg.norm(coords - origins[which], axis=1)
+        np.minimum.at(out, which, d)
+    return out
+
+
+def ray_error(
+    features: FeatureSet | BaseGeometry, run: Any, *, cap: float = 0.10
+) -> dict[str, float]:
+    """One number for a feature map, folding MAE and CDR together (paper section 5).
+
+    Along every direction-of-interest ray of the run (clipped to its grid) the
+    range to the first crossing of the features (segments and circle outlines,
+    or any shapely geometry) is compared with the range to the reference
+    profile (``run.truth``). A ray's error is ``min(|r_features - r_truth|, cap)``
+    when both cross it, ``cap`` when only one does (a miss or a false
+    detection, as CDR counts them), 0 when neither does. Returns the mean of
+    that, ``ray_error_m``, with ``mae_m`` (the mean ``|r_features - r_truth|``,
+    uncapped, over the rays both cross) and ``cdr_o`` (the fraction of rays where features and truth
+    agree on full or empty), so that ``ray_error_m = (1 - cdr_o) * cap +
+    (matched share) * mae_m`` up to the cap: a perfect map scores 0, a blank
+    map ``cap`` times the share of full rays.
+
+    Parameters
+    ----------
+    features : FeatureSet or shapely geometry
+    run : Run
+        Needs ``truth``, ``grid`` and ``doi``.
+    cap : float
+        Error charged for a miss or a false detection, in metres.
+
+    Raises
+    ------
+    SonarmapError
+        If the run has no truth.
+    """
+    from sonarmap.metrics import ray_segments
+
+    if getattr(run, "truth", None) is None:
+        raise SonarmapError(f"{run.name}: the run has no truth for the ray error")
+    geom = features.geometry() if isinstance(features, FeatureSet) else features
+    segs = ray_segments(run.grid, run.doi)
+    keep = ~shapely.is_empty(segs)
+    segs, origins = segs[keep], run.doi.origins[keep]
+    if len(segs) == 0:
+        return {"ray_error_m": math.nan, "mae_m": math.nan, "cdr_o": math.nan}
+    r_truth = _first_hit(segs, origins, run.truth)
+    r_feat = np.full(len(segs), np.inf) if geom.is_empty else _first_hit(segs, origins, geom)
+    full_t, full_f = np.isfinite(r_truth), np.isfinite(r_feat)
+    both = full_t & full_f
+    err = np.zeros(len(segs))
+    err[both] = np.minimum(np.abs(r_feat[both] - r_truth[both]), cap)
+    err[full_t ^ full_f] = cap
+    return {
+        "ray_error_m": float(err.mean()),
+        "mae_m": float(np.abs(r_feat[both] - r_truth[both]).mean()) if both.any() else math.nan,
+        "cdr_o": float((full_t == full_f).mean()),
+    }

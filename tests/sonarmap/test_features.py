@@ -453,3 +453,28 @@ def test_rcd_tells_a_corner_from_a_plane(registries, scenario):
     assert np.all(np.linalg.norm(plane.points.xy - vertex, axis=1) > 0.10)
     ahead = np.abs(np.abs(plane.segments.alpha) - math.pi / 2) < math.radians(3)
     assert ahead.sum() == 1 and abs(plane.segments.rho[ahead][0] - 1.25) < 0.01
+
+
+# --------------------------------------------------------------------------- contour, ray error
+def test_contour_follows_a_curved_surface(registries):
+    rng = np.random.default_rng(6)
+    t = np.linspace(math.radians(40), math.radians(140), 300)
+    wall = 2.0 + 0.1 * np.cos(3 * t)  # a wavy surface about the origin
+    pts = np.column_stack([wall * np.cos(t), wall * np.sin(t)]) + rng.normal(0, 0.003, (300, 2))
+    m = sm.Map(coords=pts, provenance=sm.Provenance(method="by-hand"))
+    fs = sm.extract(m, "contour", registries=registries, vantage="0,0")
+    assert len(fs.segments) > 10 and len(fs.points) == 0
+    ends = np.concatenate([fs.segments.a, fs.segments.b])
+    theta = np.arctan2(ends[:, 1], ends[:, 0])
+    assert np.all(np.abs(np.linalg.norm(ends, axis=1) - (2.0 + 0.1 * np.cos(3 * theta))) < 0.01)
+    assert np.all(np.isfinite(fs.segments.cov)) and np.all(fs.segments.cov[:, 1, 1] > 0)
+
+
+def test_ray_error_is_zero_for_the_truth_and_the_cap_for_nothing():
+    run = sm.simulate("corner-90")
+    perfect = sm.features.ray_error(run.truth, run)
+    assert perfect == {"ray_error_m": 0.0, "mae_m": 0.0, "cdr_o": 1.0}
+    blank = sm.features.ray_error(shapely.GeometryCollection(), run, cap=0.1)
+    full_share = 1 - blank["cdr_o"]  # every full ray is missed, every empty one is right
+    assert blank["ray_error_m"] == pytest.approx(0.1 * full_share)
+    assert math.isnan(blank["mae_m"])
