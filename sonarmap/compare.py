@@ -95,9 +95,15 @@ def default_order(names: Iterable[str]) -> list[str]:
     return known + sorted(set(names) - set(known))
 
 
-def context_for(run: Run, *, seed: int = 0) -> MethodContext:
-    """The method context of a run (its grid, DOI rays and readings)."""
-    return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=seed)
+def context_for(run: Run, *, seed: int = 0, arcs: ArcSet | None = None) -> MethodContext:
+    """The method context of a run (its grid, DOI rays and readings; with ``arcs``, their
+    shared :class:`~sonarmap.graph.ArcGraph`)."""
+    graph = None
+    if arcs is not None:
+        from sonarmap.graph import ArcGraph
+
+        graph = ArcGraph.of(arcs)
+    return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=seed, graph=graph)
 
 
 def compare(
@@ -137,7 +143,7 @@ def compare(
     chosen = list(names) if names is not None else default_order(methods.names())
     params = run.methods if overrides is None else overrides
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
-    context = context_for(run, seed=seed)
+    context = context_for(run, seed=seed, arcs=arcs)
     reference = reference_of(run) if run.truth is not None else None
     iterator: Iterable[str] = progress(chosen) if progress is not None else chosen
     results = []

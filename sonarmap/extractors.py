@@ -75,7 +75,7 @@ class ExtractorContext:
         if arcs is not None:
             from sonarmap.graph import ArcGraph
 
-            graph = ArcGraph(arcs)
+            graph = ArcGraph.of(arcs)
         return cls(arcs=arcs, readings=readings, spec=spec, graph=graph, seed=seed)
 
 

@@ -788,6 +788,16 @@ class ArcGraph:
         self._table: IntersectionTable | None = None
         self._graphs: dict[float, nx.Graph] = {}
 
+    @classmethod
+    def of(cls, arcs: ArcSet) -> ArcGraph:
+        """The one ``ArcGraph`` of ``arcs``, kept in the ArcSet's own cache, so every
+        method and extractor given the same arcs shares its intersections."""
+        cache = arcs._cache  # the ArcSet's cache of derived data (same package)
+        if "arc_graph" not in cache:
+            cache["arc_graph"] = cls(arcs)
+        graph: ArcGraph = cache["arc_graph"]
+        return graph
+
     def table(self) -> IntersectionTable:
         """:func:`arc_intersections` of the arcs (computed once)."""
         if self._table is None:

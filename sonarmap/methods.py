@@ -13,7 +13,7 @@ import math
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
@@ -21,6 +21,9 @@ from sonarmap.errors import SonarmapError
 from sonarmap.grid import GridSpec
 from sonarmap.maps import Map
 from sonarmap.readings import Readings
+
+if TYPE_CHECKING:
+    from sonarmap.graph import ArcGraph
 
 __all__ = [
     "ConfigError",
@@ -51,12 +54,17 @@ class MethodContext:
         The readings the arcs came from (``arcs.source`` indexes them).
     seed : int
         Seed for methods that break ties at random.
+    graph : ArcGraph, optional
+        The run's arc intersections and graph, built on first use and shared
+        with every method and extractor given the same arcs
+        (:meth:`sonarmap.graph.ArcGraph.of`).
     """
 
     spec: GridSpec
     rays: Rays | None = None
     readings: Readings | None = None
     seed: int = 0
+    graph: ArcGraph | None = None
 
 
 @runtime_checkable

@@ -178,7 +178,7 @@ class Contour:
             v = _vantage(p, config, context)
             for c in polar_contours(p, v, config):
                 mean_r = float(np.mean(c.poly(np.linspace(c.theta_lo, c.theta_hi, 16))))
-                n = max(int(math.ceil((c.theta_hi - c.theta_lo) * mean_r / config.spacing)), 1)
+                n = max(math.ceil((c.theta_hi - c.theta_lo) * mean_r / config.spacing), 1)
                 th = np.linspace(c.theta_lo, c.theta_hi, n + 1)
                 r = c.poly(th)
                 xy = v + r[:, None] * np.column_stack([np.cos(th), np.sin(th)])

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -116,6 +117,15 @@ class HoughConfig:
         (:func:`sonarmap.fitting.point_subtypes`).
     max_features : int, default 200
         Most peaks examined in each vote space.
+    points : {'votes', 'graph'}, default 'votes'
+        Where point candidates come from: the peaks of the ``(x, y, R)`` vote
+        space, or the reflector groups of the run's arc intersection graph
+        (arcs crossing at transversal angles of at least ``min_angle`` that agree
+        on one point within ``gate``; :meth:`sonarmap.graph.ArcGraph.reflector_groups`).
+        The graph's candidates are taken first (as points); the vote space then
+        searches the arcs left, for points and cylinders.
+    min_angle : float, default 10 degrees
+        Smallest transversal angle for the graph's groups (the paper's theta_t), in radians.
     vertices : bool, default True
         Also report vertices where two segments meet
         (:func:`sonarmap.fitting.segment_vertices`, within ``corner_reach``) that no
@@ -141,6 +151,8 @@ class HoughConfig:
     corner_gap: float = 0.05
     corner_reach: float = 1.2
     max_features: int = 200
+    points: Literal["votes", "graph"] = "votes"
+    min_angle: float = math.radians(10.0)
     vertices: bool = True
 
     def __post_init__(self) -> None:
@@ -250,7 +262,11 @@ class Hough:
         """Features of ``arcs``: segments, then points and circles from the arcs left."""
         used = np.zeros(len(arcs), dtype=bool)
         segs = self._lines(arcs, config, used)
-        pts, circ = self._points(arcs, config, used)
+        pts, circ = [], []
+        if config.points == "graph":
+            pts, circ = self._graph_points(arcs, config, used, context)
+        more_pts, more_circ = self._points(arcs, config, used)
+        pts, circ = pts + more_pts, circ + more_circ
         a = np.array([s[0] for s in segs]).reshape(-1, 2)
         b = np.array([s[1] for s in segs]).reshape(-1, 2)
         source = arcs.source
@@ -440,6 +456,48 @@ class Hough:
             gone = np.zeros(len(arcs), dtype=bool)
             gone[support] = True
             votes.remove(gone)
+            (circles if is_circle else points).append((fit, support))
+        return points, circles
+
+    def _graph_points(
+        self,
+        arcs: ArcSet,
+        config: HoughConfig,
+        used: NDArray[np.bool_],
+        context: ExtractorContext,
+    ) -> tuple[list[tuple[Fit, IntArray]], list[tuple[Fit, IntArray]]]:
+        """Point and cylinder candidates from the run's arc intersection graph: each
+        reflector group (:meth:`sonarmap.graph.ArcGraph.reflector_groups`) seeds a fit
+        at the median of its crossings; the rest is as for the vote peaks."""
+        from sonarmap.graph import ArcGraph
+
+        graph = context.graph if context.graph is not None else ArcGraph.of(arcs)
+        if graph.arcs is not arcs:
+            graph = ArcGraph.of(arcs)
+        groups = graph.reflector_groups(
+            min_angle=config.min_angle, agree=config.gate, min_size=config.min_votes
+        )
+        table = graph.table()
+        points: list[tuple[Fit, IntArray]] = []
+        circles: list[tuple[Fit, IntArray]] = []
+        for grp in groups:  # groups number in the tens
+            free_grp = grp[~used[grp]]
+            if free_grp.size < config.min_votes:
+                continue
+            rows = (
+                np.isin(table.i, free_grp)
+                & np.isin(table.j, free_grp)
+                & (table.angles >= config.min_angle)
+            )
+            if not rows.any():
+                continue
+            seed = np.median(table.points[rows], axis=0)
+            free = np.flatnonzero(~used)
+            found = self._refine_point(arcs, free, seed, 0.0, config)
+            if found is None or not _grouped(arcs, found[1], config):
+                continue
+            fit, support, is_circle = found
+            used[support] = True
             (circles if is_circle else points).append((fit, support))
         return points, circles
 
