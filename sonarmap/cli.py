@@ -388,7 +388,14 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         spec = obj.spec if obj.spec is not None else (run.grid if run else None)
         if spec is None:
             raise FormatError(f"{args.input}: a point map needs --run to know its grid")
-        save_map_figure(args.output, map_=obj, spec=spec, truth=run.truth if run else None)
+        features = None
+        if getattr(args, "features", None):
+            from sonarmap.features import read_features
+
+            features = read_features(args.features)
+        save_map_figure(
+            args.output, map_=obj, spec=spec, truth=run.truth if run else None, features=features
+        )
     else:
         raise FormatError(f"{args.input}: holds {type(obj).__name__}; plot takes a run or a map")
     print(f"wrote {args.output}", file=sys.stderr)
@@ -403,6 +410,7 @@ def _add_plot(sub: Any) -> None:
     )
     p.add_argument("input", help="run or map file")
     p.add_argument("--run", help="run for a map's truth and grid")
+    p.add_argument("--features", metavar="FILE", help="features to draw over a map (.geojson)")
     p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
     p.set_defaults(func=_cmd_plot)
 

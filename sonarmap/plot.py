@@ -17,12 +17,14 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from sonarmap.arcs import ArcSet
+from sonarmap.features import FeatureSet
 from sonarmap.grid import GridSpec
 from sonarmap.io import atomic_output
 from sonarmap.maps import Map
 
 __all__ = [
     "draw_arcs",
+    "draw_features",
     "draw_map",
     "draw_truth",
     "save_compare_figure",
@@ -176,11 +178,39 @@ def save_run_figure(
 
 
 def save_map_figure(
-    path: str | os.PathLike[str], *, map_: Map, spec: GridSpec, truth: BaseGeometry | None = None
+    path: str | os.PathLike[str],
+    *,
+    map_: Map,
+    spec: GridSpec,
+    truth: BaseGeometry | None = None,
+    features: FeatureSet | None = None,
 ) -> None:
-    """One map (over the truth when given)."""
+    """One map (over the truth when given; the features over it when given)."""
     fig, axes = _figure(1, 1, size=5.0)
     draw_truth(axes[0, 0], truth)
     draw_map(axes[0, 0], map_, spec)
-    _frame(axes[0, 0], spec, map_.method)
+    title = map_.method
+    if features is not None:
+        draw_features(axes[0, 0], features)
+        title += f" + {features.provenance.extractor}"
+    _frame(axes[0, 0], spec, title)
     save_figure(fig, path)
+
+
+def draw_features(ax: Any, fs: FeatureSet) -> None:
+    """Segments as red lines, corners as blue squares, edges as green triangles, points of
+    unknown subtype as grey dots, circles as magenta outlines."""
+    from matplotlib.collections import LineCollection
+
+    s = fs.segments
+    if len(s):
+        segs = np.stack([s.a, s.b], axis=1)
+        ax.add_collection(LineCollection(list(segs), colors="tab:red", linewidths=1.6, zorder=4))
+    p = fs.points
+    for code, marker, color in ((0, "o", "0.4"), (1, "^", "tab:green"), (2, "s", "tab:blue")):
+        sel = p.subtype == code
+        if sel.any():
+            ax.plot(p.xy[sel, 0], p.xy[sel, 1], marker, color=color, ms=5, ls="none", zorder=5)
+    for ring in fs.circles.geometry().tolist():
+        xy = np.asarray(ring.coords)
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:purple", lw=1.4, zorder=4)

@@ -108,6 +108,9 @@ class HoughConfig:
         Smallest extent of the supporting sensor positions, in metres.
     min_length : float, default 0.2
         Shortest segment kept, in metres.
+    max_gap : float, default 0.3
+        Tangent points of a wall's support further apart than this along it split
+        it; the best-supported stretch is kept, in metres.
     range_sigma : float, default 0.005
         Smallest range noise assumed for the covariances, in metres.
     corner_gap : float, default 0.05
@@ -147,6 +150,7 @@ class HoughConfig:
     pose_spacing: float = 0.02
     min_baseline: float = 0.15
     min_length: float = 0.2
+    max_gap: float = 0.3
     range_sigma: float = 0.005
     corner_gap: float = 0.05
     corner_reach: float = 1.2
@@ -156,7 +160,15 @@ class HoughConfig:
     vertices: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("alpha_step", "rho_step", "xy_step", "radius_step", "gate", "pose_spacing"):
+        for name in (
+            "alpha_step",
+            "rho_step",
+            "xy_step",
+            "radius_step",
+            "gate",
+            "pose_spacing",
+            "max_gap",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"hough: {name} must be a positive number, got {v!r}")
@@ -368,6 +380,22 @@ class Hough:
                 votes.drop_cells(near)
                 continue
             _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
+            # a wall is seen continuously: where consecutive tangent points are more than
+            # max_gap apart along the line there is no evidence of it; keep the best-supported
+            # stretch and refit on it (the other arcs stay free for later peaks)
+            t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
+            t = tan @ t_dir
+            order = np.argsort(t)
+            pieces = np.split(order, np.flatnonzero(np.diff(t[order]) > config.max_gap) + 1)
+            if len(pieces) > 1:
+                best = max(pieces, key=len)
+                support = support[best]
+                if not _grouped(arcs, support, config):
+                    continue
+                fit = fit_line_to_arcs(
+                    arcs, support, float(fit.x[0]), float(fit.x[1]), sigma=config.range_sigma
+                )
+                _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
             # physical model choice: arcs through one point (an edge or a corner) are also
             # nearly tangent to a line through it; leave them to the point stage when a
             # point explains them at least as well (same number of parameters: compare RSS)

@@ -55,10 +55,10 @@ def _facing(sensors: np.ndarray, target_dir: np.ndarray, ranges: np.ndarray) -> 
 
 
 def _wall_arcs(n_poses: int, noise: np.ndarray, *, alpha: float = math.pi / 2, rho: float = 2.0):
-    """A wall ``x . n(alpha) = rho`` seen perpendicularly from ``n_poses`` poses 0.3 m apart."""
+    """A wall ``x . n(alpha) = rho`` seen perpendicularly from ``n_poses`` poses 0.25 m apart."""
     n = np.array([math.cos(alpha), math.sin(alpha)])
     t = np.array([-n[1], n[0]])
-    along = 0.3 * np.arange(n_poses)
+    along = 0.25 * np.arange(n_poses)
     sensors = along[:, None] * t[None, :] + 0.2 * n[None, :]
     ranges = rho - sensors @ n + noise[:n_poses]
     return _facing(sensors, np.full(n_poses, alpha), ranges)
@@ -123,7 +123,7 @@ def test_a_cylinder_is_a_circle_not_a_point(registries):
 @given(
     alpha=st.floats(-math.pi, math.pi),
     rho=st.floats(1.0, 3.0),
-    spacing=st.floats(0.15, 0.4),
+    spacing=st.floats(0.05, 0.28),  # hough splits a wall at gaps over max_gap = 0.3 m
     noise=st.lists(st.floats(-0.002, 0.002), min_size=6, max_size=6),
 )
 def test_hough_recovers_any_wall(alpha, rho, spacing, noise):
