@@ -244,6 +244,12 @@ class _Votes:
         k = int(np.argmax(self.count))
         return int(self.cells[k]), int(self.count[k])
 
+    def voters(self, cell: int) -> IntArray:
+        """The arcs (not yet removed) that voted for ``cell``."""
+        k = int(np.searchsorted(self.cells, cell))
+        sel = (self.inv == k) & (self.arc >= 0)
+        return np.asarray(self.arc[sel], dtype=np.int64)
+
     def drop_cell(self, cell: int) -> None:
         k = int(np.searchsorted(self.cells, cell))
         self.count[k] = 0
@@ -367,7 +373,10 @@ class Hough:
             cell, count = votes.best()
             if count < config.min_votes:
                 break
+            voters = votes.voters(cell)
             votes.drop_cell(cell)
+            if not _grouped(arcs, voters, config):
+                continue  # a peak's own votes must come from several distinct positions
             a0 = (cell % n_alpha + 0.5) * config.alpha_step - math.pi
             r0 = (cell // n_alpha + 0.5) * config.rho_step
             free = np.flatnonzero(~used)
@@ -466,7 +475,10 @@ class Hough:
             c, count = votes.best()
             if count < config.min_votes:
                 break
+            voters = votes.voters(c)
             votes.drop_cell(c)
+            if not _grouped(arcs, voters, config):
+                continue  # a peak's own votes must come from several distinct positions
             k_r, rest = c % nr, c // nr
             xy0 = origin + (np.array([rest % width, rest // width]) + 0.5) * config.xy_step
             free = np.flatnonzero(~used)
