@@ -478,3 +478,22 @@ def test_ray_error_is_zero_for_the_truth_and_the_cap_for_nothing():
     full_share = 1 - blank["cdr_o"]  # every full ray is missed, every empty one is right
     assert blank["ray_error_m"] == pytest.approx(0.1 * full_share)
     assert math.isnan(blank["mae_m"])
+
+
+def test_a_duplicate_extractor_name_names_both_providers():
+    class One:
+        @sm.hookimpl
+        def sonarmap_register_extractors(self, extractors):
+            extractors.add(sm.load_registries().extractors["hough"])
+
+    pm = sm.plugin_manager(plugins=[One()])
+    with pytest.raises(sm.RegistryError, match=r"extractor 'hough' is registered twice: by "):
+        sm.load_registries(pm)
+
+
+def test_an_extractor_on_the_wrong_input_is_one_clear_error(registries):
+    arcs = _wall_arcs(5, np.zeros(5))
+    with pytest.raises(sm.SonarmapError, match="works on map"):
+        sm.extract(arcs, "fit", registries=registries)
+    with pytest.raises(sm.SonarmapError, match="from-map"):
+        sm.extract(sm.simulate("corner-90"), "fit", registries=registries)
