@@ -182,7 +182,9 @@ class HoughConfig:
 
 
 def _distinct_positions(xy: FloatArray, spacing: float) -> int:
-    return int(np.unique(np.floor(xy / spacing).astype(np.int64), axis=0).shape[0])
+    ij = np.floor(xy / spacing).astype(np.int64)
+    key = (ij[:, 0] - ij[:, 0].min()) * (int(np.ptp(ij[:, 1])) + 1) + ij[:, 1] if len(ij) else ij
+    return int(np.unique(key).shape[0])
 
 
 def _baseline(xy: FloatArray) -> float:
@@ -236,6 +238,9 @@ class _Votes:
         self.cells, inverse = np.unique(self.cell, return_inverse=True)
         self.inv = inverse.reshape(-1)
         self.count = np.bincount(self.inv, minlength=self.cells.shape[0]).astype(np.int64)
+        # votes grouped by cell, so that a cell's voters are one slice
+        self.by_cell = np.argsort(self.inv, kind="stable")
+        self.start = np.concatenate([[0], np.cumsum(self.count)])
 
     def best(self) -> tuple[int, int]:
         """(cell, votes) of the fullest cell."""
@@ -247,8 +252,8 @@ class _Votes:
     def voters(self, cell: int) -> IntArray:
         """The arcs (not yet removed) that voted for ``cell``."""
         k = int(np.searchsorted(self.cells, cell))
-        sel = (self.inv == k) & (self.arc >= 0)
-        return np.asarray(self.arc[sel], dtype=np.int64)
+        arcs = self.arc[self.by_cell[self.start[k] : self.start[k + 1]]]
+        return np.asarray(arcs[arcs >= 0], dtype=np.int64)
 
     def drop_cell(self, cell: int) -> None:
         k = int(np.searchsorted(self.cells, cell))
@@ -256,8 +261,9 @@ class _Votes:
 
     def drop_cells(self, cells: IntArray) -> None:
         """Zero the given cells (those that hold votes)."""
-        hit = np.isin(self.cells, cells)
-        self.count[hit] = 0
+        k = np.searchsorted(self.cells, cells)
+        k = k[k < self.cells.shape[0]]
+        self.count[k[np.isin(self.cells[k], cells)]] = 0
 
     def remove(self, arcs_removed: NDArray[np.bool_]) -> None:
         gone = arcs_removed[self.arc]
@@ -410,6 +416,11 @@ class Hough:
             # point explains them at least as well (same number of parameters: compare RSS)
             pfit = fit_point_to_arcs(arcs, support, tan.mean(axis=0), sigma=config.range_sigma)
             if float(pfit.residuals @ pfit.residuals) <= float(fit.residuals @ fit.residuals):
+                # these arcs are a point reflector's: withdraw their line votes (they stay
+                # free for the point stage), or they would raise the same peak again
+                gone = np.zeros(len(arcs), dtype=bool)
+                gone[support] = True
+                votes.remove(gone)
                 continue
             t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
             nrm = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
@@ -436,7 +447,7 @@ class Hough:
             res, tan, _ = line_tangency(arcs, free, alpha, rho)
             ok = (np.abs(res) <= gate) & in_beam(arcs, free, tan, config.beam_slack)
             support = free[ok]
-            if len(support) < max(config.min_votes, 3):
+            if len(support) < max(config.min_votes, 3) or not _grouped(arcs, support, config):
                 return None, support
             fit = fit_line_to_arcs(arcs, support, alpha, rho, sigma=config.range_sigma)
             alpha, rho = float(fit.x[0]), float(fit.x[1])
@@ -477,12 +488,13 @@ class Hough:
                 break
             voters = votes.voters(c)
             votes.drop_cell(c)
-            if not _grouped(arcs, voters, config):
-                continue  # a peak's own votes must come from several distinct positions
             k_r, rest = c % nr, c // nr
-            xy0 = origin + (np.array([rest % width, rest // width]) + 0.5) * config.xy_step
-            free = np.flatnonzero(~used)
-            found = self._refine_point(arcs, free, xy0, float(radii[k_r]), config)
+            found = None
+            # a peak's own votes must come from several distinct positions
+            if _grouped(arcs, voters, config):
+                xy0 = origin + (np.array([rest % width, rest // width]) + 0.5) * config.xy_step
+                free = np.flatnonzero(~used)
+                found = self._refine_point(arcs, free, xy0, float(radii[k_r]), config)
             if found is None or not _grouped(arcs, found[1], config):
                 # non-maximum suppression over the 3 x 3 x 3 neighbourhood of the peak
                 gx, gy, gr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2), np.arange(-1, 2))
