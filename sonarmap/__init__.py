@@ -23,15 +23,8 @@ from sonarmap.errors import (
     UnknownNameError,
 )
 from sonarmap.extractors import Extractor, ExtractorContext, extract
-from sonarmap.features import (
-    Circles,
-    FeatureProvenance,
-    FeatureScores,
-    FeatureSet,
-    Points,
-    Segments,
-    evaluate_features,
-)
+from sonarmap.feature_scores import FeatureScores, evaluate_features
+from sonarmap.features import Circles, FeatureProvenance, FeatureSet, Points, Segments
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid

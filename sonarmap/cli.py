@@ -170,7 +170,7 @@ def _compare_features(
 
     from sonarmap.compare import format_table, results_to_json
     from sonarmap.extractors import ExtractorContext, run_extractor
-    from sonarmap.features import evaluate_features
+    from sonarmap.feature_scores import evaluate_features
 
     context = ExtractorContext.of(arcs=arcs, readings=run.readings, spec=run.grid)
     rows: list[dict[str, Any]] = []
@@ -499,7 +499,8 @@ def _cmd_features(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sonarmap.extractors import extract
-    from sonarmap.features import evaluate_features, features_to_geojson, write_features
+    from sonarmap.feature_scores import evaluate_features
+    from sonarmap.features import features_to_geojson, write_features
     from sonarmap.methods import ConfigError, parse_assignments
 
     reg = _registries()

@@ -15,7 +15,7 @@ conditioned), refitted once without the points more than ``3`` robust
 standard deviations (1.4826 MAD) off. The contour is sampled every ``spacing``
 metres of arc and returned as a chain of segments; each chord's ``(alpha,
 rho)`` covariance is propagated from the coefficient covariance through its
-two end ranges. The single criterion is :func:`sonarmap.features.ray_error`
+two end ranges. The single criterion is :func:`sonarmap.feature_scores.ray_error`
 (MAE and CDR along the DOI rays folded into one number, in metres); ``sonarmap
 features`` and ``evaluate_features`` report it for every extractor.
 Registered as ``contour = "sonarmap_plugins.contour"``.

@@ -18,15 +18,13 @@ from hypothesis import strategies as st
 
 import sonarmap as sm
 from sonarmap.arcs import ArcSet
+from sonarmap.feature_scores import MatchRule, environment_features, evaluate_features, ray_error
 from sonarmap.features import (
     POINT_SUBTYPES,
     FeatureProvenance,
     FeatureSet,
-    MatchRule,
     Points,
     Segments,
-    environment_features,
-    evaluate_features,
     features_from_geojson,
     features_to_geojson,
     read_features,
@@ -472,9 +470,9 @@ def test_contour_follows_a_curved_surface(registries):
 
 def test_ray_error_is_zero_for_the_truth_and_the_cap_for_nothing():
     run = sm.simulate("corner-90")
-    perfect = sm.features.ray_error(run.truth, run)
+    perfect = ray_error(run.truth, run)
     assert perfect == {"ray_error_m": 0.0, "mae_m": 0.0, "cdr_o": 1.0}
-    blank = sm.features.ray_error(shapely.GeometryCollection(), run, cap=0.1)
+    blank = ray_error(shapely.GeometryCollection(), run, cap=0.1)
     full_share = 1 - blank["cdr_o"]  # every full ray is missed, every empty one is right
     assert blank["ray_error_m"] == pytest.approx(0.1 * full_share)
     assert math.isnan(blank["mae_m"])
