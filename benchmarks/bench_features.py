@@ -119,11 +119,12 @@ def main() -> None:
         print(json.dumps({"rooms": room_rows, "corners": corner_rows}, indent=1))
         return
     print(
-        "| run | extractor | source | walls found | orient. max (°) | offset max (cm) | seg. P "
+        "| run | extractor | source | walls found | orient. max (°) | offset max (cm) "
+        "| endpoint (cm) | seg. P "
         "| corner P/R | edge P/R | point P/R | circle centre/radius (cm) | NEES seg/pt/circ "
         "| CPU (s) | ×DM |"
     )
-    print("|" + "---|" * 14)
+    print("|" + "---|" * 15)
     for r in room_rows:
         s = r["scores"]
         seg, cor, edg, pt, cir = (s[k] for k in ("segment", "corner", "edge", "point", "circle"))
@@ -136,6 +137,7 @@ def main() -> None:
         print(
             f"| {r['run']} | {r['extractor']} | {r['source']} | {found}/{seg['n_true']} "
             f"| {_f(seg['orientation_deg_max'], '.2f')} | {_f(seg['offset_cm_max'], '.2f')} "
+            f"| {_f(seg['endpoint_cm'], '.1f')} "
             f"| {_f(seg['precision'], '.2f')} "
             f"| {_f(cor['precision'], '.2f')}/{_f(cor['recall'], '.2f')} "
             f"| {_f(edg['precision'], '.2f')}/{_f(edg['recall'], '.2f')} "

@@ -37,6 +37,7 @@ __all__ = [
     "line_tangency",
     "point_subtypes",
     "segment_vertices",
+    "snap_ends",
     "tls_line",
 ]
 
@@ -456,3 +457,41 @@ def segment_vertices(
         np.asarray(sub, dtype=np.int8),
         pairs,
     )
+
+
+def snap_ends(
+    seg_a: ArrayLike,
+    seg_b: ArrayLike,
+    lines: ArrayLike,
+    vertices: ArrayLike,
+    pairs: list[tuple[int, int]],
+) -> tuple[FloatArray, FloatArray]:
+    """Move the end of each segment nearest to a vertex it meets onto that vertex's foot on
+    its line (sonar rarely sees a wall up to its corner; the vertex says where it ends).
+
+    Parameters
+    ----------
+    seg_a, seg_b : array_like, shape (S, 2)
+        End points.
+    lines : array_like, shape (S, 2)
+        ``(alpha, rho)`` of each segment's line.
+    vertices : array_like, shape (V, 2)
+        Vertices, each where the segments ``pairs[v]`` meet.
+
+    Returns
+    -------
+    (a, b) : numpy.ndarray, shape (S, 2) each
+    """
+    a = np.array(seg_a, dtype=np.float64).reshape(-1, 2)
+    b = np.array(seg_b, dtype=np.float64).reshape(-1, 2)
+    ln = np.asarray(lines, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
+    for k, (i, j) in enumerate(pairs):
+        for s in (i, j):
+            n = np.array([math.cos(ln[s, 0]), math.sin(ln[s, 0])])
+            foot = v[k] - (v[k] @ n - ln[s, 1]) * n
+            if np.linalg.norm(a[s] - v[k]) <= np.linalg.norm(b[s] - v[k]):
+                a[s] = foot
+            else:
+                b[s] = foot
+    return a, b

@@ -45,7 +45,7 @@ from sonarmap.features import (
     Segments,
 )
 from sonarmap.fitting import Fit as LSFit
-from sonarmap.fitting import circle_fit, segment_vertices, tls_line
+from sonarmap.fitting import circle_fit, segment_vertices, snap_ends, tls_line
 from sonarmap.maps import Map
 from sonarmap.methods import ConfigError
 from sonarmap.registry import ExtractorRegistry
@@ -82,6 +82,9 @@ class FitConfig:
         Radii a circle may have, in metres.
     point_sigma : float, default 0.005
         Smallest position noise of a map point assumed for the covariances, in metres.
+    snap_ends : bool, default True
+        Move the ends of two segments that meet to their vertex
+        (:func:`sonarmap.fitting.snap_ends`).
     """
 
     tol: float = 0.02
@@ -95,6 +98,7 @@ class FitConfig:
     min_radius: float = 0.04
     max_radius: float = 0.5
     point_sigma: float = 0.005
+    snap_ends: bool = True
 
     def __post_init__(self) -> None:
         for name in ("tol", "max_gap", "join", "point_sigma", "max_radius"):
@@ -227,10 +231,14 @@ class MapFit:
         )
         vsup = [np.concatenate([segs[i][3], segs[j][3]]) for i, j in pairs]
         circ = _circles(p, left, config, rng) if config.circles else []
+        seg_a = np.array([s[0] for s in segs]).reshape(-1, 2)
+        seg_b = np.array([s[1] for s in segs]).reshape(-1, 2)
+        if config.snap_ends and pairs:
+            seg_a, seg_b = snap_ends(seg_a, seg_b, lines, vxy, pairs)
         segments = (
             Segments(
-                a=[s[0] for s in segs],
-                b=[s[1] for s in segs],
+                a=seg_a,
+                b=seg_b,
                 alpha=[s[2].x[0] for s in segs],
                 rho=[s[2].x[1] for s in segs],
                 cov=[s[2].cov for s in segs],

@@ -62,6 +62,7 @@ from sonarmap.fitting import (
     line_tangency,
     point_subtypes,
     segment_vertices,
+    snap_ends,
 )
 from sonarmap.methods import ConfigError
 from sonarmap.registry import ExtractorRegistry
@@ -135,6 +136,9 @@ class HoughConfig:
         point peak found within ``2 * corner_gap``; an inferred *corner* is kept only
         when at least ``min_poses`` arcs pass through it (a concave corner
         retro-reflects, so it is heard; an edge diffracts weakly and may not be).
+    snap_ends : bool, default True
+        Move a segment's end to the vertex it meets, when that vertex has a point peak
+        or was accepted (:func:`sonarmap.fitting.snap_ends`).
     """
 
     alpha_step: float = math.radians(1.0)
@@ -158,6 +162,7 @@ class HoughConfig:
     points: Literal["votes", "graph"] = "votes"
     min_angle: float = math.radians(10.0)
     vertices: bool = True
+    snap_ends: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -295,18 +300,6 @@ class Hough:
         b = np.array([s[1] for s in segs]).reshape(-1, 2)
         source = arcs.source
         support_of = (lambda idx: source[idx]) if np.all(source >= 0) else (lambda idx: idx)
-        segments = (
-            Segments(
-                a=a,
-                b=b,
-                alpha=[s[2].x[0] for s in segs],
-                rho=[s[2].x[1] for s in segs],
-                cov=np.array([s[2].cov for s in segs]),
-                support=[support_of(s[3]) for s in segs],
-            )
-            if segs
-            else Segments.empty()
-        )
         xy = np.array([p[0].x for p in pts]).reshape(-1, 2)
         observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts]).reshape(-1, 2)
         sub = point_subtypes(xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach)
@@ -323,8 +316,10 @@ class Hough:
                 margin=config.corner_gap,
             )
             corner = POINT_SUBTYPES.index("corner")
+            met: list[int] = []  # vertices with evidence: a point peak there, or accepted
             for k in range(len(vxy)):
                 if len(xy) and np.min(np.linalg.norm(xy - vxy[k], axis=1)) <= 2 * config.corner_gap:
+                    met.append(k)
                     continue
                 if vsub[k] == corner:
                     heard = self._support_point(
@@ -332,11 +327,28 @@ class Hough:
                     )
                     if len(heard) < config.min_poses:
                         continue
+                met.append(k)
                 i, j = pairs[k]
                 xy = np.vstack([xy, vxy[k]])
                 sub = np.append(sub, vsub[k])
                 pcov = np.concatenate([pcov, vcov[k : k + 1]])
                 psup.append(np.union1d(support_of(segs[i][3]), support_of(segs[j][3])))
+            if config.snap_ends and met:
+                a, b = snap_ends(
+                    a, b, np.array([s[2].x for s in segs]), vxy[met], [pairs[k] for k in met]
+                )
+        segments = (
+            Segments(
+                a=a,
+                b=b,
+                alpha=[s[2].x[0] for s in segs],
+                rho=[s[2].x[1] for s in segs],
+                cov=np.array([s[2].cov for s in segs]),
+                support=[support_of(s[3]) for s in segs],
+            )
+            if segs
+            else Segments.empty()
+        )
         points = Points(xy=xy, subtype=sub, cov=pcov, support=tuple(psup))
         circles = (
             Circles(
