@@ -495,3 +495,27 @@ def test_an_extractor_on_the_wrong_input_is_one_clear_error(registries):
         sm.extract(arcs, "fit", registries=registries)
     with pytest.raises(sm.SonarmapError, match="from-map"):
         sm.extract(sm.simulate("corner-90"), "fit", registries=registries)
+
+
+def test_the_arc_graph_is_built_once_and_shared(registries):
+    from sonarmap.compare import context_for
+    from sonarmap.graph import ArcGraph
+
+    run = sm.simulate("corner-90")
+    arcs = sm.arcs_from_readings(run.readings)
+    method_ctx = context_for(run, arcs=arcs)
+    extractor_ctx = sm.ExtractorContext.of(arcs=arcs, readings=run.readings)
+    assert method_ctx.graph is extractor_ctx.graph is ArcGraph.of(arcs)
+    assert method_ctx.graph.table() is extractor_ctx.graph.table()
+
+
+def test_hough_point_candidates_from_the_graph(registries):
+    rng = np.random.default_rng(4)
+    target = np.array([0.4, 2.0])
+    sensors = np.column_stack([np.linspace(-0.6, 0.6, 5), np.zeros(5)])
+    d = target - sensors
+    ranges = np.linalg.norm(d, axis=1) + rng.normal(0, 0.002, 5)
+    arcs = _facing(sensors, np.arctan2(d[:, 1], d[:, 0]), ranges)
+    fs = sm.extract(arcs, "hough", registries=registries, min_votes=4, points="graph")
+    assert len(fs.points) == 1 and len(fs.segments) == 0
+    assert np.linalg.norm(fs.points.xy[0] - target) < 0.02
