@@ -593,7 +593,10 @@ def _add_features(sub: Any) -> None:
     p.add_argument("--from-map", metavar="METHOD", help="method whose map a map extractor uses")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="extractor parameter")
     p.add_argument(
-        "-o", "--output", help="write the features (.geojson, .csv or native .features.npz)"
+        "-o",
+        "--output",
+        help="write the features (.geojson, .csv, native .features.npz, or a ROS .bag/.mcap "
+        "of visualization_msgs/MarkerArray)",
     )
     p.add_argument("--json", action="store_true", help="print features and scores as JSON")
     p.set_defaults(func=_cmd_features)

@@ -656,12 +656,17 @@ def _kind_of_path(path: Path) -> str:
         return "csv"
     if name.endswith(".npz"):
         return "native"
-    raise FormatError(f"{path}: unknown feature file suffix; use .geojson, .csv or .features.npz")
+    if name.endswith((".bag", ".mcap")):
+        return "bag"
+    raise FormatError(
+        f"{path}: unknown feature file suffix; use .geojson, .csv, .features.npz, .bag or .mcap"
+    )
 
 
 def write_features(fs: FeatureSet, path: str | Path) -> None:
-    """Write ``fs`` to ``path``: GeoJSON (``.geojson``/``.json``), CSV (``.csv``) or the
-    native ``.npz`` (``.features.npz``), chosen by suffix.
+    """Write ``fs`` to ``path``: GeoJSON (``.geojson``/``.json``), CSV (``.csv``), the
+    native ``.npz`` (``.features.npz``) or a ROS bag of ``visualization_msgs/MarkerArray``
+    (``.bag`` ROS 1, ``.mcap`` ROS 2; :mod:`sonarmap.feature_markers`), chosen by suffix.
 
     The file is written to a temporary name and renamed, so a failure leaves no
     partial output.
@@ -675,6 +680,11 @@ def write_features(fs: FeatureSet, path: str | Path) -> None:
 
     p = Path(path)
     kind = _kind_of_path(p)
+    if kind == "bag":
+        from sonarmap.feature_markers import write_features_bag
+
+        write_features_bag(fs, p)
+        return
     if kind == "native":
         arrays = _native_arrays(fs)
         with atomic_output(p) as tmp, open(tmp, "wb") as fh:
@@ -703,8 +713,8 @@ def read_features(path: str | Path) -> FeatureSet:
         raise FormatError(f"{p}: no such file")
     if kind == "native":
         return _from_native(p)
-    if kind == "csv":
-        raise FormatError(f"{p}: CSV feature files are write-only; use GeoJSON or .features.npz")
+    if kind in ("csv", "bag"):
+        raise FormatError(f"{p}: {kind} feature files are write-only; use GeoJSON or .features.npz")
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

@@ -519,3 +519,20 @@ def test_hough_point_candidates_from_the_graph(registries):
     fs = sm.extract(arcs, "hough", registries=registries, min_votes=4, points="graph")
     assert len(fs.points) == 1 and len(fs.segments) == 0
     assert np.linalg.norm(fs.points.xy[0] - target) < 0.02
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_features_as_a_marker_array_bag(tmp_path, suffix):
+    from rosbags.highlevel import AnyReader
+
+    path = tmp_path / f"features{suffix}"
+    write_features(_example_set(), path)
+    with AnyReader([path]) as reader:
+        msgs = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
+    assert [t for t, _ in msgs] == ["/sonarmap/features"]
+    markers = {(m.ns, m.type): m for m in msgs[0][1].markers}
+    assert len(markers[("segments", 5)].points) == 4  # LINE_LIST: two points per segment
+    assert len(markers[("corner", 7)].points) == 1  # SPHERE_LIST
+    cyl = markers[("circles", 3)]  # CYLINDER
+    assert (cyl.pose.position.x, cyl.pose.position.y, cyl.scale.x) == (3.0, 3.0, 0.3)
+    assert {m.header.frame_id for m in markers.values()} == {"map"}
