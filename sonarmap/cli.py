@@ -373,6 +373,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from sonarmap.run import Run
 
     obj = read(args.input)
+    if isinstance(obj, Run) and getattr(args, "features", None):
+        raise FormatError(f"{args.input}: --features draws over a map; give a map file")
     if isinstance(obj, Run):
         save_run_figure(
             args.output,
@@ -506,9 +508,9 @@ def _cmd_features(args: argparse.Namespace) -> int:
     reg = _registries()
     extractor = reg.extractors[args.extractor]
     if args.output:
-        from sonarmap.features import _kind_of_path
+        from sonarmap.features import feature_format
 
-        _kind_of_path(Path(args.output))  # an unknown suffix fails before any work
+        feature_format(Path(args.output))  # an unknown suffix fails before any work
     if extractor.input == "map" and not args.from_map:
         raise ConfigError(
             f"extractor {extractor.name!r} works on a map: give --from-map METHOD "

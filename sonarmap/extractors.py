@@ -127,7 +127,14 @@ def run_extractor(
         config = configure(extractor, overrides)  # type: ignore[arg-type]
     elif overrides:
         config = dataclasses.replace(config, **overrides)
-    result = extractor.extract(data, config, context=context)
+    try:
+        result = extractor.extract(data, config, context=context)
+    except SonarmapError:
+        raise
+    except Exception as exc:  # a plugin's bug: one line naming the extractor, no traceback
+        raise SonarmapError(
+            f"extractor {extractor.name!r} failed: {type(exc).__name__}: {exc}"
+        ) from exc
     if not isinstance(result, FeatureSet):
         raise SonarmapError(
             f"extractor {extractor.name!r} returned {type(result).__name__}, not a FeatureSet"

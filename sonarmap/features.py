@@ -49,6 +49,7 @@ __all__ = [
     "FeatureSet",
     "Points",
     "Segments",
+    "feature_format",
     "features_from_geojson",
     "features_to_geojson",
     "line_of",
@@ -648,7 +649,16 @@ def _from_native(path: Path) -> FeatureSet:
     return fs
 
 
-def _kind_of_path(path: Path) -> str:
+def feature_format(path: str | Path) -> str:
+    """The feature file kind ``path``'s suffix selects: ``geojson``, ``csv``, ``native`` or
+    ``bag`` (:func:`write_features`).
+
+    Raises
+    ------
+    FormatError
+        For any other suffix.
+    """
+    path = Path(path)
     name = path.name.lower()
     if name.endswith((".geojson", ".json")):
         return "geojson"
@@ -679,7 +689,7 @@ def write_features(fs: FeatureSet, path: str | Path) -> None:
     from sonarmap.io import atomic_output
 
     p = Path(path)
-    kind = _kind_of_path(p)
+    kind = feature_format(p)
     if kind == "bag":
         from sonarmap.feature_markers import write_features_bag
 
@@ -708,7 +718,7 @@ def read_features(path: str | Path) -> FeatureSet:
         If the file is missing, of another kind, or malformed.
     """
     p = Path(path)
-    kind = _kind_of_path(p)
+    kind = feature_format(p)
     if not p.exists():
         raise FormatError(f"{p}: no such file")
     if kind == "native":

@@ -536,3 +536,17 @@ def test_features_as_a_marker_array_bag(tmp_path, suffix):
     cyl = markers[("circles", 3)]  # CYLINDER
     assert (cyl.pose.position.x, cyl.pose.position.y, cyl.scale.x) == (3.0, 3.0, 0.3)
     assert {m.header.frame_id for m in markers.values()} == {"map"}
+
+
+def test_an_extractor_that_crashes_is_one_error_naming_it():
+    class Broken:
+        name, input = "broken", "arcs"
+
+        def default_config(self):
+            return None
+
+        def extract(self, arcs, config, *, context):
+            return 1 / 0
+
+    with pytest.raises(sm.SonarmapError, match="extractor 'broken' failed: ZeroDivisionError"):
+        sm.extract(_wall_arcs(3, np.zeros(3)), Broken())
