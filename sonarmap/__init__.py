@@ -24,6 +24,9 @@ from sonarmap.errors import (
     UnknownNameError,
     UsageError,
 )
+from sonarmap.extractors import Extractor, ExtractorContext, extract
+from sonarmap.feature_scores import FeatureScores, evaluate_features
+from sonarmap.features import Circles, FeatureProvenance, FeatureSet, Points, Segments
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
@@ -31,6 +34,7 @@ from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
 from sonarmap.readings import Readings, SensorArray, TransducerLabel, TransducerModel, wrap_angle
 from sonarmap.registry import (
+    ExtractorRegistry,
     FormatRegistry,
     MethodRegistry,
     Registries,
@@ -48,6 +52,13 @@ __all__ = [
     "ArcSamples",
     "ArcSet",
     "ArcStats",
+    "Circles",
+    "Extractor",
+    "ExtractorContext",
+    "ExtractorRegistry",
+    "FeatureProvenance",
+    "FeatureScores",
+    "FeatureSet",
     "FormatError",
     "FormatRegistry",
     "GridError",
@@ -59,6 +70,7 @@ __all__ = [
     "MethodContext",
     "MethodRegistry",
     "PluginLoadError",
+    "Points",
     "Provenance",
     "RayCells",
     "Rays",
@@ -71,6 +83,7 @@ __all__ = [
     "ScenarioError",
     "ScenarioRegistry",
     "Scores",
+    "Segments",
     "SensorArray",
     "SonarmapError",
     "TransducerLabel",
@@ -86,6 +99,8 @@ __all__ = [
     "configure",
     "estimated_rays",
     "evaluate",
+    "evaluate_features",
+    "extract",
     "fixed_rays",
     "hookimpl",
     "intersection_graph",

@@ -16,6 +16,7 @@ __all__ = [
     "RegistryError",
     "ScenarioError",
     "SonarmapError",
+    "UnknownFormatError",
     "UnknownNameError",
     "UnknownScenarioError",
     "UsageError",
@@ -86,3 +87,7 @@ class PluginLoadError(RegistryError):
 
 class UnknownScenarioError(ScenarioError, UsageError):
     """No scenario of that name is registered and no such file exists."""
+
+
+class UnknownFormatError(FormatError, UsageError):
+    """No installed format reads or writes this suffix, or the format name is unknown."""

@@ -19,7 +19,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from sonarmap.errors import FormatError, UsageError
+from sonarmap.errors import FormatError, UnknownFormatError
 
 __all__ = [
     "ROS2_BAG_FORMAT",
@@ -53,10 +53,6 @@ class Format(Protocol):
 
     @property
     def kinds(self) -> tuple[str, ...]: ...
-
-
-class _UnknownFormat(FormatError, UsageError):
-    """No installed format can read or write this suffix, or the name is unknown."""
 
 
 def check_writable(path: str | os.PathLike[str], *, directory: bool = False) -> None:
@@ -116,7 +112,7 @@ def find_format(path: str | os.PathLike[str], *, mode: str, name: str | None = N
     if name is not None:
         fmt = formats[name]
         if not hasattr(fmt, mode):
-            raise _UnknownFormat(f"{p}: format {name!r} cannot {mode}")
+            raise UnknownFormatError(f"{p}: format {name!r} cannot {mode}")
         return fmt
     if mode == "read" and p.is_dir() and (p / "metadata.yaml").is_file():
         # a ROS 2 bag directory (what `ros2 bag record` writes)
@@ -131,13 +127,13 @@ def find_format(path: str | os.PathLike[str], *, mode: str, name: str | None = N
         candidates = formats.for_suffix(p.suffix.lower(), mode=mode)
     if not candidates:
         known = sorted({s for f in formats.values() if hasattr(f, mode) for s in f.suffixes})
-        raise _UnknownFormat(
+        raise UnknownFormatError(
             f"{p}: no installed format can {mode} {p.suffix or 'files without a suffix'!r}; "
             f"known suffixes: {', '.join(known) or 'none'}"
         )
     if len(candidates) > 1:
         names = ", ".join(f.name for f in candidates)
-        raise _UnknownFormat(f"{p}: several formats claim {p.suffix!r} ({names}); choose one")
+        raise UnknownFormatError(f"{p}: several formats claim {p.suffix!r} ({names}); choose one")
     return candidates[0]
 
 
