@@ -27,6 +27,7 @@ from sonarmap.hookspecs import hookimpl
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
+from sonarmap.mapper import Changes, Mapper, OnlineContext, OnlineMap, online
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
 from sonarmap.registry import (
     FormatRegistry,
@@ -41,6 +42,7 @@ from sonarmap.run import Run
 __all__ = [
     "Arc",
     "ArcCells",
+    "Changes",
     "ArcIntersections",
     "ArcKind",
     "ArcSamples",
@@ -53,8 +55,11 @@ __all__ = [
     "Landmarks",
     "Map",
     "MapMethod",
+    "Mapper",
     "MethodContext",
     "MethodRegistry",
+    "OnlineContext",
+    "OnlineMap",
     "PluginLoadError",
     "Provenance",
     "RayCells",
@@ -88,6 +93,7 @@ __all__ = [
     "load_scenario",
     "los_rays",
     "make_rays",
+    "online",
     "plugin_manager",
     "points_to_grid",
     "pose_rays",

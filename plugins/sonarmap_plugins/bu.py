@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Literal
 
@@ -45,8 +46,10 @@ __all__ = [
     "SPEED_OF_SOUND",
     "BUConfig",
     "elfes_grids",
+    "elfes_terms",
     "near_field_limit",
     "occupancy_from_grids",
+    "probabilities",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -170,40 +173,37 @@ def _sector_pairs(
     return arc[ok], row[ok], c_lo[ok].astype(np.int64), n[ok]
 
 
-def elfes_grids(
+#: Fixed-point step of the per-cell sums of ``log(1 - q)``: integer sums are exact in any
+#: order, so a map fed reading by reading is bit-identical to the batch map.
+LOG_QUANTUM = 2.0**-32
+#: Terms below this are clamped (``1 - exp(-40)`` is 1.0 in float64, as ``q = 1`` gives).
+_LOG_FLOOR = -40.0
+
+
+def _fixed(log_terms: FloatArray) -> NDArray[np.int64]:
+    return np.rint(np.maximum(log_terms, _LOG_FLOOR) / LOG_QUANTUM).astype(np.int64)
+
+
+def elfes_terms(
     arcs: sm.ArcSet,
     spec: sm.GridSpec,
     *,
     half_beamwidth: float,
     r_min: float,
     r_eps: float = 0.02,
-) -> tuple[FloatArray, FloatArray]:
-    """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
+) -> Iterator[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]]:
+    """Every (reading, cell) update of Elfes' model, in chunks, as fixed-point log terms.
 
-    Parameters
-    ----------
-    arcs : ArcSet
-        The readings as arcs: sensor position ``tx_xy``, line of sight
-        ``tx_heading``, range ``path / 2``; elliptical arcs use the elliptical
-        range (see the module docstring).
-    spec : GridSpec
-        The raster; cells are represented by their centres.
-    half_beamwidth : float
-        ``theta0``, in radians, in (0, pi/2).
-    r_min : float
-        Near-field limit, in metres.
-    r_eps : float
-        Maximum range error, in metres.
-
-    Returns
-    -------
-    p_empty, p_occupied : numpy.ndarray, shape ``spec.shape``
-        ``1 - prod(1 - q)`` over the readings, each in [0, 1].
+    Yields ``(flat_e, log_e, flat_o, log_o)``: flat cell indices on ``spec``
+    (``row * cols + col``) and ``round(log(1 - q) / LOG_QUANTUM)`` of the
+    empty (``q = p_E``) and occupied (``q = p_O``) updates of those cells, for
+    the cells of each reading's sector (see the module docstring). The sum of
+    a cell's terms, times :data:`LOG_QUANTUM`, is ``log(1 - p)``; integers add
+    exactly in any order, which is what makes the on-line form equal batch.
+    Parameters as :func:`elfes_grids`.
     """
     if not 0.0 < half_beamwidth < math.pi / 2:
         raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
-    log_e = np.zeros(spec.size)
-    log_o = np.zeros(spec.size)
     if len(arcs):
         r = arcs.path / 2.0
         reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
@@ -256,12 +256,62 @@ def elfes_grids(
             band = np.flatnonzero((d <= r_eps) & valid.ravel())
             v = d[band] / r_eps
             q_o = (1.0 - v * v) * ang.ravel()[band]
+            touched = np.flatnonzero(valid.ravel())
             with np.errstate(divide="ignore"):
-                log_e += np.bincount(flat, weights=np.log1p(-q_e).ravel(), minlength=size)
-                log_o += np.bincount(flat[band], weights=np.log1p(-q_o), minlength=size)
+                log_e = _fixed(np.log1p(-q_e).ravel()[touched])
+                log_o = _fixed(np.log1p(-q_o))
+            yield flat[touched], log_e, flat[band], log_o
             a = b
-    p_e = -np.expm1(log_e).reshape(spec.shape)
-    p_o = -np.expm1(log_o).reshape(spec.shape)
+
+
+def elfes_grids(
+    arcs: sm.ArcSet,
+    spec: sm.GridSpec,
+    *,
+    half_beamwidth: float,
+    r_min: float,
+    r_eps: float = 0.02,
+) -> tuple[FloatArray, FloatArray]:
+    """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The readings as arcs: sensor position ``tx_xy``, line of sight
+        ``tx_heading``, range ``path / 2``; elliptical arcs use the elliptical
+        range (see the module docstring).
+    spec : GridSpec
+        The raster; cells are represented by their centres.
+    half_beamwidth : float
+        ``theta0``, in radians, in (0, pi/2).
+    r_min : float
+        Near-field limit, in metres.
+    r_eps : float
+        Maximum range error, in metres.
+
+    Returns
+    -------
+    p_empty, p_occupied : numpy.ndarray, shape ``spec.shape``
+        ``1 - prod(1 - q)`` over the readings, each in [0, 1]; the sums of
+        ``log(1 - q)`` are kept in fixed point (:data:`LOG_QUANTUM`, about
+        2e-10), so the result does not depend on the order of the readings.
+    """
+    log_e = np.zeros(spec.size, dtype=np.int64)
+    log_o = np.zeros(spec.size, dtype=np.int64)
+    for flat_e, te, flat_o, to in elfes_terms(
+        arcs, spec, half_beamwidth=half_beamwidth, r_min=r_min, r_eps=r_eps
+    ):
+        np.add.at(log_e, flat_e, te)
+        np.add.at(log_o, flat_o, to)
+    return probabilities(log_e, log_o, spec.shape)
+
+
+def probabilities(
+    log_empty: NDArray[np.int64], log_occupied: NDArray[np.int64], shape: tuple[int, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """``p = 1 - exp(sum log(1 - q))`` of fixed-point sums (see :func:`elfes_terms`)."""
+    p_e = -np.expm1(log_empty * LOG_QUANTUM).reshape(shape)
+    p_o = -np.expm1(log_occupied * LOG_QUANTUM).reshape(shape)
     return p_e, p_o
 
 

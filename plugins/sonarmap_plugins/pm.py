@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
+from sonarmap.mapper import Changes, OnlineContext, layer_spec, point_cells
 
-__all__ = ["PM", "PMConfig", "point_marks"]
+__all__ = ["PM", "PMConfig", "PMOnline", "point_marks"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -75,6 +76,10 @@ class PM:
         """The (empty) parameter set of point marking."""
         return PMConfig()
 
+    def online(self, config: PMConfig, /, *, context: OnlineContext) -> PMOnline:
+        """The on-line form (:class:`PMOnline`)."""
+        return PMOnline(config, context=context)
+
     def build(self, arcs: sm.ArcSet, config: PMConfig, /, *, context: sm.MethodContext) -> sm.Map:
         """Mark every arc at its line-of-sight point.
 
@@ -104,6 +109,47 @@ class PM:
             spec=spec,
             provenance=sm.Provenance.of(self.name, config),
         )
+
+
+class PMOnline:
+    """Point marking on-line: each new arc adds its mark (bit-identical to batch).
+
+    The marks come from :func:`point_marks` and go into cells by the canvas's
+    conversion (on a grid, :meth:`GridSpec.rowcol`, as ``build`` does), so after
+    every reading of a run has been fed, in batches of any size, ``map()``
+    equals ``PM().build`` on the run's arcs.
+    """
+
+    def __init__(self, config: PMConfig, *, context: OnlineContext) -> None:
+        self.config, self.canvas = config, context.canvas
+        self._grid = self.canvas.layer(np.bool_)
+        self._marks: list[NDArray[np.float64]] = []
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Mark the arcs of ``readings``."""
+        marks = point_marks(sm.arcs_from_readings(readings))
+        rows, cols, inside = point_cells(self.canvas, marks)
+        self._grid.put(rows[inside], cols[inside], True)
+        self._marks.append(marks[inside])
+        return Changes(rows=rows[inside], cols=cols[inside])
+
+    def map(self) -> sm.Map:
+        """The marks so far and the cells holding them."""
+        spec, row0, col0 = layer_spec(self.canvas, self._grid)
+        if len(self._marks) > 1:
+            self._marks = [np.concatenate(self._marks)]
+        coords = self._marks[0] if self._marks else np.zeros((0, 2))
+        return sm.Map(
+            coords=coords,
+            grid=self._grid.window(spec, row0, col0),
+            spec=spec,
+            provenance=sm.Provenance.of("pm", self.config),
+        )
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the grid layer and the marks, in bytes."""
+        return self._grid.nbytes + sum(m.nbytes for m in self._marks)
 
 
 @sm.hookimpl

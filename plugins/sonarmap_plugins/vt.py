@@ -14,11 +14,14 @@ import numbers
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 import sonarmap as sm
 from sonarmap.grid import vote_grid
 from sonarmap.methods import ConfigError
+from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells, layer_spec
 
-__all__ = ["VT", "VTConfig"]
+__all__ = ["VT", "VTConfig", "VTOnline"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -55,6 +58,10 @@ class VT:
         """The paper's choice: threshold 4."""
         return VTConfig()
 
+    def online(self, config: VTConfig, /, *, context: OnlineContext) -> VTOnline:
+        """The on-line form (:class:`VTOnline`)."""
+        return VTOnline(config, context=context)
+
     def build(self, arcs: sm.ArcSet, config: VTConfig, /, *, context: sm.MethodContext) -> sm.Map:
         """Threshold the vote grid of ``arcs``.
 
@@ -80,6 +87,42 @@ class VT:
             layers={"votes": votes},
             provenance=sm.Provenance.of(self.name, config),
         )
+
+
+class VTOnline:
+    """Voting on-line: each new arc adds one vote to each of its cells.
+
+    The cells of an arc are those of :func:`sonarmap.grid.arc_cells` (the
+    cells :func:`~sonarmap.grid.vote_grid` counts), and integer counts add in
+    any order, so after every reading of a run has been fed, in batches of any
+    size, ``map()`` is bit-identical to ``VT().build`` on the run's arcs.
+    """
+
+    def __init__(self, config: VTConfig, *, context: OnlineContext) -> None:
+        self.config, self.canvas = config, context.canvas
+        self.votes = self.canvas.layer(np.int32)
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Vote with the arcs of ``readings``."""
+        _, rows, cols = arc_canvas_cells(sm.arcs_from_readings(readings), self.canvas)
+        self.votes.add(rows, cols, 1)
+        return Changes(rows=rows, cols=cols)
+
+    def map(self) -> sm.Map:
+        """The thresholded votes so far, with layer ``"votes"``."""
+        spec, row0, col0 = layer_spec(self.canvas, self.votes)
+        votes = self.votes.window(spec, row0, col0)
+        return sm.Map(
+            grid=votes >= max(self.config.threshold, 1),
+            spec=spec,
+            layers={"votes": votes},
+            provenance=sm.Provenance.of("vt", self.config),
+        )
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the vote layer, in bytes."""
+        return self.votes.nbytes
 
 
 @sm.hookimpl

@@ -1,0 +1,561 @@
+"""On-line mapping: readings in, map updates out (design.md section 5; paper section 5).
+
+``mapper = sonarmap.online("vt", sensors=array, grid=spec)`` makes a
+:class:`Mapper`; ``mapper.update(readings)`` takes any number of new readings
+(one firing, a second's worth, a whole run); ``mapper.map()`` is the current
+:class:`~sonarmap.Map`; ``mapper.changed`` lists the cells updated since it was
+last read, for consumers that publish deltas.
+
+Methods opt in through their plugin: a method object may have
+``online(config, *, context: OnlineContext)`` returning an :class:`OnlineMap`
+(an object with ``update(readings) -> Changes`` and ``map() -> Map``). The
+built-ins PM, VT, BU (bit-identical to batch after every reading is in, in
+batches of any size), DM (equal to batch once every reading is in) and TBF (a
+sliding window by nature) do. A method without ``online`` gets
+:class:`RegionalMap`: the batch method re-run over the tiles the new arcs
+touched (plus a margin), which is how MP and ATM run on-line; see that class
+for how it differs from batch.
+
+Without a ``grid`` the map lives on an unbounded canvas of sparse tiles
+(:class:`~sonarmap.tiles.Canvas`) that grows as the robot explores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sonarmap.arcs import ArcSet, ArcStats, arcs_from_readings
+from sonarmap.doi import Rays
+from sonarmap.errors import ReadingsError, SonarmapError
+from sonarmap.grid import GridSpec, arc_cells
+from sonarmap.maps import Map, Provenance
+from sonarmap.methods import MapMethod, MethodContext, configure
+from sonarmap.readings import Readings, SensorArray
+from sonarmap.tiles import DEFAULT_TILE, Canvas, Layer, TileLayer
+
+__all__ = [
+    "Changes",
+    "Mapper",
+    "OnlineContext",
+    "OnlineMap",
+    "RegionalMap",
+    "arc_bounds",
+    "concatenate_arcs",
+    "layer_spec",
+    "online",
+    "point_cells",
+    "snapshots",
+]
+
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Changes:
+    """Canvas cells whose value may have changed.
+
+    Attributes
+    ----------
+    rows, cols : numpy.ndarray of int64, shape (K,)
+        Canvas cells (on a bounded canvas, the cells of its grid); a cell may
+        repeat, except in :attr:`Mapper.changed` (see :meth:`unique`).
+    """
+
+    rows: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cols: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def __post_init__(self) -> None:
+        r = np.asarray(self.rows, dtype=np.int64).reshape(-1)
+        c = np.asarray(self.cols, dtype=np.int64).reshape(-1)
+        if r.shape != c.shape:
+            raise ValueError("Changes.rows and Changes.cols must have equal lengths")
+        object.__setattr__(self, "rows", r)
+        object.__setattr__(self, "cols", c)
+
+    def unique(self) -> Changes:
+        """The same cells, each once, sorted by row then column."""
+        if self.rows.size == 0:
+            return self
+        lo = min(int(self.rows.min()), int(self.cols.min()))
+        key = (self.rows - lo) * (1 << 31) + (self.cols - lo)
+        u = np.unique(key)
+        rows, cols = np.divmod(u, 1 << 31)
+        return Changes(rows=rows + lo, cols=cols + lo)
+
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
+
+    @classmethod
+    def merge(cls, parts: list[Changes]) -> Changes:
+        """The union of several change sets."""
+        if not parts:
+            return cls()
+        return cls(
+            rows=np.concatenate([p.rows for p in parts]),
+            cols=np.concatenate([p.cols for p in parts]),
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class OnlineContext:
+    """What an on-line method may use besides the readings it is fed.
+
+    Attributes
+    ----------
+    canvas : Canvas
+        The bounded grid or the unbounded lattice of tiles the map lives on.
+    sensors : SensorArray
+        The array every fed reading must come from.
+    rays : Rays, optional
+        DOI rays known in advance (DM).
+    seed : int
+        Seed for tie-breaking, as :class:`~sonarmap.MethodContext` has it.
+    """
+
+    canvas: Canvas
+    sensors: SensorArray
+    rays: Rays | None = None
+    seed: int = 0
+
+
+@runtime_checkable
+class OnlineMap(Protocol):
+    """The state of an on-line method: what ``method.online(config, context=...)`` returns."""
+
+    def update(self, readings: Readings) -> Changes:
+        """Take new readings; return the cells whose value may have changed."""
+        ...
+
+    def map(self) -> Map:
+        """The current map."""
+        ...
+
+
+# ---------------------------------------------------------------------------- shared helpers
+
+
+def arc_bounds(arcs: ArcSet) -> tuple[float, float, float, float]:
+    """A box holding every arc: each circle's or ellipse's whole curve, in metres.
+
+    A point of an ellipse with foci T, R and major axis ``path`` lies within
+    ``path / 2`` of the centre ``(T + R) / 2``; a circle is the case T = R.
+    Returns NaNs for no arcs.
+    """
+    if len(arcs) == 0:
+        return (math.nan, math.nan, math.nan, math.nan)
+    c = (arcs.tx_xy + arcs.rx_xy) / 2.0
+    a = arcs.path / 2.0
+    return (float(np.min(c[:, 0] - a)), float(np.min(c[:, 1] - a)),
+            float(np.max(c[:, 0] + a)), float(np.max(c[:, 1] + a)))  # fmt: skip
+
+
+def concatenate_arcs(parts: list[ArcSet]) -> ArcSet:
+    """Stack arc sets (their ``source`` indices are kept as they are)."""
+    names = ("kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi", "tx_heading", "rx_heading",
+             "tx", "rx", "source")  # fmt: skip
+    if not parts:
+        raise ValueError("nothing to concatenate")
+    stats = {f.name: sum(getattr(p.stats, f.name) for p in parts)
+             for f in dataclasses.fields(ArcStats)}  # fmt: skip
+    return ArcSet(
+        **{n: np.concatenate([np.asarray(getattr(p, n)) for p in parts]) for n in names},
+        stats=ArcStats(**stats),
+    )
+
+
+def arc_canvas_cells(arcs: ArcSet, canvas: Canvas) -> tuple[IntArray, IntArray, IntArray]:
+    """``(arc, row, col)`` canvas cells of each arc, by :func:`sonarmap.grid.arc_cells`.
+
+    On a bounded canvas these are exactly the cells :func:`~sonarmap.grid.vote_grid`
+    counts on its grid; on an unbounded one, the cells on a local grid around the
+    arcs, shifted to canvas indices.
+    """
+    frame = canvas.frame(arc_bounds(arcs))
+    if len(arcs) == 0 or frame is None:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z, z
+    spec, row0, col0 = frame
+    cells = arc_cells(arcs, spec)
+    return cells.arc, cells.row + row0, cells.col + col0
+
+
+def point_cells(
+    canvas: Canvas, points: ArrayLike
+) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
+    """Canvas cells of world points, and which of them are on the canvas.
+
+    On a bounded canvas this is :meth:`GridSpec.rowcol` and :meth:`GridSpec.inside`
+    of its grid (the batch methods' conversion); on an unbounded one every point is.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if canvas.spec is not None:
+        rows, cols = canvas.spec.rowcol(p[:, 0], p[:, 1])
+        return rows, cols, canvas.spec.inside(rows, cols)
+    ox, oy = canvas.origin
+    res = canvas.resolution
+    rows = np.floor((p[:, 1] - oy) / res).astype(np.int64)
+    cols = np.floor((p[:, 0] - ox) / res).astype(np.int64)
+    return rows, cols, np.ones(p.shape[0], dtype=bool)
+
+
+def layer_spec(canvas: Canvas, layer: Layer | None = None) -> tuple[GridSpec, int, int]:
+    """The grid a map of ``layer`` is drawn on, and its cell offset on the canvas.
+
+    A bounded canvas: its grid. An unbounded one: the tile-aligned box of the
+    layer's allocated tiles (a single cell at the origin when there are none).
+    """
+    if canvas.spec is not None:
+        return canvas.spec, 0, 0
+    box = layer.cell_bounds() if isinstance(layer, TileLayer) else None
+    if box is None:
+        return canvas.box(0, 0, 1, 1), 0, 0
+    row0, col0, rows, cols = box
+    return canvas.box(row0, col0, rows, cols), row0, col0
+
+
+# ---------------------------------------------------------------------------- regional form
+
+
+class RegionalMap:
+    """Any batch method, on-line: re-run over the tiles the new arcs touched.
+
+    Every update finds the canvas tiles the new arcs pass through, takes the
+    smallest box of tiles holding them grown by ``margin`` tiles, and re-runs
+    the method's ``build`` on that box with every arc (old and new) whose
+    bounding box meets it. The result replaces the map inside the touched
+    tiles only; the margin gives neighbourhood rules (MP's 8-neighbours) and
+    arc intersections (ATM) the context just outside them.
+
+    How it differs from batch:
+
+    - Cells and points in the touched tiles see every arc reaching the
+      recomputed box, so a purely local rule (VT, MP's one-cell neighbourhood)
+      gives the batch result there; a rule over arc pairs (ATM) misses the
+      partners of an arc that only meet it outside the box, and ATM's
+      ``min_angle="auto"`` is estimated from the box's intersections only.
+    - Tiles not touched by an update keep what their last recomputation gave.
+    - On a bounded canvas the box is a sub-grid of the run's grid whose origin
+      is computed in floating point, so a point within rounding of a cell edge
+      may fall in the neighbouring cell.
+
+    Parameters
+    ----------
+    method : MapMethod
+        Any registered method.
+    config : dataclass
+        Its configuration.
+    context : OnlineContext
+        Canvas, sensors, seed.
+    margin : int
+        Tiles of context around the touched tiles.
+    """
+
+    def __init__(
+        self, method: MapMethod, config: Any, *, context: OnlineContext, margin: int = 1
+    ) -> None:
+        self.method, self.config, self.context = method, config, context
+        self.margin = int(margin)
+        canvas = context.canvas
+        self._grid: Layer = canvas.layer(np.bool_)
+        self._arcs: list[ArcSet] = []
+        self._readings: list[Readings] = []
+        self._n = 0
+        self._points = np.zeros((0, 2))
+        self._point_tile = np.zeros(0, dtype=np.int64)
+        self._kind = method.kind
+        self._touched = TileLayer(np.bool_, tile=1)  # tiles touched so far (tile = one key)
+
+    def _tile_key(self, trow: ArrayLike, tcol: ArrayLike) -> IntArray:
+        return np.asarray(np.asarray(trow, dtype=np.int64) * (1 << 32) + np.asarray(tcol))
+
+    def update(self, readings: Readings) -> Changes:
+        """Add ``readings`` and recompute the map over the tiles they touched."""
+        canvas = self.context.canvas
+        arcs = arcs_from_readings(readings)
+        shifted = dataclasses.replace(arcs, source=arcs.source + self._n)
+        self._n += len(readings)
+        self._readings.append(readings)
+        if len(arcs) == 0:
+            return Changes()
+        self._arcs.append(shifted)
+        _, rows, cols = arc_canvas_cells(arcs, canvas)
+        if rows.size == 0:
+            return Changes()
+        n = canvas.tile
+        tr, tc = rows // n, cols // n
+        self._touched.put(tr, tc, True)
+        t0r, t0c = int(tr.min()) - self.margin, int(tc.min()) - self.margin
+        t1r, t1c = int(tr.max()) + self.margin, int(tc.max()) + self.margin
+        row0, col0 = t0r * n, t0c * n
+        rows_n, cols_n = (t1r - t0r + 1) * n, (t1c - t0c + 1) * n
+        if canvas.spec is not None:  # clip the box to the grid
+            r1 = min(row0 + rows_n, canvas.spec.shape[0])
+            c1 = min(col0 + cols_n, canvas.spec.shape[1])
+            row0, col0 = max(row0, 0), max(col0, 0)
+            rows_n, cols_n = r1 - row0, c1 - col0
+        box = canvas.box(row0, col0, rows_n, cols_n)
+        every = concatenate_arcs(self._arcs)
+        xmin, ymin, xmax, ymax = box.bounds
+        c = (every.tx_xy + every.rx_xy) / 2.0
+        a = every.path / 2.0
+        near = (c[:, 0] + a >= xmin) & (c[:, 0] - a <= xmax)
+        near &= (c[:, 1] + a >= ymin) & (c[:, 1] - a <= ymax)
+        all_readings = Readings.concatenate(self._readings)
+        result = self.method.build(
+            every.take(np.flatnonzero(near)),
+            self.config,
+            context=MethodContext(spec=box, readings=all_readings, seed=self.context.seed),
+        )
+        # Replace the touched tiles of the box.
+        key_new = np.unique(self._tile_key(tr, tc))
+        br, bc = np.indices(box.shape)
+        br, bc = br.ravel() + row0, bc.ravel() + col0
+        in_touched = np.isin(self._tile_key(br // n, bc // n), key_new)
+        if result.grid is not None:
+            self._grid.put(br[in_touched], bc[in_touched], result.grid.ravel()[in_touched])
+        pts = result.coords if result.coords is not None else np.zeros((0, 2))
+        old = np.isin(self._point_tile, key_new)
+        gone = self._points[old]
+        prow, pcol = box.rowcol(pts[:, 0], pts[:, 1])
+        pkey = self._tile_key((prow + row0) // n, (pcol + col0) // n)
+        keep = np.isin(pkey, key_new)
+        self._points = np.concatenate([self._points[~old], pts[keep]])
+        self._point_tile = np.concatenate([self._point_tile[~old], pkey[keep]])
+        if result.grid is not None:
+            return Changes(rows=br[in_touched], cols=bc[in_touched])
+        moved = np.concatenate([gone, pts[keep]])
+        ox, oy = canvas.origin
+        res = canvas.resolution
+        return Changes(
+            rows=np.floor((moved[:, 1] - oy) / res), cols=np.floor((moved[:, 0] - ox) / res)
+        )
+
+    def map(self) -> Map:
+        """The map as last recomputed, tile by tile."""
+        prov = Provenance.of(self.method.name, self.config)
+        if self._kind == "vector":
+            return Map(coords=self._points, provenance=prov)
+        spec, row0, col0 = layer_spec(self.context.canvas, self._grid)
+        grid = self._grid.window(spec, row0, col0)
+        if self._points.shape[0]:
+            return Map(coords=self._points, grid=grid, spec=spec, provenance=prov)
+        return Map(grid=grid, spec=spec, provenance=prov)
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the map layer (the stored arcs and readings not counted), in bytes."""
+        return self._grid.nbytes
+
+
+# ---------------------------------------------------------------------------- the mapper
+
+
+class Mapper:
+    """An on-line map: feed readings with :meth:`update`, read :meth:`map` any time.
+
+    Made by :func:`online`. ``regional`` is True when the method has no
+    on-line form of its own and runs as a :class:`RegionalMap`.
+    """
+
+    def __init__(
+        self,
+        method: MapMethod,
+        config: Any,
+        *,
+        context: OnlineContext,
+        regional: bool = False,
+    ) -> None:
+        self.method, self.config, self.context = method, config, context
+        make = getattr(method, "online", None)
+        self.regional = regional or make is None
+        if self.regional:
+            self.state: Any = RegionalMap(method, config, context=context)
+        else:
+            assert make is not None
+            self.state = make(config, context=context)
+            if not isinstance(self.state, OnlineMap):
+                raise SonarmapError(
+                    f"method {method.name!r}: online() returned {type(self.state).__name__}, "
+                    "which has no update(readings) and map()"
+                )
+        self._pending: list[Changes] = []
+        self.n_readings = 0
+
+    @property
+    def canvas(self) -> Canvas:
+        """The grid or tile lattice the map lives on."""
+        return self.context.canvas
+
+    def update(self, readings: Readings) -> None:
+        """Take any number of new readings, in time order after the ones already fed.
+
+        Raises
+        ------
+        ReadingsError
+            If the readings come from another sensor array.
+        """
+        if readings.sensors != self.context.sensors:
+            raise ReadingsError(
+                "these readings come from another sensor array than the mapper's "
+                f"({readings.sensors.name!r}, expected {self.context.sensors.name!r})"
+            )
+        if len(readings) == 0:
+            return
+        changes = self.state.update(readings)
+        self.n_readings += len(readings)
+        if len(changes):
+            self._pending.append(changes)
+
+    def map(self) -> Map:
+        """The current map (grid methods: on the canvas grid, or the box of allocated tiles)."""
+        result = self.state.map()
+        if not isinstance(result, Map):
+            raise SonarmapError(
+                f"method {self.method.name!r}: online map() returned "
+                f"{type(result).__name__}, not a Map"
+            )
+        return result
+
+    @property
+    def changed(self) -> Changes:
+        """Cells updated since ``changed`` was last read (reading it starts a new delta)."""
+        out = Changes.merge(self._pending).unique()
+        self._pending = []
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        """Memory the map's layers hold, in bytes (as reported by the method's state)."""
+        return int(getattr(self.state, "nbytes", 0))
+
+
+def online(
+    method: str | MapMethod,
+    *,
+    sensors: SensorArray,
+    grid: GridSpec | None = None,
+    rays: Rays | None = None,
+    resolution: float = 0.01,
+    tile: int = DEFAULT_TILE,
+    seed: int = 0,
+    regional: bool = False,
+    config: Any | None = None,
+    **params: Any,
+) -> Mapper:
+    """An on-line mapper for ``method``.
+
+    Parameters
+    ----------
+    method : str or MapMethod
+        A registered method name (plugins load on first use) or a method object.
+    sensors : SensorArray
+        The array the readings will come from.
+    grid : GridSpec, optional
+        The raster; ``None`` for an unbounded canvas of sparse tiles of
+        ``resolution`` cells anchored at (0, 0).
+    rays : Rays, optional
+        DOI rays known in advance (DM); without them DM applies its DOI rule.
+    resolution : float
+        Cell side of an unbounded canvas, in metres.
+    tile : int
+        Tile side, in cells.
+    seed : int
+        Tie-breaking seed (the batch's ``MethodContext.seed``).
+    regional : bool
+        Use the regional recomputation even when the method has an on-line form.
+    config : dataclass, optional
+        A complete config; the method's defaults when omitted.
+    **params
+        Parameters to change, as :func:`~sonarmap.configure` takes them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import sonarmap as sm
+    >>> run = sm.simulate("corner-90")
+    >>> mapper = sm.online("vt", sensors=run.readings.sensors, grid=run.grid, threshold=2)
+    >>> for part in np.array_split(np.arange(len(run.readings)), 7):
+    ...     mapper.update(run.readings.take(part))
+    >>> batch = sm.build_map(sm.load_registries().methods["vt"], sm.arcs_from_readings(
+    ...     run.readings), context=sm.MethodContext(spec=run.grid), threshold=2)
+    >>> bool((mapper.map().grid == batch.grid).all())
+    True
+    """
+    if isinstance(method, str):
+        from sonarmap.registry import load_registries
+
+        method = load_registries().methods[method]
+    if config is None:
+        config = configure(method, params)
+    elif params:
+        config = dataclasses.replace(config, **params)
+    canvas = Canvas.of(grid, resolution=resolution, tile=tile)
+    context = OnlineContext(canvas=canvas, sensors=sensors, rays=rays, seed=seed)
+    return Mapper(method, config, context=context, regional=regional)
+
+
+def snapshots(
+    mapper: Mapper,
+    readings: Readings,
+    *,
+    every: float,
+    chunk: int = 256,
+    progress: Callable[[int], None] | None = None,
+) -> Iterator[tuple[float, Map]]:
+    """Feed ``readings`` to ``mapper`` in time order; yield the map every ``every`` seconds.
+
+    The map stamped ``T = t0 + k * every`` (``t0`` the first reading's time,
+    ``k = 0, 1, ...``) holds every reading with ``t <= T``; the last one is the
+    first stamp at or after the last reading, so it holds them all.
+
+    Parameters
+    ----------
+    mapper : Mapper
+        The mapper to feed.
+    readings : Readings
+        The readings (sorted by time here, ties keeping their order).
+    every : float
+        Period, in seconds.
+    chunk : int
+        Largest number of readings fed in one :meth:`Mapper.update`.
+    progress : callable, optional
+        Called with the number of readings just fed.
+
+    Yields
+    ------
+    (float, Map)
+        Stamp in seconds and the map at that time.
+
+    Raises
+    ------
+    ValueError
+        If ``every`` is not positive.
+    """
+    if not (math.isfinite(every) and every > 0):
+        raise ValueError(f"every must be a positive number of seconds, got {every!r}")
+    if len(readings) == 0:
+        return
+    r = readings.take(np.argsort(readings.t, kind="stable"))
+    t = r.t
+    t0 = float(t[0])
+    count = max(0, math.ceil((float(t[-1]) - t0) / every - 1e-12))
+    if t0 + count * every < float(t[-1]):
+        count += 1
+    fed = 0
+    for k in range(count + 1):
+        stamp = t0 + k * every
+        hi = len(r) if k == count else int(np.searchsorted(t, stamp, side="right"))
+        for lo in range(fed, hi, chunk):
+            part = r.take(np.arange(lo, min(lo + chunk, hi)))
+            mapper.update(part)
+            if progress is not None:
+                progress(len(part))
+        fed = hi
+        yield (stamp, mapper.map())

@@ -1,0 +1,328 @@
+"""Per-cell layers for on-line maps: dense on a fixed grid, or sparse tiles that grow.
+
+An on-line map lives on a :class:`Canvas`: a lattice of square cells of one
+resolution anchored at an origin. A *bounded* canvas is a :class:`GridSpec`
+(cells outside it are dropped, as every batch method drops them); an
+*unbounded* canvas has no edge and stores its layers in fixed-size square
+tiles allocated on first touch (:class:`TileLayer`), so a long corridor costs
+memory for the tiles near its walls, not for the rectangle around it.
+
+Cells are addressed by integer ``(row, col)`` on the canvas lattice: cell
+``(row, col)`` spans ``[ox + col * res, ox + (col + 1) * res)`` in x and the
+same in y (rows grow with +y), exactly as :class:`GridSpec` numbers its cells.
+Negative indices are fine on an unbounded canvas.
+
+Everything is vectorised over cells; the only Python loops are over the few
+tile slots a pool grows by.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, DTypeLike, NDArray
+
+from sonarmap.grid import GridSpec
+
+__all__ = ["Canvas", "DenseLayer", "Layer", "TileLayer"]
+
+IntArray = NDArray[np.int64]
+
+#: Default tile side, in cells (64 x 64 cells: 64 cm at 1 cm).
+DEFAULT_TILE = 64
+
+
+class Layer:
+    """A per-cell array on a canvas (base of :class:`DenseLayer` and :class:`TileLayer`)."""
+
+    dtype: np.dtype[Any]
+
+    def add(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        """Add ``values`` at the cells (repeated cells accumulate)."""
+        raise NotImplementedError
+
+    def put(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        """Set the cells to ``values`` (a repeated cell takes one of its values)."""
+        raise NotImplementedError
+
+    def get(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[Any]:
+        """Values at the cells; zero where nothing was ever stored."""
+        raise NotImplementedError
+
+    def window(self, spec: GridSpec, row0: int, col0: int) -> NDArray[Any]:
+        """The layer on the cells of ``spec`` (whose cell (0, 0) is canvas cell ``(row0, col0)``)."""
+        raise NotImplementedError
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the layer's values, in bytes."""
+        raise NotImplementedError
+
+
+class DenseLayer(Layer):
+    """A layer on a bounded canvas: one array of ``spec.shape``.
+
+    Parameters
+    ----------
+    spec : GridSpec
+        The grid.
+    dtype : numpy dtype
+        Value type.
+    """
+
+    def __init__(self, spec: GridSpec, dtype: DTypeLike) -> None:
+        self.spec = spec
+        self.dtype = np.dtype(dtype)
+        self.values = np.zeros(spec.size, dtype=self.dtype)
+
+    def _flat(self, rows: ArrayLike, cols: ArrayLike) -> IntArray:
+        r = np.asarray(rows, dtype=np.int64)
+        c = np.asarray(cols, dtype=np.int64)
+        if r.size and not np.all(self.spec.inside(r, c)):
+            raise IndexError("cell outside the bounded canvas")
+        return np.asarray(r * self.spec.shape[1] + c)
+
+    def add(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        np.add.at(self.values, self._flat(rows, cols), np.asarray(values, dtype=self.dtype))
+
+    def put(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        self.values[self._flat(rows, cols)] = values
+
+    def get(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[Any]:
+        return self.values[self._flat(rows, cols)]
+
+    def window(self, spec: GridSpec, row0: int, col0: int) -> NDArray[Any]:
+        grid = self.values.reshape(self.spec.shape)
+        if spec == self.spec and row0 == 0 and col0 == 0:
+            return grid
+        out = np.zeros(spec.shape, dtype=self.dtype)
+        r0, c0 = max(row0, 0), max(col0, 0)
+        r1 = min(row0 + spec.shape[0], self.spec.shape[0])
+        c1 = min(col0 + spec.shape[1], self.spec.shape[1])
+        if r1 > r0 and c1 > c0:
+            out[r0 - row0 : r1 - row0, c0 - col0 : c1 - col0] = grid[r0:r1, c0:c1]
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.values.nbytes)
+
+
+class TileLayer(Layer):
+    """A sparse layer: square tiles of ``tile x tile`` cells, allocated on first touch.
+
+    The tiles live in one pool array of shape ``(capacity, tile, tile)`` that
+    doubles when full; a sorted array of tile keys maps tiles to pool slots, so
+    reading and writing any set of cells is a handful of vectorised numpy calls.
+
+    Parameters
+    ----------
+    dtype : numpy dtype
+        Value type; untouched cells read as zero.
+    tile : int
+        Tile side, in cells.
+
+    Examples
+    --------
+    >>> layer = TileLayer(np.int32, tile=4)
+    >>> layer.add([0, 0, 100], [-1, -1, 5], [1, 1, 1])
+    >>> layer.get([0, 100, 7], [-1, 5, 7]).tolist(), layer.n_tiles
+    ([2, 1, 0], 2)
+    """
+
+    def __init__(self, dtype: DTypeLike, *, tile: int = DEFAULT_TILE) -> None:
+        if tile < 1:
+            raise ValueError(f"tile must be at least one cell, got {tile!r}")
+        self.dtype = np.dtype(dtype)
+        self.tile = int(tile)
+        self._keys = np.zeros(0, dtype=np.int64)  # sorted tile keys
+        self._slots = np.zeros(0, dtype=np.int64)  # pool slot of each key
+        self._pool = np.zeros((0, self.tile, self.tile), dtype=self.dtype)
+        self._used = 0
+
+    #: Tile coordinates are packed as ``trow * _SPAN + tcol`` after shifting by ``_SPAN // 2``.
+    _SPAN = 1 << 31
+
+    def _tile_keys(self, rows: IntArray, cols: IntArray) -> tuple[IntArray, IntArray]:
+        tr, lr = np.divmod(rows, self.tile)
+        tc, lc = np.divmod(cols, self.tile)
+        half = self._SPAN // 2
+        key = (tr + half) * self._SPAN + (tc + half)
+        return key, lr * self.tile + lc
+
+    def _lookup(self, key: IntArray) -> IntArray:
+        """Pool slot of each tile key; -1 where the tile is not allocated."""
+        if self._keys.size == 0:
+            return np.full(key.shape, -1, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self._keys, key), self._keys.size - 1)
+        return np.where(self._keys[pos] == key, self._slots[pos], -1)
+
+    def _allocate(self, key: IntArray) -> IntArray:
+        slot = self._lookup(key)
+        missing = np.unique(key[slot < 0])
+        if missing.size:
+            need = self._used + missing.size
+            if need > self._pool.shape[0]:
+                capacity = max(need, 2 * self._pool.shape[0], 4)
+                pool = np.zeros((capacity, self.tile, self.tile), dtype=self.dtype)
+                pool[: self._used] = self._pool[: self._used]
+                self._pool = pool
+            new_slots = np.arange(self._used, need, dtype=np.int64)
+            self._used = need
+            keys = np.concatenate([self._keys, missing])
+            slots = np.concatenate([self._slots, new_slots])
+            order = np.argsort(keys, kind="stable")
+            self._keys, self._slots = keys[order], slots[order]
+            slot = self._lookup(key)
+        return slot
+
+    def _flat(self, rows: ArrayLike, cols: ArrayLike, *, allocate: bool) -> IntArray:
+        r = np.asarray(rows, dtype=np.int64).reshape(-1)
+        c = np.asarray(cols, dtype=np.int64).reshape(-1)
+        key, local = self._tile_keys(r, c)
+        slot = self._allocate(key) if allocate else self._lookup(key)
+        return np.where(slot >= 0, slot * self.tile * self.tile + local, -1)
+
+    def add(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        flat = self._flat(rows, cols, allocate=True)
+        v = np.broadcast_to(np.asarray(values, dtype=self.dtype), flat.shape)
+        np.add.at(self._pool.reshape(-1), flat, v)
+
+    def put(self, rows: ArrayLike, cols: ArrayLike, values: ArrayLike) -> None:
+        flat = self._flat(rows, cols, allocate=True)
+        self._pool.reshape(-1)[flat] = values
+
+    def get(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[Any]:
+        shape = np.shape(rows)
+        flat = self._flat(rows, cols, allocate=False)
+        out = np.zeros(flat.shape, dtype=self.dtype)
+        ok = flat >= 0
+        out[ok] = self._pool.reshape(-1)[flat[ok]]
+        return out.reshape(shape)
+
+    @property
+    def n_tiles(self) -> int:
+        """Number of allocated tiles."""
+        return int(self._used)
+
+    def tile_index(self) -> IntArray:
+        """``(trow, tcol)`` of every allocated tile, shape (n_tiles, 2), in key order."""
+        half = self._SPAN // 2
+        tr, tc = np.divmod(self._keys, self._SPAN)
+        return np.column_stack([tr - half, tc - half]).astype(np.int64)
+
+    def cell_bounds(self) -> tuple[int, int, int, int] | None:
+        """``(row0, col0, rows, cols)`` of the smallest tile-aligned box holding every tile."""
+        if self._used == 0:
+            return None
+        t = self.tile_index()
+        lo, hi = t.min(axis=0), t.max(axis=0) + 1
+        return (int(lo[0] * self.tile), int(lo[1] * self.tile),
+                int((hi[0] - lo[0]) * self.tile), int((hi[1] - lo[1]) * self.tile))  # fmt: skip
+
+    def allocated(self, spec: GridSpec, row0: int, col0: int) -> NDArray[np.bool_]:
+        """True on the cells of ``spec`` that lie in an allocated tile."""
+        rows, cols = np.indices(spec.shape)
+        key, _ = self._tile_keys((rows + row0).ravel(), (cols + col0).ravel())
+        return np.asarray((self._lookup(key) >= 0).reshape(spec.shape))
+
+    def window(self, spec: GridSpec, row0: int, col0: int) -> NDArray[Any]:
+        out = np.zeros(spec.shape, dtype=self.dtype)
+        if self._used == 0:
+            return out
+        t, n = self.tile_index(), self.tile
+        rows, cols = spec.shape
+        # Tiles overlapping the window, pasted with one fancy-index assignment.
+        tr0, tc0 = row0 // n, col0 // n
+        tr1, tc1 = (row0 + rows - 1) // n, (col0 + cols - 1) // n
+        sel = (t[:, 0] >= tr0) & (t[:, 0] <= tr1) & (t[:, 1] >= tc0) & (t[:, 1] <= tc1)
+        if not np.any(sel):
+            return out
+        big = np.zeros(((tr1 - tr0 + 1) * n, (tc1 - tc0 + 1) * n), dtype=self.dtype)
+        view = big.reshape(tr1 - tr0 + 1, n, tc1 - tc0 + 1, n).transpose(0, 2, 1, 3)
+        view[t[sel, 0] - tr0, t[sel, 1] - tc0] = self._pool[self._slots[sel]]
+        r_off, c_off = row0 - tr0 * n, col0 - tc0 * n
+        out[:] = big[r_off : r_off + rows, c_off : c_off + cols]
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._pool.nbytes + self._keys.nbytes + self._slots.nbytes)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Canvas:
+    """Where an on-line map lives: a bounded grid or an unbounded lattice of tiles.
+
+    Attributes
+    ----------
+    origin : tuple of float
+        World ``(x, y)`` of the lower-left corner of cell (0, 0), in metres.
+    resolution : float
+        Cell side, in metres.
+    spec : GridSpec, optional
+        The bounded grid; ``None`` for an unbounded canvas of tiles.
+    tile : int
+        Tile side in cells (unbounded canvases, and regional recomputation).
+    """
+
+    origin: tuple[float, float] = (0.0, 0.0)
+    resolution: float = 0.01
+    spec: GridSpec | None = None
+    tile: int = DEFAULT_TILE
+
+    @classmethod
+    def of(cls, grid: GridSpec | None, *, resolution: float = 0.01, tile: int = DEFAULT_TILE,
+           origin: tuple[float, float] = (0.0, 0.0)) -> Canvas:  # fmt: skip
+        """A bounded canvas on ``grid``, or an unbounded one when ``grid`` is ``None``."""
+        if grid is not None:
+            return cls(origin=grid.origin, resolution=grid.resolution, spec=grid, tile=tile)
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise ValueError(f"resolution must be positive, got {resolution!r}")
+        return cls(origin=(float(origin[0]), float(origin[1])), resolution=float(resolution),
+                   tile=int(tile))  # fmt: skip
+
+    @property
+    def bounded(self) -> bool:
+        """True for a fixed grid."""
+        return self.spec is not None
+
+    def layer(self, dtype: DTypeLike) -> DenseLayer | TileLayer:
+        """A new zero layer: dense on a bounded canvas, tiled otherwise."""
+        if self.spec is not None:
+            return DenseLayer(self.spec, dtype)
+        return TileLayer(dtype, tile=self.tile)
+
+    def frame(self, bounds: tuple[float, float, float, float]) -> tuple[GridSpec, int, int] | None:
+        """A grid covering world ``bounds`` on the canvas lattice, and its cell offset.
+
+        On a bounded canvas this is the canvas's own grid at offset (0, 0) (the
+        batch methods' raster, so per-arc rules give the batch's cells); on an
+        unbounded one, the smallest box of whole cells covering ``bounds``
+        padded by one cell, whose cell ``(i, j)`` is canvas cell
+        ``(row0 + i, col0 + j)``. ``None`` when ``bounds`` is empty or not finite.
+        """
+        if self.spec is not None:
+            return self.spec, 0, 0
+        xmin, ymin, xmax, ymax = bounds
+        if not all(math.isfinite(v) for v in bounds) or xmax < xmin or ymax < ymin:
+            return None
+        ox, oy = self.origin
+        res = self.resolution
+        col0 = math.floor((xmin - ox) / res) - 1
+        row0 = math.floor((ymin - oy) / res) - 1
+        cols = math.floor((xmax - ox) / res) + 2 - col0
+        rows = math.floor((ymax - oy) / res) + 2 - row0
+        spec = GridSpec(origin=(ox + col0 * res, oy + row0 * res), resolution=res,
+                        shape=(rows, cols))  # fmt: skip
+        return spec, row0, col0
+
+    def box(self, row0: int, col0: int, rows: int, cols: int) -> GridSpec:
+        """The grid of canvas cells ``row0 .. row0 + rows - 1`` by ``col0 .. col0 + cols - 1``."""
+        ox, oy = self.origin
+        res = self.resolution
+        return GridSpec(origin=(ox + col0 * res, oy + row0 * res), resolution=res,
+                        shape=(rows, cols))  # fmt: skip
