@@ -39,10 +39,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
+from sonarmap.mapper import Changes, OnlineContext, layer_spec
 from sonarmap.methods import ConfigError
+from sonarmap.tiles import DenseLayer, Layer
 
 __all__ = [
     "BU",
+    "BUOnline",
     "SPEED_OF_SOUND",
     "BUConfig",
     "elfes_grids",
@@ -340,6 +343,101 @@ def _half_beamwidth(arcs: sm.ArcSet, context: sm.MethodContext) -> float:
     return sm.TransducerModel.preset("polaroid-6500").half_beamwidth
 
 
+class BUOnline:
+    """Bayesian update on-line: every new reading updates the cells of its sector.
+
+    The updates are those of :func:`elfes_terms` (the batch's per-reading rule)
+    summed per cell in fixed point, so after every reading of a run has been
+    fed, in batches of any size, ``map()`` is bit-identical to ``BU().build``
+    on the run's arcs. On a grid, the sums are dense arrays and ``map()``
+    re-evaluates only the cells updated since the last call; on an unbounded
+    canvas they are tiles, and each update works on a grid around its sectors.
+    """
+
+    def __init__(self, config: BUConfig, *, context: OnlineContext) -> None:
+        self.config, self.canvas = config, context.canvas
+        sensors = context.sensors
+        self.half_beamwidth = float(sensors.half_beamwidth)
+        self.r_min = (
+            float(config.r_min)
+            if config.r_min is not None
+            else near_field_limit(sensors.transducer)
+        )
+        self.log_e: Layer = self.canvas.layer(np.int64)
+        self.log_o: Layer = self.canvas.layer(np.int64)
+        spec = self.canvas.spec
+        self._p = None if spec is None else np.full(spec.size, 0.5)
+        self._stale: list[NDArray[np.int64]] = []
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Update the cells of the new readings' sectors."""
+        arcs = sm.arcs_from_readings(readings)
+        if self.config.bistatic == "skip":
+            arcs = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
+        if len(arcs) == 0:
+            return Changes()
+        if self.canvas.spec is not None:
+            spec, row0, col0 = self.canvas.spec, 0, 0
+        else:
+            reach = arcs.path / 2.0 + self.config.r_eps + arcs.focal_half
+            t = arcs.tx_xy
+            frame = self.canvas.frame((float(np.min(t[:, 0] - reach)),
+                                       float(np.min(t[:, 1] - reach)),
+                                       float(np.max(t[:, 0] + reach)),
+                                       float(np.max(t[:, 1] + reach))))  # fmt: skip
+            assert frame is not None
+            spec, row0, col0 = frame
+        touched = []
+        for flat_e, te, flat_o, to in elfes_terms(
+            arcs, spec, half_beamwidth=self.half_beamwidth, r_min=self.r_min,
+            r_eps=float(self.config.r_eps),
+        ):  # fmt: skip
+            if isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer):
+                np.add.at(self.log_e.values, flat_e, te)
+                np.add.at(self.log_o.values, flat_o, to)
+            else:
+                re, ce = np.divmod(flat_e, spec.shape[1])
+                ro, co = np.divmod(flat_o, spec.shape[1])
+                self.log_e.add(re + row0, ce + col0, te)
+                self.log_o.add(ro + row0, co + col0, to)
+            touched.append(flat_e)
+        flat = np.unique(np.concatenate(touched)) if touched else np.zeros(0, dtype=np.int64)
+        self._stale.append(flat)
+        rows, cols = np.divmod(flat, spec.shape[1])
+        return Changes(rows=rows + row0, cols=cols + col0)
+
+    def map(self) -> sm.Map:
+        """Occupied cells and layer ``"occupancy"``, as ``BU().build`` gives them."""
+        spec, row0, col0 = layer_spec(self.canvas, self.log_e)
+        if self._p is not None:
+            assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
+            if self._stale:
+                flat = np.concatenate(self._stale)
+                p_e, p_o = probabilities(self.log_e.values[flat], self.log_o.values[flat],
+                                         flat.shape)  # fmt: skip
+                self._p[flat] = occupancy_from_grids(p_e, p_o)
+                self._stale = []
+            p = self._p.reshape(spec.shape)
+        else:
+            p_e, p_o = probabilities(
+                self.log_e.window(spec, row0, col0), self.log_o.window(spec, row0, col0),
+                spec.shape,
+            )
+            p = occupancy_from_grids(p_e, p_o)
+        return sm.Map(
+            grid=(p >= self.config.threshold) & (p > 0.5),
+            spec=spec,
+            layers={"occupancy": p},
+            provenance=sm.Provenance.of("bu", self.config),
+        )
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the two log-sum layers (and the cached probabilities), in bytes."""
+        extra = 0 if self._p is None else int(self._p.nbytes)
+        return self.log_e.nbytes + self.log_o.nbytes + extra
+
+
 class BU:
     """Bayesian update scheme for occupancy grids, Elfes' model (paper section 3.5).
 
@@ -356,6 +454,10 @@ class BU:
     def default_config(self) -> BUConfig:
         """The paper's choice: threshold 0.999, r_eps 2 cm."""
         return BUConfig()
+
+    def online(self, config: BUConfig, /, *, context: OnlineContext) -> BUOnline:
+        """The on-line form (:class:`BUOnline`)."""
+        return BUOnline(config, context=context)
 
     def build(self, arcs: sm.ArcSet, config: BUConfig, /, *, context: sm.MethodContext) -> sm.Map:
         """Occupancy grid of ``arcs`` by Elfes' Bayesian update.

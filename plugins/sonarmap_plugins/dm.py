@@ -33,8 +33,10 @@ import sonarmap as sm
 from sonarmap.doi import make_rays
 from sonarmap.grid import ray_cells, vote_grid
 from sonarmap.methods import ConfigError
+from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
+from sonarmap.tiles import DenseLayer
 
-__all__ = ["DM", "DMConfig", "directional_maxima", "doi_rays"]
+__all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays"]
 
 DoiKind = Literal["auto", "fixed", "wall", "los", "estimated"]
 
@@ -171,6 +173,125 @@ def doi_rays(
         raise ConfigError(f"dm: doi={kind!r}: {exc}") from exc
 
 
+def _ragged(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``concatenate([arange(s, s + n) for s, n in zip(starts, lengths)])``, vectorised."""
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    first = np.cumsum(lengths) - lengths
+    return np.asarray(np.arange(total) - np.repeat(first - starts, lengths), dtype=np.int64)
+
+
+class DMOnline:
+    """Directional maximum on-line: per-ray running maximum and tied cells.
+
+    The votes grow as :class:`~sonarmap_plugins.vt.VTOnline`'s do (the cells
+    of :func:`sonarmap.grid.arc_cells`). Every DOI ray keeps its running
+    maximum vote and the number of cells tied at it; a new vote on a ray's
+    cell that reaches the maximum re-ranks that ray's ties, and the kept cell
+    is the median tie with the batch's tie-breaking coin (one
+    ``default_rng(seed).integers(0, 2)`` per ray, as :func:`directional_maxima`
+    draws them). Votes only grow, so after every reading of a run has been
+    fed, ``map()`` equals ``DM().build`` on the run's arcs (and after any
+    prefix, the batch DM of that prefix).
+
+    The rays must be known in advance: ``context.rays`` (``doi="auto"``) or
+    ``doi="fixed"``; the data-driven ``estimated`` and the per-pose ``wall``
+    and ``los`` rules need the whole run, so they raise :class:`ConfigError`.
+    The map needs a grid (a bounded canvas).
+    """
+
+    def __init__(self, config: DMConfig, *, context: OnlineContext) -> None:
+        spec = context.canvas.spec
+        if spec is None:
+            raise ConfigError("dm: the on-line form needs a grid (its DOI rays end at the edge)")
+        if config.doi == "auto" and context.rays is not None:
+            rays = context.rays
+        elif config.doi == "fixed":
+            rays = make_rays("fixed", spec=spec, angle=config.angle)
+        else:
+            raise ConfigError(
+                f"dm: the on-line form needs the DOI rays in advance (rays=...) or doi='fixed'; "
+                f"doi={config.doi!r} needs the whole run"
+            )
+        self.config, self.canvas, self.spec = config, context.canvas, spec
+        cells = ray_cells(spec, rays)
+        self.entry = cells.row * spec.shape[1] + cells.col  # flat cell of every ray entry
+        self.offsets = np.asarray(cells.offsets)
+        self.owner = cells.ray_index()
+        n_rays = len(cells)
+        # Inverse index: the entries of each cell, in CSR layout over the flat cells.
+        self.by_cell = np.argsort(self.entry, kind="stable")
+        self.cell_offsets = np.zeros(spec.size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self.entry, minlength=spec.size), out=self.cell_offsets[1:])
+        self.coin = np.random.default_rng(context.seed).integers(0, 2, size=n_rays)
+        self.votes = DenseLayer(spec, np.int32)
+        self.ray_max = np.zeros(n_rays, dtype=np.int32)  # running maximum on each ray
+        self.n_ties = np.zeros(n_rays, dtype=np.int64)  # cells tied at it
+        self.kept = np.full(n_rays, -1, dtype=np.int64)  # flat cell kept, -1 for none
+        self.keepers = np.zeros(spec.size, dtype=np.int32)  # rays keeping each cell
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Vote with the arcs of ``readings`` and re-rank the rays whose maximum they reached."""
+        _, rows, cols = arc_canvas_cells(sm.arcs_from_readings(readings), self.canvas)
+        if rows.size == 0:
+            return Changes()
+        self.votes.add(rows, cols, 1)
+        flat = np.unique(rows * self.spec.shape[1] + cols)
+        lo, hi = self.cell_offsets[flat], self.cell_offsets[flat + 1]
+        entries = self.by_cell[_ragged(lo, hi - lo)]
+        ray = self.owner[entries]
+        v = self.votes.values[self.entry[entries]]
+        np.maximum.at(self.ray_max, ray, v)
+        dirty = np.unique(ray[v >= self.ray_max[ray]])
+        moved = self._rerank(dirty)
+        out_r, out_c = np.divmod(np.concatenate([flat, moved]), self.spec.shape[1])
+        return Changes(rows=out_r, cols=out_c)
+
+    def _rerank(self, rays: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Recompute the ties and kept cell of ``rays``; return the flat cells that moved."""
+        if rays.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        start, end = self.offsets[rays], self.offsets[rays + 1]
+        idx = _ragged(start, end - start)
+        which = np.repeat(np.arange(rays.size), end - start)
+        v = self.votes.values[self.entry[idx]]
+        cand = np.flatnonzero(
+            (v == self.ray_max[rays][which]) & (v >= max(self.config.threshold, 1))
+        )
+        n = np.bincount(which[cand], minlength=rays.size)
+        self.n_ties[rays] = n
+        first = np.cumsum(n) - n
+        rank = np.arange(cand.size) - np.repeat(first, n)
+        target = (n - 1) // 2 + np.where(n % 2 == 0, self.coin[rays], 0)
+        chosen = cand[rank == target[which[cand]]]
+        new = np.full(rays.size, -1, dtype=np.int64)
+        new[which[chosen]] = self.entry[idx[chosen]]
+        old = self.kept[rays]
+        change = new != old
+        np.subtract.at(self.keepers, old[change & (old >= 0)], 1)
+        np.add.at(self.keepers, new[change & (new >= 0)], 1)
+        self.kept[rays] = new
+        both = np.concatenate([old[change], new[change]])
+        return np.asarray(both[both >= 0])
+
+    def map(self) -> sm.Map:
+        """The cells kept on the rays so far, with layer ``"votes"``."""
+        return sm.Map(
+            grid=(self.keepers > 0).reshape(self.spec.shape),
+            spec=self.spec,
+            layers={"votes": self.votes.values.reshape(self.spec.shape)},
+            provenance=sm.Provenance.of("dm", self.config),
+        )
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the votes, the rays' cells and their state, in bytes."""
+        arrays = (self.entry, self.owner, self.by_cell, self.cell_offsets, self.keepers,
+                  self.ray_max, self.n_ties, self.kept)  # fmt: skip
+        return self.votes.nbytes + sum(a.nbytes for a in arrays)
+
+
 class DM:
     """Directional maximum (paper section 3.3).
 
@@ -185,6 +306,10 @@ class DM:
     def default_config(self) -> DMConfig:
         """The paper's choice: threshold 4, the run's DOI."""
         return DMConfig()
+
+    def online(self, config: DMConfig, /, *, context: OnlineContext) -> DMOnline:
+        """The on-line form (:class:`DMOnline`)."""
+        return DMOnline(config, context=context)
 
     def build(self, arcs: sm.ArcSet, config: DMConfig, /, *, context: sm.MethodContext) -> sm.Map:
         """Directional maximum of the vote grid of ``arcs``.
