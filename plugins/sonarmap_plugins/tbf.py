@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 import sonarmap as sm
 from sonarmap.arcs import ArcKind
+from sonarmap.mapper import Changes, OnlineContext, point_cells
 from sonarmap.methods import ConfigError, MethodContext
 from sonarmap.triangulation import (
     FusedReadings,
@@ -50,7 +51,7 @@ from sonarmap.triangulation import (
     window_pairs,
 )
 
-__all__ = ["TBF", "TBFAnalysis", "TBFConfig", "analyse"]
+__all__ = ["TBF", "TBFAnalysis", "TBFConfig", "TBFOnline", "analyse"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -226,6 +227,78 @@ def analyse(
     )
 
 
+class TBFOnline:
+    """TBF on-line: its sliding window of scans, kept as it slides (paper section 3.7).
+
+    The state is the readings of the last scans that can still pair with a
+    new one. After each update :func:`analyse` runs on that window; a reading
+    whose every partner scan (``columns - 1`` either side) is complete is
+    final and its point is kept for good, the others are provisional and are
+    re-evaluated next time. Once every reading is in, the map holds the
+    points batch TBF selects, in reading order (their means may differ from
+    batch in the last bits, as the sums run in another order). Memory is the
+    window plus the map's points. ``track=True`` (the landmark tracker) has
+    no on-line form yet and raises :class:`ConfigError`.
+    """
+
+    def __init__(self, config: TBFConfig, *, context: OnlineContext) -> None:
+        if config.track:
+            raise ConfigError("tbf: track=True has no on-line form; use the batch method")
+        self.config, self.canvas = config, context.canvas
+        self._window: sm.Readings | None = None
+        self._scan0 = 0  # global scan number of the window's first scan
+        self._open = 0  # first scan whose readings are not final
+        self._final: list[FloatArray] = []
+        self._provisional = np.zeros((0, 2))
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Slide the window over ``readings`` (in time order after the ones fed before)."""
+        c = self.config.columns
+        window = (
+            readings if self._window is None else sm.Readings.concatenate([self._window, readings])
+        )
+        scans = scan_index(window) + self._scan0
+        last = int(scans.max())
+        result = analyse(sm.arcs_from_readings(window), self.config, readings=window)
+        scan = result.scan + self._scan0
+        points = result.fused.points
+        sel = result.selected
+        # Scan `last` may still grow; a reading is final when its partners up to
+        # `columns - 1` scans later are all complete.
+        final_hi = last - c
+        fin = sel & (scan >= self._open) & (scan <= final_hi)
+        new_open = max(self._open, final_hi + 1)
+        before = self._provisional
+        self._final.append(points[fin])
+        self._provisional = points[sel & (scan >= new_open)]
+        self._open = new_open
+        keep_from = new_open - (c - 1)
+        keep = scans >= keep_from
+        self._window = window.take(np.flatnonzero(keep))
+        self._scan0 = int(scans[keep].min()) if np.any(keep) else last + 1
+        moved = np.concatenate([before, points[fin], self._provisional])
+        rows, cols, inside = point_cells(self.canvas, moved)
+        return Changes(rows=rows[inside], cols=cols[inside])
+
+    def map(self) -> sm.Map:
+        """Final and provisional triangulation points (inside the grid, when there is one)."""
+        if len(self._final) > 1:
+            self._final = [np.concatenate(self._final)]
+        final = self._final[0] if self._final else np.zeros((0, 2))
+        points = np.concatenate([final, self._provisional])
+        _, _, inside = point_cells(self.canvas, points)
+        return sm.Map(coords=points[inside], provenance=sm.Provenance.of("tbf", self.config))
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the window's readings and the points, in bytes."""
+        w = self._window
+        window = 0 if w is None else sum(np.asarray(getattr(w, f)).nbytes
+                                         for f in ("t", "tx", "rx", "pose", "tx_pose",
+                                                   "rx_pose", "path", "doi"))  # fmt: skip
+        return window + sum(p.nbytes for p in self._final) + int(self._provisional.nbytes)
+
+
 class TBF:
     """Triangulation-based fusion in a sliding window of sonar scans."""
 
@@ -238,6 +311,10 @@ class TBF:
     def default_config(self) -> TBFConfig:
         """The paper's window of 20 scans, ``n_t >= 2``, all triangulation points."""
         return TBFConfig()
+
+    def online(self, config: TBFConfig, /, *, context: OnlineContext) -> TBFOnline:
+        """The on-line form (:class:`TBFOnline`)."""
+        return TBFOnline(config, context=context)
 
     def build(self, arcs: sm.ArcSet, config: TBFConfig, /, *, context: MethodContext) -> sm.Map:
         """Triangulation points of the selected readings (see the module docstring).
