@@ -379,6 +379,64 @@ def _add_convert(sub: Any) -> None:
     p.set_defaults(func=_cmd_convert)
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import math
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from sonarmap.compare import context_for
+    from sonarmap.errors import FormatError
+    from sonarmap.mapper import online, snapshots
+    from sonarmap.methods import configure, parse_assignments
+
+    if not (math.isfinite(args.every) and args.every > 0):
+        print(f"sonarmap replay: error: --every must be a positive number of seconds, got "
+              f"{args.every!r} (see 'sonarmap replay --help')", file=sys.stderr)  # fmt: skip
+        return 2
+    out = Path(args.output)
+    if out.suffix.lower() not in (".bag", ".db3", ".mcap"):
+        raise FormatError(f"{out}: replay writes .bag, .db3 or .mcap bags, not {out.suffix!r}")
+    reg = _registries()
+    method = reg.methods[args.method]
+    writer = reg.formats["rosbag-replay"]
+    run = _load_run(args.run)
+    if Path(args.run).exists() and out.exists() and os.path.samefile(args.run, out):
+        raise FormatError(f"{out}: refusing to overwrite the input file")
+    config = configure(method, {**run.methods.get(method.name, {}), **parse_assignments(args.set)})
+    seed = context_for(run).seed
+    mapper = online(method, sensors=run.readings.sensors, grid=run.grid, rays=run.doi,
+                    seed=seed, config=config)  # fmt: skip
+    with tqdm(total=len(run.readings), desc=f"replay {method.name}", unit=" readings",
+              file=sys.stderr, disable=None, leave=False) as bar:  # fmt: skip
+        maps = snapshots(mapper, run.readings, every=args.every, progress=bar.update)
+        count = writer.write_stream(run.readings, maps, out, encoding=args.encoding, spec=run.grid)
+    form = "on-line" if not mapper.regional else "regional"
+    print(f"{method.name} ({form}): {len(run.readings)} readings, {count} maps every "
+          f"{args.every:g} s -> {out}", file=sys.stderr)  # fmt: skip
+    return 0
+
+
+def _add_replay(sub: Any) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="map a run on-line and write the growing map to a ROS bag",
+        description="Feed a run's (or a bag's) readings to a method's on-line form in time order "
+        "and write a ROS bag with the readings, poses and the map as nav_msgs/OccupancyGrid on "
+        "/map every --every seconds (the last one holds every reading), for Foxglove or RViz.",
+    )
+    p.add_argument("run", help="run file, bag, scenario TOML file or built-in scenario name")
+    p.add_argument("--method", required=True, help="method name (see 'sonarmap methods')")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method parameter")
+    p.add_argument("--every", type=float, default=1.0, metavar="SECONDS",
+                   help="period of the map messages (default 1 s)")  # fmt: skip
+    p.add_argument("--encoding", choices=["auto", "trinary", "probability"], default="auto",
+                   help="cell values: trinary (100/0/-1), probability (BU's 0-100); auto picks "
+                   "probability when the method gives one")  # fmt: skip
+    p.add_argument("-o", "--output", required=True, help="output bag: .bag, .db3 or .mcap")
+    p.set_defaults(func=_cmd_replay)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from sonarmap.io import write
     from sonarmap.sim import simulate
@@ -443,6 +501,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_map(sub)
     _add_evaluate(sub)
     _add_plot(sub)
+    _add_replay(sub)
     return parser
 
 

@@ -21,7 +21,8 @@ if TYPE_CHECKING:
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFile", "sonarmap_register_scenarios"]
 
-#: Names of the built-in replicas (paper Fig. 2, Figs. 4-5, Fig. 9a and 9c).
+#: Names of the built-in replicas (paper Fig. 2, Figs. 4-5, Fig. 9a and 9c), and a long
+#: corridor for on-line mapping (not in the paper).
 BUILTIN_SCENARIOS = (
     "curved-surface",
     "corner-90",
@@ -29,6 +30,7 @@ BUILTIN_SCENARIOS = (
     "corner-30",
     "room",
     "room-cylinder",
+    "corridor",
 )
 
 
@@ -62,7 +64,7 @@ def builtin_path(name: str) -> str:
 
 @hookimpl
 def sonarmap_register_scenarios(scenarios: ScenarioRegistry) -> None:
-    """Register the six replicas of the paper's experiments."""
+    """Register the six replicas of the paper's experiments and the corridor."""
     for name in BUILTIN_SCENARIOS:
         path = builtin_path(name)
         with open(path, "rb") as fh:
