@@ -1,0 +1,76 @@
+"""Sparse tile layers and canvases against a dense reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sonarmap.grid import GridSpec
+from sonarmap.tiles import Canvas, DenseLayer, TileLayer
+
+cells = st.lists(
+    st.tuples(st.integers(-300, 300), st.integers(-300, 300), st.integers(-5, 5)),
+    min_size=0,
+    max_size=80,
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(cells, min_size=1, max_size=4), st.sampled_from([1, 3, 8, 64]))
+def test_tile_layer_adds_and_reads_like_a_dense_array(batches, tile):
+    layer = TileLayer(np.int64, tile=tile)
+    ref = np.zeros((601, 601), dtype=np.int64)
+    for batch in batches:
+        if not batch:
+            continue
+        r, c, v = (np.array(x) for x in zip(*batch))
+        layer.add(r, c, v)
+        np.add.at(ref, (r + 300, c + 300), v)
+    rows, cols = np.indices(ref.shape)
+    assert np.array_equal(layer.get(rows - 300, cols - 300), ref)
+    touched = {(int(r) // tile, int(c) // tile) for b in batches for r, c, _ in b}
+    assert layer.n_tiles == len(touched)
+    assert {tuple(t) for t in layer.tile_index().tolist()} == touched
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(601, 601))
+    assert np.array_equal(layer.window(spec, -300, -300), ref)
+    sub = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(37, 91))
+    assert np.array_equal(layer.window(sub, -17, 40), ref[283:320, 340:431])
+
+
+def test_tile_layer_put_and_memory_grow_by_tiles():
+    layer = TileLayer(np.bool_, tile=16)
+    assert layer.cell_bounds() is None and layer.nbytes == 0
+    layer.put([0, 1000], [0, -1000], True)
+    assert layer.n_tiles == 2 and layer.get([0, 1000, 5], [0, -1000, 5]).tolist() == [1, 1, 0]
+    assert layer.cell_bounds() == (0, -1008, 1008, 1024)
+    assert layer.nbytes < 4 * 16 * 16 + 64  # the pool holds whole tiles, not the box
+
+
+def test_dense_layer_refuses_cells_outside_its_grid():
+    layer = DenseLayer(GridSpec(origin=(0, 0), resolution=0.1, shape=(3, 4)), np.int32)
+    layer.add([0, 0, 2], [1, 1, 3], 1)
+    assert layer.get([0, 2], [1, 3]).tolist() == [2, 1]
+    with pytest.raises(IndexError):
+        layer.add([3], [0], 1)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.floats(-50, 50),
+    st.floats(-50, 50),
+    st.floats(0.0, 3.0),
+    st.floats(0.0, 3.0),
+    st.sampled_from([0.01, 0.05, 1 / 64]),
+)
+def test_canvas_frame_covers_the_bounds_on_the_canvas_lattice(x, y, w, h, res):
+    canvas = Canvas.of(None, resolution=res, origin=(0.25, -0.5))
+    spec, row0, col0 = canvas.frame((x, y, x + w, y + h))
+    xmin, ymin, xmax, ymax = spec.bounds
+    assert xmin < x and ymin < y and xmax > x + w and ymax > y + h
+    # its cells are canvas cells: same origin lattice
+    assert spec.origin[0] == pytest.approx(0.25 + col0 * res)
+    assert spec.origin[1] == pytest.approx(-0.5 + row0 * res)
+    bounded = Canvas.of(GridSpec(origin=(0, 0), resolution=res, shape=(5, 5)))
+    assert bounded.frame((x, y, x + w, y + h))[1:] == (0, 0)
