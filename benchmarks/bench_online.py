@@ -1,0 +1,146 @@
+"""On-line mapping: update throughput, map() latency, and memory on a 1 km corridor.
+
+Three measurements (issue 14's goals; numbers, not timed tests):
+
+1. **Throughput** of ``Mapper.update`` per firing of the Nomad's front three
+   sensors (an update of 3 readings) for PM, VT, DM, BU and TBF, on the
+   simulated ``room`` readings mapped on a 10 m x 10 m grid of 1 cm cells
+   (10^6 cells). Reported as updates per second and as a multiple of the
+   Nomad's firing rate (25 firings/s; goal >= 1000x, TBF >= 100x), plus, as
+   the baseline of the same run, the batch ``build`` of the whole run
+   (readings per second either way). Updates of 75 readings (one second of
+   firings) are timed too.
+2. **Latency** of ``map()`` right after an update on that grid (median).
+3. **Memory** of a 1 km path along straight corridor walls at 1 cm on growing
+   tiles: the built-in ``corridor`` (100 m) is simulated once and its readings
+   fed ten times, each copy shifted 100 m further along the corridor (the
+   walls continue). Reported: allocated tiles, the layers' bytes
+   (``Mapper.nbytes``) and the peak traced allocation (tracemalloc).
+
+Run: ``python benchmarks/bench_online.py [--quick]`` (``--quick``: a 20 m corridor x 10,
+fewer updates).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+import tracemalloc
+
+import numpy as np
+
+import sonarmap as sm
+from sonarmap.compare import context_for
+from sonarmap.readings import Readings
+
+NOMAD_FIRINGS_PER_S = 25.0
+
+
+def _grid_10m(run: sm.Run) -> sm.GridSpec:
+    xmin, ymin, xmax, ymax = run.grid.bounds
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    return sm.GridSpec.from_bounds((cx - 5, cy - 5, cx + 5, cy + 5), 0.01)
+
+
+def _parts(readings: Readings, size: int) -> list[Readings]:
+    return [readings.take(np.arange(lo, min(lo + size, len(readings))))
+            for lo in range(0, len(readings), size)]  # fmt: skip
+
+
+def throughput(run: sm.Run, *, max_updates: int) -> None:
+    spec = _grid_10m(run)
+    run10 = dataclasses.replace(run, grid=spec)
+    arcs = sm.arcs_from_readings(run.readings)
+    reg = sm.load_registries().methods
+    print(f"1. update throughput: {len(run.readings)} readings of {run.name!r} on a "
+          f"{spec.shape[0]} x {spec.shape[1]} grid of 1 cm (10 m x 10 m)")  # fmt: skip
+    print(f"{'method':<6} {'updates/s (3 r.)':>17} {'x 25/s':>8} {'goal':>6} "
+          f"{'readings/s (75 r.)':>19} {'batch readings/s':>17} {'map() ms':>9}")  # fmt: skip
+    for name, goal in (("pm", 1000), ("vt", 1000), ("dm", 1000), ("bu", 1000), ("tbf", 100)):
+        params = run.methods.get(name, {})
+        t = time.perf_counter()
+        sm.build_map(reg[name], arcs, context=context_for(run10), **params)
+        batch_rate = len(run.readings) / (time.perf_counter() - t)
+        rates = []
+        for size in (3, 75):
+            parts = _parts(run.readings, size)
+            if size == 3:
+                parts = parts[:max_updates]
+            mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
+            t = time.perf_counter()
+            for part in parts:
+                mapper.update(part)
+            elapsed = time.perf_counter() - t
+            rates.append((len(parts) / elapsed, sum(len(p) for p in parts) / elapsed))
+        # map() right after an update
+        mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
+        lat = []
+        for part in _parts(run.readings, 3)[: min(max_updates, 300)]:
+            mapper.update(part)
+            t = time.perf_counter()
+            mapper.map()
+            lat.append(time.perf_counter() - t)
+        per_firing = rates[0][0]
+        print(f"{name:<6} {per_firing:>17.0f} {per_firing / NOMAD_FIRINGS_PER_S:>8.0f} "
+              f"{goal:>6} {rates[1][1]:>19.0f} {batch_rate:>17.0f} "
+              f"{statistics.median(lat) * 1e3:>9.2f}")  # fmt: skip
+
+
+def _shifted(readings: Readings, dx: float, dt: float) -> Readings:
+    shift = np.array([dx, 0.0, 0.0])
+    return Readings(sensors=readings.sensors, t=readings.t + dt, tx=readings.tx, rx=readings.rx,
+                    pose=readings.pose + shift, tx_pose=readings.tx_pose + shift,
+                    rx_pose=readings.rx_pose + shift, path=readings.path,
+                    doi=readings.doi)  # fmt: skip
+
+
+def corridor_memory(*, length: float, copies: int) -> None:
+    from sonarmap.sim import load_scenario, simulate
+    from sonarmap.sim.builtin import builtin_path
+
+    sc = load_scenario(builtin_path("corridor"))
+    sc = dataclasses.replace(sc, motion=dataclasses.replace(sc.motion, end=(length, 0.0)))
+    t = time.perf_counter()
+    run = simulate(sc)
+    print(f"\n3. memory: corridor of {length:g} m simulated in {time.perf_counter() - t:.0f} s "
+          f"({len(run.readings)} readings); fed {copies} times, shifted {length:g} m each: "
+          f"a {length * copies:g} m path at 1 cm")  # fmt: skip
+    span = float(run.readings.t.max() - run.readings.t.min()) + 0.04
+    parts = _parts(run.readings, 75)
+    print(f"{'method':<6} {'tiles':>7} {'layers MB':>10} {'peak MB':>8} {'rectangle MB':>13} "
+          f"{'s':>6}")  # fmt: skip
+    for name in ("pm", "vt", "bu", "tbf"):
+        tracemalloc.start()
+        mapper = sm.online(name, sensors=run.readings.sensors, resolution=0.01, tile=64)
+        t = time.perf_counter()
+        for k in range(copies):
+            for part in parts:
+                mapper.update(_shifted(part, k * length, k * span))
+        elapsed = time.perf_counter() - t
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        state = mapper.state
+        layer = getattr(state, "votes", None) or getattr(state, "log_e", None)
+        layer = layer or getattr(state, "_grid", None)
+        tiles = getattr(layer, "n_tiles", 0)
+        box = layer.cell_bounds() if layer is not None and tiles else None
+        bytes_per_cell = {"pm": 1, "vt": 4, "bu": 16}.get(name, 0)
+        rect = box[2] * box[3] * bytes_per_cell / 1e6 if box else 0.0
+        print(f"{name:<6} {tiles:>7} {mapper.nbytes / 1e6:>10.1f} {peak / 1e6:>8.1f} "
+              f"{rect:>13.1f} {elapsed:>6.1f}")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller corridor, fewer updates")
+    args = parser.parse_args()
+    run = sm.simulate("room")
+    throughput(run, max_updates=300 if args.quick else 1500)
+    print("\n2. map() latency: the last column above (median, ms, after an update of 3 readings)")
+    corridor_memory(length=20.0 if args.quick else 100.0, copies=10)
+
+
+if __name__ == "__main__":
+    main()
