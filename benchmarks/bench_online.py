@@ -9,7 +9,8 @@ Three measurements (issue 14's goals; numbers, not timed tests):
    Nomad's firing rate (25 firings/s; goal >= 1000x, TBF >= 100x), plus, as
    the baseline of the same run, the batch ``build`` of the whole run
    (readings per second either way). Updates of 75 readings (one second of
-   firings) are timed too.
+   firings) are timed too, and updates of one firing into a mapper with
+   ``buffer=75`` whose map is read once a second (25 firings).
 2. **Latency** of ``map()`` right after an update on that grid (median).
 3. **Memory** of a 1 km path along straight corridor walls at 1 cm on growing
    tiles: the built-in ``corridor`` (100 m) is simulated once and its readings
@@ -56,8 +57,9 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
     reg = sm.load_registries().methods
     print(f"1. update throughput: {len(run.readings)} readings of {run.name!r} on a "
           f"{spec.shape[0]} x {spec.shape[1]} grid of 1 cm (10 m x 10 m)")  # fmt: skip
-    print(f"{'method':<6} {'updates/s (3 r.)':>17} {'x 25/s':>8} {'goal':>6} "
-          f"{'readings/s (75 r.)':>19} {'batch readings/s':>17} {'map() ms':>9}")  # fmt: skip
+    print(f"{'method':<6} {'updates/s (3 r.)':>17} {'x 25/s':>8} {'buffered':>9} {'x 25/s':>7} "
+          f"{'goal':>5} {'readings/s (75 r.)':>19} {'batch readings/s':>17} "
+          f"{'map() ms':>9}")  # fmt: skip
     for name, goal in (("pm", 1000), ("vt", 1000), ("dm", 1000), ("bu", 1000), ("tbf", 100)):
         params = run.methods.get(name, {})
         t = time.perf_counter()
@@ -74,6 +76,17 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
                 mapper.update(part)
             elapsed = time.perf_counter() - t
             rates.append((len(parts) / elapsed, sum(len(p) for p in parts) / elapsed))
+        # updates of one firing held in a buffer of 75 readings, map() read once a second
+        parts = _parts(run.readings, 3)[:max_updates]
+        mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi,
+                           buffer=75, **params)  # fmt: skip
+        t = time.perf_counter()
+        for k, part in enumerate(parts):
+            mapper.update(part)
+            if k % 25 == 24:
+                mapper.map()
+        mapper.map()
+        buffered = len(parts) / (time.perf_counter() - t)
         # map() right after an update
         mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
         lat = []
@@ -84,7 +97,8 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
             lat.append(time.perf_counter() - t)
         per_firing = rates[0][0]
         print(f"{name:<6} {per_firing:>17.0f} {per_firing / NOMAD_FIRINGS_PER_S:>8.0f} "
-              f"{goal:>6} {rates[1][1]:>19.0f} {batch_rate:>17.0f} "
+              f"{buffered:>9.0f} {buffered / NOMAD_FIRINGS_PER_S:>7.0f} "
+              f"{goal:>5} {rates[1][1]:>19.0f} {batch_rate:>17.0f} "
               f"{statistics.median(lat) * 1e3:>9.2f}")  # fmt: skip
 
 

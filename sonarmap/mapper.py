@@ -56,6 +56,9 @@ __all__ = [
 
 IntArray = NDArray[np.int64]
 
+#: Pending changed cells kept before they are merged into one unique set.
+_COMPACT = 1 << 21
+
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Changes:
@@ -371,6 +374,7 @@ class Mapper:
         *,
         context: OnlineContext,
         regional: bool = False,
+        buffer: int = 0,
     ) -> None:
         self.method, self.config, self.context = method, config, context
         make = getattr(method, "online", None)
@@ -385,7 +389,13 @@ class Mapper:
                     f"method {method.name!r}: online() returned {type(self.state).__name__}, "
                     "which has no update(readings) and map()"
                 )
+        if buffer < 0:
+            raise ValueError(f"buffer must be >= 0 readings, got {buffer!r}")
+        self.buffer = int(buffer)
+        self._held: list[Readings] = []
+        self._n_held = 0
         self._pending: list[Changes] = []
+        self._n_pending = 0
         self.n_readings = 0
 
     @property
@@ -395,6 +405,11 @@ class Mapper:
 
     def update(self, readings: Readings) -> None:
         """Take any number of new readings, in time order after the ones already fed.
+
+        With ``buffer > 0`` the readings are held until ``buffer`` of them are
+        waiting or the map or the changes are read, and then go to the method
+        in one batch (the result is the same: the on-line forms do not depend
+        on how the readings are split).
 
         Raises
         ------
@@ -408,13 +423,35 @@ class Mapper:
             )
         if len(readings) == 0:
             return
-        changes = self.state.update(readings)
         self.n_readings += len(readings)
+        if self.buffer:
+            self._held.append(readings)
+            self._n_held += len(readings)
+            if self._n_held >= self.buffer:
+                self.flush()
+            return
+        self._apply(readings)
+
+    def flush(self) -> None:
+        """Send the held readings (see ``buffer``) to the method now."""
+        if self._held:
+            held = self._held[0] if len(self._held) == 1 else Readings.concatenate(self._held)
+            self._held, self._n_held = [], 0
+            self._apply(held)
+
+    def _apply(self, readings: Readings) -> None:
+        changes = self.state.update(readings)
         if len(changes):
             self._pending.append(changes)
+            self._n_pending += len(changes)
+            if self._n_pending > _COMPACT and len(self._pending) > 1:
+                # nobody is reading the deltas: keep them bounded
+                merged = Changes.merge(self._pending).unique()
+                self._pending, self._n_pending = [merged], len(merged)
 
     def map(self) -> Map:
         """The current map (grid methods: on the canvas grid, or the box of allocated tiles)."""
+        self.flush()
         result = self.state.map()
         if not isinstance(result, Map):
             raise SonarmapError(
@@ -426,8 +463,9 @@ class Mapper:
     @property
     def changed(self) -> Changes:
         """Cells updated since ``changed`` was last read (reading it starts a new delta)."""
+        self.flush()
         out = Changes.merge(self._pending).unique()
-        self._pending = []
+        self._pending, self._n_pending = [], 0
         return out
 
     @property
@@ -446,6 +484,7 @@ def online(
     tile: int = DEFAULT_TILE,
     seed: int = 0,
     regional: bool = False,
+    buffer: int = 0,
     config: Any | None = None,
     **params: Any,
 ) -> Mapper:
@@ -470,6 +509,11 @@ def online(
         Tie-breaking seed (the batch's ``MethodContext.seed``).
     regional : bool
         Use the regional recomputation even when the method has an on-line form.
+    buffer : int
+        Readings to hold before processing them in one batch (0: process every
+        update at once). Holding a second's worth of firings amortizes the
+        per-call cost when the map is read less often than readings arrive;
+        :meth:`Mapper.map` and :attr:`Mapper.changed` process what is held first.
     config : dataclass, optional
         A complete config; the method's defaults when omitted.
     **params
@@ -498,7 +542,7 @@ def online(
         config = dataclasses.replace(config, **params)
     canvas = Canvas.of(grid, resolution=resolution, tile=tile)
     context = OnlineContext(canvas=canvas, sensors=sensors, rays=rays, seed=seed)
-    return Mapper(method, config, context=context, regional=regional)
+    return Mapper(method, config, context=context, regional=regional, buffer=buffer)
 
 
 def snapshots(

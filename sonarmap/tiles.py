@@ -166,7 +166,7 @@ class TileLayer(Layer):
         if missing.size:
             need = self._used + missing.size
             if need > self._pool.shape[0]:
-                capacity = max(need, 2 * self._pool.shape[0], 4)
+                capacity = max(need, self._pool.shape[0] * 3 // 2, 4)
                 pool = np.zeros((capacity, self.tile, self.tile), dtype=self.dtype)
                 pool[: self._used] = self._pool[: self._used]
                 self._pool = pool

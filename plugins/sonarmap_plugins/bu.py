@@ -367,10 +367,13 @@ class BUOnline:
         self.log_o: Layer = self.canvas.layer(np.int64)
         spec = self.canvas.spec
         self._p = None if spec is None else np.full(spec.size, 0.5)
-        self._stale: list[NDArray[np.int64]] = []
+        self._occupied = None if spec is None else np.zeros(spec.size, dtype=bool)
+        self._stale = None if spec is None else np.zeros(spec.size, dtype=bool)
 
     def update(self, readings: sm.Readings) -> Changes:
         """Update the cells of the new readings' sectors."""
+        if not readings.valid.any():  # no echo: nothing to draw
+            return Changes()
         arcs = sm.arcs_from_readings(readings)
         if self.config.bistatic == "skip":
             arcs = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
@@ -401,29 +404,35 @@ class BUOnline:
                 self.log_e.add(re + row0, ce + col0, te)
                 self.log_o.add(ro + row0, co + col0, to)
             touched.append(flat_e)
-        flat = np.unique(np.concatenate(touched)) if touched else np.zeros(0, dtype=np.int64)
-        self._stale.append(flat)
+        flat = np.concatenate(touched) if touched else np.zeros(0, dtype=np.int64)
+        if self._stale is not None:
+            self._stale[flat] = True
         rows, cols = np.divmod(flat, spec.shape[1])
         return Changes(rows=rows + row0, cols=cols + col0)
 
     def map(self) -> sm.Map:
         """Occupied cells and layer ``"occupancy"``, as ``BU().build`` gives them."""
         spec, row0, col0 = layer_spec(self.canvas, self.log_e)
-        if self._p is not None:
+        if self._p is not None and self._stale is not None and self._occupied is not None:
             assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
-            if self._stale:
-                flat = np.concatenate(self._stale)
+            flat = np.flatnonzero(self._stale)
+            if flat.size:
                 p_e, p_o = probabilities(self.log_e.values[flat], self.log_o.values[flat],
                                          flat.shape)  # fmt: skip
-                self._p[flat] = occupancy_from_grids(p_e, p_o)
-                self._stale = []
-            p = self._p.reshape(spec.shape)
-        else:
-            p_e, p_o = probabilities(
-                self.log_e.window(spec, row0, col0), self.log_o.window(spec, row0, col0),
-                spec.shape,
+                p_new = occupancy_from_grids(p_e, p_o)
+                self._p[flat] = p_new
+                self._occupied[flat] = (p_new >= self.config.threshold) & (p_new > 0.5)
+                self._stale[flat] = False
+            return sm.Map(
+                grid=self._occupied.reshape(spec.shape),
+                spec=spec,
+                layers={"occupancy": self._p.reshape(spec.shape)},
+                provenance=sm.Provenance.of("bu", self.config),
             )
-            p = occupancy_from_grids(p_e, p_o)
+        p_e, p_o = probabilities(
+            self.log_e.window(spec, row0, col0), self.log_o.window(spec, row0, col0), spec.shape
+        )
+        p = occupancy_from_grids(p_e, p_o)
         return sm.Map(
             grid=(p >= self.config.threshold) & (p > 0.5),
             spec=spec,

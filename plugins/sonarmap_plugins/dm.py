@@ -233,6 +233,8 @@ class DMOnline:
 
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings`` and re-rank the rays whose maximum they reached."""
+        if not readings.valid.any():  # no echo: nothing to draw
+            return Changes()
         _, rows, cols = arc_canvas_cells(sm.arcs_from_readings(readings), self.canvas)
         if rows.size == 0:
             return Changes()

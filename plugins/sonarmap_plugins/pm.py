@@ -127,6 +127,8 @@ class PMOnline:
 
     def update(self, readings: sm.Readings) -> Changes:
         """Mark the arcs of ``readings``."""
+        if not readings.valid.any():  # no echo: nothing to draw
+            return Changes()
         marks = point_marks(sm.arcs_from_readings(readings))
         rows, cols, inside = point_cells(self.canvas, marks)
         self._grid.put(rows[inside], cols[inside], True)

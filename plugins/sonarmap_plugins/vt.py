@@ -104,6 +104,8 @@ class VTOnline:
 
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings``."""
+        if not readings.valid.any():  # no echo: nothing to draw
+            return Changes()
         _, rows, cols = arc_canvas_cells(sm.arcs_from_readings(readings), self.canvas)
         self.votes.add(rows, cols, 1)
         return Changes(rows=rows, cols=cols)
