@@ -115,7 +115,7 @@ class TileLayer(Layer):
     """A sparse layer: square tiles of ``tile x tile`` cells, allocated on first touch.
 
     The tiles live in one pool array of shape ``(capacity, tile, tile)`` that
-    doubles when full; a sorted array of tile keys maps tiles to pool slots, so
+    grows by half when full; a sorted array of tile keys maps tiles to pool slots, so
     reading and writing any set of cells is a handful of vectorised numpy calls.
 
     Parameters

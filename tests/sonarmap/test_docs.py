@@ -14,7 +14,7 @@ def _python_blocks(path: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", path.read_text(encoding="utf-8"), flags=re.S)
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/tutorial.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/tutorial.md", "docs/embedding.md"])
 def test_python_examples_run(doc, capsys):
     blocks = _python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python example"
