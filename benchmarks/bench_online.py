@@ -70,7 +70,9 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
             parts = _parts(run.readings, size)
             if size == 3:
                 parts = parts[:max_updates]
-            mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
+            mapper = sm.online(
+                name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params
+            )
             t = time.perf_counter()
             for part in parts:
                 mapper.update(part)

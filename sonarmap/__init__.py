@@ -24,10 +24,10 @@ from sonarmap.errors import (
 )
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
+from sonarmap.mapper import Changes, Mapper, OnlineContext, OnlineMap, online
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
-from sonarmap.mapper import Changes, Mapper, OnlineContext, OnlineMap, online
 from sonarmap.readings import Readings, SensorArray, TransducerModel, wrap_angle
 from sonarmap.registry import (
     FormatRegistry,
@@ -42,12 +42,12 @@ from sonarmap.run import Run
 __all__ = [
     "Arc",
     "ArcCells",
-    "Changes",
     "ArcIntersections",
     "ArcKind",
     "ArcSamples",
     "ArcSet",
     "ArcStats",
+    "Changes",
     "FormatError",
     "FormatRegistry",
     "GridSpec",

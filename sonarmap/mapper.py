@@ -189,9 +189,7 @@ def arc_canvas_cells(arcs: ArcSet, canvas: Canvas) -> tuple[IntArray, IntArray, 
     return cells.arc, cells.row + row0, cells.col + col0
 
 
-def point_cells(
-    canvas: Canvas, points: ArrayLike
-) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
+def point_cells(canvas: Canvas, points: ArrayLike) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
     """Canvas cells of world points, and which of them are on the canvas.
 
     On a bounded canvas this is :meth:`GridSpec.rowcol` and :meth:`GridSpec.inside`
@@ -536,6 +534,7 @@ def online(
         from sonarmap.registry import load_registries
 
         method = load_registries().methods[method]
+    assert not isinstance(method, str)
     if config is None:
         config = configure(method, params)
     elif params:

@@ -53,7 +53,7 @@ class Layer:
         raise NotImplementedError
 
     def window(self, spec: GridSpec, row0: int, col0: int) -> NDArray[Any]:
-        """The layer on the cells of ``spec`` (whose cell (0, 0) is canvas cell ``(row0, col0)``)."""
+        """The layer on the cells of ``spec``, whose cell (0, 0) is canvas cell ``(row0, col0)``."""
         raise NotImplementedError
 
     @property

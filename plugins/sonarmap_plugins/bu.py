@@ -45,9 +45,9 @@ from sonarmap.tiles import DenseLayer, Layer
 
 __all__ = [
     "BU",
-    "BUOnline",
     "SPEED_OF_SOUND",
     "BUConfig",
+    "BUOnline",
     "elfes_grids",
     "elfes_terms",
     "near_field_limit",

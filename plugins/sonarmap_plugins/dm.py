@@ -32,8 +32,8 @@ from numpy.typing import ArrayLike, NDArray
 import sonarmap as sm
 from sonarmap.doi import make_rays
 from sonarmap.grid import ray_cells, vote_grid
-from sonarmap.methods import ConfigError
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
+from sonarmap.methods import ConfigError
 from sonarmap.tiles import DenseLayer
 
 __all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays"]

@@ -18,8 +18,8 @@ import numpy as np
 
 import sonarmap as sm
 from sonarmap.grid import vote_grid
-from sonarmap.methods import ConfigError
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells, layer_spec
+from sonarmap.methods import ConfigError
 
 __all__ = ["VT", "VTConfig", "VTOnline"]
 

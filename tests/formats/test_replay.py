@@ -50,7 +50,9 @@ def test_replay_writes_the_map_at_the_period_and_ends_at_the_batch_map(
 ):
     run, path = run_file
     out = tmp_path / f"out{suffix}"
-    assert main(["replay", str(path), "--method", method, "--every", str(every), "-o", str(out)]) == 0
+    assert (
+        main(["replay", str(path), "--method", method, "--every", str(every), "-o", str(out)]) == 0
+    )
     assert "maps every" in capsys.readouterr().err
     grids = _grids(out)
     stamps = np.array([g[0] for g in grids])

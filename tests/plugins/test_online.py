@@ -58,9 +58,7 @@ def _same(a: sm.Map, b: sm.Map) -> None:
         assert np.array_equal(a.coords, b.coords)
 
 
-PROPERTY = settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @PROPERTY
@@ -130,7 +128,9 @@ def test_online_tbf_slides_its_window_to_the_batch_points(parts):
     batch = sm.build_map(METHODS["tbf"], sm.arcs_from_readings(run.readings),
                          context=_context(run), min_triangulations=4)  # fmt: skip
     mapper = sm.online("tbf", sensors=run.readings.sensors, grid=run.grid, min_triangulations=4)
-    got = _feed(mapper, run.readings, np.linspace(0, len(run.readings), parts + 1)[1:-1].astype(int))
+    got = _feed(
+        mapper, run.readings, np.linspace(0, len(run.readings), parts + 1)[1:-1].astype(int)
+    )
     assert batch.coords.shape[0] > 50
     assert got.coords.shape == batch.coords.shape
     assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
@@ -211,7 +211,9 @@ def test_a_plugin_without_online_keeps_working_and_runs_regionally(corner):
 
 def test_readings_of_another_array_are_refused(corner):
     run, _ = corner
-    other = "nomad200-front3" if run.readings.sensors.name != "nomad200-front3" else "nomad200-front5"
+    other = (
+        "nomad200-front3" if run.readings.sensors.name != "nomad200-front3" else "nomad200-front5"
+    )
     mapper = sm.online("vt", sensors=SensorArray.preset(other), grid=run.grid)
     with pytest.raises(sm.ReadingsError, match="another sensor array"):
         mapper.update(run.readings)
