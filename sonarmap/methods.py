@@ -4,6 +4,11 @@ A method is an object with a ``name``, a ``kind`` (``"grid"`` or ``"vector"``),
 ``default_config()`` returning a frozen dataclass, and
 ``build(arcs, config, *, context) -> Map``. Methods are registered by plugins
 (see :mod:`sonarmap.hookspecs`); :func:`build_map` runs one.
+
+A method may also offer an on-line form, ``online(config, *, context)`` returning a
+:class:`sonarmap.mapper.OnlineMap` (``update(readings)`` and ``map()``); it is optional
+and not part of :class:`MapMethod`, so plugins without it keep working (they run on-line
+as a :class:`sonarmap.mapper.RegionalMap`). See :func:`sonarmap.online`.
 """
 
 from __future__ import annotations
