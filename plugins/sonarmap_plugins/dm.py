@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
-from sonarmap.doi import make_rays
+from sonarmap.doi import los_rays, make_rays
 from sonarmap.grid import ray_cells, vote_grid
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
 from sonarmap.methods import ConfigError
@@ -190,64 +190,129 @@ class DMOnline:
     maximum vote and the number of cells tied at it; a new vote on a ray's
     cell that reaches the maximum re-ranks that ray's ties, and the kept cell
     is the median tie with the batch's tie-breaking coin (one
-    ``default_rng(seed).integers(0, 2)`` per ray, as :func:`directional_maxima`
-    draws them). Votes only grow, so after every reading of a run has been
-    fed, ``map()`` equals ``DM().build`` on the run's arcs (and after any
-    prefix, the batch DM of that prefix).
+    ``default_rng(seed).integers(0, 2)`` per ray, in ray order, as
+    :func:`directional_maxima` draws them). Votes only grow, so after every
+    reading of a run has been fed, ``map()`` equals ``DM().build`` on the
+    run's arcs (and after any prefix, the batch DM of that prefix).
 
-    The rays must be known in advance: ``context.rays`` (``doi="auto"``) or
-    ``doi="fixed"``; the data-driven ``estimated`` and the per-pose ``wall``
-    and ``los`` rules need the whole run, so they raise :class:`ConfigError`.
-    The map needs a grid (a bounded canvas).
+    The rays: ``context.rays`` (``doi="auto"``) or ``doi="fixed"``, known in
+    advance; or ``doi="los"``, the DOI rule applied to each new reading (a
+    ray along the line of sight of every valid reading, duplicates dropped in
+    first-seen order as :func:`sonarmap.doi.los_rays` does for the run). The
+    ``wall`` rays (densified along the path) and the data-driven
+    ``estimated`` ones need the whole run, so they raise :class:`ConfigError`
+    unless the rays are given. The map needs a grid (a bounded canvas).
     """
 
     def __init__(self, config: DMConfig, *, context: OnlineContext) -> None:
         spec = context.canvas.spec
         if spec is None:
             raise ConfigError("dm: the on-line form needs a grid (its DOI rays end at the edge)")
+        self.per_reading = config.doi == "los"
         if config.doi == "auto" and context.rays is not None:
-            rays = context.rays
+            rays: sm.Rays | None = context.rays
         elif config.doi == "fixed":
             rays = make_rays("fixed", spec=spec, angle=config.angle)
+        elif self.per_reading:
+            rays = None
         else:
             raise ConfigError(
-                f"dm: the on-line form needs the DOI rays in advance (rays=...) or doi='fixed'; "
-                f"doi={config.doi!r} needs the whole run"
+                "dm: the on-line form needs the DOI rays in advance (rays=...), doi='fixed' or "
+                f"doi='los'; doi={config.doi!r} needs the whole run"
             )
         self.config, self.canvas, self.spec = config, context.canvas, spec
-        cells = ray_cells(spec, rays)
-        self.entry = cells.row * spec.shape[1] + cells.col  # flat cell of every ray entry
-        self.offsets = np.asarray(cells.offsets)
-        self.owner = cells.ray_index()
-        n_rays = len(cells)
-        # Inverse index: the entries of each cell, in CSR layout over the flat cells.
-        self.by_cell = np.argsort(self.entry, kind="stable")
-        self.cell_offsets = np.zeros(spec.size + 1, dtype=np.int64)
-        np.cumsum(np.bincount(self.entry, minlength=spec.size), out=self.cell_offsets[1:])
-        self.coin = np.random.default_rng(context.seed).integers(0, 2, size=n_rays)
         self.votes = DenseLayer(spec, np.int32)
-        self.ray_max = np.zeros(n_rays, dtype=np.int32)  # running maximum on each ray
-        self.n_ties = np.zeros(n_rays, dtype=np.int64)  # cells tied at it
-        self.kept = np.full(n_rays, -1, dtype=np.int64)  # flat cell kept, -1 for none
         self.keepers = np.zeros(spec.size, dtype=np.int32)  # rays keeping each cell
+        self._gen = np.random.default_rng(context.seed)
+        z = np.zeros(0, dtype=np.int64)
+        self.entry, self.owner, self.offsets = z, z, np.zeros(1, dtype=np.int64)
+        self.coin = z
+        self.ray_max = np.zeros(0, dtype=np.int32)  # running maximum on each ray
+        self.n_ties = z  # cells tied at it
+        self.kept = z  # flat cell kept, -1 for none
+        self._los_keys = np.zeros((0, 3))  # sorted (x, y, heading) of the los rays so far
+        # Inverse index cell -> entries: a CSR part over the flat cells plus a short tail.
+        self._by_cell = z
+        self._cell_offsets = np.zeros(spec.size + 1, dtype=np.int64)
+        self._tail = z
+        if rays is not None:
+            self._add_rays(rays)
+
+    def _reindex(self) -> None:
+        self._by_cell = np.argsort(self.entry, kind="stable")
+        counts = np.bincount(self.entry, minlength=self.spec.size)
+        np.cumsum(counts, out=self._cell_offsets[1:])
+        self._tail = np.zeros(0, dtype=np.int64)
+
+    def _entries_of(self, flat: NDArray[np.int64]) -> NDArray[np.int64]:
+        lo, hi = self._cell_offsets[flat], self._cell_offsets[flat + 1]
+        main = self._by_cell[_ragged(lo, hi - lo)]
+        if self._tail.size == 0:
+            return main
+        tail = self._tail[np.isin(self.entry[self._tail], flat)]
+        return np.concatenate([main, tail])
+
+    def _add_rays(self, rays: sm.Rays) -> NDArray[np.int64]:
+        """Append rays (their coins drawn in order), rank them on the votes so far."""
+        cells = ray_cells(self.spec, rays)
+        n_old, e_old = self.ray_max.shape[0], self.entry.shape[0]
+        n = len(cells)
+        self.entry = np.concatenate([self.entry, cells.row * self.spec.shape[1] + cells.col])
+        self.owner = np.concatenate([self.owner, cells.ray_index() + n_old])
+        self.offsets = np.concatenate([self.offsets, cells.offsets[1:] + e_old])
+        self.coin = np.concatenate([self.coin, self._gen.integers(0, 2, size=n)])
+        self.n_ties = np.concatenate([self.n_ties, np.zeros(n, dtype=np.int64)])
+        self.kept = np.concatenate([self.kept, np.full(n, -1, dtype=np.int64)])
+        added = np.arange(e_old, self.entry.shape[0], dtype=np.int64)
+        if e_old == 0 or added.size + self._tail.size > max(1 << 16, e_old // 4):
+            self._reindex()
+        else:
+            self._tail = np.concatenate([self._tail, added])
+        new = np.arange(n_old, n_old + n, dtype=np.int64)
+        ray_max = np.zeros(n, dtype=np.int32)
+        if added.size:
+            np.maximum.at(ray_max, self.owner[added] - n_old, self.votes.values[self.entry[added]])
+        self.ray_max = np.concatenate([self.ray_max, ray_max])
+        return self._rerank(new)
+
+    def _new_los_rays(self, readings: sm.Readings) -> sm.Rays | None:
+        """The los rays of ``readings`` not seen before, in first-seen order."""
+        rows = np.flatnonzero(readings.valid)
+        pose = readings.tx_pose[rows]
+        _, first = np.unique(pose, axis=0, return_index=True)
+        first = np.sort(first)
+        rows, pose = rows[first], pose[first]
+        if self._los_keys.shape[0]:
+            both = np.concatenate([self._los_keys, pose])
+            _, idx = np.unique(both, axis=0, return_index=True)
+            fresh = np.sort(idx[idx >= self._los_keys.shape[0]]) - self._los_keys.shape[0]
+            rows, pose = rows[fresh], pose[fresh]
+        if rows.size == 0:
+            return None
+        self._los_keys = np.unique(np.concatenate([self._los_keys, pose]), axis=0)
+        return los_rays(readings.take(rows), spec=self.spec)
 
     def update(self, readings: sm.Readings) -> Changes:
-        """Vote with the arcs of ``readings`` and re-rank the rays whose maximum they reached."""
+        """Vote with the arcs of ``readings``, re-rank the rays whose maximum they reached,
+        and (``doi="los"``) add the new readings' rays."""
         if not readings.valid.any():  # no echo: nothing to draw
             return Changes()
         _, rows, cols = arc_canvas_cells(sm.arcs_from_readings(readings), self.canvas)
-        if rows.size == 0:
-            return Changes()
-        self.votes.add(rows, cols, 1)
-        flat = np.unique(rows * self.spec.shape[1] + cols)
-        lo, hi = self.cell_offsets[flat], self.cell_offsets[flat + 1]
-        entries = self.by_cell[_ragged(lo, hi - lo)]
-        ray = self.owner[entries]
-        v = self.votes.values[self.entry[entries]]
-        np.maximum.at(self.ray_max, ray, v)
-        dirty = np.unique(ray[v >= self.ray_max[ray]])
-        moved = self._rerank(dirty)
-        out_r, out_c = np.divmod(np.concatenate([flat, moved]), self.spec.shape[1])
+        moved = [np.zeros(0, dtype=np.int64)]
+        flat = np.zeros(0, dtype=np.int64)
+        if rows.size:
+            self.votes.add(rows, cols, 1)
+            flat = np.unique(rows * self.spec.shape[1] + cols)
+            entries = self._entries_of(flat)
+            ray = self.owner[entries]
+            v = self.votes.values[self.entry[entries]]
+            np.maximum.at(self.ray_max, ray, v)
+            moved.append(self._rerank(np.unique(ray[v >= self.ray_max[ray]])))
+        if self.per_reading:
+            rays = self._new_los_rays(readings)
+            if rays is not None and len(rays):
+                moved.append(self._add_rays(rays))
+        out_r, out_c = np.divmod(np.concatenate([flat, *moved]), self.spec.shape[1])
         return Changes(rows=out_r, cols=out_c)
 
     def _rerank(self, rays: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -289,8 +354,9 @@ class DMOnline:
     @property
     def nbytes(self) -> int:
         """Memory of the votes, the rays' cells and their state, in bytes."""
-        arrays = (self.entry, self.owner, self.by_cell, self.cell_offsets, self.keepers,
-                  self.ray_max, self.n_ties, self.kept)  # fmt: skip
+        arrays = (self.entry, self.owner, self.offsets, self._by_cell, self._cell_offsets,
+                  self._tail, self.keepers, self.ray_max, self.n_ties, self.kept,
+                  self.coin)  # fmt: skip
         return self.votes.nbytes + sum(a.nbytes for a in arrays)
 
 

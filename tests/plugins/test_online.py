@@ -74,14 +74,23 @@ def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold):
 
 
 @PROPERTY
-@given(runs(), st.floats(-math.pi, math.pi), st.booleans(), st.integers(1, 3), st.integers(0, 9))
-def test_online_dm_equals_batch_once_every_reading_is_in(case, angle, los, threshold, seed):
+@given(
+    runs(),
+    st.floats(-math.pi, math.pi),
+    st.sampled_from(["fixed", "given", "los"]),
+    st.integers(1, 3),
+    st.integers(0, 9),
+)
+def test_online_dm_equals_batch_once_every_reading_is_in(case, angle, rays_from, threshold, seed):
     readings, spec, cuts = case
-    rays = los_rays(readings, spec=spec) if los else fixed_rays(spec, angle)
+    # rays known in advance (a fixed family, or the run's los rays), or the los rule per reading
+    rays = {"fixed": fixed_rays(spec, angle), "given": los_rays(readings, spec=spec)}.get(rays_from)
+    doi = "los" if rays_from == "los" else "auto"
     ctx = MethodContext(spec=spec, rays=rays, readings=readings, seed=seed)
     arcs = sm.arcs_from_readings(readings)
-    batch = sm.build_map(METHODS["dm"], arcs, context=ctx, threshold=threshold)
-    mapper = sm.online("dm", sensors=SENSORS, grid=spec, rays=rays, seed=seed, threshold=threshold)
+    batch = sm.build_map(METHODS["dm"], arcs, context=ctx, threshold=threshold, doi=doi)
+    mapper = sm.online("dm", sensors=SENSORS, grid=spec, rays=rays, seed=seed,
+                       threshold=threshold, doi=doi)  # fmt: skip
     _same(_feed(mapper, readings, cuts), batch)
 
 
@@ -181,8 +190,9 @@ def test_changed_holds_every_cell_whose_value_changed(corner):
 
 def test_dm_online_needs_rays_in_advance_and_a_grid(corner):
     run, _ = corner
-    with pytest.raises(ConfigError, match="rays in advance"):
-        sm.online("dm", sensors=run.readings.sensors, grid=run.grid, doi="estimated")
+    for doi in ("estimated", "wall"):
+        with pytest.raises(ConfigError, match="rays in advance"):
+            sm.online("dm", sensors=run.readings.sensors, grid=run.grid, doi=doi)
     with pytest.raises(ConfigError, match="needs a grid"):
         sm.online("dm", sensors=run.readings.sensors, doi="fixed")
 
