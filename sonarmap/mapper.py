@@ -395,6 +395,7 @@ class Mapper:
         self._pending: list[Changes] = []
         self._n_pending = 0
         self.n_readings = 0
+        self._last_t = -math.inf
 
     @property
     def canvas(self) -> Canvas:
@@ -412,7 +413,8 @@ class Mapper:
         Raises
         ------
         ReadingsError
-            If the readings come from another sensor array.
+            If the readings come from another sensor array, or start before the
+            last reading already fed.
         """
         if readings.sensors != self.context.sensors:
             raise ReadingsError(
@@ -421,6 +423,13 @@ class Mapper:
             )
         if len(readings) == 0:
             return
+        first = float(readings.t.min())
+        if first < self._last_t:
+            raise ReadingsError(
+                f"readings must come in time order: got t = {first!r} s after t = "
+                f"{self._last_t!r} s"
+            )
+        self._last_t = float(readings.t.max())
         self.n_readings += len(readings)
         if self.buffer:
             self._held.append(readings)

@@ -108,3 +108,12 @@ def test_snapshots_need_a_positive_period():
     mapper = sm.online(_Counting(), sensors=SENSORS, grid=SPEC)
     with pytest.raises(ValueError, match="every must be a positive"):
         list(snapshots(mapper, _readings([0.0]), every=0.0))
+
+
+def test_readings_out_of_time_order_are_refused():
+    mapper = sm.online(_Counting(), sensors=SENSORS, grid=SPEC)
+    mapper.update(_readings([1.0, 2.0]))
+    mapper.update(_readings([2.0]))  # the same firing's time may repeat
+    with pytest.raises(sm.ReadingsError, match="time order: got t = 1.5 s after t = 2.0 s"):
+        mapper.update(_readings([1.5]))
+    assert mapper.n_readings == 3
