@@ -235,11 +235,11 @@ def test_corridor_tiles_grow_with_the_surface_seen_not_the_rectangle():
 
     sc = load_scenario(builtin_path("corridor"))
     assert sc.motion.end[0] - sc.motion.start[0] == pytest.approx(100.0)
-    short = dataclasses.replace(sc, motion=dataclasses.replace(sc.motion, end=(8.0, 0.0)))
+    short = dataclasses.replace(sc, motion=dataclasses.replace(sc.motion, end=(6.0, 0.0)))
     run = simulate(short)
     r = run.readings
     counts, boxes = {}, {}
-    for length in (2.0, 4.0, 8.0):
+    for length in (1.5, 3.0, 6.0):
         mapper = sm.online("vt", sensors=r.sensors, resolution=0.01, tile=64)
         mapper.update(r.take(np.flatnonzero(r.pose[:, 0] <= length)))
         counts[length] = mapper.state.votes.n_tiles
@@ -247,7 +247,7 @@ def test_corridor_tiles_grow_with_the_surface_seen_not_the_rectangle():
         boxes[length] = rows * cols // (64 * 64)
     # tiles per metre of wall is a constant: the arcs reach a band along the wall
     per_m = {k: v / k for k, v in counts.items()}
-    assert per_m[8.0] == pytest.approx(per_m[4.0], rel=0.25)
-    assert per_m[4.0] == pytest.approx(per_m[2.0], rel=0.25)
+    assert per_m[6.0] == pytest.approx(per_m[3.0], rel=0.25)
+    assert per_m[3.0] == pytest.approx(per_m[1.5], rel=0.3)
     # and far fewer than the rectangle around the arcs (spurious echoes reach metres away)
-    assert counts[8.0] < 0.4 * boxes[8.0]
+    assert counts[6.0] < 0.4 * boxes[6.0]

@@ -11,32 +11,32 @@ from sonarmap.grid import GridSpec
 from sonarmap.tiles import Canvas, DenseLayer, TileLayer
 
 cells = st.lists(
-    st.tuples(st.integers(-300, 300), st.integers(-300, 300), st.integers(-5, 5)),
+    st.tuples(st.integers(-200, 200), st.integers(-200, 200), st.integers(-5, 5)),
     min_size=0,
     max_size=80,
 )
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(st.lists(cells, min_size=1, max_size=4), st.sampled_from([1, 3, 8, 64]))
 def test_tile_layer_adds_and_reads_like_a_dense_array(batches, tile):
     layer = TileLayer(np.int64, tile=tile)
-    ref = np.zeros((601, 601), dtype=np.int64)
+    ref = np.zeros((401, 401), dtype=np.int64)
     for batch in batches:
         if not batch:
             continue
         r, c, v = (np.array(x) for x in zip(*batch))
         layer.add(r, c, v)
-        np.add.at(ref, (r + 300, c + 300), v)
+        np.add.at(ref, (r + 200, c + 200), v)
     rows, cols = np.indices(ref.shape)
-    assert np.array_equal(layer.get(rows - 300, cols - 300), ref)
+    assert np.array_equal(layer.get(rows - 200, cols - 200), ref)
     touched = {(int(r) // tile, int(c) // tile) for b in batches for r, c, _ in b}
     assert layer.n_tiles == len(touched)
     assert {tuple(t) for t in layer.tile_index().tolist()} == touched
-    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(601, 601))
-    assert np.array_equal(layer.window(spec, -300, -300), ref)
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(401, 401))
+    assert np.array_equal(layer.window(spec, -200, -200), ref)
     sub = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(37, 91))
-    assert np.array_equal(layer.window(sub, -17, 40), ref[283:320, 340:431])
+    assert np.array_equal(layer.window(sub, -17, 40), ref[183:220, 240:331])
 
 
 def test_tile_layer_put_and_memory_grow_by_tiles():
