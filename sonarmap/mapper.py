@@ -47,6 +47,7 @@ __all__ = [
     "OnlineMap",
     "RegionalMap",
     "arc_bounds",
+    "arc_canvas_cells",
     "concatenate_arcs",
     "layer_spec",
     "online",
@@ -271,7 +272,6 @@ class RegionalMap:
         self._points = np.zeros((0, 2))
         self._point_tile = np.zeros(0, dtype=np.int64)
         self._kind = method.kind
-        self._touched = TileLayer(np.bool_, tile=1)  # tiles touched so far (tile = one key)
 
     def _tile_key(self, trow: ArrayLike, tcol: ArrayLike) -> IntArray:
         return np.asarray(np.asarray(trow, dtype=np.int64) * (1 << 32) + np.asarray(tcol))
@@ -291,7 +291,6 @@ class RegionalMap:
             return Changes()
         n = canvas.tile
         tr, tc = rows // n, cols // n
-        self._touched.put(tr, tc, True)
         t0r, t0c = int(tr.min()) - self.margin, int(tc.min()) - self.margin
         t1r, t1c = int(tr.max()) + self.margin, int(tc.max()) + self.margin
         row0, col0 = t0r * n, t0c * n
@@ -303,12 +302,14 @@ class RegionalMap:
             rows_n, cols_n = r1 - row0, c1 - col0
         box = canvas.box(row0, col0, rows_n, cols_n)
         every = concatenate_arcs(self._arcs)
+        self._arcs = [every]
         xmin, ymin, xmax, ymax = box.bounds
         c = (every.tx_xy + every.rx_xy) / 2.0
         a = every.path / 2.0
         near = (c[:, 0] + a >= xmin) & (c[:, 0] - a <= xmax)
         near &= (c[:, 1] + a >= ymin) & (c[:, 1] - a <= ymax)
         all_readings = Readings.concatenate(self._readings)
+        self._readings = [all_readings]
         result = self.method.build(
             every.take(np.flatnonzero(near)),
             self.config,
