@@ -114,6 +114,6 @@ def test_readings_out_of_time_order_are_refused():
     mapper = sm.online(_Counting(), sensors=SENSORS, grid=SPEC)
     mapper.update(_readings([1.0, 2.0]))
     mapper.update(_readings([2.0]))  # the same firing's time may repeat
-    with pytest.raises(sm.ReadingsError, match="time order: got t = 1.5 s after t = 2.0 s"):
+    with pytest.raises(sm.ReadingsError, match=r"time order: got t = 1\.5 s after t = 2\.0 s"):
         mapper.update(_readings([1.5]))
     assert mapper.n_readings == 3
