@@ -29,6 +29,7 @@ from sonarmap.feature_scores import FeatureScores, evaluate_features
 from sonarmap.features import Circles, FeatureProvenance, FeatureSet, Points, Segments
 from sonarmap.grid import ArcCells, GridSpec, RayCells, arc_cells, ray_cells, vote_grid
 from sonarmap.hookspecs import hookimpl
+from sonarmap.mapper import Changes, Mapper, OnlineContext, OnlineMap, online
 from sonarmap.maps import Landmarks, Map, Provenance, points_to_grid
 from sonarmap.methods import MapMethod, MethodContext, build_map, configure
 from sonarmap.metrics import Scores, evaluate
@@ -52,6 +53,7 @@ __all__ = [
     "ArcSamples",
     "ArcSet",
     "ArcStats",
+    "Changes",
     "Circles",
     "Extractor",
     "ExtractorContext",
@@ -67,8 +69,11 @@ __all__ = [
     "Landmarks",
     "Map",
     "MapMethod",
+    "Mapper",
     "MethodContext",
     "MethodRegistry",
+    "OnlineContext",
+    "OnlineMap",
     "PluginLoadError",
     "Points",
     "Provenance",
@@ -108,6 +113,7 @@ __all__ = [
     "load_scenario",
     "los_rays",
     "make_rays",
+    "online",
     "plugin_manager",
     "points_to_grid",
     "pose_rays",

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Literal
 
@@ -48,15 +49,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
+from sonarmap.mapper import Changes, OnlineContext, layer_spec
 from sonarmap.methods import ConfigError, check_ranges, ranged
+from sonarmap.tiles import DenseLayer, Layer
 
 __all__ = [
     "BU",
     "SPEED_OF_SOUND",
     "BUConfig",
+    "BUOnline",
     "elfes_grids",
+    "elfes_terms",
     "near_field_limit",
     "occupancy_from_grids",
+    "probabilities",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -191,7 +197,18 @@ def _sector_pairs(
     return arc[ok], row[ok], c_lo[ok].astype(np.int64), n[ok]
 
 
-def elfes_grids(
+#: Fixed-point step of the per-cell sums of ``log(1 - q)``: integer sums are exact in any
+#: order, so a map fed reading by reading is bit-identical to the batch map.
+LOG_QUANTUM = 2.0**-32
+#: Terms below this are clamped (``1 - exp(-40)`` is 1.0 in float64, as ``q = 1`` gives).
+_LOG_FLOOR = -40.0
+
+
+def _fixed(log_terms: FloatArray) -> NDArray[np.int64]:
+    return np.rint(np.maximum(log_terms, _LOG_FLOOR) / LOG_QUANTUM).astype(np.int64)
+
+
+def elfes_terms(
     arcs: sm.ArcSet,
     spec: sm.GridSpec,
     *,
@@ -199,36 +216,19 @@ def elfes_grids(
     r_min: float,
     r_eps: float = 0.02,
     bistatic_sector: Literal["common", "transmitter"] = "common",
-) -> tuple[FloatArray, FloatArray]:
-    """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
+) -> Iterator[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]]:
+    """Every (reading, cell) update of Elfes' model, in chunks, as fixed-point log terms.
 
-    Parameters
-    ----------
-    arcs : ArcSet
-        The readings as arcs: sensor position ``tx_xy``, line of sight
-        ``tx_heading``, range ``path / 2``; elliptical arcs use the elliptical
-        range (see the module docstring).
-    spec : GridSpec
-        The raster; cells are represented by their centres.
-    half_beamwidth : float
-        ``theta0``, in radians, in (0, pi/2).
-    r_min : float
-        Near-field limit, in metres.
-    r_eps : float
-        Maximum range error, in metres.
-    bistatic_sector : {"common", "transmitter"}
-        Cells an elliptical arc updates: inside both beams (``rx_heading`` +/-
-        ``theta0`` seen from ``rx_xy`` too), or the transmitter's sector only.
-
-    Returns
-    -------
-    p_empty, p_occupied : numpy.ndarray, shape ``spec.shape``
-        ``1 - prod(1 - q)`` over the readings, each in [0, 1].
+    Yields ``(flat_e, log_e, flat_o, log_o)``: flat cell indices on ``spec``
+    (``row * cols + col``) and ``round(log(1 - q) / LOG_QUANTUM)`` of the
+    empty (``q = p_E``) and occupied (``q = p_O``) updates of those cells, for
+    the cells of each reading's sector (see the module docstring). The sum of
+    a cell's terms, times :data:`LOG_QUANTUM`, is ``log(1 - p)``; integers add
+    exactly in any order, which is what makes the on-line form equal batch.
+    Parameters as :func:`elfes_grids`.
     """
     if not 0.0 < half_beamwidth < math.pi / 2:
         raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
-    log_e = np.zeros(spec.size)
-    log_o = np.zeros(spec.size)
     if len(arcs):
         r = arcs.path / 2.0
         reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
@@ -288,12 +288,71 @@ def elfes_grids(
             band = np.flatnonzero((d <= r_eps) & valid.ravel())
             v = d[band] / r_eps
             q_o = (1.0 - v * v) * ang.ravel()[band]
+            touched = np.flatnonzero(valid.ravel())
             with np.errstate(divide="ignore"):
-                log_e += np.bincount(flat, weights=np.log1p(-q_e).ravel(), minlength=size)
-                log_o += np.bincount(flat[band], weights=np.log1p(-q_o), minlength=size)
+                log_e = _fixed(np.log1p(-q_e).ravel()[touched])
+                log_o = _fixed(np.log1p(-q_o))
+            yield flat[touched], log_e, flat[band], log_o
             a = b
-    p_e = -np.expm1(log_e).reshape(spec.shape)
-    p_o = -np.expm1(log_o).reshape(spec.shape)
+
+
+def elfes_grids(
+    arcs: sm.ArcSet,
+    spec: sm.GridSpec,
+    *,
+    half_beamwidth: float,
+    r_min: float,
+    r_eps: float = 0.02,
+    bistatic_sector: Literal["common", "transmitter"] = "common",
+) -> tuple[FloatArray, FloatArray]:
+    """Probabilities of emptiness and occupancy after all readings (paper eqs. 1-8).
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The readings as arcs: sensor position ``tx_xy``, line of sight
+        ``tx_heading``, range ``path / 2``; elliptical arcs use the elliptical
+        range (see the module docstring).
+    spec : GridSpec
+        The raster; cells are represented by their centres.
+    half_beamwidth : float
+        ``theta0``, in radians, in (0, pi/2).
+    r_min : float
+        Near-field limit, in metres.
+    r_eps : float
+        Maximum range error, in metres.
+    bistatic_sector : {"common", "transmitter"}
+        Cells an elliptical arc updates: inside both beams (``rx_heading`` +/-
+        ``theta0`` seen from ``rx_xy`` too), or the transmitter's sector only.
+
+    Returns
+    -------
+    p_empty, p_occupied : numpy.ndarray, shape ``spec.shape``
+        ``1 - prod(1 - q)`` over the readings, each in [0, 1]; the sums of
+        ``log(1 - q)`` are kept in fixed point (:data:`LOG_QUANTUM`, about
+        2e-10), so the result does not depend on the order of the readings.
+    """
+    log_e = np.zeros(spec.size, dtype=np.int64)
+    log_o = np.zeros(spec.size, dtype=np.int64)
+    for flat_e, te, flat_o, to in elfes_terms(
+        arcs,
+        spec,
+        half_beamwidth=half_beamwidth,
+        r_min=r_min,
+        r_eps=r_eps,
+        bistatic_sector=bistatic_sector,
+    ):
+        np.add.at(log_e, flat_e, te)
+        np.add.at(log_o, flat_o, to)
+    return probabilities(log_e, log_o, spec.shape)
+
+
+def probabilities(
+    log_empty: NDArray[np.int64], log_occupied: NDArray[np.int64], shape: tuple[int, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """``p = 1 - exp(sum log(1 - q))`` of fixed-point sums (see :func:`elfes_terms`)."""
+    p_e = -np.expm1(log_empty * LOG_QUANTUM).reshape(shape)
+    p_o = -np.expm1(log_occupied * LOG_QUANTUM).reshape(shape)
     return p_e, p_o
 
 
@@ -322,6 +381,110 @@ def _half_beamwidth(arcs: sm.ArcSet, context: sm.MethodContext) -> float:
     return sm.TransducerModel.preset("polaroid-6500").half_beamwidth
 
 
+class BUOnline:
+    """Bayesian update on-line: every new reading updates the cells of its sector.
+
+    The updates are those of :func:`elfes_terms` (the batch's per-reading rule)
+    summed per cell in fixed point, so after every reading of a run has been
+    fed, in batches of any size, ``map()`` is bit-identical to ``BU().build``
+    on the run's arcs. On a grid, the sums are dense arrays and ``map()``
+    re-evaluates only the cells updated since the last call; on an unbounded
+    canvas they are tiles, and each update works on a grid around its sectors.
+    """
+
+    def __init__(self, config: BUConfig, *, context: OnlineContext) -> None:
+        self.config, self.canvas = config, context.canvas
+        sensors = context.sensors
+        self.half_beamwidth = float(sensors.half_beamwidth)
+        self.r_min = (
+            float(config.r_min)
+            if config.r_min is not None
+            else near_field_limit(sensors.transducer)
+        )
+        self.log_e: Layer = self.canvas.layer(np.int64)
+        self.log_o: Layer = self.canvas.layer(np.int64)
+        spec = self.canvas.spec
+        self._p = None if spec is None else np.full(spec.size, 0.5)
+        self._occupied = None if spec is None else np.zeros(spec.size, dtype=bool)
+        self._stale = None if spec is None else np.zeros(spec.size, dtype=bool)
+
+    def update(self, readings: sm.Readings) -> Changes:
+        """Update the cells of the new readings' sectors."""
+        if not readings.valid.any():  # no echo: nothing to draw
+            return Changes()
+        arcs = sm.arcs_from_readings(readings)
+        if self.config.bistatic == "skip":
+            arcs = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
+        if len(arcs) == 0:
+            return Changes()
+        if self.canvas.spec is not None:
+            spec, row0, col0 = self.canvas.spec, 0, 0
+        else:
+            reach = arcs.path / 2.0 + self.config.r_eps + arcs.focal_half
+            t = arcs.tx_xy
+            frame = self.canvas.frame((float(np.min(t[:, 0] - reach)),
+                                       float(np.min(t[:, 1] - reach)),
+                                       float(np.max(t[:, 0] + reach)),
+                                       float(np.max(t[:, 1] + reach))))  # fmt: skip
+            assert frame is not None
+            spec, row0, col0 = frame
+        touched = []
+        for flat_e, te, flat_o, to in elfes_terms(
+            arcs, spec, half_beamwidth=self.half_beamwidth, r_min=self.r_min,
+            r_eps=float(self.config.r_eps), bistatic_sector=self.config.bistatic_sector,
+        ):  # fmt: skip
+            if isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer):
+                np.add.at(self.log_e.values, flat_e, te)
+                np.add.at(self.log_o.values, flat_o, to)
+            else:
+                re, ce = np.divmod(flat_e, spec.shape[1])
+                ro, co = np.divmod(flat_o, spec.shape[1])
+                self.log_e.add(re + row0, ce + col0, te)
+                self.log_o.add(ro + row0, co + col0, to)
+            touched.append(flat_e)
+        flat = np.concatenate(touched) if touched else np.zeros(0, dtype=np.int64)
+        if self._stale is not None:
+            self._stale[flat] = True
+        rows, cols = np.divmod(flat, spec.shape[1])
+        return Changes(rows=rows + row0, cols=cols + col0)
+
+    def map(self) -> sm.Map:
+        """Occupied cells and layer ``"occupancy"``, as ``BU().build`` gives them."""
+        spec, row0, col0 = layer_spec(self.canvas, self.log_e)
+        if self._p is not None and self._stale is not None and self._occupied is not None:
+            assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
+            flat = np.flatnonzero(self._stale)
+            if flat.size:
+                p_e, p_o = probabilities(self.log_e.values[flat], self.log_o.values[flat],
+                                         flat.shape)  # fmt: skip
+                p_new = occupancy_from_grids(p_e, p_o)
+                self._p[flat] = p_new
+                self._occupied[flat] = (p_new >= self.config.threshold) & (p_new > 0.5)
+                self._stale[flat] = False
+            return sm.Map(
+                grid=self._occupied.reshape(spec.shape),
+                spec=spec,
+                layers={"occupancy": self._p.reshape(spec.shape)},
+                provenance=sm.Provenance.of("bu", self.config),
+            )
+        p_e, p_o = probabilities(
+            self.log_e.window(spec, row0, col0), self.log_o.window(spec, row0, col0), spec.shape
+        )
+        p = occupancy_from_grids(p_e, p_o)
+        return sm.Map(
+            grid=(p >= self.config.threshold) & (p > 0.5),
+            spec=spec,
+            layers={"occupancy": p},
+            provenance=sm.Provenance.of("bu", self.config),
+        )
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the two log-sum layers (and the cached probabilities), in bytes."""
+        extra = 0 if self._p is None else int(self._p.nbytes)
+        return self.log_e.nbytes + self.log_o.nbytes + extra
+
+
 class BU:
     """Bayesian update scheme for occupancy grids, Elfes' model (paper section 3.5).
 
@@ -338,6 +501,10 @@ class BU:
     def default_config(self) -> BUConfig:
         """The paper's choice: threshold 0.999, r_eps 2 cm."""
         return BUConfig()
+
+    def online(self, config: BUConfig, /, *, context: OnlineContext) -> BUOnline:
+        """The on-line form (:class:`BUOnline`)."""
+        return BUOnline(config, context=context)
 
     def build(self, arcs: sm.ArcSet, config: BUConfig, /, *, context: sm.MethodContext) -> sm.Map:
         """Occupancy grid of ``arcs`` by Elfes' Bayesian update.
