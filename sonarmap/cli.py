@@ -416,6 +416,93 @@ def _add_simulate(sub: Any) -> None:
     p.set_defaults(func=_cmd_simulate)
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sonarmap import study as st
+
+    if Path(args.output).suffix.lower() not in (".csv", ".parquet"):
+        print(
+            f"sonarmap study: error: -o {args.output}: must end in .csv or .parquet",
+            file=sys.stderr,
+        )
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print("sonarmap study: error: --workers must be >= 1", file=sys.stderr)
+        return 2
+    missing = st.missing_extra()
+    if missing:
+        print(f"sonarmap study: error: {missing}", file=sys.stderr)
+        return 2
+    study = st.load_study(args.study, methods=_registries().methods)
+
+    def started(s: st.StudySummary) -> None:
+        where = f", dashboard {s.dashboard}" if s.dashboard else ""
+        print(
+            f"{args.study}: {s.tasks} tasks to run on {s.workers} workers "
+            f"({s.skipped_rows} rows already in {args.output}){where}",
+            file=sys.stderr,
+        )
+
+    summary = st.run_study(
+        study, args.output, scheduler=args.scheduler, workers=args.workers, on_start=started
+    )
+    print(
+        f"{args.output}: {summary.rows} rows written, {summary.skipped_rows} already there",
+        file=sys.stderr,
+    )
+    if args.report:
+        return _report(args.output, args.report)
+    return 0
+
+
+def _report(results: str, report: str) -> int:
+    from sonarmap.study import read_rows
+    from sonarmap.study_report import write_report
+
+    rows = read_rows(results)
+    path = write_report(rows, report, methods=_registries().methods, source=results)
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _add_study(sub: Any) -> None:
+    p = sub.add_parser(
+        "study",
+        help="run a study (seeds x scenarios x parameters) on a Dask cluster",
+        description="Run every (scenario, seed) of a study file as one Dask task and write one "
+        "row per (scenario, seed, method, parameters) as tasks finish; rows already in the "
+        "output are not recomputed (see docs/studies.md). Needs the dask extra.",
+    )
+    p.add_argument("study", metavar="STUDY.toml", help="study file")
+    p.add_argument("-o", "--output", required=True, help="results table (.csv or .parquet)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler's address")
+    p.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
+    p.add_argument("--report", metavar="REPORT.md", help="also write the report (study-report)")
+    p.set_defaults(func=_cmd_study)
+
+
+def _cmd_study_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    if not Path(args.results).is_file():
+        raise SonarmapError(f"{args.results}: no such file")
+    return _report(args.results, args.output)
+
+
+def _add_study_report(sub: Any) -> None:
+    p = sub.add_parser(
+        "study-report",
+        help="the paper's findings with confidence, from a study's results",
+        description="Write a Markdown report of a study's results: in how many seeds each of "
+        "the paper's findings holds (95 %% Wilson interval), the paper's tables as mean ± std "
+        "across seeds, and metric-against-parameter plots with bands.",
+    )
+    p.add_argument("results", help="results table written by 'sonarmap study'")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT.md", help="report file")
+    p.set_defaults(func=_cmd_study_report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = _Parser(
@@ -443,6 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_map(sub)
     _add_evaluate(sub)
     _add_plot(sub)
+    _add_study(sub)
+    _add_study_report(sub)
     return parser
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "json_row",
     "parse_range",
     "results_to_json",
+    "score_one",
     "sweep",
 ]
 
@@ -179,6 +180,26 @@ def _score(
         cpu_s=cpu,
         map=built,
     )
+
+
+def score_one(
+    method: MapMethod,
+    config: Any,
+    given: Mapping[str, Any],
+    arcs: ArcSet,
+    run: Run,
+    context: MethodContext,
+    reference: Reference | None,
+    *,
+    repeats: int = 1,
+) -> Result:
+    """Build one method's map of ``run`` (``repeats`` times, for the CPU time) and score it.
+
+    ``reference`` is the run's :func:`~sonarmap.metrics.reference_of` (``None``
+    for a run without truth: the scores are NaN). A method's unexpected
+    exception becomes a :class:`SonarmapError` naming the method.
+    """
+    return _score(method, config, given, arcs, run, context, reference, repeats)
 
 
 def parse_range(text: str) -> tuple[str, list[float]]:

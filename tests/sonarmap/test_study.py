@@ -1,0 +1,336 @@
+"""`sonarmap study` and `study-report`: studies on dask.distributed, resumable, with confidence."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from contextlib import redirect_stdout
+from pathlib import Path
+
+import pytest
+
+import sonarmap as sm
+import sonarmap.sim as sim
+from sonarmap import study as st
+from sonarmap.cli import main
+from sonarmap.compare import compare
+from sonarmap.findings import FINDINGS, wilson
+from sonarmap.maps import Provenance
+from sonarmap.methods import configure
+from sonarmap.study_report import finding_counts
+
+SMALL = """\
+[study]
+scenarios = ["corner-90", "corner-60"]
+seeds = "0:3"
+[methods.pm]
+[methods.dm]
+threshold = [20, 25]
+"""
+METRICS = ("mae_m", "cdr_o", "cdr_f", "cdr_e", "n_points")  # cpu_s is a timing
+
+
+def _rows(path: Path) -> list[dict[str, object]]:
+    return st.read_rows(path)
+
+
+def _key(row: dict[str, object]) -> tuple[object, ...]:
+    return (row["scenario"], row["seed"], row["method"], row.get("threshold"))
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The small study run on a local cluster of 1 and of 2 workers."""
+    d = tmp_path_factory.mktemp("small")
+    (d / "small.toml").write_text(SMALL)
+    out = {}
+    for n in (1, 2):
+        path = d / f"w{n}.csv"
+        assert main(["study", str(d / "small.toml"), "--workers", str(n), "-o", str(path)]) == 0
+        out[n] = path
+    return out
+
+
+def test_small_study_has_one_row_per_scenario_seed_method_parameters(small):
+    rows = _rows(small[1])
+    assert len(rows) == 2 * 3 * 3
+    assert len({_key(r) for r in rows}) == len(rows)
+    assert list(rows[0])[:4] == ["scenario", "seed", "method", "threshold"]
+    assert {*METRICS, "cpu_s", "params", "row_id"} <= set(rows[0])
+    assert all(r["threshold"] is None for r in rows if r["method"] == "pm")
+
+
+def test_small_study_gives_the_same_numbers_on_one_and_two_workers(small):
+    one = {_key(r): r for r in _rows(small[1])}
+    two = {_key(r): r for r in _rows(small[2])}
+    assert one.keys() == two.keys()
+    for k, r in one.items():
+        assert {m: r[m] for m in (*METRICS, "params", "row_id")} == {
+            m: two[k][m] for m in (*METRICS, "params", "row_id")
+        }, k
+
+
+def _compare_rows(scenario: str, seed: int) -> list[dict[str, object]]:
+    buf = io.StringIO()
+    argv = ["compare", scenario, "--seed", str(seed), "--json", "--methods", "pm", "dm"]
+    with redirect_stdout(buf):
+        assert main([*argv, "--repeats", "1"]) == 0
+    return json.loads(buf.getvalue())
+
+
+@pytest.mark.parametrize("scenario", ["corner-90", "corner-60"])
+def test_a_seeds_rows_equal_what_compare_reports(small, scenario):
+    rows = [r for r in _rows(small[2]) if r["scenario"] == scenario]
+    methods = sm.load_registries().methods
+    default_dm = sm.simulate(scenario).methods["dm"]["threshold"]
+    for seed in range(3):
+        ours = {(r["method"], r["threshold"]): r for r in rows if r["seed"] == seed}
+        # pm and dm at the scenario's own threshold: exactly `compare SCENARIO --seed S --json`
+        for theirs in _compare_rows(scenario, seed):
+            mine = ours[(theirs["method"], default_dm if theirs["method"] == "dm" else None)]
+            assert json.loads(mine["params"]) == theirs["params"]
+            for m in METRICS:
+                assert mine[m] == theirs[m], (seed, theirs["method"], m)
+        # dm at another threshold: compare() with that override
+        run = sm.simulate(scenario, seed=seed)
+        [r] = compare(run, methods, names=["dm"], overrides={"dm": {"threshold": 20}}, seed=seed)
+        row = r.to_json()
+        for m in METRICS:
+            assert ours[("dm", 20)][m] == row[m]
+
+
+def test_a_failing_task_keeps_the_others_and_a_rerun_completes_only_it(
+    tmp_path, monkeypatch, capsys
+):
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL)
+    out = tmp_path / "r.csv"
+    real = sim.simulate
+
+    def flaky(scenario, *, seed=None):
+        if scenario.name == "corner-60" and seed == 1:
+            raise RuntimeError("sensor cable unplugged")
+        return real(scenario, seed=seed)
+
+    monkeypatch.setattr(sim, "simulate", flaky)  # the one in-process worker sees it
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "1 of 6 tasks failed" in err[-1]
+    assert "corner-60 seed 1" in err[-1] and "sensor cable unplugged" in err[-1]
+    first = _rows(out)
+    assert len(first) == 15 and not any(
+        r["scenario"] == "corner-60" and r["seed"] == 1 for r in first
+    )
+
+    monkeypatch.setattr(sim, "simulate", real)  # fixed
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "1 tasks to run" in err and "15 rows already" in err
+    second = _rows(out)
+    assert len(second) == 18
+    # the finished rows were not recomputed: even their CPU times are the same
+    assert second[:15] == first
+    assert {(r["scenario"], r["seed"]) for r in second[15:]} == {("corner-60", 1)}
+
+
+def test_a_write_cut_short_is_dropped_and_only_its_row_recomputed(tmp_path, capsys):
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL.replace('"0:3"', "[4]").replace('"corner-60"', '"corner-30"'))
+    out = tmp_path / "r.csv"
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
+    full = out.read_text()
+    out.write_text(full[: full.rfind("\n", 0, len(full) - 1) + 20])  # a crash mid-line
+    capsys.readouterr()
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
+    assert "1 tasks to run" in capsys.readouterr().err
+    rows = _rows(out)
+    assert len(rows) == 6 and len({r["row_id"] for r in rows}) == 6
+
+
+def test_changing_a_scenario_file_reruns_only_its_tasks(tmp_path, capsys):
+    scene = tmp_path / "scene.toml"
+    text = (Path(sim.__file__).parent / "scenarios" / "corner-90.toml").read_text()
+    scene.write_text(text)
+    study = tmp_path / "s.toml"
+    study.write_text(
+        '[study]\nscenarios = ["corner-30", "scene.toml"]\nseeds = [0]\n[methods.pm]\n'
+    )
+    out = tmp_path / "r.csv"
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
+    scene.write_text(text.replace("step_deg = 1.0", "step_deg = 2.0"))
+    capsys.readouterr()
+    assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
+    assert "1 tasks to run" in capsys.readouterr().err
+    rows = _rows(out)
+    assert [r["scenario"] for r in rows] == ["corner-30", "scene.toml"]
+
+
+def test_parquet_output_holds_the_same_rows_and_leaves_no_journal(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL.replace('"0:3"', "[2]"))
+    csv_out, pq_out = tmp_path / "r.csv", tmp_path / "r.parquet"
+    assert main(["study", str(study), "--workers", "1", "-o", str(pq_out)]) == 0
+    assert not (tmp_path / "r.parquet.partial.csv").exists()
+    assert main(["study", str(study), "--workers", "1", "-o", str(csv_out)]) == 0
+    a = {r["row_id"]: r for r in _rows(pq_out)}
+    b = {r["row_id"]: r for r in _rows(csv_out)}
+    assert a.keys() == b.keys() and len(a) == 6
+    for k in a:
+        assert [a[k][m] for m in METRICS] == [b[k][m] for m in METRICS]
+        assert a[k]["threshold"] == b[k]["threshold"]
+
+
+BAD = [
+    ("[study]\nscenarios = ['corner-90']\n[methods.nope]\n", "methods.nope"),
+    ("[study]\nscenarios = ['corner-90']\n[methods.dm]\ncolour = 3\n", "methods.dm.colour"),
+    (
+        "[study]\nscenarios = ['corner-90']\n[methods.dm]\nthreshold = 'x:y'\n",
+        "methods.dm.threshold",
+    ),
+    (
+        "[study]\nscenarios = ['corner-90']\n[methods.dm]\nthreshold = '5:1'\n",
+        "methods.dm.threshold",
+    ),
+    (
+        "[study]\nscenarios = ['corner-90']\n[methods.dm]\nthreshold = [1.5]\n",
+        "methods.dm.threshold",
+    ),
+    ("[study]\nscenarios = ['corner-90']\nseeds = '3:1'\n[methods.pm]\n", "study.seeds"),
+    ("[study]\nscenarios = ['corner-90']\nseeds = [-1]\n[methods.pm]\n", "study.seeds"),
+    ("[study]\nscenarios = ['missing.toml']\n[methods.pm]\n", "study.scenarios[0]"),
+    ("[study]\nscenarios = ['no-such-replica']\n[methods.pm]\n", "study.scenarios[0]"),
+    ("[study]\nscenarios = ['corner-90']\nseed = 1\n[methods.pm]\n", "study.seed"),
+    ("[study]\nscenarios = ['corner-90']\n", "methods"),
+    ("[study\nscenarios = 1\n", "line 1"),
+]
+
+
+@pytest.mark.parametrize(("text", "key"), BAD)
+def test_a_bad_study_file_gets_one_line_naming_the_key_before_any_worker(
+    tmp_path, monkeypatch, capsys, text, key
+):
+    def no_workers(*args, **kwargs):
+        raise AssertionError("a worker started")
+
+    monkeypatch.setattr(st, "run_study", no_workers)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "r.csv"
+    assert main(["study", str(path), "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert str(path) in err[0] and key in err[0]
+    assert not out.exists()
+
+
+def test_usage_errors_exit_2(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL)
+    assert main(["study", str(study), "-o", str(tmp_path / "r.txt")]) == 2
+    assert ".csv or .parquet" in capsys.readouterr().err
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "distributed" else real(n, *a)
+    )
+    assert main(["study", str(study), "-o", str(tmp_path / "r.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'sonarmap[dask]'" in err[0]
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_parameter_ranges_keep_units_and_integers(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(
+        "[study]\nscenarios = ['corner-90']\nseeds = [0, 5]\n"
+        "[methods.atm_mod]\nmin_angle_deg = '2:4:1'\n"
+        "[methods.tbf]\nmin_triangulations = '1:2'\nedges_only = [false, true]\n"
+    )
+    study = st.load_study(path)
+    assert study.seeds == (0, 5)
+    assert study.param_columns == ("min_angle_deg", "min_triangulations", "edges_only")
+    given = [dict(v.given) for v in study.variants]
+    assert given[:3] == [{"min_angle_deg": k} for k in (2, 3, 4)]
+    assert all(isinstance(g["min_angle_deg"], int) for g in given[:3])
+    assert given[3:] == [
+        {"min_triangulations": n, "edges_only": e} for n in (1, 2) for e in (False, True)
+    ]
+    # the unit suffix resolves as in `sweep` and `configure`: degrees to the radian field
+    [row] = st.run_task(
+        st.Task(
+            ref=study.scenarios[0],
+            seed=0,
+            variants=(study.variants[0],),
+            row_ids=(st.row_id(study.scenarios[0], 0, study.variants[0]),),
+        )
+    )
+    assert math.isclose(json.loads(row["params"])["min_angle"], math.radians(2))
+    assert row["min_angle_deg"] == 2
+
+
+def _row(scenario, seed, method, params, **metrics):
+    methods = sm.load_registries().methods
+    given = {**sim.resolve_scenario(scenario).methods.get(method, {}), **params}
+    full = Provenance.of(method, configure(methods[method], given)).params
+    row = {"scenario": scenario, "seed": seed, "method": method, "params": json.dumps(full)}
+    row.update(dict.fromkeys(st.METRIC_COLUMNS, 0.5), n_points=10)
+    row.update(metrics)
+    return row
+
+
+def test_findings_are_counted_per_seed_with_a_wilson_interval(tmp_path):
+    # hand-made rows of the curved surface (its table runs VT and DM at threshold 4)
+    rows = []
+    for seed, (vt, dm) in enumerate([(0.03, 0.02), (0.03, 0.04), (0.03, 0.01)]):
+        rows.append(_row("curved-surface", seed, "vt", {"threshold": 4}, mae_m=vt))
+        rows.append(_row("curved-surface", seed, "dm", {"threshold": 4}, mae_m=dm))
+    rows.append(_row("curved-surface", 9, "dm", {"threshold": 7}, mae_m=0.0))  # not the table's
+    counts = {c["text"]: c for c in finding_counts(rows, sm.load_registries().methods)}
+    mae = counts["MAE(DM) ≤ MAE(VT) (§3.8, §4.3)"]
+    assert (mae["holds"], mae["n"], mae["failing"]) == (2, 3, [1])
+    assert (mae["low"], mae["high"]) == wilson(2, 3)
+    cdr = counts["CDR(DM) = CDR(VT) at equal thresholds (§4.3)"]
+    assert (cdr["holds"], cdr["n"]) == (3, 3)
+    assert "PM has the largest MAE of PM, VT, DM (§3.1, Tables 1, 7, 8)" not in counts  # no PM
+
+    results = tmp_path / "r.csv"
+    with results.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=[*rows[0], "row_id"], restval="x")
+        w.writeheader()
+        w.writerows(rows)
+    assert main(["study-report", str(results), "-o", str(tmp_path / "rep.md")]) == 0
+    text = (tmp_path / "rep.md").read_text()
+    assert "| 2 / 3 |" in text and "Table 1 — curved surface" in text
+    assert "dm (threshold=4) | 3 |" in text
+
+
+def test_a_results_file_with_a_bad_value_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "r.csv"
+    bad.write_text("scenario,seed,method,mae_m,row_id\nroom,zero,pm,0.1,abc\n")
+    assert main(["study-report", str(bad), "-o", str(tmp_path / "rep.md")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{bad}:2: column seed" in err[0]
+    assert not (tmp_path / "rep.md").exists()
+
+
+def test_wilson_interval_contains_the_proportion_and_narrows_with_n():
+    for k, n in [(0, 5), (3, 5), (5, 5), (30, 50)]:
+        lo, hi = wilson(k, n)
+        assert 0 <= lo <= k / n <= hi <= 1
+    assert wilson(40, 80)[1] - wilson(40, 80)[0] < wilson(4, 8)[1] - wilson(4, 8)[0]
+
+
+def test_every_finding_names_a_paper_replica():
+    assert {f.scenario for f in FINDINGS} <= {"curved-surface", "room", "room-cylinder"}
+
+
+def test_report_plots_metrics_against_parameters_with_bands(small, tmp_path):
+    assert main(["study-report", str(small[1]), "-o", str(tmp_path / "rep.md")]) == 0
+    text = (tmp_path / "rep.md").read_text()
+    assert "No finding applies" in text
+    assert "| corner-90 | dm | 20 | 3 |" in text
+    figs = sorted(p.name for p in (tmp_path / "rep-figures").iterdir())
+    assert figs == ["corner-60-dm-threshold.png", "corner-90-dm-threshold.png"]
