@@ -3,6 +3,10 @@
 Run from the repository root::
 
     python docs/make_reproduction.py            # writes docs/reproduction.md and figures
+    python docs/make_reproduction.py --study paper.csv   # ... with each finding's seed count
+
+``--study`` takes the results of ``sonarmap study docs/studies/paper.toml -o paper.csv``
+and adds, for each finding, in how many seeds it holds and the 95 % Wilson interval.
 
 Every number in the "ours" columns is measured by this script on the built-in replica
 scenarios (simulated data; the paper used a real Nomad 200). The paper's numbers are
@@ -17,6 +21,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -116,7 +121,12 @@ def _sweep_rows(
     return sweep(run, method, key, values, base=fixed, repeats=1)
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Write docs/reproduction.md.")
+    ap.add_argument("--study", help="results of docs/studies/paper.toml (seed counts)")
+    args = ap.parse_args(argv)
     FIGURES.mkdir(exist_ok=True)
     started = time.perf_counter()
     methods = sm.load_registries().methods
@@ -256,7 +266,12 @@ def main() -> int:
     results = {scen: [r for _, _, r in rows] for scen, rows in table_rows.items()}
     results["room"] += [*vt, *dm, *tbf_all, *tbf_edge]
     results["curved-surface"] += [*mp, *bu, *atm_o, *atm_m]
-    lines += _findings(runs, methods, results)
+    study_rows = None
+    if args.study:
+        from sonarmap.study import read_rows
+
+        study_rows = read_rows(args.study)
+    lines += _findings(runs, methods, results, study_rows)
     lines += ["", f"Generated in {time.perf_counter() - started:.0f} s."]
     (DOCS / "reproduction.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {DOCS / 'reproduction.md'}", file=sys.stderr)
@@ -296,10 +311,22 @@ def _entry(r: Result) -> Entry:
 
 
 def _findings(
-    runs: dict[str, sm.Run], methods: sm.MethodRegistry, results: dict[str, list[Result]]
+    runs: dict[str, sm.Run],
+    methods: sm.MethodRegistry,
+    results: dict[str, list[Result]],
+    study_rows: list[dict[str, object]] | None = None,
 ) -> list[str]:
-    """The findings of sonarmap.findings, checked on each replica's runs."""
-    out = ["| # | finding (paper section) | scenario | ours | agrees |", "|---|---|---|---|---|"]
+    """The findings of sonarmap.findings, checked on each replica's runs (and a study's seeds)."""
+    counts: dict[tuple[str, str], dict[str, Any]] = {}
+    if study_rows:
+        from sonarmap.study_report import finding_counts
+
+        counts = {(c["text"], c["scenario"]): c for c in finding_counts(study_rows, methods)}
+    seeds = " | holds in seeds | 95 % interval" if counts else ""
+    out = [
+        f"| # | finding (paper section) | scenario | ours | agrees{seeds} |",
+        "|---|---|---|---|---|" + ("---|---|" if counts else ""),
+    ]
     views = {
         scen: RunScores(
             scenario=scen,
@@ -315,9 +342,11 @@ def _findings(
         if check is None:
             continue
         mark = "yes" if check.holds else f"**no** — {finding.why}"
-        out.append(
-            f"| {len(out) - 1} | {finding.text} | {finding.scenario} | {check.ours} | {mark} |"
-        )
+        row = f"| {len(out) - 1} | {finding.text} | {finding.scenario} | {check.ours} | {mark} |"
+        if counts:
+            c = counts.get((finding.text, finding.scenario))
+            row += f" {c['holds']} / {c['n']} | {c['low']:.2f}–{c['high']:.2f} |" if c else " – | |"
+        out.append(row)
     return out
 
 

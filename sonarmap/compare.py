@@ -16,7 +16,7 @@ from typing import Any
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.errors import SonarmapError
 from sonarmap.maps import Map
-from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure, parameter_name
+from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure
 from sonarmap.metrics import Reference, Scores, evaluate, reference_of, time_build
 from sonarmap.registry import MethodRegistry
 from sonarmap.run import Run
@@ -243,20 +243,28 @@ def sweep(
     ``base`` parameters (default: the run's choices for the method) are applied
     first; ``key`` may carry a unit suffix (``min_angle_deg``).
     """
-    arcs = arcs_from_readings(run.readings) if arcs is None else arcs
-    context = context_for(run, seed=seed)
-    reference = reference_of(run) if run.truth is not None else None
+    from sonarmap.study import Variant, score_variants  # a sweep is a one-run study
+
     fixed = dict(run.methods.get(method.name, {}) if base is None else base)
-    # drop a base entry for the same field under another unit suffix
-    swept = parameter_name(method, key)
-    fixed = {k: v for k, v in fixed.items() if parameter_name(method, k) != swept}
-    iterator: Iterable[float] = progress(values) if progress is not None else values
-    results = []
-    for value in iterator:
-        given = {**fixed, key: value}
-        config = configure(method, given)
-        results.append(_score(method, config, given, arcs, run, context, reference, repeats))
-    return results
+    variants = [Variant(method=method.name, given={key: value}) for value in values]
+    wrap = None
+    if progress is not None:
+        by_value = progress
+
+        def wrap(items: Iterable[Variant]) -> Iterable[Variant]:
+            listed = list(items)  # the bar counts the values; the variants follow in step
+            return (listed[k] for k, _ in enumerate(by_value(values)))
+
+    return score_variants(
+        run,
+        variants,
+        methods={method.name: method},
+        seed=seed,
+        repeats=repeats,
+        arcs=arcs,
+        base={method.name: fixed},
+        progress=wrap,
+    )
 
 
 def balanced(results: Sequence[Result]) -> Result:

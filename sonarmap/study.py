@@ -48,7 +48,7 @@ from typing import Any
 from sonarmap._version import __version__
 from sonarmap.arcs import arcs_from_readings
 from sonarmap.errors import SonarmapError
-from sonarmap.methods import ConfigError, configure, parameter_name
+from sonarmap.methods import ConfigError, MapMethod, configure, parameter_name
 from sonarmap.registry import MethodRegistry
 
 __all__ = [
@@ -75,6 +75,9 @@ METRIC_COLUMNS = ("mae_m", "cdr_o", "cdr_f", "cdr_e", "cpu_s", "n_points")
 #: Columns before the parameter columns, and after the metrics.
 _LEAD = ("scenario", "seed", "method")
 _TAIL = ("params", "row_id")
+
+#: Fewest tasks kept in flight on the cluster (at least 4 per worker are).
+_MIN_WINDOW = 8
 
 _RANGE = re.compile(r"^\s*-?[\d.eE+-]+\s*:\s*-?[\d.eE+-]+\s*(:\s*[\d.eE+-]+\s*)?$")
 
@@ -413,17 +416,35 @@ def score_variants(
     run: Any,
     variants: Sequence[Variant],
     *,
-    methods: MethodRegistry,
+    methods: MethodRegistry | Mapping[str, MapMethod],
     seed: int = 0,
     repeats: int = 1,
     arcs: Any | None = None,
+    base: Mapping[str, Mapping[str, Any]] | None = None,
+    progress: Callable[[Iterable[Variant]], Iterable[Variant]] | None = None,
 ) -> list[Any]:
     """Build and score every variant on one run: one :class:`~sonarmap.compare.Result` each.
 
-    Each variant's parameters apply over the run's own choices for the method
-    (``run.methods``), a run choice for the same field under another unit
-    suffix giving way, as in ``sweep``. This is the one code path of
-    ``compare``, ``sweep`` and ``study`` rows.
+    This is the per-run work of a study task, and all of ``sweep``.
+
+    Parameters
+    ----------
+    run : Run
+    variants : sequence of Variant
+    methods : MethodRegistry or mapping
+        Where the variants' methods are looked up by name.
+    seed : int
+        Seed of the method context (ties broken at random).
+    repeats : int
+        Builds per variant for the CPU-time median.
+    arcs : ArcSet, optional
+        The run's arcs (computed once from ``run.readings`` when omitted).
+    base : mapping, optional
+        Per-method parameters each variant's apply over (default ``run.methods``,
+        the scenario's choices); a base key for the same field under another
+        unit suffix gives way, as in ``sweep``.
+    progress : callable, optional
+        Wraps the iterable of variants (e.g. ``tqdm``).
     """
     from sonarmap.compare import context_for, score_one
     from sonarmap.metrics import reference_of
@@ -431,12 +452,17 @@ def score_variants(
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
     context = context_for(run, seed=seed)
     reference = reference_of(run) if run.truth is not None else None
+    choices = run.methods if base is None else base
+    iterator: Iterable[Variant] = progress(variants) if progress is not None else variants
     results = []
-    for v in variants:
+    for v in iterator:
         method = methods[v.method]
-        fixed = dict(run.methods.get(v.method, {}))
         swept = {parameter_name(method, k) for k in v.given}
-        given = {k: x for k, x in fixed.items() if parameter_name(method, k) not in swept}
+        given = {
+            k: x
+            for k, x in choices.get(v.method, {}).items()
+            if parameter_name(method, k) not in swept
+        }
         given.update(v.given)
         config = configure(method, given)
         results.append(
@@ -758,12 +784,13 @@ def run_study(
                 own_client = client = Client(scheduler)
             else:
                 n = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
-                cluster = LocalCluster(
+                cluster = _local_cluster(
+                    LocalCluster,
                     n_workers=n,
                     threads_per_worker=1,
                     processes=n > 1,
                     dashboard_address=":0" if _has_bokeh() else None,
-                    silence_logs=logging.ERROR,
+                    silence_logs=logging.CRITICAL,
                 )
                 own_client = client = Client(cluster)
         dashboard = client.dashboard_link if _has_bokeh() else None
@@ -778,12 +805,20 @@ def run_study(
                     workers=n_workers,
                 )
             )
-        futures = client.map(run_task, tasks, pure=False)
-        where = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        # a bounded window of tasks in flight keeps the scheduler's memory flat for 1e5 tasks
+        window = max(_MIN_WINDOW, 4 * max(n_workers, 1))
+        queue = iter(tasks)
+        where: dict[Any, Task] = {}
+        first = []
+        for task in itertools.islice(queue, window):
+            fut = client.submit(run_task, task, pure=False)
+            where[fut.key] = task
+            first.append(fut)
+        pending = as_completed(first)
         bar = _bar(len(tasks), progress)
         try:
-            for fut in as_completed(futures):
-                task = where[fut.key]
+            for fut in pending:
+                task = where.pop(fut.key)
                 try:
                     rows = fut.result()
                 except Exception as exc:  # a task's failure must not lose the others
@@ -791,7 +826,13 @@ def run_study(
                 else:
                     out.append(rows)
                     n_rows += len(rows)
+                fut.release()
                 bar.update(1)
+                nxt = next(queue, None)
+                if nxt is not None:
+                    new = client.submit(run_task, nxt, pure=False)
+                    where[new.key] = nxt
+                    pending.add(new)
         finally:
             bar.close()
         summary = StudySummary(
@@ -815,6 +856,21 @@ def run_study(
             f"{n_rows} finished rows are in {out.path}; re-run to retry the rest"
         )
     return summary
+
+
+def _local_cluster(factory: Any, **options: Any) -> Any:
+    """A ``LocalCluster`` whose worker processes keep glibc's own ``malloc`` trim threshold.
+
+    Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in every worker process; a task
+    here allocates and frees many grid-sized numpy arrays, and with that setting each
+    freed array goes back to the OS and the next one page-faults: measured, 9x the page
+    faults and about twice the CPU time per task (0.27 s of system time against 0.03 s).
+    """
+    dask: Any = importlib.import_module("dask")
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        return factory(**options)
 
 
 @cache

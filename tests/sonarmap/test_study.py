@@ -115,6 +115,7 @@ def test_a_failing_task_keeps_the_others_and_a_rerun_completes_only_it(
         return real(scenario, seed=seed)
 
     monkeypatch.setattr(sim, "simulate", flaky)  # the one in-process worker sees it
+    monkeypatch.setattr(st, "_MIN_WINDOW", 1)  # 4 tasks in flight of 6: the window refills
     assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "1 of 6 tasks failed" in err[-1]
@@ -334,3 +335,18 @@ def test_report_plots_metrics_against_parameters_with_bands(small, tmp_path):
     assert "| corner-90 | dm | 20 | 3 |" in text
     figs = sorted(p.name for p in (tmp_path / "rep-figures").iterdir())
     assert figs == ["corner-60-dm-threshold.png", "corner-90-dm-threshold.png"]
+
+
+def test_sweep_is_a_one_run_study(small):
+    rows = {
+        r["threshold"]: r
+        for r in _rows(small[1])
+        if r["scenario"] == "corner-90" and r["seed"] == 2 and r["method"] == "dm"
+    }
+    run = sim.simulate("corner-90", seed=2)
+    dm = sm.load_registries().methods["dm"]
+    from sonarmap.compare import sweep
+
+    for r in sweep(run, dm, "threshold", [20, 25], seed=2):
+        row = r.to_json()
+        assert [row[m] for m in METRICS] == [rows[r.overrides["threshold"]][m] for m in METRICS]

@@ -1,0 +1,116 @@
+"""Study engine timings: parallel efficiency, overhead against ``compare``, bytes per row.
+
+Run from the repository root: ``python benchmarks/bench_study.py [--rounds N]``.
+
+1. Parallel efficiency: one 40-task study (the curved surface, 40 seeds, every paper
+   method) on a local cluster of 1 worker (in-process) and of 2 worker processes,
+   alternated ``--rounds`` times; wall time includes starting the cluster. The ratio
+   T(1 worker) / T(2 workers) is the speed-up (goal >= 1.7 on 2 cores).
+2. Overhead: ``sonarmap study`` of 1 task against ``sonarmap compare`` doing the same work
+   (same scenario, seed, methods, one build each), both as fresh processes, paired per round.
+3. Sizing: the measured per-task time and bytes per result row (CSV and Parquet), for the
+   docs' 1e5-task sizing (docs/studies.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from sonarmap import study as st
+
+METHODS = ("pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf")
+STUDY40 = '[study]\nscenarios = ["curved-surface"]\nseeds = "0:40"\n' + "".join(
+    f"[methods.{m}]\n" for m in METHODS
+)
+STUDY1 = '[study]\nscenarios = ["corner-90"]\nseeds = [3]\n' + "".join(
+    f"[methods.{m}]\n" for m in METHODS
+)
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the worker processes)."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _study_time(study: st.Study, out: Path, workers: int) -> tuple[float, float]:
+    """Wall time and CPU time (client and workers) of running the study from scratch."""
+    out.unlink(missing_ok=True)
+    t0, c0 = time.perf_counter(), _cpu()
+    st.run_study(study, out, workers=workers, progress=False)
+    return time.perf_counter() - t0, _cpu() - c0
+
+
+def _cli(*args: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "sonarmap", *args], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rounds", type=int, default=2)
+    rounds = ap.parse_args().rounds
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        (d / "s40.toml").write_text(STUDY40)
+        (d / "s1.toml").write_text(STUDY1)
+        study = st.load_study(d / "s40.toml")
+        n_tasks = len(study.tasks())
+        print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+        t1s, t2s = [], []
+        for _ in range(rounds):
+            (w1, c1), (w2, c2) = (
+                _study_time(study, d / "w1.csv", 1),
+                _study_time(study, d / "w2.csv", 2),
+            )
+            t1s.append(w1)
+            t2s.append(w2)
+            print(
+                f"{n_tasks}-task study: 1 worker {w1:.1f} s wall ({c1:.1f} CPU s), "
+                f"2 workers {w2:.1f} s wall ({c2:.1f} CPU s, {c2 / w2:.2f} cores busy), "
+                f"speed-up {w1 / w2:.2f}x (load {os.getloadavg()[0]:.1f})"
+            )
+        ratios = [a / b for a, b in zip(t1s, t2s, strict=True)]
+        print(f"speed-up, median of {rounds} paired rounds: {statistics.median(ratios):.2f}x")
+        rows = st.read_rows(d / "w1.csv")
+        per_task = statistics.median(t1s) / n_tasks
+        cpu = sum(r["cpu_s"] for r in rows) / n_tasks
+        csv_bytes = (d / "w1.csv").stat().st_size / len(rows)
+        st.run_study(study, d / "w.parquet", workers=1, progress=False)
+        pq_bytes = (d / "w.parquet").stat().st_size / len(rows)
+        print(
+            f"per task (1 worker, simulate + {len(METHODS)} maps + scores): {per_task:.2f} s wall, "
+            f"of which map builds {cpu:.2f} s; {len(rows) // n_tasks} rows per task, "
+            f"{csv_bytes:.0f} bytes per CSV row, {pq_bytes:.0f} bytes per Parquet row"
+        )
+
+        diffs = []
+        for _ in range(max(rounds, 3)):
+            out = d / "one.csv"
+            out.unlink(missing_ok=True)
+            t_study = _cli("study", str(d / "s1.toml"), "-o", str(out))
+            t_cmp = _cli(
+                "compare", "corner-90", "--seed", "3", "--json", "--repeats", "1",
+                "--methods", *METHODS,
+            )  # fmt: skip
+            diffs.append(t_study - t_cmp)
+            print(f"1-task study {t_study:.2f} s, compare {t_cmp:.2f} s: +{diffs[-1]:.2f} s")
+        print(
+            f"overhead of a 1-task study, median: {statistics.median(diffs):+.2f} s (goal <= 1.5)"
+        )
+
+
+if __name__ == "__main__":
+    main()
