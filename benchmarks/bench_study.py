@@ -52,10 +52,13 @@ def _study_time(study: st.Study, out: Path, workers: int) -> tuple[float, float]
     return time.perf_counter() - t0, _cpu() - c0
 
 
-def _cli(*args: str) -> float:
-    t0 = time.perf_counter()
+def _cli(*args: str) -> tuple[float, float]:
+    """Wall and CPU time (the child process's) of one ``sonarmap`` command."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0, c0 = time.perf_counter(), kids.ru_utime + kids.ru_stime
     subprocess.run([sys.executable, "-m", "sonarmap", *args], check=True, capture_output=True)
-    return time.perf_counter() - t0
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter() - t0, kids.ru_utime + kids.ru_stime - c0
 
 
 def main() -> None:
@@ -96,19 +99,24 @@ def main() -> None:
             f"{csv_bytes:.0f} bytes per CSV row, {pq_bytes:.0f} bytes per Parquet row"
         )
 
-        diffs = []
+        diffs, cpu_diffs = [], []
         for _ in range(max(rounds, 3)):
             out = d / "one.csv"
             out.unlink(missing_ok=True)
-            t_study = _cli("study", str(d / "s1.toml"), "-o", str(out))
-            t_cmp = _cli(
+            t_study, c_study = _cli("study", str(d / "s1.toml"), "-o", str(out))
+            t_cmp, c_cmp = _cli(
                 "compare", "corner-90", "--seed", "3", "--json", "--repeats", "1",
                 "--methods", *METHODS,
             )  # fmt: skip
             diffs.append(t_study - t_cmp)
-            print(f"1-task study {t_study:.2f} s, compare {t_cmp:.2f} s: +{diffs[-1]:.2f} s")
+            cpu_diffs.append(c_study - c_cmp)
+            print(
+                f"1-task study {t_study:.2f} s ({c_study:.2f} CPU s), compare {t_cmp:.2f} s "
+                f"({c_cmp:.2f} CPU s): +{diffs[-1]:.2f} s wall, +{cpu_diffs[-1]:.2f} CPU s"
+            )
         print(
-            f"overhead of a 1-task study, median: {statistics.median(diffs):+.2f} s (goal <= 1.5)"
+            f"overhead of a 1-task study, median: {statistics.median(diffs):+.2f} s wall, "
+            f"{statistics.median(cpu_diffs):+.2f} CPU s (goal <= 1.5 s)"
         )
 
 

@@ -438,9 +438,13 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
     def started(s: st.StudySummary) -> None:
         where = f", dashboard {s.dashboard}" if s.dashboard else ""
+        dropped = (
+            f", {s.dropped_rows} rows no longer in the study dropped" if s.dropped_rows else ""
+        )
         print(
-            f"{args.study}: {s.tasks} tasks to run on {s.workers} workers "
-            f"({s.skipped_rows} rows already in {args.output}){where}",
+            f"{args.study}: {s.tasks} task{'s' if s.tasks != 1 else ''} to run on {s.workers} "
+            f"worker{'s' if s.workers != 1 else ''} ({s.skipped_rows} rows already in "
+            f"{args.output}{dropped}){where}",
             file=sys.stderr,
         )
 

@@ -597,6 +597,9 @@ class ResultsFile:
     temporary file, renamed) and removes the journal. A re-run after a crash
     reads both.
 
+    A file holding rows but none of this study's is refused (:class:`StudyError`),
+    not overwritten.
+
     Parameters
     ----------
     path : str or path
@@ -622,6 +625,11 @@ class ResultsFile:
                 old += read_rows(src)
         self.kept = [r for r in old if r["row_id"] in expected]
         self.dropped = len(old) - len(self.kept)
+        if old and not self.kept:
+            raise StudyError(
+                f"{self.path}: holds {len(old)} rows of another study (or sonarmap version) and "
+                "none of this one; write to another file or remove it"
+            )
         self.done = {r["row_id"] for r in self.kept}
         self.new: list[dict[str, Any]] = []
         target = self.journal if self.parquet else self.path
@@ -716,6 +724,9 @@ class StudySummary:
     dashboard : str or None
         The Dask dashboard address, when there is one.
     workers : int
+    dropped_rows : int
+        Rows of the output the study no longer has (an edited scenario file, a removed
+        seed or value, another sonarmap version), dropped when it was rewritten.
     """
 
     tasks: int
@@ -724,6 +735,7 @@ class StudySummary:
     failed: tuple[str, ...] = ()
     dashboard: str | None = None
     workers: int = 0
+    dropped_rows: int = 0
 
 
 def run_study(
@@ -778,7 +790,9 @@ def run_study(
     own_client = None
     try:
         if not tasks:
-            return StudySummary(tasks=0, skipped_rows=len(out.done), rows=0)
+            return StudySummary(
+                tasks=0, skipped_rows=len(out.done), rows=0, dropped_rows=out.dropped
+            )
         if client is None:
             if scheduler:
                 own_client = client = Client(scheduler)
@@ -803,6 +817,7 @@ def run_study(
                     rows=0,
                     dashboard=dashboard,
                     workers=n_workers,
+                    dropped_rows=out.dropped,
                 )
             )
         # a bounded window of tasks in flight keeps the scheduler's memory flat for 1e5 tasks
@@ -842,6 +857,7 @@ def run_study(
             failed=tuple(failed),
             dashboard=dashboard,
             workers=n_workers,
+            dropped_rows=out.dropped,
         )
     finally:
         out.close()

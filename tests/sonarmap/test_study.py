@@ -128,7 +128,7 @@ def test_a_failing_task_keeps_the_others_and_a_rerun_completes_only_it(
     monkeypatch.setattr(sim, "simulate", real)  # fixed
     assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
     err = capsys.readouterr().err
-    assert "1 tasks to run" in err and "15 rows already" in err
+    assert "1 task to run" in err and "15 rows already" in err
     second = _rows(out)
     assert len(second) == 18
     # the finished rows were not recomputed: even their CPU times are the same
@@ -145,7 +145,7 @@ def test_a_write_cut_short_is_dropped_and_only_its_row_recomputed(tmp_path, caps
     out.write_text(full[: full.rfind("\n", 0, len(full) - 1) + 20])  # a crash mid-line
     capsys.readouterr()
     assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
-    assert "1 tasks to run" in capsys.readouterr().err
+    assert "1 task to run" in capsys.readouterr().err
     rows = _rows(out)
     assert len(rows) == 6 and len({r["row_id"] for r in rows}) == 6
 
@@ -163,9 +163,16 @@ def test_changing_a_scenario_file_reruns_only_its_tasks(tmp_path, capsys):
     scene.write_text(text.replace("step_deg = 1.0", "step_deg = 2.0"))
     capsys.readouterr()
     assert main(["study", str(study), "--workers", "1", "-o", str(out)]) == 0
-    assert "1 tasks to run" in capsys.readouterr().err
+    assert "1 task to run" in capsys.readouterr().err
     rows = _rows(out)
     assert [r["scenario"] for r in rows] == ["corner-30", "scene.toml"]
+    # another study's results are refused, not overwritten
+    before = out.read_text()
+    other = tmp_path / "other.toml"
+    other.write_text('[study]\nscenarios = ["corner-60"]\n[methods.pm]\n')
+    assert main(["study", str(other), "--workers", "1", "-o", str(out)]) == 1
+    assert "another study" in capsys.readouterr().err
+    assert out.read_text() == before
 
 
 def test_parquet_output_holds_the_same_rows_and_leaves_no_journal(tmp_path):
@@ -350,3 +357,19 @@ def test_sweep_is_a_one_run_study(small):
     for r in sweep(run, dm, "threshold", [20, 25], seed=2):
         row = r.to_json()
         assert [row[m] for m in METRICS] == [rows[r.overrides["threshold"]][m] for m in METRICS]
+
+
+def test_a_running_scheduler_is_used_by_address(tmp_path, capsys):
+    from distributed import LocalCluster
+
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nscenarios = ["corner-90"]\nseeds = [0, 1]\n[methods.pm]\n')
+    out = tmp_path / "r.csv"
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        argv = ["study", str(study), "--scheduler", cluster.scheduler_address, "-o", str(out)]
+        assert main(argv) == 0
+        assert len(cluster.scheduler.workers) == 1  # the cluster outlives the study
+    assert "2 tasks to run on 1 worker" in capsys.readouterr().err
+    assert [r["seed"] for r in _rows(out)] == [0, 1]
