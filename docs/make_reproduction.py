@@ -323,7 +323,16 @@ def _findings(
 
         counts = {(c["text"], c["scenario"]): c for c in finding_counts(study_rows, methods)}
     seeds = " | holds in seeds | 95 % interval" if counts else ""
-    out = [
+    out = []
+    if counts and study_rows:
+        n = len({r["seed"] for r in study_rows})
+        out += [
+            f'"ours" is the default seed\'s run above; "holds in seeds" counts the {n} seeds of',
+            "a study of `docs/studies/paper.toml` (`sonarmap study … --report`; see",
+            "[studies.md](studies.md)), with the 95 % Wilson score interval of the proportion.",
+            "",
+        ]
+    out += [
         f"| # | finding (paper section) | scenario | ours | agrees{seeds} |",
         "|---|---|---|---|---|" + ("---|---|" if counts else ""),
     ]
@@ -336,13 +345,15 @@ def _findings(
         )
         for scen, rows in results.items()
     }
+    number = 0
     for finding in FINDINGS:
         view = views.get(finding.scenario)
         check = finding.check(view) if view is not None else None
         if check is None:
             continue
-        mark = "yes" if check.holds else f"**no** — {finding.why}"
-        row = f"| {len(out) - 1} | {finding.text} | {finding.scenario} | {check.ours} | {mark} |"
+        mark = "yes" if check.holds else f"**no** — {check.why or finding.why}"
+        number += 1
+        row = f"| {number} | {finding.text} | {finding.scenario} | {check.ours} | {mark} |"
         if counts:
             c = counts.get((finding.text, finding.scenario))
             row += f" {c['holds']} / {c['n']} | {c['low']:.2f}–{c['high']:.2f} |" if c else " – | |"

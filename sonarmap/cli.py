@@ -499,7 +499,7 @@ def _add_study_report(sub: Any) -> None:
         "study-report",
         help="the paper's findings with confidence, from a study's results",
         description="Write a Markdown report of a study's results: in how many seeds each of "
-        "the paper's findings holds (95 %% Wilson interval), the paper's tables as mean ± std "
+        "the paper's findings holds (95 % Wilson interval), the paper's tables as mean ± std "
         "across seeds, and metric-against-parameter plots with bands.",
     )
     p.add_argument("results", help="results table written by 'sonarmap study'")

@@ -263,10 +263,15 @@ class RunScores:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Check:
-    """A finding checked on one run: whether it holds, and the numbers that decide it."""
+    """A finding checked on one run: whether it holds, and the numbers that decide it.
+
+    ``why`` says what happened on this run when it does not hold (``None``: the
+    finding's general reason).
+    """
 
     holds: bool
     ours: str
+    why: str | None = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -325,7 +330,7 @@ def _pm_worst(s: RunScores) -> Check | None:
         return None
     worst = max(("pm", "vt", "dm"), key=lambda n: maes[n])
     ours = f"PM {_cm(maes['pm'])}, VT {_cm(maes['vt'])}, DM {_cm(maes['dm'])} cm"
-    return Check(holds=worst == "pm", ours=ours)
+    return Check(holds=worst == "pm", ours=ours, why=f"{worst} is worst on the replica")
 
 
 def _atm_mod(s: RunScores) -> Check | None:
@@ -341,7 +346,8 @@ def _tbf_lowest(s: RunScores) -> Check | None:
     if "tbf" not in cdro or len(cdro) < 2:
         return None
     low = min(cdro, key=lambda n: cdro[n])
-    return Check(holds=low == "tbf", ours=f"lowest: {low} ({_r(cdro[low])}); TBF {_r(cdro['tbf'])}")
+    ours = f"lowest: {low} ({_r(cdro[low])}); TBF {_r(cdro['tbf'])}"
+    return Check(holds=low == "tbf", ours=ours, why=f"{low} is sparser on the replica")
 
 
 def _dm_vt_highest(s: RunScores) -> Check | None:
@@ -350,7 +356,8 @@ def _dm_vt_highest(s: RunScores) -> Check | None:
         return None
     best = max(cdro, key=lambda n: cdro[n])
     holds = best in ("dm", "vt") or math.isclose(cdro[best], cdro["dm"])
-    return Check(holds=holds, ours=f"highest: {best} ({_r(cdro[best])})")
+    ours = f"highest: {best} ({_r(cdro[best])})"
+    return Check(holds=holds, ours=ours, why=f"{best} detects more rays")
 
 
 def _cpu_order(s: RunScores) -> Check | None:

@@ -64,6 +64,8 @@ __all__ = [
     "missing_extra",
     "parse_study",
     "pending_tasks",
+    "read_rows",
+    "row_id",
     "run_study",
     "run_task",
     "score_variants",
@@ -290,9 +292,11 @@ def _scenarios(
             scenario = resolve_scenario(target)
         except SonarmapError as exc:
             raise fail(key, str(exc)) from None
-        if item in (r.label for r in refs):
-            raise fail(key, f"{item!r} is listed twice")
-        refs.append(StudyRef(label=item, scenario=scenario, digest=_digest_of(scenario)))
+        digest = _digest_of(scenario)
+        for r in refs:
+            if r.label == item or r.digest == digest:
+                raise fail(key, f"{item!r} is the same scenario as {r.label!r}")
+        refs.append(StudyRef(label=item, scenario=scenario, digest=digest))
     return refs
 
 

@@ -210,6 +210,7 @@ BAD = [
     ("[study]\nscenarios = ['missing.toml']\n[methods.pm]\n", "study.scenarios[0]"),
     ("[study]\nscenarios = ['no-such-replica']\n[methods.pm]\n", "study.scenarios[0]"),
     ("[study]\nscenarios = ['corner-90']\nseed = 1\n[methods.pm]\n", "study.seed"),
+    ("[study]\nscenarios = ['corner-90', 'corner-90']\n[methods.pm]\n", "study.scenarios[1]"),
     ("[study]\nscenarios = ['corner-90']\n", "methods"),
     ("[study\nscenarios = 1\n", "line 1"),
 ]
