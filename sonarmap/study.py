@@ -885,11 +885,17 @@ def _local_cluster(factory: Any, **options: Any) -> Any:
     here allocates and frees many grid-sized numpy arrays, and with that setting each
     freed array goes back to the OS and the next one page-faults: measured, 9x the page
     faults and about twice the CPU time per task (0.27 s of system time against 0.03 s).
+    The workers' statistical profiler (a stack sample every 10 ms, for the dashboard's
+    profile page) is off too: about 5 % of a task's CPU time here.
     """
     dask: Any = importlib.import_module("dask")
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+    settings = {
+        "distributed.nanny.pre-spawn-environ": environ,
+        "distributed.worker.profile.enabled": False,
+    }
+    with dask.config.set(settings):
         return factory(**options)
 
 
