@@ -1,10 +1,11 @@
 """Study engine timings: parallel efficiency, overhead against ``compare``, bytes per row.
 
-Run from the repository root: ``python benchmarks/bench_study.py [--rounds N]``.
+Run from the repository root: ``python benchmarks/bench_study.py [--rounds N] [--scenario S]``.
 
-1. Parallel efficiency: one 40-task study (the curved surface, 40 seeds, every paper
-   method) on a local cluster of 1 worker (in-process) and of 2 worker processes,
-   alternated ``--rounds`` times; wall time includes starting the cluster. The ratio
+1. Parallel efficiency: one 40-task study (``--scenario``, default the curved surface, 40
+   seeds, every paper method; ``room`` makes tasks ~10x heavier) on a local cluster of 1
+   worker (in-process) and of 2 worker processes, alternated ``--rounds`` times; wall time
+   includes starting the cluster. The ratio
    T(1 worker) / T(2 workers) is the speed-up (goal >= 1.7 on 2 cores).
 2. Overhead: ``sonarmap study`` of 1 task against ``sonarmap compare`` doing the same work
    (same scenario, seed, methods, one build each), both as fresh processes, paired per round.
@@ -27,7 +28,7 @@ from pathlib import Path
 from sonarmap import study as st
 
 METHODS = ("pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf")
-STUDY40 = '[study]\nscenarios = ["curved-surface"]\nseeds = "0:40"\n' + "".join(
+STUDY40 = '[study]\nscenarios = ["{scenario}"]\nseeds = "0:40"\n' + "".join(
     f"[methods.{m}]\n" for m in METHODS
 )
 STUDY1 = '[study]\nscenarios = ["corner-90"]\nseeds = [3]\n' + "".join(
@@ -64,10 +65,12 @@ def _cli(*args: str) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=2)
-    rounds = ap.parse_args().rounds
+    ap.add_argument("--scenario", default="curved-surface", help="of the 40-task study")
+    args = ap.parse_args()
+    rounds = args.rounds
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        (d / "s40.toml").write_text(STUDY40)
+        (d / "s40.toml").write_text(STUDY40.replace("{scenario}", args.scenario))
         (d / "s1.toml").write_text(STUDY1)
         study = st.load_study(d / "s40.toml")
         n_tasks = len(study.tasks())
