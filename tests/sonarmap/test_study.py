@@ -374,3 +374,36 @@ def test_a_running_scheduler_is_used_by_address(tmp_path, capsys):
         assert len(cluster.scheduler.workers) == 1  # the cluster outlives the study
     assert "2 tasks to run on 1 worker" in capsys.readouterr().err
     assert [r["seed"] for r in _rows(out)] == [0, 1]
+
+
+def test_killing_the_study_midway_keeps_finished_rows_and_a_rerun_does_the_rest(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL)
+    out = tmp_path / "r.csv"
+    argv = [sys.executable, "-m", "sonarmap", "study", str(study), "--workers", "1"]
+    proc = subprocess.Popen([*argv, "-o", str(out)], stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and len(out.read_text().splitlines()) > 1:  # a task's rows are in
+            break
+        time.sleep(0.02)
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    proc.stderr.close()
+    kept = _rows(out)
+    tasks_done = {(r["scenario"], r["seed"]) for r in kept}
+    assert kept and all(
+        sum(1 for r in kept if (r["scenario"], r["seed"]) == t) == 3 for t in tasks_done
+    )
+    again = subprocess.run([*argv, "-o", str(out)], capture_output=True, text=True, check=True)
+    missing = 6 - len(tasks_done)
+    assert f"{missing} task{'s' if missing != 1 else ''} to run" in again.stderr or missing == 0
+    rows = _rows(out)
+    assert len(rows) == 18 and rows[: len(kept)] == kept
