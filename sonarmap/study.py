@@ -634,11 +634,19 @@ class ResultsFile:
                 f"{self.path}: holds {len(old)} rows of another study (or sonarmap version) and "
                 "none of this one; write to another file or remove it"
             )
+        self.had_journal = self.parquet and self.journal.exists()
         self.done = {r["row_id"] for r in self.kept}
-        self.new: list[dict[str, Any]] = []
-        target = self.journal if self.parquet else self.path
-        _atomic_write(target, self._csv(self.kept, header=True))
-        self._fh = target.open("a", encoding="utf-8", newline="")
+        self.new: list[dict[str, Any]] = []  # Parquet only: the rows of this run
+        self._fh: io.TextIOWrapper | None = None
+        self._closed = False
+
+    def _open(self) -> io.TextIOWrapper:
+        """Rewrite the kept rows under the study's columns, then append (on the first task)."""
+        if self._fh is None:
+            target = self.journal if self.parquet else self.path
+            _atomic_write(target, self._csv(self.kept, header=True))
+            self._fh = target.open("a", encoding="utf-8", newline="")
+        return self._fh
 
     def _csv(self, rows: Iterable[Mapping[str, Any]], *, header: bool) -> str:
         buf = io.StringIO()
@@ -651,18 +659,28 @@ class ResultsFile:
 
     def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Write one finished task's rows (one write, flushed to the OS)."""
-        self._fh.write(self._csv(rows, header=False))
-        self._fh.flush()
-        self.new += [dict(r) for r in rows]
+        fh = self._open()
+        fh.write(self._csv(rows, header=False))
+        fh.flush()
+        if self.parquet:
+            self.new += [dict(r) for r in rows]
 
     def close(self) -> None:
-        """Close the file; for Parquet, write it and remove the journal."""
-        if self._fh.closed:
+        """Close the file; for Parquet, write it and remove the journal.
+
+        A run that wrote nothing leaves the output as it was, unless rows the
+        study no longer has were dropped (the file is then rewritten without them).
+        """
+        if self._closed:
+            return
+        self._closed = True
+        if self._fh is None and (self.dropped or self.had_journal):
+            self._open()
+        if self._fh is None:
             return
         self._fh.close()
         if self.parquet:
-            rows = self.kept + self.new
-            _write_parquet(self.path, rows, self.columns)
+            _write_parquet(self.path, self.kept + self.new, self.columns)
             self.journal.unlink(missing_ok=True)
 
 

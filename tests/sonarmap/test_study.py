@@ -407,3 +407,16 @@ def test_killing_the_study_midway_keeps_finished_rows_and_a_rerun_does_the_rest(
     assert f"{missing} task{'s' if missing != 1 else ''} to run" in again.stderr or missing == 0
     rows = _rows(out)
     assert len(rows) == 18 and rows[: len(kept)] == kept
+
+
+def test_an_unreachable_scheduler_is_one_line_and_leaves_no_output(tmp_path, capsys):
+    import dask
+
+    study = tmp_path / "s.toml"
+    study.write_text(SMALL)
+    out = tmp_path / "r.csv"
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main(["study", str(study), "--scheduler", "tcp://127.0.0.1:9", "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("sonarmap: error:"), err
+    assert not out.exists()
