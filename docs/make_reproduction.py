@@ -272,6 +272,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         study_rows = read_rows(args.study)
     lines += _findings(runs, methods, results, study_rows)
+    if study_rows:
+        from sonarmap.study_report import paper_tables
+
+        n = len({r["seed"] for r in study_rows})
+        lines += [
+            "",
+            f"## The tables across {n} seeds",
+            "",
+            "Mean ± sample standard deviation over the seeds of the same study (MAE in cm,",
+            "t_CPU in s); the default seed's single run is in the tables above.",
+            "",
+            *paper_tables(study_rows, methods),
+        ]
     lines += ["", f"Generated in {time.perf_counter() - started:.0f} s."]
     (DOCS / "reproduction.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {DOCS / 'reproduction.md'}", file=sys.stderr)

@@ -26,7 +26,7 @@ from typing import Any
 from sonarmap.findings import FINDINGS, PAPER_TABLES, Entry, RunScores, wilson
 from sonarmap.registry import MethodRegistry
 
-__all__ = ["finding_counts", "mean_std", "write_report"]
+__all__ = ["finding_counts", "mean_std", "paper_tables", "write_report"]
 
 _FIXED = {"scenario", "seed", "method", "params", "row_id"}
 _METRICS = ("mae_m", "cdr_o", "cdr_f", "cdr_e", "cpu_s", "n_points")
@@ -144,7 +144,8 @@ def _label(method: str, params: Mapping[str, Any]) -> str:
     return f"{method} ({', '.join(f'{k}={v}' for k, v in params.items())})"
 
 
-def _paper_tables(rows: Sequence[Mapping[str, Any]], methods: MethodRegistry) -> list[str]:
+def paper_tables(rows: Sequence[Mapping[str, Any]], methods: MethodRegistry) -> list[str]:
+    """Markdown lines: each paper table the rows cover, paper beside mean ± std across seeds."""
     views = _views(rows, methods)
     out: list[str] = []
     for table in PAPER_TABLES:
@@ -293,7 +294,7 @@ def write_report(
             "room-cylinder) with the maps of the paper's tables (docs/studies.md).",
             "",
         ]
-    tables = _paper_tables(rows, methods)
+    tables = paper_tables(rows, methods)
     if tables:
         lines += ["## The paper's tables, across seeds", "", *tables]
     lines += ["## Every variant", ""]
