@@ -470,5 +470,143 @@ def _findings(t1, t7, t8, vt, dm, mp, tbf_all, tbf_edge) -> list[str]:  # type: 
     return out
 
 
+# ---------------------------------------------------------------- the eleven findings
+SCENARIOS = ("curved-surface", "room", "room-cylinder")
+ROOMS = ("room", "room-cylinder")
+PAPER_PARAMS = {"curved-surface": TABLE1, "room": TABLE7, "room-cylinder": TABLE8}
+FINDINGS = {
+    "F1": "MAE(DM) ≤ MAE(VT) at thresholds 1–4 (room, Table 2)",
+    "F2": "CDR(DM) = CDR(VT) at equal thresholds (all replicas, §4.3)",
+    "F3": "PM has the largest MAE of PM, VT, DM (all replicas, Tables 1, 7, 8)",
+    "F4": "ATM-mod has the lowest MAE and one of the two lowest CDR_O (all replicas, §4.3)",
+    "F5": "TBF has the lowest CDR_O (all replicas, §4.3)",
+    "F6": "MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
+    "F7": "BU and ATM are the three slowest, PM and TBF the two fastest (all replicas, §4.4)",
+    "F8": "VT and DM: MAE and CDR_F fall as the threshold rises 1–10 (room, Table 2)",
+    "F9": "TBF edge-only: lower MAE and lower CDR_O than all points at n_t = 2–8 (room, Tables 5–6)",
+    "F10": "ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
+    "F11": "DM or VT has the highest CDR_O (rooms, §4.2)",
+}
+Finding = tuple[bool, str]
+
+
+def _first_rows(run: sm.Run, methods: sm.MethodRegistry, scen: str, repeats: int) -> dict[str, Result]:
+    """Each method once, with the first parameters the paper's table lists for it."""
+    arcs = sm.arcs_from_readings(run.readings)
+    out: dict[str, Result] = {}
+    for name, params, *_ in PAPER_PARAMS[scen]:
+        if name in out or name not in methods:
+            continue
+        base = dict(run.methods.get(name, {}))
+        base.update(params)
+        [out[name]] = compare(
+            run, methods, names=[name], overrides={name: base}, arcs=arcs, repeats=repeats
+        )
+    return out
+
+
+def measure_findings(
+    runs: dict[str, sm.Run], methods: sm.MethodRegistry, *, repeats: int = 1
+) -> dict[str, Finding]:
+    """Whether each of F1–F11 holds on one set of replica runs, with the numbers."""
+    rows = {s: _first_rows(runs[s], methods, s, repeats) for s in SCENARIOS}
+    room, curved = runs["room"], runs["curved-surface"]
+    thr = list(range(1, 11))
+    vt = _sweep_rows(room, methods, "vt", "threshold", thr)
+    dm = _sweep_rows(room, methods, "dm", "threshold", thr)
+    mp = _sweep_rows(curved, methods, "mp", "m", list(range(0, 9)))
+    nts = list(range(2, 9))
+    tbf_a = _sweep_rows(room, methods, "tbf", "min_triangulations", nts, {"edges_only": False})
+    tbf_e = _sweep_rows(room, methods, "tbf", "min_triangulations", nts, {"edges_only": True})
+    out: dict[str, Finding] = {}
+
+    def mae(r: Result) -> float:
+        return r.scores.mae if math.isfinite(r.scores.mae) else math.inf
+
+    k4 = range(4)
+    out["F1"] = (
+        all(dm[k].scores.mae <= vt[k].scores.mae for k in k4),
+        ", ".join(f"{k + 1}: {_cm(vt[k].scores.mae)}/{_cm(dm[k].scores.mae)}" for k in k4)
+        + " cm (VT/DM)",
+    )
+    ok, txt = True, []
+    for s in SCENARIOS:
+        v, d = rows[s]["vt"].scores, rows[s]["dm"].scores
+        ok &= (v.cdr_o, v.cdr_f, v.cdr_e) == (d.cdr_o, d.cdr_f, d.cdr_e)
+        txt.append(f"{s}: {_r(v.cdr_o)}/{_r(d.cdr_o)}")
+    out["F2"] = (bool(ok), "; ".join(txt))
+    ok, txt = True, []
+    for s in SCENARIOS:
+        m = {n: mae(rows[s][n]) for n in ("pm", "vt", "dm")}
+        ok &= max(m, key=lambda n: m[n]) == "pm"
+        txt.append(f"{s}: {_cm(m['pm'])}/{_cm(m['vt'])}/{_cm(m['dm'])}")
+    out["F3"] = (bool(ok), "PM/VT/DM cm " + "; ".join(txt))
+    ok, txt = True, []
+    for s in SCENARIOS:
+        m = {n: mae(r) for n, r in rows[s].items()}
+        c = sorted(rows[s], key=lambda n: rows[s][n].scores.cdr_o)
+        best = min(m, key=lambda n: m[n])
+        ok &= m["atm_mod"] <= m[best] and "atm_mod" in c[:2]
+        txt.append(f"{s}: lowest MAE {best} {_cm(m[best])}, ATM-mod CDR_O rank {c.index('atm_mod') + 1}")
+    out["F4"] = (bool(ok), "; ".join(txt))
+    ok, txt = True, []
+    for s in SCENARIOS:
+        low = min(rows[s], key=lambda n: rows[s][n].scores.cdr_o)
+        ok &= low == "tbf"
+        txt.append(f"{s}: lowest {low} {_r(rows[s][low].scores.cdr_o)}, TBF {_r(rows[s]['tbf'].scores.cdr_o)}")
+    out["F5"] = (bool(ok), "; ".join(txt))
+    cf = [r.scores.cdr_f for r in mp]
+    ce = [r.scores.cdr_e for r in mp]
+    out["F6"] = (
+        min(cf[:8]) >= 0.99 and all(b >= a for a, b in zip(ce, ce[1:])) and ce[-1] > ce[0],
+        f"CDR_F min(m ≤ 7) {_r(min(cf[:8]))}; CDR_E " + " → ".join(_r(v) for v in ce),
+    )
+    ok, txt = True, []
+    for s in SCENARIOS:
+        order = sorted(rows[s], key=lambda n: rows[s][n].cpu_s)
+        ok &= set(order[:2]) == {"pm", "tbf"} and set(order[-3:]) == {"bu", "atm_org", "atm_mod"}
+        txt.append(f"{s}: " + " < ".join(order))
+    out["F7"] = (bool(ok), "; ".join(txt))
+
+    def falls(vals: list[float]) -> bool:
+        return all(b <= a + 1e-12 for a, b in zip(vals, vals[1:]))
+
+    parts = {
+        "VT MAE": [r.scores.mae for r in vt],
+        "DM MAE": [r.scores.mae for r in dm],
+        "CDR_F": [r.scores.cdr_f for r in vt],
+    }
+    bad = [k for k, v in parts.items() if not falls(v)]
+    out["F8"] = (
+        not bad,
+        "; ".join(f"{k} " + " → ".join(_cm(v) if "MAE" in k else _r(v) for v in vals) for k, vals in parts.items()),
+    )
+    good = [
+        mae(e) < mae(a) and e.scores.cdr_o < a.scores.cdr_o for a, e in zip(tbf_a, tbf_e)
+    ]
+    out["F9"] = (
+        all(good),
+        ", ".join(
+            f"{n}: {_cm(a.scores.mae)}/{_cm(e.scores.mae)} cm {_r(a.scores.cdr_o)}/{_r(e.scores.cdr_o)}"
+            for n, a, e in zip(nts, tbf_a, tbf_e)
+        )
+        + " (all/edges)",
+    )
+    ok, txt = True, []
+    for s in SCENARIOS:
+        d = rows[s]["pm"].scores.cdr_o - rows[s]["atm_org"].scores.cdr_o
+        ok &= 0.0 < d <= 0.1
+        txt.append(f"{s}: PM − ATM-org {d:+.3f}")
+    out["F10"] = (bool(ok), "; ".join(txt))
+    ok, txt = True, []
+    for s in ROOMS:
+        best = max(rows[s], key=lambda n: rows[s][n].scores.cdr_o)
+        top = rows[s][best].scores.cdr_o
+        ok &= max(rows[s]["dm"].scores.cdr_o, rows[s]["vt"].scores.cdr_o) >= top
+        txt.append(f"{s}: highest {best} {_r(top)}, DM {_r(rows[s]['dm'].scores.cdr_o)}")
+    out["F11"] = (bool(ok), "; ".join(txt))
+    return out
+
+
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -45,6 +45,7 @@ __all__ = [
     "ArcSet",
     "ArcStats",
     "arcs_from_readings",
+    "effective_half_beamwidth",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -506,13 +507,55 @@ class ArcSet:
         return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
+def effective_half_beamwidth(
+    path: ArrayLike, half_beamwidth: float, detect_range: float, absorption: float = 1.6
+) -> FloatArray:
+    """Amplitude-dependent effective half beamwidth of a two-way echo, in radians.
+
+    With a Gaussian one-way pattern ``exp(-theta**2 / theta0**2)``, spreading
+    and absorption ``s(L) = 10**(-absorption L / 20) / L`` and a detection
+    threshold at ``s(2 detect_range)``, a reflector ``theta`` off both axes
+    is heard while ``exp(-2 theta**2 / theta0**2) s(L) >= s(2 detect_range)``.
+    The result is never below ``half_beamwidth`` (arcs keep at least the
+    nominal beam).
+
+    Parameters
+    ----------
+    path : array_like
+        Acoustic paths, in metres (> 0).
+    half_beamwidth : float
+        Nominal half beamwidth ``theta0``, in radians.
+    detect_range : float
+        Range of the just-detected on-axis perpendicular plane, in metres.
+    absorption : float
+        dB per metre of path.
+
+    Examples
+    --------
+    >>> import math
+    >>> theta = effective_half_beamwidth([1.0, 2.0, 12.0], math.radians(12.5), 6.5)
+    >>> [round(math.degrees(v), 1) for v in theta]
+    [19.3, 17.5, 12.5]
+    """
+    if not detect_range > 0:
+        raise ValueError(f"detect_range must be > 0, got {detect_range!r}")
+    p = np.asarray(path, dtype=np.float64)
+
+    def spread(length: FloatArray | float) -> FloatArray:
+        return np.asarray(10.0 ** (-absorption * np.asarray(length) / 20.0) / length)
+
+    ratio = np.maximum(spread(p) / spread(2.0 * detect_range), 1.0)
+    theta = half_beamwidth * np.sqrt(np.log(ratio) / 2.0)
+    return np.asarray(np.maximum(theta, half_beamwidth))
+
+
 def _bistatic_interval(
     t_xy: FloatArray,
     r_xy: FloatArray,
     path: FloatArray,
     psi_t: FloatArray,
     psi_r: FloatArray,
-    half_beam: float,
+    half_beam: float | FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Transmitter-angle interval of the ellipse part inside both beams.
 
@@ -541,7 +584,9 @@ def arcs_from_readings(
     readings: Readings,
     *,
     half_beamwidth: float | None = None,
-    bistatic_span: Literal["both", "transmitter"] = "both",
+    bistatic_span: Literal["both", "transmitter", "effective"] = "effective",
+    detect_range: float = 6.5,
+    absorption: float = 1.6,
 ) -> ArcSet:
     """Turn readings into arcs: the ultrasonic arc map (paper section 2).
 
@@ -559,14 +604,24 @@ def arcs_from_readings(
         The readings.
     half_beamwidth : float, optional
         Half-angle of the arcs, in radians; the transducer's nominal value by default.
-    bistatic_span : {"both", "transmitter"}
-        Which part of an ellipse is the arc. ``"both"`` (default): inside the
-        nominal beams of the transmitter and of the receiver, the only place a
-        reflector can be under the nominal cone. ``"transmitter"``: inside the
-        transmitter's beam only. The paper does not say which it drew; its
-        curved-surface UAM has more arcs (350) than firings (305), so it kept
-        some elliptical arcs that the nominal beams of adjacent Nomad sensors
-        (which meet only beyond about 2 m) rule out.
+    bistatic_span : {"effective", "both", "transmitter"}
+        Which part of an ellipse is the arc. ``"effective"`` (default): inside
+        both beams, each widened to the amplitude-dependent effective half
+        beamwidth of the echo's path (:func:`effective_half_beamwidth`, never
+        narrower than the nominal one): strong near echoes are heard farther
+        off axis, as with the real Polaroid 6500, so an echo between adjacent
+        Nomad sensors (22.5 degrees apart) at 1 m, which no part of the
+        nominal common beam can explain, gets the arc it came from.
+        ``"both"``: inside the nominal beams of the transmitter and of the
+        receiver (those of adjacent Nomad sensors meet only beyond about 2 m).
+        ``"transmitter"``: inside the transmitter's nominal beam only. The
+        paper does not say which it drew; its curved-surface UAM has more arcs
+        (350) than firings (305), so it kept elliptical arcs at about 1 m.
+    detect_range : float
+        ``"effective"`` only: range, in metres, at which an on-axis
+        perpendicular plane is just detected (the Nomad's 6.5 m).
+    absorption : float
+        ``"effective"`` only: atmospheric absorption, in dB per metre of path.
 
     Returns
     -------
@@ -590,11 +645,18 @@ def arcs_from_readings(
     lo = np.full(cand.shape[0], -hb)
     hi = np.full(cand.shape[0], hb)
     bi = bistatic[cand]
-    if bistatic_span not in ("both", "transmitter"):
-        raise ValueError(f"bistatic_span must be 'both' or 'transmitter', got {bistatic_span!r}")
-    if bistatic_span == "both" and np.any(bi):
+    if bistatic_span not in ("both", "transmitter", "effective"):
+        raise ValueError(
+            f"bistatic_span must be 'both', 'transmitter' or 'effective', got {bistatic_span!r}"
+        )
+    if bistatic_span != "transmitter" and np.any(bi):
+        path_bi = readings.path[cand[bi]]
+        half: float | FloatArray = hb
+        if bistatic_span == "effective":
+            half = effective_half_beamwidth(path_bi, hb, detect_range, absorption)
+            lo[bi], hi[bi] = -half, half
         blo, bhi = _bistatic_interval(
-            t_xy[cand[bi]], r_xy[cand[bi]], readings.path[cand[bi]], psi_t[bi], psi_r[bi], hb
+            t_xy[cand[bi]], r_xy[cand[bi]], path_bi, psi_t[bi], psi_r[bi], half
         )
         lo[bi], hi[bi] = blo, bhi
     keep = lo <= hi

@@ -16,7 +16,10 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
     or ``sensors = [{x = 0.23, y = 0.0, heading_deg = 0.0}, ...]``.
 ``[environment]``
     ``surfaces`` (WKT line strings and polygons), ``cylinders``
-    (``[{center = [x, y], radius = r}]``), ``smooth_turn_deg`` (20).
+    (``[{center = [x, y], radius = r}]``), ``smooth_turn_deg`` (20),
+    ``shades`` (``[{start = [x, y], end = [x, y], slat_width_m, pitch_m,
+    angle_deg}]``: rows of slats, :mod:`sonarmap.sim.shade`, each appended as
+    one more surface after ``surfaces``).
 ``[motion]``
     ``kind = "straight"``: ``start``, ``end``, ``step_m``, ``heading_deg``;
     ``kind = "rotate"``: ``position``, ``from_deg``, ``to_deg``, ``step_deg``;
@@ -70,6 +73,7 @@ from sonarmap.sim.environment import Environment
 from sonarmap.sim.light import Slats, StructuredLight
 from sonarmap.sim.motion import Motion, RotateMotion, StraightMotion, WallFollowMotion
 from sonarmap.sim.noise import NoiseModel
+from sonarmap.sim.shade import Shade, shade_slats
 
 __all__ = ["DOI_KINDS", "Scenario", "load_scenario"]
 
@@ -396,6 +400,7 @@ def _environment(t: _Table) -> Environment:
         cylinders.append((cx, cy, c.number("radius", positive=True, required=True)))
         c.finish()
     smooth = math.radians(t.number("smooth_turn_deg", 20.0, min=0.0))
+    shades = _shades(t)
     t.finish()
     geoms = []
     for i, text in enumerate(surfaces):
@@ -415,6 +420,7 @@ def _environment(t: _Table) -> Environment:
                 f"surfaces[{i}]", f"a {g.geom_type} is not a surface; use line strings or polygons"
             )
         geoms.append(g)
+    geoms.extend(shade_slats(sh) for sh in shades)
     try:
         env = Environment(
             surfaces=tuple(geoms),
@@ -426,6 +432,36 @@ def _environment(t: _Table) -> Environment:
     if env.n_segments == 0 and env.n_cylinders == 0:
         raise t.fail("surfaces", "the environment is empty (no surfaces, no cylinders)")
     return env
+
+
+def _shades(t: _Table) -> list[Shade]:
+    rows = t.raw("shades")
+    if rows is None:
+        return []
+    if not isinstance(rows, list):
+        raise t.fail("shades", "expected a list of {start, end, slat_width_m, pitch_m, angle_deg}")
+    out = []
+    for i, row in enumerate(rows):
+        s = _Table(row, t.source, f"{t.key('shades')}[{i}]")
+        start, end = s.point("start"), s.point("end")
+        width = s.number("slat_width_m", positive=True, required=True)
+        pitch = s.number("pitch_m", positive=True, required=True)
+        angle = s.number("angle_deg", required=True)
+        if not 0.0 <= angle <= 180.0:
+            raise s.fail("angle_deg", f"must be in [0, 180], got {angle!r}")
+        if math.dist(start, end) < pitch:
+            raise s.fail("end", "the shade must be at least one pitch_m long")
+        s.finish()
+        out.append(
+            Shade(
+                start=(start[0], start[1]),
+                end=(end[0], end[1]),
+                slat_width=width,
+                pitch=pitch,
+                angle=math.radians(angle),
+            )
+        )
+    return out
 
 
 def _surface_index(t: _Table, name: str, value: Any, n: int) -> int:
