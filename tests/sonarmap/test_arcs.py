@@ -44,7 +44,7 @@ def bistatic_readings(draw):
 @SETTINGS
 @given(bistatic_readings(), st.floats(0.002, 0.05))
 def test_sampled_points_lie_on_their_curve_and_inside_both_beams(readings, spacing):
-    arcs = sm.arcs_from_readings(readings)
+    arcs = sm.arcs_from_readings(readings, bistatic_span="both")
     s = arcs.sample(spacing)
     # |P - T| + |P - R| = path (a circle is the case T = R)
     np.testing.assert_allclose(arcs.path_residual(s.points, s.arc), 0.0, atol=1e-9)
@@ -60,7 +60,7 @@ def test_sampled_points_lie_on_their_curve_and_inside_both_beams(readings, spaci
 @given(bistatic_readings())
 def test_the_beam_interval_is_maximal(readings):
     """Just outside an arc's interval the curve leaves one of the beams."""
-    arcs = sm.arcs_from_readings(readings)
+    arcs = sm.arcs_from_readings(readings, bistatic_span="both")
     eps = 1e-6
     for phi in (arcs.phi_lo - eps, arcs.phi_hi + eps):
         p = arcs.points_at(phi)
@@ -207,7 +207,7 @@ def test_ellipse_tangent_matches_finite_difference(f, ratio, phi):
 @SETTINGS
 @given(bistatic_readings())
 def test_transmitter_span_keeps_every_ellipse_across_the_transmitter_beam(readings):
-    both = sm.arcs_from_readings(readings)
+    both = sm.arcs_from_readings(readings, bistatic_span="both")
     tx_only = sm.arcs_from_readings(readings, bistatic_span="transmitter")
     usable = readings.valid & (
         readings.path > np.linalg.norm(readings.rx_pose[:, :2] - readings.tx_pose[:, :2], axis=1)
@@ -220,3 +220,51 @@ def test_transmitter_span_keeps_every_ellipse_across_the_transmitter_beam(readin
         j = where[int(src)]
         lo = sm.wrap_angle(both.phi_lo[k] - tx_only.phi_lo[j])
         assert lo >= -1e-9 and lo + (both.phi_hi[k] - both.phi_lo[k]) <= 2 * HB + 1e-9
+
+
+@SETTINGS
+@given(bistatic_readings())
+def test_effective_span_is_the_common_beam_of_the_widened_beams(readings):
+    """Default rule: both beams widened to the echo's effective half beamwidth, a superset of "both"."""
+    from sonarmap.arcs import effective_half_beamwidth
+
+    eff = sm.arcs_from_readings(readings)
+    nominal = sm.arcs_from_readings(readings, bistatic_span="both")
+    half = np.where(eff.kind == 1, effective_half_beamwidth(eff.path, HB, 6.5), HB)
+    s = eff.sample(0.01)
+    h = half[s.arc]
+    assert np.all(_in_beam(s.points, eff.tx_xy[s.arc], eff.tx_heading[s.arc], h + 1e-7))
+    assert np.all(_in_beam(s.points, eff.rx_xy[s.arc], eff.rx_heading[s.arc], h + 1e-7))
+    # maximal: just outside, the curve leaves one of the widened beams
+    for phi in (eff.phi_lo - 1e-6, eff.phi_hi + 1e-6):
+        p = eff.points_at(phi)
+        inside = _in_beam(p, eff.tx_xy, eff.tx_heading, half - 1e-12) & _in_beam(
+            p, eff.rx_xy, eff.rx_heading, half - 1e-12
+        )
+        assert not np.any(inside)
+    # every nominal common-beam arc is part of its effective arc
+    where = {int(src): k for k, src in enumerate(eff.source)}
+    for k, src in enumerate(nominal.source):
+        j = where[int(src)]
+        lo = sm.wrap_angle(nominal.phi_lo[k] - eff.phi_lo[j])
+        assert lo >= -1e-9
+        assert lo + nominal.phi_hi[k] - nominal.phi_lo[k] <= eff.phi_hi[j] - eff.phi_lo[j] + 1e-9
+
+
+@given(st.floats(0.1, 20.0), st.floats(0.1, 20.0), st.floats(1.0, 12.0))
+def test_effective_half_beamwidth_widens_for_stronger_echoes(p1, p2, rng):
+    """Nominal at least; nearer echoes (stronger) are heard at least as far off axis; exact at the edge."""
+    from sonarmap.arcs import effective_half_beamwidth
+
+    a, b = effective_half_beamwidth([p1, p2], HB, rng)
+    assert a >= HB - 1e-15 and b >= HB - 1e-15
+    if p1 < p2:
+        assert a >= b - 1e-12
+    # where it is wider than nominal, the echo seen equally off both axes is just at the threshold
+    if a > HB:
+
+        def s(length: float) -> float:
+            return 10 ** (-1.6 * length / 20) / length
+
+        gain = math.exp(-2 * (a / HB) ** 2)
+        assert math.isclose(gain * s(p1), s(2 * rng), rel_tol=1e-9)
