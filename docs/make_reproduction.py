@@ -11,6 +11,7 @@ transcribed from Barshan (2007), Tables 1-8.
 
 from __future__ import annotations
 
+import itertools
 import math
 import platform
 import sys
@@ -128,6 +129,26 @@ TABLE6 = [
     (8, 0.73, 0.155, 0.013, 1.000),
 ]
 PAPER_ARCS = {"curved-surface": 350, "room": 738, "room-cylinder": 702}
+# empty DOIs of the paper's reference: at m = 0 (Table 3) MP marks every arc cell, CDR_F = 1,
+# CDR_E = 0.01, CDR_O = 0.671, so 1 - e (1 - 0.01) = 0.671; rooms from Table 2 at threshold 1
+PAPER_EMPTY = {
+    "curved-surface": "≈ 33 % (Table 3, m = 0)",
+    "room": "≈ 14 % (Table 2, threshold 1)",
+    "room-cylinder": "not derivable (no sweep)",
+}
+ARC_REASONS = [
+    "Why the counts differ by more than 15 % (measured in docs/simulator.md):",
+    "",
+    "- **curved-surface**: elliptical arcs now take the amplitude-dependent effective common",
+    "  beam (docs/simulator.md, *Elliptical arcs*), so almost every bistatic echo of an adjacent",
+    "  pair at 1 m keeps an arc; the paper's 350 of 305 firings (≥ 45 elliptical) says it kept",
+    "  some but not as many — its sensors heard fewer cross echoes than the replica's.",
+    "- **room**, **room-cylinder**: the same, and the replica fires every 2.5 cm along the whole",
+    "  lap (the paper gives the step for the curved surface only), so arcs per firing are the",
+    "  comparable number; the paper's room count would need about one arc per firing at a 5 cm",
+    "  step. The cylinder room now has fewer arcs than the room, as in the paper, because the",
+    "  robot turns at the cylinder and skips the right wall behind it (a shorter lap).",
+]
 
 
 def _cm(v: float) -> str:
@@ -220,28 +241,25 @@ def main() -> int:
         "",
         "## The runs",
         "",
-        "| scenario | paper arcs | our arcs | readings | grid | DOI rays | full / empty rays |",
-        "|---|---|---|---|---|---|---|",
+        "| scenario | paper arcs | our arcs (circ./ell.) | ours − paper | arcs per firing "
+        "| readings | grid | DOI rays | empty DOIs: ours | paper (estimate) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, run in runs.items():
         g = run.grid
         full = truth_full_rays(run.truth, g, run.doi)
+        a = arcs[name]
+        n_ell = int((a.kind == 1).sum())
         lines.append(
-            f"| {name} | {PAPER_ARCS[name]} | {len(arcs[name])} | {len(run.readings)} "
+            f"| {name} | {PAPER_ARCS[name]} | {len(a)} ({len(a) - n_ell}/{n_ell}) "
+            f"| {100 * (len(a) / PAPER_ARCS[name] - 1):+.0f} % "
+            f"| {len(a) / run.meta['firings']:.2f} | {len(run.readings)} "
             f"| {g.shape[1]}×{g.shape[0]} of {g.resolution * 100:g} cm | "
-            f"{len(run.doi)} ({run.doi.kind}) | {int(full.sum())} / {int((~full).sum())} |"
+            f"{len(run.doi)} ({run.doi.kind}) "
+            f"| {int((~full).sum())} ({100 * (~full).mean():.1f} %) "
+            f"| {PAPER_EMPTY[name]} |"
         )
-    lines += [
-        "",
-        "In the paper about 14 % of the room's DOIs were empty in the structured-light reference",
-        "(from Table 2 at threshold 1: 1 − (0.906 − 0.348)/(1 − 0.348)); in our room replicas",
-        "only the rays through the doorway are, so **CDR_E is not informative on the rooms** and",
-        "every method scores the same few rays (docs/simulator.md explains why we do not fake the",
-        "reference's gaps). CDR_F and CDR_O there are dominated by full rays. MAE is measured to",
-        "the whole environment inside the grid, CDR to the reference profile (see",
-        "`sonarmap.metrics.evaluate`).",
-        "",
-    ]
+    lines += ["", *ARC_REASONS, ""]
 
     t1 = _run_paper_rows(runs["curved-surface"], methods, TABLE1)
     t7 = _run_paper_rows(runs["room"], methods, TABLE7)
@@ -250,6 +268,24 @@ def main() -> int:
     lines += _method_table("Table 1 — curved surface", TABLE1, t1)
     lines += _method_table("Table 7 — room", TABLE7, t7)
     lines += _method_table("Table 8 — room with cylinder", TABLE8, t8)
+    lines += [
+        "### PM's and DM's MAE against the paper's (goal: within a factor 2)",
+        "",
+        "| scenario | PM paper | ours | ratio | DM paper | ours | ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for scen, paper, rows in (
+        ("curved-surface", TABLE1, t1),
+        ("room", TABLE7, t7),
+        ("room-cylinder", TABLE8, t8),
+    ):
+        cells = []
+        for meth in ("pm", "dm"):
+            p_mae = next(row[2] for row in paper if row[0] == meth)
+            ours = next(r for n, _, r in rows if n == meth).scores.mae * 100
+            cells += [f"{p_mae:.2f}", f"{ours:.2f}", f"{ours / p_mae:.2f}"]
+        lines.append(f"| {scen} | " + " | ".join(cells) + " |")
+    lines.append("")
 
     for scen, rows in (("curved-surface", t1), ("room", t7), ("room-cylinder", t8)):
         maps, seen = [], set()
@@ -336,8 +372,42 @@ def main() -> int:
     ]
 
     # ---------------------------------------------------------- findings
-    lines += ["## The paper's findings, checked", ""]
-    lines += _findings(t1, t7, t8, vt, dm, mp, tbf_all, tbf_edge)
+    lines += ["## The paper's eleven findings, checked", ""]
+    seeds = _seeds_arg()
+    per_seed = _findings_over_seeds(seeds, runs, methods)
+    main_f = per_seed[runs["room"].meta["seed"]]
+    lines += [
+        f"On the replicas as generated above (seed {runs['room'].meta['seed']}, the built-in one):",
+        "",
+        "| # | finding | ours | holds |",
+        "|---|---|---|---|",
+    ]
+    for key, text in FINDINGS.items():
+        ok, nums = main_f[key]
+        lines.append(f"| {key} | {text} | {nums} | {'yes' if ok else f'**no** — {MISSING[key]}'} |")
+    held = sum(v[0] for v in main_f.values())
+    lines += [
+        "",
+        f"{held} of {len(FINDINGS)} hold on this seed.",
+        "",
+        f"### Over {len(seeds)} seeds",
+        "",
+        f"Each finding checked on the three replicas simulated with seeds {seeds[0]}–{seeds[-1]} "
+        "(every random draw of the simulator, the wall follower included, changes with it):",
+        "",
+        "| # | holds in | of |",
+        "|---|---|---|",
+    ]
+    for key in FINDINGS:
+        lines.append(f"| {key} | {sum(per_seed[s][key][0] for s in seeds)} | {len(seeds)} |")
+    drops = sum(per_seed[s]["arcs"][0] for s in seeds)
+    counts = ", ".join(per_seed[s]["arcs"][1] for s in seeds[:6])
+    lines += [
+        "",
+        f"The paper's arc count drops from the room to the room with the cylinder (738 → 702); "
+        f"ours drops in {drops} of {len(seeds)} seeds (room → room-cylinder, seeds "
+        f"{seeds[0]}–{min(seeds[-1], seeds[0] + 5)}: {counts}).",
+    ]
     lines += ["", f"Generated in {time.perf_counter() - started:.0f} s."]
     (DOCS / "reproduction.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {DOCS / 'reproduction.md'}", file=sys.stderr)
@@ -362,114 +432,6 @@ def _sweep_table(title: str, key: str, paper: Sequence[tuple], ours: Sequence[Re
     return out
 
 
-def _findings(t1, t7, t8, vt, dm, mp, tbf_all, tbf_edge) -> list[str]:  # type: ignore[no-untyped-def]
-    out = ["| # | finding (paper section) | scenario | ours | agrees |", "|---|---|---|---|---|"]
-
-    def add(text: str, scen: str, ours: str, ok: bool, why: str = "") -> None:
-        mark = "yes" if ok else f"**no** — {why}"
-        out.append(f"| {len(out) - 1} | {text} | {scen} | {ours} | {mark} |")
-
-    for scen, rows in (("curved-surface", t1), ("room", t7), ("room-cylinder", t8)):
-        got = {n: r for n, _, r in reversed(rows)}  # first row of each method
-        if {"vt", "dm"} <= set(got):
-            v, d = got["vt"].scores, got["dm"].scores
-            same = (v.cdr_o, v.cdr_f, v.cdr_e) == (d.cdr_o, d.cdr_f, d.cdr_e)
-            add(
-                "CDR(DM) = CDR(VT) at equal thresholds (§4.3)",
-                scen,
-                f"VT {_r(v.cdr_o)}, DM {_r(d.cdr_o)}",
-                same,
-                "a kept cell lies on another ray",
-            )
-            add(
-                "MAE(DM) ≤ MAE(VT) (§3.8, §4.3)",
-                scen,
-                f"VT {_cm(v.mae)} cm, DM {_cm(d.mae)} cm",
-                d.mae <= v.mae,
-                "DM kept off-surface maxima on rays where VT's extra cells were closer",
-            )
-        maes = {n: r.scores.mae for n, r in got.items() if math.isfinite(r.scores.mae)}
-        if {"pm", "vt", "dm"} <= set(maes):
-            worst = max(("pm", "vt", "dm"), key=lambda n: maes[n])
-            add(
-                "PM has the largest MAE of PM, VT, DM (§3.1, Tables 1, 7, 8)",
-                scen,
-                f"PM {_cm(maes['pm'])}, VT {_cm(maes['vt'])}, DM {_cm(maes['dm'])} cm",
-                worst == "pm",
-                f"{worst} is worst on the replica",
-            )
-        if {"atm_org", "atm_mod"} <= set(maes):
-            add(
-                "ATM-mod is more accurate than ATM-org (§3.6, §4.3)",
-                scen,
-                f"org {_cm(maes['atm_org'])}, mod {_cm(maes['atm_mod'])} cm",
-                maes["atm_mod"] < maes["atm_org"],
-                "arcs without intersections were accurate here",
-            )
-        cdro = {n: r.scores.cdr_o for n, r in got.items() if math.isfinite(r.scores.cdr_o)}
-        if "tbf" in cdro:
-            low = min(cdro, key=lambda n: cdro[n])
-            add(
-                "TBF has the lowest CDR_O (§4.3)",
-                scen,
-                f"lowest: {low} ({_r(cdro[low])}); TBF {_r(cdro['tbf'])}",
-                low == "tbf",
-                f"{low} is sparser on the replica",
-            )
-        if {"dm", "vt"} <= set(cdro) and scen != "curved-surface":
-            best = max(cdro, key=lambda n: cdro[n])
-            add(
-                "DM and VT have the highest CDR_O in the rooms (§4.2)",
-                scen,
-                f"highest: {best} ({_r(cdro[best])})",
-                best in ("dm", "vt") or math.isclose(cdro[best], cdro["dm"]),
-                f"{best} detects more rays",
-            )
-        cpu = {n: r.cpu_s for n, r in got.items()}
-        if {"pm", "bu", "vt"} <= set(cpu):
-            add(
-                "PM is faster than VT, and BU slower than VT (§4.4)",
-                scen,
-                f"PM {cpu['pm']:.4f}, VT {cpu['vt']:.4f}, BU {cpu['bu']:.4f} s",
-                cpu["pm"] < cpu["vt"] < cpu["bu"],
-                "vectorised BU is as cheap as voting here",
-            )
-    lo = list(range(4))
-    ok = all(dm[k].scores.mae <= vt[k].scores.mae for k in lo)
-    add(
-        "MAE(DM) ≤ MAE(VT) at thresholds 1–4 (§4.3, Table 2)",
-        "room",
-        ", ".join(f"{k + 1}: {_cm(vt[k].scores.mae)}/{_cm(dm[k].scores.mae)}" for k in lo),
-        ok,
-        "see the thresholds where DM is above VT",
-    )
-    dec = all(vt[k + 1].scores.cdr_f <= vt[k].scores.cdr_f for k in range(len(vt) - 1))
-    add(
-        "CDR_F falls as the VT/DM threshold rises (Table 2)",
-        "room",
-        " → ".join(_r(r.scores.cdr_f) for r in vt),
-        dec,
-        "not monotonic on the replica",
-    )
-    m0, m8 = mp[0].scores, mp[8].scores
-    add(
-        "MP: larger m lowers the MAE; m = 0 over-detects full (Table 3)",
-        "curved-surface",
-        f"m=0: {_cm(m0.mae)} cm, CDR_E {_r(m0.cdr_e)}; m=8: {_cm(m8.mae)} cm",
-        m8.mae < m0.mae and m0.cdr_f >= m0.cdr_e,
-        "erosion removed the profile",
-    )
-    a2, e2 = tbf_all[1].scores, tbf_edge[1].scores
-    add(
-        "TBF edge-only points: lower MAE and lower CDR than all points (Tables 5, 6)",
-        "room",
-        f"all {_cm(a2.mae)} cm / {_r(a2.cdr_o)}; edges {_cm(e2.mae)} cm / {_r(e2.cdr_o)}",
-        (e2.mae <= a2.mae or not math.isfinite(e2.mae)) and e2.cdr_o <= a2.cdr_o,
-        "the room's edges are few and their points not more accurate than the walls'",
-    )
-    return out
-
-
 # ---------------------------------------------------------------- the eleven findings
 SCENARIOS = ("curved-surface", "room", "room-cylinder")
 ROOMS = ("room", "room-cylinder")
@@ -483,14 +445,34 @@ FINDINGS = {
     "F6": "MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
     "F7": "BU and ATM are the three slowest, PM and TBF the two fastest (all replicas, §4.4)",
     "F8": "VT and DM: MAE and CDR_F fall as the threshold rises 1–10 (room, Table 2)",
-    "F9": "TBF edge-only: lower MAE and lower CDR_O than all points at n_t = 2–8 (room, Tables 5–6)",
+    "F9": "TBF edge-only: lower MAE and lower CDR_O than all points, n_t = 2–8 (room, Tables 5–6)",
     "F10": "ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
     "F11": "DM or VT has the highest CDR_O (rooms, §4.2)",
 }
 Finding = tuple[bool, str]
+# where a finding fails, the mechanism the replicas lack (or the measured cause)
+MISSING = {
+    "F1": "DM keeps off-surface maxima where VT's extra cells lie nearer (density, design.md §8)",
+    "F2": "a cell DM keeps lies on another DOI ray",
+    "F3": "PM's error comes from off-axis echoes, which the piston pattern (second null at "
+    "22.8°, beside the Nomad's 22.5° spacing) rarely lets the side sensors hear",
+    "F4": "on the curved surface TBF's points are as accurate as ATM-mod's: the replica's "
+    "cardboard has no range errors that move triangulation points (ripples, misaligned sensors)",
+    "F5": "ATM-mod keeps fewer rays than TBF on the replica",
+    "F6": "MP at m ≤ 7 leaves full rays without a cell: the replica's UAM has thin stretches "
+    "along the profile",
+    "F7": "our TBF's sliding-window triangulation costs more than numpy voting (implementation "
+    "speed, not physics)",
+    "F8": "with few cells left per ray at high thresholds DM's maximum moves between surfaces",
+    "F9": "the replica's edge points are not more accurate than its wall points",
+    "F10": "the replica's arcs have fewer intersections per arc, so ATM-org keeps fewer rays",
+    "F11": "BU marks cells on rays the voting methods leave below threshold",
+}
 
 
-def _first_rows(run: sm.Run, methods: sm.MethodRegistry, scen: str, repeats: int) -> dict[str, Result]:
+def _first_rows(
+    run: sm.Run, methods: sm.MethodRegistry, scen: str, repeats: int
+) -> dict[str, Result]:
     """Each method once, with the first parameters the paper's table lists for it."""
     arcs = sm.arcs_from_readings(run.readings)
     out: dict[str, Result] = {}
@@ -547,18 +529,23 @@ def measure_findings(
         c = sorted(rows[s], key=lambda n: rows[s][n].scores.cdr_o)
         best = min(m, key=lambda n: m[n])
         ok &= m["atm_mod"] <= m[best] and "atm_mod" in c[:2]
-        txt.append(f"{s}: lowest MAE {best} {_cm(m[best])}, ATM-mod CDR_O rank {c.index('atm_mod') + 1}")
+        txt.append(
+            f"{s}: lowest MAE {best} {_cm(m[best])}, ATM-mod CDR_O rank {c.index('atm_mod') + 1}"
+        )
     out["F4"] = (bool(ok), "; ".join(txt))
     ok, txt = True, []
     for s in SCENARIOS:
         low = min(rows[s], key=lambda n: rows[s][n].scores.cdr_o)
         ok &= low == "tbf"
-        txt.append(f"{s}: lowest {low} {_r(rows[s][low].scores.cdr_o)}, TBF {_r(rows[s]['tbf'].scores.cdr_o)}")
+        txt.append(
+            f"{s}: lowest {low} {_r(rows[s][low].scores.cdr_o)}, "
+            f"TBF {_r(rows[s]['tbf'].scores.cdr_o)}"
+        )
     out["F5"] = (bool(ok), "; ".join(txt))
     cf = [r.scores.cdr_f for r in mp]
     ce = [r.scores.cdr_e for r in mp]
     out["F6"] = (
-        min(cf[:8]) >= 0.99 and all(b >= a for a, b in zip(ce, ce[1:])) and ce[-1] > ce[0],
+        min(cf[:8]) >= 0.99 and all(b >= a for a, b in itertools.pairwise(ce)) and ce[-1] > ce[0],
         f"CDR_F min(m ≤ 7) {_r(min(cf[:8]))}; CDR_E " + " → ".join(_r(v) for v in ce),
     )
     ok, txt = True, []
@@ -569,7 +556,7 @@ def measure_findings(
     out["F7"] = (bool(ok), "; ".join(txt))
 
     def falls(vals: list[float]) -> bool:
-        return all(b <= a + 1e-12 for a, b in zip(vals, vals[1:]))
+        return all(b <= a + 1e-12 for a, b in itertools.pairwise(vals))
 
     parts = {
         "VT MAE": [r.scores.mae for r in vt],
@@ -579,15 +566,17 @@ def measure_findings(
     bad = [k for k, v in parts.items() if not falls(v)]
     out["F8"] = (
         not bad,
-        "; ".join(f"{k} " + " → ".join(_cm(v) if "MAE" in k else _r(v) for v in vals) for k, vals in parts.items()),
+        "; ".join(
+            f"{k} " + " → ".join(_cm(v) if "MAE" in k else _r(v) for v in vals)
+            for k, vals in parts.items()
+        ),
     )
-    good = [
-        mae(e) < mae(a) and e.scores.cdr_o < a.scores.cdr_o for a, e in zip(tbf_a, tbf_e)
-    ]
+    good = [mae(e) < mae(a) and e.scores.cdr_o < a.scores.cdr_o for a, e in zip(tbf_a, tbf_e)]
     out["F9"] = (
         all(good),
         ", ".join(
-            f"{n}: {_cm(a.scores.mae)}/{_cm(e.scores.mae)} cm {_r(a.scores.cdr_o)}/{_r(e.scores.cdr_o)}"
+            f"{n}: {_cm(a.scores.mae)}/{_cm(e.scores.mae)} cm "
+            f"{_r(a.scores.cdr_o)}/{_r(e.scores.cdr_o)}"
             for n, a, e in zip(nts, tbf_a, tbf_e)
         )
         + " (all/edges)",
@@ -606,6 +595,35 @@ def measure_findings(
         txt.append(f"{s}: highest {best} {_r(top)}, DM {_r(rows[s]['dm'].scores.cdr_o)}")
     out["F11"] = (bool(ok), "; ".join(txt))
     return out
+
+
+def _one_seed(seed: int) -> tuple[int, dict[str, Finding]]:
+    methods = sm.load_registries().methods
+    runs = {name: sm.simulate(name, seed=seed) for name in SCENARIOS}
+    found = measure_findings(runs, methods)
+    arcs = {name: int(run.meta["arcs"]) for name, run in runs.items()}
+    drop = arcs["room-cylinder"] < arcs["room"]
+    found["arcs"] = (drop, f"{arcs['room']} → {arcs['room-cylinder']}")
+    return seed, found
+
+
+def _seeds_arg() -> list[int]:
+    n = 20
+    if "--seeds" in sys.argv:
+        n = int(sys.argv[sys.argv.index("--seeds") + 1])
+    return list(range(n))
+
+
+def _findings_over_seeds(
+    seeds: list[int], runs: dict[str, sm.Run], methods: sm.MethodRegistry
+) -> dict[int, dict[str, Finding]]:
+    """F1-F11 per seed (two processes); the generated runs' own seed included."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    main_seed = int(runs["room"].meta["seed"])
+    todo = sorted(set(seeds) | {main_seed})
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(_one_seed, todo))
 
 
 if __name__ == "__main__":

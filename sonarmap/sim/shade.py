@@ -82,7 +82,7 @@ def shade_slats(shade: Shade) -> shapely.MultiLineString:
     b = np.asarray(shade.end, dtype=np.float64)
     length = float(np.hypot(*(b - a)))
     u = (b - a) / length
-    n = int(math.floor(length / shade.pitch + 1e-9))
+    n = math.floor(length / shade.pitch + 1e-9)
     centres_along = (np.arange(n) - (n - 1) / 2.0) * shade.pitch + length / 2.0
     centres = a[None, :] + centres_along[:, None] * u[None, :]
     heading = math.atan2(u[1], u[0]) + shade.angle

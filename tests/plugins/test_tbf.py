@@ -316,10 +316,6 @@ def test_tbf_is_installed_through_the_entry_point():
 
 
 # ------------------------------------------------------------------ the paper's finding
-ROOM_DEVIATION = (
-    "measured on the room replica (804 arcs): TBF CDR_O 0.376, ATM-mod 0.349, ATM-org 0.383; "
-    "TBF reaches ATM-mod only at n_t >= 6 (the scenario sets 2, as the paper)"
-)
 
 
 @pytest.mark.slow
@@ -327,7 +323,7 @@ ROOM_DEVIATION = (
     "name",
     [
         "curved-surface",
-        pytest.param("room", marks=pytest.mark.xfail(strict=True, reason=ROOM_DEVIATION)),
+        "room",
         "room-cylinder",
     ],
 )

@@ -225,7 +225,7 @@ def test_transmitter_span_keeps_every_ellipse_across_the_transmitter_beam(readin
 @SETTINGS
 @given(bistatic_readings())
 def test_effective_span_is_the_common_beam_of_the_widened_beams(readings):
-    """Default rule: both beams widened to the echo's effective half beamwidth, a superset of "both"."""
+    """Default rule: both beams widened to the effective half beamwidth; a superset of "both"."""
     from sonarmap.arcs import effective_half_beamwidth
 
     eff = sm.arcs_from_readings(readings)
@@ -253,7 +253,7 @@ def test_effective_span_is_the_common_beam_of_the_widened_beams(readings):
 
 @given(st.floats(0.1, 20.0), st.floats(0.1, 20.0), st.floats(1.0, 12.0))
 def test_effective_half_beamwidth_widens_for_stronger_echoes(p1, p2, rng):
-    """Nominal at least; nearer echoes (stronger) are heard at least as far off axis; exact at the edge."""
+    """Nominal at least; nearer (stronger) echoes are heard at least as far off axis."""
     from sonarmap.arcs import effective_half_beamwidth
 
     a, b = effective_half_beamwidth([p1, p2], HB, rng)

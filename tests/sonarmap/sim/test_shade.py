@@ -75,7 +75,9 @@ def test_scenario_key_adds_the_slats_as_one_surface(tmp_path):
 name = "shade"
 [environment]
 surfaces = ["LINESTRING (0 0, 2 0)"]
-shades = [{start = [0.0, 0.07], end = [2.0, 0.07], slat_width_m = 0.15, pitch_m = 0.14, angle_deg = 45.0}]
+shades = [
+    {start = [0.0, 0.07], end = [2.0, 0.07], slat_width_m = 0.15, pitch_m = 0.14, angle_deg = 45.0},
+]
 [motion]
 kind = "straight"
 start = [0.5, 1.0]

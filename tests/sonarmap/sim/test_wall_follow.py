@@ -12,8 +12,8 @@ import sonarmap
 from sonarmap.sim import load_scenario
 from sonarmap.sim.builtin import builtin_path
 
-ROOM_WALLS = {  # the room's own walls (the lobby beyond the doorway excluded)
-    "bottom": [(0, 0), (5, 0)],
+ROOM_WALLS = {  # the room's own walls (the lobby beyond the doorway excluded; the bottom
+    # is the window glass, which the structured light does not see, behind the shade)
     "right": [(5, 0), (5, 3.6)],
     "ledge": [(5, 3.6), (3.6, 3.6)],
     "notch": [(3.6, 3.6), (3.6, 5)],
@@ -49,6 +49,18 @@ def test_the_perimeter_is_covered(run):
     for name, ends in ROOM_WALLS.items():
         wall = shapely.LineString(ends)
         assert wall.intersection(seen).length / wall.length > 0.8, name
+    # the shade's slat faces are seen along most of the bottom wall (head on, a quarter of the
+    # line lies behind the gaps), and nothing of the glass behind them
+    band = run.truth.intersection(shapely.box(0, 0.005, 5, 0.2))
+    xs = shapely.union_all(
+        [
+            shapely.LineString([(a, 0), (b, 0)])
+            for a, _, b, _ in (g.bounds for g in getattr(band, "geoms", [band]) if not g.is_empty)
+        ]
+    )
+    assert xs.length / 5.0 > 0.6
+    glass = shapely.LineString([(0.05, 0), (4.95, 0)]).buffer(0.004)
+    assert run.truth.intersection(glass).length == 0
 
 
 def test_mapping_sensors_face_the_followed_wall(run):
@@ -66,7 +78,10 @@ def test_mapping_sensors_face_the_followed_wall(run):
 
 
 def test_arc_counts_are_of_the_papers_order(run):
+    """Circular arcs (at most one per firing) are of the order of the paper's total; the
+    elliptical arcs of the effective common beam come on top (docs/simulator.md)."""
     paper = {"room": 738, "room-cylinder": 702}[run.name]
-    assert paper / 2 < run.meta["arcs"] < paper * 2
+    assert paper / 2 < run.meta["arcs_circular"] < paper * 2
+    assert run.meta["arcs"] <= 3 * run.meta["firings"]  # front three: 1 circle + 2 ellipses
     if run.name == "room-cylinder":
         assert run.meta["echoes"]["cylinder"] > 0
