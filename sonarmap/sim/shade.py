@@ -87,9 +87,7 @@ def shade_slats(shade: Shade) -> shapely.MultiLineString:
     centres = a[None, :] + centres_along[:, None] * u[None, :]
     heading = math.atan2(u[1], u[0]) + shade.angle
     half = 0.5 * shade.slat_width * np.array([math.cos(heading), math.sin(heading)])
-    return shapely.MultiLineString(
-        [[tuple(c - half), tuple(c + half)] for c in centres]  # type: ignore[misc]
-    )
+    return shapely.MultiLineString([[tuple(c - half), tuple(c + half)] for c in centres])
 
 
 def open_fraction(slat_width: float, pitch: float, angle: float, incidence: float) -> float:
