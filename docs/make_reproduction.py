@@ -385,7 +385,7 @@ def main() -> int:
     for key, text in FINDINGS.items():
         ok, nums = main_f[key]
         lines.append(f"| {key} | {text} | {nums} | {'yes' if ok else f'**no** — {MISSING[key]}'} |")
-    held = sum(v[0] for v in main_f.values())
+    held = sum(main_f[key][0] for key in FINDINGS)
     lines += [
         "",
         f"{held} of {len(FINDINGS)} hold on this seed.",
@@ -454,6 +454,26 @@ Finding = tuple[bool, str]
 MISSING = {
     "F1": "DM keeps off-surface maxima where VT's extra cells lie nearer (density, design.md §8)",
     "F2": "a cell DM keeps lies on another DOI ray",
+    "F3": "PM's MAE is a quarter to a half of the paper's: its error comes from echoes heard off "
+    "the line of sight, and the replica's side sensors rarely hear a wall off axis (the piston "
+    "pattern's second null at 22.8°, beside the Nomad's 22.5° spacing); VT meanwhile keeps "
+    "off-surface cells of the extra elliptical arcs",
+    "F4": "TBF is the most accurate on the replicas (1.1–1.3 cm, the paper's 2.7–4.3 cm): the "
+    "replicas lack the range errors that move triangulation points (ripples, misaligned "
+    "sensors, timing beyond the 2 mm jitter)",
+    "F5": "TBF has the lowest CDR_O (all replicas, §4.3)",
+    "F6": "MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
+    "F7": "BU and ATM are the three slowest, PM and TBF the two fastest (all replicas, §4.4)",
+    "F8": "VT and DM: MAE and CDR_F fall as the threshold rises 1–10 (room, Table 2)",
+    "F9": "TBF edge-only: lower MAE and lower CDR_O than all points, n_t = 2–8 (room, Tables 5–6)",
+    "F10": "ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
+    "F11": "DM or VT has the highest CDR_O (rooms, §4.2)",
+}
+Finding = tuple[bool, str]
+# where a finding fails, the mechanism the replicas lack (or the measured cause)
+MISSING = {
+    "F1": "DM keeps off-surface maxima where VT's extra cells lie nearer (density, design.md §8)",
+    "F2": "a cell DM keeps lies on another DOI ray",
     "F3": "PM's error comes from off-axis echoes, which the piston pattern (second null at "
     "22.8°, beside the Nomad's 22.5° spacing) rarely lets the side sensors hear",
     "F4": "on the curved surface TBF's points are as accurate as ATM-mod's: the replica's "
@@ -466,7 +486,8 @@ MISSING = {
     "F8": "with few cells left per ray at high thresholds DM's maximum moves between surfaces",
     "F9": "the replica's edge points are not more accurate than its wall points",
     "F10": "the replica's arcs have fewer intersections per arc, so ATM-org keeps fewer rays",
-    "F11": "BU marks cells on rays the voting methods leave below threshold",
+    "F11": "BU or MP covers rays that VT and DM at the paper's thresholds leave below threshold "
+    "(the replicas' arc density is not the paper's, design.md §8)",
 }
 
 
