@@ -231,9 +231,9 @@ def test_dm_registers_through_its_hook(gm):
 #: reach: DM keeps a cell in every column where the surface was heard, and those beyond the
 #: reference's ends are charged their distance to it.
 SPAN_DEVIATION = (
-    "measured on curved-surface, MAE to run.truth: threshold 3 DM 5.37 / VT 5.03 cm, 4 DM 4.15 "
-    "/ VT 3.63 cm; within the reference's x-span DM 0.83 / VT 2.08 cm (threshold 4), beyond it "
-    "(31 DM, 83 VT cells) 26.3 / 21.2 cm; to the environment DM <= VT at 1-4"
+    "measured on curved-surface (effective common beam, shade-free), MAE to run.truth: VT/DM "
+    "7.42/6.65, 6.14/6.17, 5.01/5.55, 3.83/4.28 cm at thresholds 1-4 (DM charged for cells "
+    "beyond the reference's ends); to the environment DM 2.02 / VT 2.98 cm at threshold 4"
 )
 
 
