@@ -231,7 +231,7 @@ def test_dm_registers_through_its_hook(gm):
 #: reach: DM keeps a cell in every column where the surface was heard, and those beyond the
 #: reference's ends are charged their distance to it.
 SPAN_DEVIATION = (
-    "measured on curved-surface (effective common beam, shade-free), MAE to run.truth: VT/DM "
+    "measured on curved-surface (effective common beam), MAE to run.truth: VT/DM "
     "7.42/6.65, 6.14/6.17, 5.01/5.55, 3.83/4.28 cm at thresholds 1-4 (DM charged for cells "
     "beyond the reference's ends); to the environment DM 2.02 / VT 2.98 cm at threshold 4"
 )
