@@ -104,6 +104,12 @@ class RCDConfig:
         Smallest cylinder radius, in metres.
     range_sigma : float, default 0.005
         Smallest range noise assumed for the covariances, in metres.
+    bistatic : bool, default False
+        Also form RCDs of elliptical (cross-echo) readings. Leonard and
+        Durrant-Whyte's RCDs are a single transducer's own echoes; an RCD places
+        its reflector at ``path / 2`` along the transmitter's heading, which is
+        exact only for monostatic readings, so cross echoes (many once the
+        effective common beam keeps them) would add biased duplicates.
     """
 
     depth_tol: float = 0.01
@@ -117,6 +123,7 @@ class RCDConfig:
     corner_width: float = math.radians(8.0)
     min_radius: float = 0.04
     range_sigma: float = 0.005
+    bistatic: bool = False
 
     def __post_init__(self) -> None:
         for name in ("depth_tol", "group_radius", "pose_spacing", "range_sigma"):
@@ -207,6 +214,10 @@ class RCD:
         self, arcs: ArcSet, config: RCDConfig, /, *, context: ExtractorContext
     ) -> FeatureSet:
         """Features of ``arcs`` from their RCDs."""
+        index = np.arange(len(arcs))  # of the arcs given, for the support
+        if not config.bistatic:
+            index = np.flatnonzero(arcs.kind == int(sm.ArcKind.CIRCLE))
+            arcs = arcs.take(index)
         rcds = regions_of_constant_depth(arcs, config)
         segs, pts, circ = [], [], []
         for g in _groups(rcds, config.group_radius):
@@ -255,7 +266,7 @@ class RCD:
             wide = float(rcds.width[g].max()) >= config.corner_width
             pts.append((pfit, support, POINT_SUBTYPES.index("corner" if wide else "edge")))
         source = arcs.source
-        support_of = (lambda idx: source[idx]) if np.all(source >= 0) else (lambda idx: idx)
+        support_of = (lambda idx: source[idx]) if np.all(source >= 0) else (lambda idx: index[idx])
         segments = (
             Segments(
                 a=[s[0] for s in segs],
