@@ -129,6 +129,14 @@ def _image_output(path: str | None, *, inputs: Sequence[str] = ()) -> None:
     check_distinct([i for i in inputs if os.path.exists(i)], [path])
 
 
+def _names_type(text: str) -> list[str]:
+    """An argparse type: a comma-separated list of names (``dm,pm``), none empty."""
+    names = [t.strip() for t in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected NAME[,NAME...], got {text[:60]!r}")
+    return names
+
+
 def _check_methods(reg: Registries, names: Sequence[str]) -> None:
     """Every name is an installed method (an unknown one is a usage error)."""
     for name in names:
@@ -389,6 +397,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+COMPARE_EPILOG = """\
+examples:
+  sonarmap compare room --methods dm,pm       methods are one comma-separated argument
+  sonarmap compare --methods dm room          ... so the scenario may come after it
+  sonarmap compare curved-surface --json --figure curved.pdf
+"""
+
+
 def _short(overrides: Any) -> str:
     return " ".join(
         f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in overrides.items()
@@ -401,6 +417,8 @@ def _add_compare(sub: Any) -> None:
         help="run every method on one run and score it (the paper's tables)",
         description="Run every installed method (or --methods) on a run and print MAE, CDR and "
         "CPU time as in the paper's Tables 1, 7 and 8.",
+        epilog=COMPARE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "scenario",
@@ -408,7 +426,12 @@ def _add_compare(sub: Any) -> None:
         default="room",
         help="built-in scenario name, scenario TOML file or run file (default: room)",
     )
-    p.add_argument("--methods", nargs="+", metavar="NAME", help="methods to run (default: all)")
+    p.add_argument(
+        "--methods",
+        type=_names_type,
+        metavar="NAME[,NAME...]",
+        help="methods to run, separated by commas: --methods dm,pm (default: all installed)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")

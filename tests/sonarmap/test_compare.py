@@ -141,7 +141,7 @@ def test_compare_on_recorded_readings_gives_maps_and_times_without_scores(tmp_pa
     assert main(["simulate", "curved-surface", "-o", str(run)]) == 0
     assert main(["convert", str(run), str(csv)]) == 0  # readings only: no truth travels
     capsys.readouterr()
-    assert main(["compare", str(csv), "--methods", "pm", "dm", "--json", "--repeats", "1"]) == 0
+    assert main(["compare", str(csv), "--methods", "pm,dm", "--json", "--repeats", "1"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["method"] for r in rows] == ["pm", "dm"]
     for r in rows:
