@@ -97,9 +97,11 @@ __all__ = [
     "points_to_grid",
     "pose_rays",
     "ray_cells",
+    "read",
     "simulate",
     "vote_grid",
     "wrap_angle",
+    "write",
 ]
 
 if TYPE_CHECKING:
@@ -110,6 +112,7 @@ if TYPE_CHECKING:
         candidate_pairs,
         intersection_graph,
     )
+    from sonarmap.io import read, write
     from sonarmap.sim import Scenario, load_scenario, simulate
 
 #: Public names whose module is imported on first use (the simulator).
@@ -127,6 +130,9 @@ _LAZY.update(
         "sonarmap.graph",
     )
 )
+
+#: ... and reading and writing files (:mod:`sonarmap.io`, which finds the format plugins).
+_LAZY.update(dict.fromkeys(["read", "write"], "sonarmap.io"))
 
 
 def __getattr__(name: str) -> Any:

@@ -445,13 +445,23 @@ def _add_compare(sub: Any) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from sonarmap.compare import balanced, check_sweep_values, parse_range, sweep
 
+    from sonarmap.methods import configure, parameter_name, parse_assignments
+
     reg = _registries()
     method = reg.methods[args.method]
     key, values = parse_range(args.param)
+    overrides = parse_assignments(args.set)
+    configure(method, overrides)  # a bad --set is a usage error, before any work
+    swept = parameter_name(method, key)
+    if any(parameter_name(method, k) == swept for k in overrides):
+        raise UsageError(f"--set {swept}: the parameter --param sweeps cannot also be fixed")
     check_sweep_values(method, key, values)
     _image_output(args.figure, inputs=[args.scenario])
     run = _load_run(args.scenario, seed=args.seed)
-    results = sweep(run, method, key, values, repeats=args.repeats, progress=_progress("sweep"))
+    base = {**run.methods.get(method.name, {}), **overrides}
+    results = sweep(
+        run, method, key, values, base=base, repeats=args.repeats, progress=_progress("sweep")
+    )
     if args.figure:  # the whole curve, also when only the balanced value is reported
         from sonarmap.plot import save_sweep_figure
 
@@ -463,6 +473,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             cdr_o=[r.scores.cdr_o for r in results],
             title=f"{method.name} on {run.name}",
         )
+        print(f"wrote {args.figure}", file=sys.stderr)
     shown = [balanced(results)] if args.select == "balanced" else results
     _write_json_or_table(args, shown, key=key)
     return 0
@@ -478,6 +489,12 @@ def _add_sweep(sub: Any) -> None:
     p.add_argument("scenario", help="built-in scenario name, scenario TOML file or run file")
     p.add_argument("--method", required=True, help="method name")
     p.add_argument("--param", required=True, metavar="KEY=LO:HI[:STEP]", help="parameter range")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="fix another parameter of the method (repeatable), e.g. --set fraction=0.6",
+    )
     p.add_argument("--select", choices=["balanced"], help="report only the chosen value")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="plot MAE and CDR_O against the parameter")

@@ -116,3 +116,65 @@ def test_readme_tour_conversion_runs_in_the_core_install(tmp_path: Path) -> None
     assert "sonarmap[ros]" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "room.db3").exists()
+
+
+# ----------------------------------------------------------------- item 11
+def test_top_level_read_and_write_are_lazy(tmp_path: Path) -> None:
+    code = (
+        "import sys, sonarmap\n"
+        "assert 'sonarmap.io' not in sys.modules, 'imported eagerly'\n"
+        "run = sonarmap.simulate('corner-90')\n"
+        f"sonarmap.write(run.readings, {str(tmp_path / 'r.csv')!r})\n"
+        f"back = sonarmap.read({str(tmp_path / 'r.csv')!r})\n"
+        "assert len(back) == len(run.readings), (len(back), len(run.readings))\n"
+        "assert sonarmap.read is sonarmap.io.read and 'read' in sonarmap.__all__\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
+
+
+def test_sweep_set_fixes_another_parameter() -> None:
+    out = sonarmap(
+        "sweep", "corner-90", "--method", "dm", "--param", "threshold=1:2", "--set", "angle_deg=60",
+        "--json",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout)
+    assert len(rows) == 2
+    for row in rows:
+        angle = row["params"].get("angle_deg", row["params"].get("angle"))
+        assert angle is not None
+        assert abs(angle - 60) < 1e-9 or abs(angle - 1.0471975511965976) < 1e-12
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--set", "nope=1"], "nope"),
+        (["--set", "threshold=2"], "cannot also be fixed"),
+        (["--set", "angle_deg"], "expected key=value"),
+    ],
+)
+def test_sweep_bad_set_is_a_usage_error(extra: list[str], needle: str) -> None:
+    out = sonarmap("sweep", "corner-90", "--method", "dm", "--param", "threshold=1:2", *extra)
+    assert out.returncode == 2
+    assert needle in out.stderr
+    assert out.stdout == ""
+
+
+def test_sweep_and_plot_figures_say_where_they_wrote(tmp_path: Path) -> None:
+    fig = tmp_path / "sweep.png"
+    out = sonarmap(
+        "sweep", "corner-90", "--method", "vt", "--param", "threshold=1:2", "--figure", str(fig)
+    )
+    assert out.returncode == 0, out.stderr
+    assert f"wrote {fig}" in out.stderr
+    assert fig.stat().st_size > 0
+    run = tmp_path / "c.run.npz"
+    assert sonarmap("simulate", "corner-90", "-o", str(run)).returncode == 0
+    png = tmp_path / "c.png"
+    out = sonarmap("plot", str(run), "-o", str(png))
+    assert out.returncode == 0, out.stderr
+    assert f"wrote {png}" in out.stderr
