@@ -1,6 +1,6 @@
 """sonarmap: 2-D maps from ultrasonic arc maps.
 
-The pipeline (design.md section 3)::
+The pipeline (docs/explanation/architecture.md)::
 
     Readings --arcs_from_readings--> ArcSet
         --vote_grid / intersection_graph--> method --> Map --evaluate--> Scores

@@ -61,7 +61,7 @@ class Result:
     map: Map = field(repr=False)
 
     def to_json(self) -> dict[str, Any]:
-        """The row of the JSON contract (design.md section 6.2)."""
+        """The row of the JSON contract (docs/reference.md, "Command line")."""
         return json_row(self.map, self.scores, self.cpu_s)
 
 
@@ -331,5 +331,5 @@ def format_table(results: Sequence[Result], *, key: str | None = None) -> str:
 
 
 def results_to_json(results: Sequence[Result]) -> list[dict[str, Any]]:
-    """The ``--json`` list of design.md section 6.2."""
+    """The ``--json`` list (the keys in docs/reference.md, "Command line")."""
     return [r.to_json() for r in results]

@@ -1,6 +1,6 @@
 """Directions of interest (DOI): rays along which DM keeps one cell and CDR is scored.
 
-A DOI is a ray: an origin and a direction (design.md section 4). A
+A DOI is a ray: an origin and a direction (docs/glossary.md). A
 :class:`Rays` set is what a run carries, what DM consumes and what CDR scores;
 its cells are :func:`sonarmap.grid.ray_cells`. The builders:
 
@@ -477,7 +477,7 @@ def make_rays(
     angles: ArrayLike | None = None,
     reach: float | None = None,
 ) -> Rays:
-    """Build the DOI rays of one kind (design.md section 4).
+    """Build the DOI rays of one kind (docs/glossary.md).
 
     Parameters
     ----------

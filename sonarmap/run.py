@@ -31,7 +31,7 @@ class Run:
     doi : Rays
         Directions of interest for DM and CDR.
     truth : shapely geometry, optional
-        The reference profile (what the paper's structured-light system saw, design.md 4).
+        The reference profile (what the paper's structured-light system saw, docs/glossary.md).
     environment : shapely geometry, optional
         The whole environment (all surfaces, cylinder outlines).
     methods : mapping

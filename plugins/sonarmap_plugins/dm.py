@@ -4,7 +4,7 @@ The vote grid is thresholded exactly as in VT; then along every direction of
 interest (DOI) ray only the cell with the largest count is kept. Ties go to
 the median tied cell by position along the ray; for an even number of ties one
 of the two middle cells is chosen at random (seeded with ``context.seed``). The
-map is the union of the kept cells over all rays (design.md section 4), hence a
+map is the union of the kept cells over all rays (docs/glossary.md), hence a
 subset of the VT map at the same threshold, with the same CDR (paper 4.3).
 
 DOI sources (``DMConfig.doi``): ``auto`` uses the run's rays

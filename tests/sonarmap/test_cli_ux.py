@@ -178,3 +178,26 @@ def test_sweep_and_plot_figures_say_where_they_wrote(tmp_path: Path) -> None:
     out = sonarmap("plot", str(run), "-o", str(png))
     assert out.returncode == 0, out.stderr
     assert f"wrote {png}" in out.stderr
+
+
+# ----------------------------------------------------------------- item 12: no design.md
+#: Files another branch owns (left for its owner; listed in the issue 18 closing note).
+NOT_OURS = {
+    "sonarmap/metrics.py",
+    "sonarmap/sim/simulation.py",
+    "sonarmap/sim/scenario.py",
+    "sonarmap/sim/motion.py",
+}
+
+
+def test_shipped_text_points_to_docs_not_design_md() -> None:
+    shipped = [*ROOT.glob("sonarmap/**/*.py"), *ROOT.glob("plugins/**/*.py")]
+    shipped += [*ROOT.glob("formats/**/*.py"), *ROOT.glob("docs/**/*.md"), ROOT / "README.md"]
+    bad = [
+        str(p.relative_to(ROOT))
+        for p in shipped
+        if "design.md" in p.read_text(encoding="utf-8")
+        and str(p.relative_to(ROOT)) not in NOT_OURS
+    ]
+    assert bad == []
+    assert (ROOT / "docs" / "glossary.md").is_file()
