@@ -30,6 +30,8 @@ examples:
   sonarmap evaluate dm.map.npz --run room.run.npz
   sonarmap convert room.run.npz readings.csv
   sonarmap methods --json
+
+what the numbers mean: 'sonarmap compare --explain' and docs/glossary.md
 """
 
 
@@ -366,6 +368,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from sonarmap.arcs import arcs_from_readings
     from sonarmap.compare import compare, default_order
 
+    if args.explain:
+        from sonarmap.compare import GLOSSARY
+
+        print(GLOSSARY)
+        return 0
     reg = _registries()
     _check_methods(reg, args.methods or [])
     _image_output(args.figure, inputs=[args.scenario])
@@ -388,6 +395,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     _write_json_or_table(args, results)
+    if not args.json:
+        _print_explained(run, results)
     if args.figure:
         from sonarmap.plot import save_compare_figure
 
@@ -397,11 +406,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_explained(run: Any, results: Any, **balanced: Any) -> None:
+    """Under a table on stdout: the run's one-line description, the legend and the notes."""
+    from sonarmap.compare import format_legend, format_notes
+
+    description = run.meta.get("description") if isinstance(run.meta, dict) else None
+    print(f"\n{run.name}: {description}" if description else f"\n{run.name}")
+    print(format_legend())
+    for line in format_notes(results, has_truth=run.truth is not None, **balanced):
+        print(line)
+
+
 COMPARE_EPILOG = """\
 examples:
   sonarmap compare room --methods dm,pm       methods are one comma-separated argument
   sonarmap compare --methods dm room          ... so the scenario may come after it
   sonarmap compare curved-surface --json --figure curved.pdf
+  sonarmap compare --explain                  what each column means (docs/glossary.md)
 """
 
 
@@ -433,6 +454,11 @@ def _add_compare(sub: Any) -> None:
         help="methods to run, separated by commas: --methods dm,pm (default: all installed)",
     )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument(
+        "--explain",
+        action="store_true",
+        help="print what each column means (a glossary; docs/glossary.md) and exit",
+    )
     p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument(
@@ -444,7 +470,6 @@ def _add_compare(sub: Any) -> None:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from sonarmap.compare import balanced, check_sweep_values, parse_range, sweep
-
     from sonarmap.methods import configure, parameter_name, parse_assignments
 
     reg = _registries()
@@ -476,6 +501,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"wrote {args.figure}", file=sys.stderr)
     shown = [balanced(results)] if args.select == "balanced" else results
     _write_json_or_table(args, shown, key=key)
+    if not args.json:
+        chosen = {"selected": shown[0], "key": key, "among": results} if args.select else {}
+        _print_explained(run, shown, **chosen)
     return 0
 
 

@@ -16,17 +16,29 @@ from typing import Any
 from sonarmap.arcs import ArcSet, arcs_from_readings
 from sonarmap.errors import SonarmapError
 from sonarmap.maps import Map
-from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure, parameter_name
+from sonarmap.methods import (
+    ConfigError,
+    MapMethod,
+    MethodContext,
+    configure,
+    parameter_name,
+    parameter_units,
+    params_in_units,
+)
 from sonarmap.metrics import Reference, Scores, evaluate, reference_of, time_build
 from sonarmap.registry import MethodRegistry
 from sonarmap.run import Run
 
 __all__ = [
+    "GLOSSARY",
+    "LEGEND",
     "Result",
     "balanced",
     "check_sweep_values",
     "compare",
     "default_order",
+    "format_legend",
+    "format_notes",
     "format_table",
     "json_row",
     "parse_range",
@@ -44,13 +56,16 @@ class Result:
     method : str
         Method name.
     params : dict
-        The method's full parameters (JSON-compatible).
+        The method's full parameters (JSON-compatible), in the config's units (radians, metres).
     overrides : dict
         The parameters that differ from the method's defaults, as given.
     scores : Scores
     cpu_s : float
         Median process time of ``build``, in seconds.
     map : Map
+    units : dict
+        The declared unit of each parameter that has one
+        (:func:`sonarmap.methods.parameter_units`).
     """
 
     method: str
@@ -59,16 +74,26 @@ class Result:
     scores: Scores
     cpu_s: float
     map: Map = field(repr=False)
+    units: Mapping[str, str] = field(default_factory=dict)
+
+    def shown_params(self) -> dict[str, Any]:
+        """Every parameter in force, keyed with its unit suffix (``min_angle_deg`` in degrees)."""
+        return params_in_units(self.params, self.units)
 
     def to_json(self) -> dict[str, Any]:
         """The row of the JSON contract (docs/reference.md, "Command line")."""
-        return json_row(self.map, self.scores, self.cpu_s)
+        return json_row(self.map, self.scores, self.cpu_s, units=self.units)
 
 
-def json_row(map_: Map, scores: Scores, cpu_s: float | None) -> dict[str, Any]:
+def json_row(
+    map_: Map, scores: Scores, cpu_s: float | None, *, units: Mapping[str, str] | None = None
+) -> dict[str, Any]:
     """One row of the ``--json`` contract of ``compare``, ``sweep`` and ``evaluate``.
 
-    Undefined values (NaN, or no CPU time measured) are ``None``.
+    Undefined values (NaN, or no CPU time measured) are ``None``. ``params`` are
+    the parameters in force; with ``units`` (the method's
+    :func:`~sonarmap.methods.parameter_units`) their keys carry the unit suffix
+    and angles are in degrees (``min_angle_deg``), like the other keys.
     """
 
     def num(v: float | None) -> float | None:
@@ -76,7 +101,7 @@ def json_row(map_: Map, scores: Scores, cpu_s: float | None) -> dict[str, Any]:
 
     return {
         "method": map_.method,
-        "params": dict(map_.provenance.params),
+        "params": params_in_units(map_.provenance.params, units or {}),
         "mae_m": num(scores.mae),
         "cdr_o": num(scores.cdr_o),
         "cdr_f": num(scores.cdr_f),
@@ -179,6 +204,7 @@ def _score(
         scores=scores,
         cpu_s=cpu,
         map=built,
+        units=parameter_units(method),
     )
 
 
@@ -284,10 +310,26 @@ def balanced(results: Sequence[Result]) -> Result:
 
 
 def _label(result: Result, key: str | None = None) -> str:
-    shown = {key: result.overrides[key]} if key else dict(result.overrides)
-    if not shown:
-        return ""
+    """The table's parameters: the swept one, else the method's first (main) parameter and
+    every one the run or the user set, as in force and in the table's units."""
+    fields = list(result.params)
+    if key is not None:
+        names = [n for n in fields if n == key or n == _field_name(result, key)]
+    else:
+        given = {_field_name(result, k) for k in result.overrides}
+        names = [n for k, n in enumerate(fields) if k == 0 or n in given]
+    shown = params_in_units({n: result.params[n] for n in names}, result.units)
     return ", ".join(f"{k}={_fmt_value(v)}" for k, v in shown.items())
+
+
+def _field_name(result: Result, key: str) -> str:
+    """The field a (possibly unit-suffixed) parameter key names."""
+    if key in result.params:
+        return key
+    for suffix in ("_deg", "_m2", "_m", "_cm"):
+        if key.endswith(suffix) and key[: -len(suffix)] in result.params:
+            return key[: -len(suffix)]
+    return key
 
 
 def _fmt_value(v: Any) -> str:
@@ -333,3 +375,103 @@ def format_table(results: Sequence[Result], *, key: str | None = None) -> str:
 def results_to_json(results: Sequence[Result]) -> list[dict[str, Any]]:
     """The ``--json`` list (the keys in docs/reference.md, "Command line")."""
     return [r.to_json() for r in results]
+
+
+#: The legend printed under a table: each column, its unit and which way is better.
+LEGEND = """\
+MAE (cm)     mean distance from the map's points to the reference profile; lower is better
+CDR_F        fraction of full directions of interest (DOIs) the map detects; higher is better
+CDR_E        fraction of empty DOIs the map leaves empty; higher is better
+CDR_O        fraction of all DOIs the map gets right (paper eqs. 9-11); higher is better
+t_CPU (s)    median CPU seconds of one build of the map; lower is better
+points       occupied cells (grid methods) or points (vector methods) in the map
+parameters   the main parameter and those the scenario or --set chose, as in force
+             (angles in degrees, lengths in metres; all of them in --json)"""
+
+#: Below this many rays in a class, its CDR moves in large steps and is noted as uninformative.
+FEW_RAYS = 20
+
+
+def format_legend() -> str:
+    """The legend of :func:`format_table`'s columns (meaning, unit, better direction)."""
+    return LEGEND
+
+
+def format_notes(
+    results: Sequence[Result],
+    *,
+    has_truth: bool = True,
+    selected: Result | None = None,
+    key: str | None = None,
+    among: Sequence[Result] = (),
+) -> list[str]:
+    """One-line notes on scores that are undefined or say little, for under the table.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        The rows of the table.
+    has_truth : bool
+        False for a run without a reference profile (recorded data): no scores.
+    selected, key, among : optional
+        For ``sweep --select balanced``: the chosen result, the swept parameter
+        and every result it was chosen from.
+    """
+    notes: list[str] = []
+    if not has_truth:
+        notes.append(
+            "no scores ('-'): the run has no reference profile (recorded data), "
+            "so only the maps, their points and CPU times are reported"
+        )
+    if has_truth and results:
+        s = results[0].scores
+        for label, n in (("CDR_F", s.n_full), ("CDR_E", s.n_empty)):
+            which = "full" if label == "CDR_F" else "empty"
+            if n == 0:
+                notes.append(f"{label} is undefined ('-'): the run has no {which} DOIs")
+            elif n < FEW_RAYS:
+                notes.append(
+                    f"{label} rests on only {n} {which} DOI{'s' if n != 1 else ''} of "
+                    f"{s.n_full + s.n_empty}: it moves in steps of {1 / n:.2f} and says little here"
+                )
+    for r in results:
+        if r.scores.n_points == 0:
+            why = "its MAE is undefined and CDR_F is 0" if has_truth else "nothing to draw"
+            notes.append(f"{r.method} returned 0 points on these arcs: {why}")
+    if selected is not None and key is not None and among:
+        f, e, o = selected.scores.cdr_f, selected.scores.cdr_e, selected.scores.cdr_o
+        if math.isfinite(f) and math.isfinite(e):
+            best = max(among, key=lambda r: r.scores.cdr_o if math.isfinite(r.scores.cdr_o) else -1)
+            line = (
+                f"balanced: {_label(selected, key)} has CDR_F {f:.3f} and CDR_E {e:.3f}, the "
+                f"closest of {len(among)} values (the paper's rule, section 4.2), CDR_O {o:.3f}"
+            )
+            if best is not selected and best.scores.cdr_o > o:
+                line += f"; the highest CDR_O is {best.scores.cdr_o:.3f} at {_label(best, key)}"
+            notes.append(line)
+        else:
+            notes.append("balanced: CDR_F or CDR_E is undefined on this run; the first value won")
+    return [f"note: {n}" for n in notes]
+
+
+#: What ``compare --explain`` prints (the full text: docs/glossary.md).
+GLOSSARY = """\
+What sonarmap compare reports (Barshan 2007, section 3.8; in full: docs/glossary.md)
+
+reference profile  what the paper's structured-light system saw (a scenario's [truth]);
+                   recorded data has none, so it gets maps and CPU times but no scores
+DOI                direction of interest: a ray from a sensor position; full when the
+                   reference crosses it inside the grid, empty otherwise
+MAE                mean over the map's points of the distance to the nearest point of the
+                   reference profile; table in cm, JSON mae_m in metres; lower is better;
+                   undefined for a map with no points
+CDR_F              correctly detected full DOIs / full DOIs (eq. 9): completeness, 0..1, higher
+CDR_E              correctly detected empty DOIs / empty DOIs (eq. 10): no false detections,
+                   0..1, higher; says little when a run has few empty DOIs
+CDR_O              correctly detected DOIs / all DOIs (eq. 11), 0..1, higher
+CPU time           t_CPU (s), JSON cpu_s: median process time (CPU seconds, not wall time)
+                   of the method's build over --repeats builds; lower is better
+points             occupied cells or points of the map (JSON n_points)
+balanced value     sweep --select balanced: the parameter value whose CDR_F and CDR_E are
+                   closest (the paper's rule, section 4.2), not the highest CDR_O
+parameters         the values in force; JSON keys carry their unit (min_angle_deg, r_eps_m)"""

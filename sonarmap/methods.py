@@ -33,6 +33,8 @@ __all__ = [
     "check_ranges",
     "configure",
     "parameter_name",
+    "parameter_units",
+    "params_in_units",
     "parse_assignments",
     "ranged",
 ]
@@ -81,12 +83,16 @@ def ranged(
     hi: float = math.inf,
     lo_open: bool = False,
     hi_open: bool = False,
+    unit: str | None = None,
 ) -> Any:
     """A config field whose numeric values must lie in a :class:`Range`.
 
     Use it as the default of a method config's dataclass field; non-numeric
     values (``None``, ``"auto"``) are left to the field's type.
-    :func:`configure` and :func:`check_ranges` enforce it.
+    :func:`configure` and :func:`check_ranges` enforce it. ``unit`` (one of
+    :data:`PARAMETER_UNITS`: ``"rad"``, ``"m"``, ``"m2"``) is the unit of the
+    field's value; tables and JSON show the field with its unit suffix
+    (:func:`params_in_units`: radians as ``NAME_deg`` in degrees).
 
     Examples
     --------
@@ -100,7 +106,56 @@ def ranged(
     sonarmap.methods.ConfigError: vt: threshold must be in [1, inf), got 0
     """
     bounds = Range(float(lo), float(hi), lo_open, hi_open)
-    return dataclasses.field(default=default, metadata={"range": bounds})
+    if unit is not None and unit not in PARAMETER_UNITS:
+        raise ValueError(f"unit {unit!r} is not one of {', '.join(PARAMETER_UNITS)}")
+    metadata: dict[str, Any] = {"range": bounds}
+    if unit is not None:
+        metadata["unit"] = unit
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+#: The units a method parameter may declare (:func:`ranged`), and how each is shown:
+#: the key suffix and the factor from the field's value to the shown value.
+PARAMETER_UNITS: dict[str, tuple[str, float]] = {
+    "rad": ("_deg", 180.0 / math.pi),
+    "m": ("_m", 1.0),
+    "m2": ("_m2", 1.0),
+}
+
+
+def parameter_units(method: MapMethod) -> dict[str, str]:
+    """The declared unit of each of ``method``'s parameters that has one (``{"min_angle": "rad"}``).
+
+    Units are declared with ``ranged(..., unit=...)``; a field without one is a
+    count, a fraction, a flag or a name.
+    """
+    fields = dataclasses.fields(method.default_config())
+    return {f.name: f.metadata["unit"] for f in fields if "unit" in f.metadata}
+
+
+def params_in_units(params: Mapping[str, Any], units: Mapping[str, str]) -> dict[str, Any]:
+    """``params`` with unit-suffixed keys and values in the shown unit (radians as degrees).
+
+    Non-numeric values (``None``, ``"auto"``) keep their value under the suffixed key;
+    a key already carrying its suffix, or with no declared unit, is left as it is.
+
+    Examples
+    --------
+    >>> params_in_units({"min_angle": 0.2268928027592628, "threshold": 4}, {"min_angle": "rad"})
+    {'min_angle_deg': 13.0, 'threshold': 4}
+    """
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        unit = units.get(key)
+        if unit is None:
+            out[key] = value
+            continue
+        suffix, factor = PARAMETER_UNITS[unit]
+        numeric = isinstance(value, int | float) and not isinstance(value, bool)
+        if numeric and math.isfinite(value):
+            value = round(float(value) * factor, 9) if factor != 1.0 else value
+        out[key + suffix] = value
+    return out
 
 
 def check_ranges(config: Any, method: str) -> None:
@@ -223,6 +278,7 @@ def _coerce(name: str, value: Any, annotation: Any, method: str) -> Any:
 #: Unit suffixes a parameter key may carry that its config field lacks, and their conversion.
 _UNIT_SUFFIXES: tuple[tuple[str, Callable[[float], float] | None], ...] = (
     ("_deg", math.radians),
+    ("_m2", None),
     ("_m", None),
     ("_cm", lambda v: v / 100),
 )

@@ -60,7 +60,9 @@ class ATMConfig:
         median of the run's intersection angles, the paper's proposal (section 4.3).
     """
 
-    min_angle: float | Literal["auto"] = ranged(math.radians(13.0), lo=0.0, hi=math.pi / 2)
+    min_angle: float | Literal["auto"] = ranged(
+        math.radians(13.0), lo=0.0, hi=math.pi / 2, unit="rad"
+    )
 
     def __post_init__(self) -> None:
         a = self.min_angle

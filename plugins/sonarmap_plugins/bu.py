@@ -96,8 +96,8 @@ class BUConfig:
     """
 
     threshold: float = ranged(0.999, lo=0.0, hi=1.0)
-    r_eps: float = ranged(0.02, lo=0.0, hi=10.0, lo_open=True)
-    r_min: float | None = ranged(None, lo=0.0, hi=10.0)
+    r_eps: float = ranged(0.02, lo=0.0, hi=10.0, lo_open=True, unit="m")
+    r_min: float | None = ranged(None, lo=0.0, hi=10.0, unit="m")
     bistatic: Literal["ellipse", "skip"] = "ellipse"
     bistatic_sector: Literal["common", "transmitter"] = "common"
 

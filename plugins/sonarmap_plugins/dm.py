@@ -67,9 +67,9 @@ class DMConfig:
 
     threshold: int = ranged(4, lo=1)
     doi: DoiKind = "auto"
-    angle: float = ranged(math.pi / 2, lo=-2 * math.pi, hi=2 * math.pi)
+    angle: float = ranged(math.pi / 2, lo=-2 * math.pi, hi=2 * math.pi, unit="rad")
     tie: Literal["median"] = "median"
-    reach: float | None = None
+    reach: float | None = ranged(None, lo=0.0, unit="m")
 
     def __post_init__(self) -> None:
         if isinstance(self.threshold, bool) or not isinstance(self.threshold, numbers.Integral):

@@ -104,19 +104,19 @@ class TBFConfig:
     min_triangulations: int = ranged(2, lo=1, hi=10_000)
     columns: int = ranged(20, lo=1, hi=10_000)
     edges_only: bool = False
-    max_deviation: float = ranged(0.06, lo=0.0, hi=100.0, lo_open=True)
+    max_deviation: float = ranged(0.06, lo=0.0, hi=100.0, lo_open=True, unit="m")
     deviation: Literal["diameter", "mean"] = "diameter"
-    range_sigma: float = ranged(0.002, lo=0.0, hi=10.0, lo_open=True)
-    min_baseline: float = ranged(0.10, lo=0.0, hi=100.0)
-    max_baseline: float = ranged(0.60, lo=0.0, hi=100.0)
-    min_angle: float = ranged(math.radians(5.0), lo=0.0, hi=math.pi / 2)
-    max_sigma: float = ranged(0.02, lo=0.0, hi=100.0, lo_open=True)
-    beam_margin: float = ranged(0.0, lo=0.0, hi=math.pi / 2)
-    max_range_margin: float = ranged(0.05, lo=0.0, hi=100.0)
+    range_sigma: float = ranged(0.002, lo=0.0, hi=10.0, lo_open=True, unit="m")
+    min_baseline: float = ranged(0.10, lo=0.0, hi=100.0, unit="m")
+    max_baseline: float = ranged(0.60, lo=0.0, hi=100.0, unit="m")
+    min_angle: float = ranged(math.radians(5.0), lo=0.0, hi=math.pi / 2, unit="rad")
+    max_sigma: float = ranged(0.02, lo=0.0, hi=100.0, lo_open=True, unit="m")
+    beam_margin: float = ranged(0.0, lo=0.0, hi=math.pi / 2, unit="rad")
+    max_range_margin: float = ranged(0.05, lo=0.0, hi=100.0, unit="m")
     track: bool = False
     track_gate: float = ranged(9.210340371976184, lo=0.0, hi=1e6, lo_open=True)
     track_confirm: int = ranged(3, lo=1, hi=10_000)
-    track_process_noise: float = ranged(0.0, lo=0.0, hi=1e6)
+    track_process_noise: float = ranged(0.0, lo=0.0, hi=1e6, unit="m2")
 
     def __post_init__(self) -> None:
         check_ranges(self, "tbf")  # each field's own range, declared above

@@ -196,8 +196,76 @@ def test_shipped_text_points_to_docs_not_design_md() -> None:
     bad = [
         str(p.relative_to(ROOT))
         for p in shipped
-        if "design.md" in p.read_text(encoding="utf-8")
-        and str(p.relative_to(ROOT)) not in NOT_OURS
+        if "design.md" in p.read_text(encoding="utf-8") and str(p.relative_to(ROOT)) not in NOT_OURS
     ]
     assert bad == []
     assert (ROOT / "docs" / "glossary.md").is_file()
+
+
+# ---------------------------------------------- items 1-3: output that explains itself
+CONTRACT = {"method", "params", "mae_m", "cdr_o", "cdr_f", "cdr_e", "cpu_s", "n_points"}
+
+
+def test_compare_table_has_description_legend_and_notes() -> None:
+    out = sonarmap("compare", "corner-90", "--repeats", "1")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert "corner-90: Paper Figs. 4-5" in text  # the scenario's one-line description
+    for column in ("MAE (cm)", "CDR_F", "CDR_E", "CDR_O", "t_CPU (s)", "points", "parameters"):
+        legend = [line for line in text.splitlines() if line.startswith(column + " ")]
+        assert legend, f"no legend line for {column}"
+    assert "lower is better" in text and "higher is better" in text
+    # every parameter column shows the value in force: PM has none, TBF its main one
+    assert "tbf      min_triangulations=3" in text
+    assert "note: tbf returned 0 points" in text  # TBF finds nothing on the corner replica
+
+
+def test_compare_explain_prints_the_glossary_without_running() -> None:
+    out = sonarmap("compare", "--explain")
+    assert out.returncode == 0
+    for term in ("MAE", "CDR_F", "CDR_E", "CDR_O", "CPU time", "docs/glossary.md"):
+        assert term in out.stdout
+    assert "readings" not in out.stderr  # nothing was simulated
+    top = sonarmap("--help")
+    assert "docs/glossary.md" in top.stdout and "--explain" in top.stdout
+    glossary = (ROOT / "docs" / "glossary.md").read_text(encoding="utf-8")
+    for term in ("**MAE", "**CDR_F", "**CDR_E", "**CDR_O", "**CPU time"):
+        assert term in glossary
+
+
+def test_json_params_are_the_values_in_force_with_unit_keys() -> None:
+    out = sonarmap("compare", "corner-90", "--methods", "atm_mod,tbf,pm,bu", "--repeats", "1",
+                   "--json")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = {r["method"]: r for r in json.loads(out.stdout)}
+    for row in rows.values():
+        assert set(row) == CONTRACT
+    tbf = rows["tbf"]["params"]
+    assert tbf["min_angle_deg"] == pytest.approx(5.0)  # a default, in degrees, with its unit
+    assert tbf["max_baseline_m"] == pytest.approx(0.60)
+    assert "min_angle" not in tbf and "max_baseline" not in tbf
+    assert rows["bu"]["params"]["r_eps_m"] == pytest.approx(0.02)
+    assert rows["pm"]["params"] == {}
+    assert "min_angle_deg" in rows["atm_mod"]["params"]
+    assert out.stdout.lstrip().startswith("[")  # JSON only: no legend or notes on stdout
+
+
+def test_sweep_balanced_says_why(tmp_path: Path) -> None:
+    out = sonarmap(
+        "sweep", "corner-90", "--method", "vt", "--param", "threshold=1:30:4", "--select",
+        "balanced",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    note = [line for line in out.stdout.splitlines() if line.startswith("note: balanced:")]
+    assert len(note) == 1
+    assert "closest of 8 values" in note[0] and "section 4.2" in note[0]
+
+
+def test_recorded_data_says_why_there_are_no_scores(tmp_path: Path) -> None:
+    run = tmp_path / "c.run.npz"
+    assert sonarmap("simulate", "corner-90", "-o", str(run)).returncode == 0
+    csv = tmp_path / "c.csv"
+    assert sonarmap("convert", str(run), str(csv)).returncode == 0
+    out = sonarmap("compare", str(csv), "--methods", "pm", "--repeats", "1")
+    assert out.returncode == 0, out.stderr
+    assert "note: no scores ('-'): the run has no reference profile" in out.stdout

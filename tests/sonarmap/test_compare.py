@@ -147,3 +147,45 @@ def test_compare_on_recorded_readings_gives_maps_and_times_without_scores(tmp_pa
     for r in rows:
         assert r["mae_m"] is None and r["cdr_o"] is None and r["n_points"] > 0
         assert r["cpu_s"] >= 0
+
+
+def test_params_in_units_round_trips_through_configure():
+    """Shown keys (``min_angle_deg``, ``max_baseline_m``) set the same config again."""
+    from sonarmap.methods import configure, parameter_units, params_in_units
+    from sonarmap.registry import load_registries
+
+    reg = load_registries()
+    for name in reg.methods.names():
+        method = reg.methods[name]
+        default = configure(method)
+        import dataclasses
+
+        shown = params_in_units(dataclasses.asdict(default), parameter_units(method))
+        again = configure(method, {k: v for k, v in shown.items() if v is not None})
+        for f in dataclasses.fields(default):
+            a, b = getattr(default, f.name), getattr(again, f.name)
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-12) if isinstance(a, float) else a == b
+
+
+def test_every_documented_unit_is_declared():
+    """A float parameter documented 'in radians' or 'in metres' declares that unit."""
+    import dataclasses
+    import re
+
+    from sonarmap.methods import parameter_units
+    from sonarmap.registry import load_registries
+
+    reg = load_registries()
+    checked = 0
+    for name in reg.methods.names():
+        method = reg.methods[name]
+        config = method.default_config()
+        doc = " ".join((type(config).__doc__ or "").split())
+        units = parameter_units(method)
+        for f in dataclasses.fields(config):
+            said = re.search(rf"(^| ){f.name} : [^:]*? in (radians|square metres|metres)\b", doc)
+            if said:
+                expected = {"radians": "rad", "metres": "m", "square metres": "m2"}[said.group(2)]
+                assert units.get(f.name) == expected, (name, f.name)
+                checked += 1
+    assert checked >= 10  # the built-in methods document at least this many unit fields
