@@ -139,6 +139,16 @@ def _names_type(text: str) -> list[str]:
     return names
 
 
+def _add_dpi(p: argparse.ArgumentParser) -> None:
+    """``--dpi``: the resolution of raster figures (PNG)."""
+    p.add_argument(
+        "--dpi",
+        type=_count(10),
+        default=200,
+        help="dots per inch of a raster figure such as .png (default 200)",
+    )
+
+
 def _check_methods(reg: Registries, names: Sequence[str]) -> None:
     """Every name is an installed method (an unknown one is a usage error)."""
     for name in names:
@@ -400,8 +410,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.figure:
         from sonarmap.plot import save_compare_figure
 
-        maps = [(f"{r.method} {_short(r.overrides)}".strip(), r.map) for r in results]
-        save_compare_figure(args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps)
+        maps = [(f"{r.method} {r.label()}".strip(), r.map) for r in results]
+        save_compare_figure(
+            args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps, dpi=args.dpi
+        )
         print(f"wrote {args.figure}", file=sys.stderr)
     return 0
 
@@ -459,7 +471,12 @@ def _add_compare(sub: Any) -> None:
         action="store_true",
         help="print what each column means (a glossary; docs/glossary.md) and exit",
     )
-    p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
+    p.add_argument(
+        "--figure",
+        metavar="PATH",
+        help="write the UAM and every map to an image (.png; .pdf or .svg for vector output)",
+    )
+    _add_dpi(p)
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument(
         "--repeats", type=_count(1), default=3, help="builds per method for the CPU time"
@@ -497,6 +514,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             mae_m=[r.scores.mae for r in results],
             cdr_o=[r.scores.cdr_o for r in results],
             title=f"{method.name} on {run.name}",
+            dpi=args.dpi,
         )
         print(f"wrote {args.figure}", file=sys.stderr)
     shown = [balanced(results)] if args.select == "balanced" else results
@@ -526,6 +544,7 @@ def _add_sweep(sub: Any) -> None:
     p.add_argument("--select", choices=["balanced"], help="report only the chosen value")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="plot MAE and CDR_O against the parameter")
+    _add_dpi(p)
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument("--repeats", type=_count(1), default=1, help="builds per value for the CPU time")
     p.set_defaults(func=_cmd_sweep)
@@ -623,14 +642,17 @@ def _cmd_plot(args: argparse.Namespace) -> int:
             truth=obj.truth,
             environment=obj.environment,
             poses=obj.readings.pose,
+            sensors=obj.readings.tx_pose,
             title=obj.name,
+            dpi=args.dpi,
         )
     elif isinstance(obj, Map):
         run = _load_run(args.run) if args.run else None
         spec = obj.spec if obj.spec is not None else (run.grid if run else None)
         if spec is None:
             raise FormatError(f"{args.input}: a point map needs --run to know its grid")
-        save_map_figure(args.output, map_=obj, spec=spec, truth=run.truth if run else None)
+        truth = run.truth if run else None
+        save_map_figure(args.output, map_=obj, spec=spec, truth=truth, dpi=args.dpi)
     else:
         raise FormatError(f"{args.input}: holds {type(obj).__name__}; plot takes a run or a map")
     print(f"wrote {args.output}", file=sys.stderr)
@@ -645,7 +667,10 @@ def _add_plot(sub: Any) -> None:
     )
     p.add_argument("input", help="run, readings (e.g. a ROS bag) or map file")
     p.add_argument("--run", help="run for a map's truth and grid")
-    p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
+    p.add_argument(
+        "-o", "--output", required=True, help="image file (.png; .pdf or .svg for vector output)"
+    )
+    _add_dpi(p)
     p.set_defaults(func=_cmd_plot)
 
 

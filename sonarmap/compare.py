@@ -76,6 +76,10 @@ class Result:
     map: Map = field(repr=False)
     units: Mapping[str, str] = field(default_factory=dict)
 
+    def label(self, key: str | None = None) -> str:
+        """The parameters as the table shows them (``threshold=4``; only ``key`` when given)."""
+        return _label(self, key)
+
     def shown_params(self) -> dict[str, Any]:
         """Every parameter in force, keyed with its unit suffix (``min_angle_deg`` in degrees)."""
         return params_in_units(self.params, self.units)

@@ -22,6 +22,8 @@ from sonarmap.io import atomic_output
 from sonarmap.maps import Map
 
 __all__ = [
+    "DEFAULT_DPI",
+    "compare_figure",
     "draw_arcs",
     "draw_map",
     "draw_truth",
@@ -33,34 +35,52 @@ __all__ = [
 ]
 
 
+#: Resolution of raster output (PNG) unless ``--dpi`` says otherwise; vector output (PDF, SVG)
+#: keeps every line and point as a vector.
+DEFAULT_DPI = 200
+
+#: Smallest marker drawn for a map point or cell, in typographic points, so a map of one cell
+#: still shows.
+MIN_MARKER_PT = 1.6
+
+#: Styles shared by every figure, so a legend entry means the same in each.
+REFERENCE_STYLE = {"color": "tab:green", "lw": 0.9, "alpha": 0.9}
+MAP_COLOR = "black"
+
+
 def _figure(nrows: int, ncols: int, size: float = 3.2) -> tuple[Any, Any]:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(size * ncols, size * nrows), layout="constrained")
+    fig = Figure(figsize=(size * ncols, size * nrows + 0.5), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)
     return fig, axes
 
 
 def draw_truth(ax: Any, truth: BaseGeometry | None, **style: Any) -> None:
-    """Draw the reference profile (lines and points) in light grey."""
+    """Draw the reference profile (lines and points) as a thin line under the map.
+
+    The first line drawn carries the legend label (``label=`` in ``style``,
+    default "reference profile").
+    """
     if truth is None or truth.is_empty:
         return
-    kw = {"color": "0.6", "lw": 2.5, "zorder": 1, **style}
+    label = style.pop("label", "reference profile")
+    kw = {**REFERENCE_STYLE, "zorder": 1, **style}
     for part in shapely.get_parts(truth):
-        if part.geom_type in ("LineString", "LinearRing"):
-            x, y = np.asarray(part.coords).T
-            ax.plot(x, y, solid_capstyle="round", **kw)
-        elif part.geom_type == "Polygon":
-            x, y = np.asarray(part.exterior.coords).T
-            ax.plot(x, y, **kw)
+        if part.geom_type in ("LineString", "LinearRing", "Polygon"):
+            ring = part.exterior if part.geom_type == "Polygon" else part
+            x, y = np.asarray(ring.coords).T
+            ax.plot(x, y, solid_capstyle="round", label=label, **kw)
+            label = "_nolegend_"
         elif part.geom_type == "Point":
-            ax.plot([part.x], [part.y], "o", color=kw["color"], ms=3, zorder=1)
+            ax.plot([part.x], [part.y], "o", color=kw["color"], ms=2, zorder=1, label=label)
+            label = "_nolegend_"
         else:
-            draw_truth(ax, part, **style)
+            draw_truth(ax, part, label=label, **style)
 
 
 def draw_arcs(ax: Any, arcs: ArcSet, *, resolution: float = 0.01, **style: Any) -> None:
-    """Draw arcs as thin lines (the ultrasonic arc map)."""
+    """Draw arcs as thin lines (the ultrasonic arc map), labelled "UAM arcs"."""
     from matplotlib.collections import LineCollection
 
     if len(arcs) == 0:
@@ -68,32 +88,83 @@ def draw_arcs(ax: Any, arcs: ArcSet, *, resolution: float = 0.01, **style: Any) 
     s = arcs.sample(resolution)
     same = s.arc[1:] == s.arc[:-1]
     segs = np.stack([s.points[:-1][same], s.points[1:][same]], axis=1)
-    kw = {"colors": "k", "linewidths": 0.4, "alpha": 0.7, **style}
+    kw = {"colors": "0.25", "linewidths": 0.4, "alpha": 0.7, "label": "UAM arcs", **style}
     ax.add_collection(LineCollection(list(segs), **kw))
 
 
+def _marker_size(ax: Any, spec: GridSpec) -> float:
+    """A square marker one grid cell wide on ``ax``, in points, at least :data:`MIN_MARKER_PT`."""
+    width_in = ax.get_figure().get_figwidth() * ax.get_position().width
+    xmin, _, xmax, _ = spec.bounds
+    cell_pt = spec.resolution / max(xmax - xmin, 1e-12) * width_in * 72.0
+    return max(float(cell_pt), MIN_MARKER_PT)
+
+
 def draw_map(ax: Any, map_: Map, spec: GridSpec) -> None:
-    """Draw a map: occupied cells as a black image, or points as dots."""
-    if map_.coords is not None and map_.grid is None:
-        p = map_.coords
-        ax.plot(p[:, 0], p[:, 1], ".", color="k", ms=2.0, zorder=3)
-    else:
-        grid = map_.to_grid(spec)
-        rgba = np.zeros((*grid.shape, 4))
-        rgba[grid] = (0.0, 0.0, 0.0, 1.0)
-        ax.imshow(rgba, origin="lower", extent=spec.extent, interpolation="nearest", zorder=3)
+    """Draw a map over whatever is on ``ax``: every occupied cell or point as a square marker.
+
+    Markers are one cell of ``spec`` wide, but never smaller than
+    :data:`MIN_MARKER_PT`, so one-cell maps and every cell of a large grid show
+    (an image would drop cells when shrunk). Landmarks, when the map has them,
+    are red crosses.
+    """
+    p = map_.points()
+    ms = _marker_size(ax, spec)
+    ax.plot(
+        p[:, 0],
+        p[:, 1],
+        "s",
+        ms=ms,
+        mew=0,
+        color=MAP_COLOR,
+        zorder=3,
+        label="map",
+    )
     if map_.landmarks is not None and len(map_.landmarks):
         lm = map_.landmarks.xy
-        ax.plot(lm[:, 0], lm[:, 1], "+", color="tab:red", ms=6, zorder=4)
+        ax.plot(lm[:, 0], lm[:, 1], "+", color="tab:red", ms=6, zorder=4, label="landmarks")
 
 
-def _frame(ax: Any, spec: GridSpec, title: str) -> None:
+def _frame(ax: Any, spec: GridSpec, title: str, points: np.ndarray | None = None) -> None:
+    """Limits (the grid, widened to any point outside it), equal aspect, labelled axes in metres."""
+    from matplotlib.ticker import MaxNLocator
+
     xmin, ymin, xmax, ymax = spec.bounds
+    if points is not None and len(points):
+        finite = points[np.all(np.isfinite(points), axis=1)]
+        if len(finite):
+            pad = spec.resolution
+            xmin = min(xmin, float(finite[:, 0].min()) - pad)
+            xmax = max(xmax, float(finite[:, 0].max()) + pad)
+            ymin = min(ymin, float(finite[:, 1].min()) - pad)
+            ymax = max(ymax, float(finite[:, 1].max()) + pad)
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
     ax.tick_params(labelsize=7)
+
+
+def _legend(fig: Any, axes: Sequence[Any]) -> None:
+    """One legend for the figure, below the panels, with each label once."""
+    seen: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, handle)
+    if seen:
+        fig.legend(
+            list(seen.values()),
+            list(seen),
+            loc="outside lower center",
+            ncols=min(len(seen), 4),
+            fontsize=8,
+            frameon=False,
+            markerscale=2.0,
+        )
 
 
 def image_suffixes() -> tuple[str, ...]:
@@ -125,8 +196,11 @@ def check_image_path(path: str | os.PathLike[str]) -> None:
     check_writable(p)
 
 
-def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> None:
+def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = DEFAULT_DPI) -> None:
     """Write a matplotlib figure atomically; the format follows the suffix.
+
+    ``.pdf`` and ``.svg`` are vector output; ``dpi`` sets the resolution of
+    raster output (``.png``), in dots per inch.
 
     Raises
     ------
@@ -137,7 +211,7 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> No
     check_image_path(p)
     fmt = p.suffix.lstrip(".").lower()
     with atomic_output(p) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=dpi)
+        fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight", pad_inches=0.05)
 
 
 def save_compare_figure(
@@ -147,8 +221,28 @@ def save_compare_figure(
     arcs: ArcSet,
     truth: BaseGeometry | None,
     maps: Sequence[tuple[str, Map]],
+    dpi: int = DEFAULT_DPI,
 ) -> None:
-    """The UAM and one panel per method, each map over the truth (paper Figs. 11-12)."""
+    """Write :func:`compare_figure` to ``path`` (``.pdf``/``.svg``: vector; ``dpi`` for PNG)."""
+    fig = compare_figure(spec=spec, arcs=arcs, truth=truth, maps=maps)
+    save_figure(fig, path, dpi=dpi)
+
+
+def compare_figure(
+    *,
+    spec: GridSpec,
+    arcs: ArcSet,
+    truth: BaseGeometry | None,
+    maps: Sequence[tuple[str, Map]],
+) -> Any:
+    """The UAM and one panel per method, each map drawn over the reference (paper Figs. 11-12).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Panels with axes in metres and equal aspect, every map point inside its
+        panel's limits, and one legend below them.
+    """
     n = len(maps) + 1
     ncols = min(3, n)
     nrows = math.ceil(n / ncols)
@@ -158,12 +252,14 @@ def save_compare_figure(
     draw_arcs(flat[0], arcs)
     _frame(flat[0], spec, f"UAM ({len(arcs)} arcs)")
     for ax, (title, m) in zip(flat[1:], maps, strict=False):
+        points = m.points()
         draw_truth(ax, truth)
         draw_map(ax, m, spec)
-        _frame(ax, spec, title)
+        _frame(ax, spec, f"{title} ({len(points)} points)", points)
     for ax in flat[n:]:
         ax.set_axis_off()
-    save_figure(fig, path)
+    _legend(fig, flat[:n])
+    return fig
 
 
 def save_sweep_figure(
@@ -174,19 +270,29 @@ def save_sweep_figure(
     mae_m: Sequence[float],
     cdr_o: Sequence[float],
     title: str,
+    dpi: int = DEFAULT_DPI,
 ) -> None:
     """MAE (cm) and CDR_O against a parameter (paper Figs. 13-15)."""
     fig, axes = _figure(1, 2, size=3.6)
     mae_cm = [m * 100 if m is not None and math.isfinite(m) else np.nan for m in mae_m]
+    label = _parameter_label(key)
     axes[0, 0].plot(values, mae_cm, "o-", ms=3)
-    axes[0, 0].set_xlabel(key)
-    axes[0, 0].set_ylabel("MAE (cm)")
+    axes[0, 0].set_xlabel(label)
+    axes[0, 0].set_ylabel("MAE (cm), lower is better")
     axes[0, 1].plot(values, cdr_o, "o-", ms=3, color="tab:orange")
-    axes[0, 1].set_xlabel(key)
-    axes[0, 1].set_ylabel("CDR$_O$")
+    axes[0, 1].set_xlabel(label)
+    axes[0, 1].set_ylabel("CDR$_O$, higher is better")
     axes[0, 1].set_ylim(0, 1.02)
     fig.suptitle(title, fontsize=10)
-    save_figure(fig, path)
+    save_figure(fig, path, dpi=dpi)
+
+
+def _parameter_label(key: str) -> str:
+    """An axis label for a parameter key: ``min_angle_deg`` -> ``min_angle (deg)``."""
+    for suffix, unit in (("_deg", "deg"), ("_m2", "m²"), ("_cm", "cm"), ("_m", "m")):
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)]} ({unit})"
+    return key
 
 
 def save_run_figure(
@@ -198,25 +304,45 @@ def save_run_figure(
     environment: BaseGeometry | None,
     poses: np.ndarray | None,
     title: str,
+    sensors: np.ndarray | None = None,
+    dpi: int = DEFAULT_DPI,
 ) -> None:
-    """Environment, path and UAM of a run in one panel."""
+    """Environment, reference profile, UAM, robot path and sensor positions of a run in one panel.
+
+    ``poses`` are robot ``(x, y, theta)`` rows (the path); ``sensors``, the
+    world ``(x, y, ...)`` of each firing transducer.
+    """
     fig, axes = _figure(1, 1, size=5.0)
     ax = axes[0, 0]
-    draw_truth(ax, environment, color="0.8", lw=1.0)
-    draw_truth(ax, truth, color="tab:green", lw=2.0)
+    draw_truth(ax, environment, color="0.75", lw=0.8, label="environment")
+    draw_truth(ax, truth)
     draw_arcs(ax, arcs)
+    shown = [np.empty((0, 2))]
     if poses is not None and len(poses):
-        ax.plot(poses[:, 0], poses[:, 1], "-", color="tab:blue", lw=1.0)
-    _frame(ax, spec, title)
-    save_figure(fig, path)
+        ax.plot(poses[:, 0], poses[:, 1], "-", color="tab:blue", lw=1.0, label="robot path")
+        shown.append(np.asarray(poses)[:, :2])
+    if sensors is not None and len(sensors):
+        xy = np.unique(np.round(np.asarray(sensors)[:, :2], 6), axis=0)
+        ax.plot(xy[:, 0], xy[:, 1], ".", color="tab:orange", ms=1.2, label="sensor positions")
+        shown.append(xy)
+    _frame(ax, spec, title, np.concatenate(shown))
+    _legend(fig, [ax])
+    save_figure(fig, path, dpi=dpi)
 
 
 def save_map_figure(
-    path: str | os.PathLike[str], *, map_: Map, spec: GridSpec, truth: BaseGeometry | None = None
+    path: str | os.PathLike[str],
+    *,
+    map_: Map,
+    spec: GridSpec,
+    truth: BaseGeometry | None = None,
+    dpi: int = DEFAULT_DPI,
 ) -> None:
-    """One map (over the truth when given)."""
+    """One map, drawn over the reference profile when given."""
     fig, axes = _figure(1, 1, size=5.0)
+    points = map_.points()
     draw_truth(axes[0, 0], truth)
     draw_map(axes[0, 0], map_, spec)
-    _frame(axes[0, 0], spec, map_.method)
-    save_figure(fig, path)
+    _frame(axes[0, 0], spec, f"{map_.method} ({len(points)} points)", points)
+    _legend(fig, [axes[0, 0]])
+    save_figure(fig, path, dpi=dpi)

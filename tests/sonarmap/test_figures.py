@@ -1,0 +1,117 @@
+"""Figures fit for a paper (issue 18 item 4): labelled axes, maps over the reference, whole maps."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sonarmap as sm
+from sonarmap.arcs import arcs_from_readings
+from sonarmap.compare import compare
+from sonarmap.grid import GridSpec
+from sonarmap.maps import Map
+from sonarmap.plot import compare_figure, save_map_figure
+
+
+@pytest.fixture(scope="module")
+def corner() -> tuple[sm.Run, list]:
+    run = sm.simulate("corner-90")
+    return run, compare(run, sm.load_registries().methods, repeats=1)
+
+
+def _map_lines(ax):
+    return [line for line in ax.get_lines() if line.get_label() == "map"]
+
+
+def test_every_panel_is_labelled_and_holds_its_whole_map(corner) -> None:
+    run, results = corner
+    maps = [(f"{r.method} {r.label()}", r.map) for r in results]
+    fig = compare_figure(spec=run.grid, arcs=arcs_from_readings(run.readings), truth=run.truth,
+                         maps=maps)  # fmt: skip
+    panels = [ax for ax in fig.axes if ax.axison]
+    assert len(panels) == len(results) + 1
+    for ax in panels:
+        assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+        assert ax.get_aspect() == 1.0
+        assert len(ax.get_xticks()) <= 6 and len(ax.get_yticks()) <= 6
+    for ax, r in zip(panels[1:], results, strict=True):
+        lines = _map_lines(ax)
+        assert len(lines) == 1
+        x, y = (np.asarray(v, dtype=float) for v in lines[0].get_data())
+        assert len(x) == r.scores.n_points  # every point drawn
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert np.all((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
+        assert lines[0].get_zorder() > max(other.get_zorder() for other in ax.get_lines()
+                                           if other is not lines[0])  # fmt: skip
+        assert lines[0].get_markersize() >= 1.5  # a one-cell map still shows
+    labels = {t.get_text() for legend in fig.legends for t in legend.get_texts()}
+    assert {"reference profile", "UAM arcs", "map"} <= labels
+
+
+def test_points_outside_the_grid_widen_the_panel(tmp_path: Path) -> None:
+    spec = GridSpec(origin=(0.0, 0.0), shape=(10, 10), resolution=0.1)
+    m = Map(coords=np.array([[0.5, 0.5], [2.5, -1.0]]), provenance=sm.Provenance(method="x"))
+    out = tmp_path / "m.png"
+    save_map_figure(out, map_=m, spec=spec)
+    assert out.stat().st_size > 0
+    fig = compare_figure(spec=spec, arcs=arcs_from_readings(sm.simulate("corner-90").readings),
+                         truth=None, maps=[("x", m)])  # fmt: skip
+    ax = fig.axes[1]
+    assert ax.get_xlim()[1] >= 2.5 and ax.get_ylim()[0] <= -1.0
+
+
+def test_one_cell_of_a_large_grid_is_drawn() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), shape=(2241, 2215), resolution=0.01)
+    grid = np.zeros(spec.shape, dtype=bool)
+    grid[1000, 7] = True
+    grid[5, 2000] = True
+    m = Map(grid=grid, spec=spec, provenance=sm.Provenance(method="bu"))
+    fig = compare_figure(spec=spec, arcs=arcs_from_readings(sm.simulate("corner-90").readings),
+                         truth=None, maps=[("bu", m)])  # fmt: skip
+    (line,) = _map_lines(fig.axes[1])
+    assert len(line.get_xdata()) == 2
+
+
+@pytest.mark.parametrize(
+    ("suffix", "magic"), [(".pdf", b"%PDF"), (".svg", b"<?xml"), (".png", b"\x89PNG")]
+)
+def test_compare_figure_by_suffix_from_the_command_line(
+    tmp_path: Path, suffix: str, magic: bytes
+) -> None:
+    out = tmp_path / f"fig{suffix}"
+    args = [
+        "compare",
+        "corner-90",
+        "--methods",
+        "dm,atm_mod",
+        "--repeats",
+        "1",
+        "--figure",
+        str(out),
+    ]
+    if suffix == ".png":
+        args += ["--dpi", "50"]
+    done = subprocess.run([sys.executable, "-m", "sonarmap", *args], capture_output=True, text=True,
+                          check=False, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert f"wrote {out}" in done.stderr
+    assert out.read_bytes().startswith(magic)
+    if suffix == ".png":
+        big = tmp_path / "big.png"
+        args[-3:] = [str(big)]
+        assert subprocess.run([sys.executable, "-m", "sonarmap", *args], check=False,
+                              capture_output=True).returncode == 0  # fmt: skip
+        assert big.stat().st_size > out.stat().st_size  # --dpi 200 (default) is finer than 50
+
+
+def test_bad_dpi_is_a_usage_error(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "sonarmap", "plot", "x.run.npz", "-o", str(tmp_path / "a.png"),
+         "--dpi", "0"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2 and "--dpi" in done.stderr
