@@ -84,14 +84,73 @@ def _listing(kind: str) -> Callable[[argparse.Namespace], int]:
     return run
 
 
+#: How much the command says on stderr: 0 ``--quiet`` (errors only), 1 default, 2 ``--verbose``.
+_VERBOSITY = 1
+
+#: Seconds between the one-line progress reports on a stderr that is not a terminal.
+PROGRESS_EVERY_S = 5.0
+
+
 def _progress(desc: str) -> Callable[[Any], Any]:
-    """A tqdm wrapper on stderr (silent when stderr is not a terminal)."""
-    from tqdm import tqdm
+    """Progress over items on stderr: a tqdm bar on a terminal, else one-line reports.
+
+    Off a terminal (a log file, CI) a line ``desc: k/n item (t s)`` is printed
+    at the first item, then at most every :data:`PROGRESS_EVERY_S` seconds
+    (every item with ``--verbose``), and at the end. ``--quiet`` shows nothing.
+    """
 
     def wrap(items: Any) -> Any:
-        return tqdm(items, desc=desc, file=sys.stderr, disable=None, leave=False)
+        if _VERBOSITY == 0:
+            return items
+        if sys.stderr.isatty() and _VERBOSITY < 2:
+            from tqdm import tqdm
+
+            return tqdm(items, desc=desc, file=sys.stderr, leave=False)
+        return _report_lines(desc, items)
 
     return wrap
+
+
+def _report_lines(desc: str, items: Any) -> Any:
+    """Yield ``items``, printing periodic one-line progress to stderr (see :func:`_progress`)."""
+    import time
+
+    items = list(items)
+    start = last = time.monotonic()
+    for k, item in enumerate(items):
+        now = time.monotonic()
+        if k == 0 or _VERBOSITY >= 2 or now - last >= PROGRESS_EVERY_S:
+            shown = f"{item:g}" if isinstance(item, float) else str(item)
+            print(f"{desc}: {k + 1}/{len(items)} {shown} ({now - start:.1f} s)", file=sys.stderr)
+            last = now
+        yield item
+    print(
+        f"{desc}: {len(items)}/{len(items)} done ({time.monotonic() - start:.1f} s)",
+        file=sys.stderr,
+    )
+
+
+def _add_verbosity(p: argparse.ArgumentParser) -> None:
+    """``--quiet`` and ``--verbose`` (``-q``/``-v``) on a command."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "-q",
+        "--quiet",
+        action="store_const",
+        dest="verbosity",
+        const=0,
+        default=argparse.SUPPRESS,
+        help="print nothing on stderr but errors (no progress, no summaries)",
+    )
+    g.add_argument(
+        "-v",
+        "--verbose",
+        action="store_const",
+        dest="verbosity",
+        const=2,
+        default=argparse.SUPPRESS,
+        help="print more on stderr: progress at every step, each method's parameters in force",
+    )
 
 
 def _count(minimum: int) -> Callable[[str], int]:
@@ -149,6 +208,53 @@ def _add_dpi(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: Seconds of work after which :func:`_while` says what is going on (a quick failure stays
+#: one line on stderr).
+STATUS_AFTER_S = 1.0
+
+
+def _simulate(source: str, *, seed: int | None) -> Any:
+    """Simulate a scenario, saying so on stderr once it takes a while (it can take seconds)."""
+    import time
+
+    from sonarmap.sim import simulate
+
+    start = time.monotonic()
+    with _while(f"{source}: simulating{'' if seed is None else f' (seed {seed})'} ..."):
+        run = simulate(source, seed=seed)
+    if _VERBOSITY >= 2:
+        print(f"{source}: simulated in {time.monotonic() - start:.1f} s", file=sys.stderr)
+    return run
+
+
+class _while:
+    """A context printing ``message`` on stderr if the work inside lasts :data:`STATUS_AFTER_S`.
+
+    ``--verbose`` prints it at once; ``--quiet`` never.
+    """
+
+    def __init__(self, message: str) -> None:
+        import threading
+
+        self.message = message
+        self.stream = sys.stderr
+        self.timer = threading.Timer(0.0 if _VERBOSITY >= 2 else STATUS_AFTER_S, self._say)
+        self.timer.daemon = True
+
+    def _say(self) -> None:
+        print(self.message, file=self.stream, flush=True)
+
+    def __enter__(self) -> _while:
+        if _VERBOSITY >= 2:
+            self._say()
+        elif _VERBOSITY == 1:
+            self.timer.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.timer.cancel()
+
+
 def _check_methods(reg: Registries, names: Sequence[str]) -> None:
     """Every name is an installed method (an unknown one is a usage error)."""
     for name in names:
@@ -176,9 +282,7 @@ def _load_run(
             raise FormatError(f"{source}: no such file or directory")
         if options or _grid_options(args):
             raise FormatError(f"{source}: read and grid options apply to recorded data only")
-        from sonarmap.sim import simulate
-
-        return simulate(source, seed=seed)
+        return _simulate(source, seed=seed)
     obj = read(path, options=options)
     if isinstance(obj, Readings):
         resolution, bounds = _grid_options(args) or (None, None)
@@ -419,8 +523,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _print_explained(run: Any, results: Any, **balanced: Any) -> None:
-    """Under a table on stdout: the run's one-line description, the legend and the notes."""
+    """Under a table on stdout: the run's one-line description, the legend and the notes.
+
+    With ``--verbose``, every parameter in force of each method follows on stderr.
+    """
     from sonarmap.compare import format_legend, format_notes
+
+    if _VERBOSITY >= 2:
+        for r in results:
+            shown = ", ".join(f"{k}={v}" for k, v in r.shown_params().items()) or "none"
+            print(f"{r.method}: parameters in force: {shown}", file=sys.stderr)
 
     description = run.meta.get("description") if isinstance(run.meta, dict) else None
     print(f"\n{run.name}: {description}" if description else f"\n{run.name}")
@@ -689,9 +801,10 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         raise FormatError("convert writes readings, not a grid: --resolution/--bounds do not apply")
     options = _read_options(args)
     try:
-        obj = convert(
-            src, dst, from_format=args.from_format, to_format=args.to_format, options=options
-        )
+        with _while(f"{src}: reading ..."):
+            obj = convert(
+                src, dst, from_format=args.from_format, to_format=args.to_format, options=options
+            )
     except (SonarmapError, OSError):
         raise
     except Exception as exc:  # a plugin's reader or writer failed unexpectedly: one line, exit 1
@@ -730,10 +843,9 @@ def _add_convert(sub: Any) -> None:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from sonarmap.io import write
-    from sonarmap.sim import simulate
 
     _data_output(args.output, format=args.format, inputs=[args.scenario])
-    run = simulate(args.scenario, seed=args.seed)
+    run = _simulate(args.scenario, seed=args.seed)
     write(run, args.output, format=args.format)
     m = run.meta
     per_m = f", {m['arcs_per_m']:.1f} arcs per metre of surface" if m.get("arcs_per_m") else ""
@@ -799,6 +911,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_map(sub)
     _add_evaluate(sub)
     _add_plot(sub)
+    for command in sub.choices.values():  # every command, also those registered above
+        _add_verbosity(command)
     return parser
 
 
@@ -820,8 +934,10 @@ def _log_notes() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    global _VERBOSITY
     parser = build_parser()
     args = parser.parse_args(argv)
+    _VERBOSITY = getattr(args, "verbosity", 1)
     _log_notes()
     from sonarmap.budget import parse_size, set_limits
 
@@ -829,6 +945,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.memory_budget is not None:
             previous = set_limits(memory=parse_size(args.memory_budget, "--memory-budget"))
+        if _VERBOSITY == 0:  # messages and notes off; errors are printed below, after it
+            import contextlib
+
+            with open(os.devnull, "w") as null, contextlib.redirect_stderr(null):
+                return int(args.func(args))
         return int(args.func(args))
     except UsageError as exc:
         print(f"sonarmap: error: {exc}", file=sys.stderr)

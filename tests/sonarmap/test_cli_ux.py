@@ -103,6 +103,8 @@ def test_readme_tour_conversion_runs_in_the_core_install(tmp_path: Path) -> None
             check=False,
         )
         assert out.returncode == 0, out.stderr
+        if words[1] == "simulate":  # seconds of work, said after cli.STATUS_AFTER_S = 1 s
+            assert out.stderr.startswith("room: simulating ...")
     assert (tmp_path / "room.csv").stat().st_size > 0
     # ... and without the extra, the bag line fails in one line naming it
     code = (
@@ -269,3 +271,53 @@ def test_recorded_data_says_why_there_are_no_scores(tmp_path: Path) -> None:
     out = sonarmap("compare", str(csv), "--methods", "pm", "--repeats", "1")
     assert out.returncode == 0, out.stderr
     assert "note: no scores ('-'): the run has no reference profile" in out.stdout
+
+
+# ----------------------------------------------------------------- item 10: --quiet, --verbose
+def test_every_command_takes_quiet_and_verbose() -> None:
+    from sonarmap.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert len(sub.choices) >= 10
+    for name, command in sub.choices.items():
+        flags = {s for a in command._actions for s in a.option_strings}
+        assert {"-q", "--quiet", "-v", "--verbose"} <= flags, name
+
+
+def test_progress_off_a_terminal_is_one_line_reports_from_the_start() -> None:
+    out = sonarmap("compare", "corner-90", "--methods", "pm,dm", "--repeats", "1")
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.splitlines()
+    progress = [line for line in lines if not line.endswith(" ...")]
+    assert "compare: 1/2 pm" in progress[0]  # the first report comes with the first method
+    assert "compare: 1/2 pm" in out.stderr and "compare: 2/2 done" in out.stderr
+    assert "\r" not in out.stderr  # no bar redrawn in a log file
+
+
+def test_quiet_prints_nothing_but_errors(tmp_path: Path) -> None:
+    out = sonarmap("compare", "corner-90", "--methods", "pm", "--repeats", "1", "--quiet")
+    assert out.returncode == 0
+    assert out.stderr == ""
+    assert "pm" in out.stdout  # the data still comes
+    run = tmp_path / "c.run.npz"
+    out = sonarmap("simulate", "corner-90", "-o", str(run), "-q")
+    assert (out.returncode, out.stderr) == (0, "")
+    out = sonarmap("simulate", "corner-90", "-o", str(tmp_path / "no" / "c.run.npz"), "-q")
+    assert out.returncode == 1
+    assert out.stderr.startswith("sonarmap: error:") and len(out.stderr.splitlines()) == 1
+
+
+def test_verbose_shows_every_step_and_the_parameters_in_force() -> None:
+    out = sonarmap("compare", "corner-90", "--methods", "pm,tbf", "--repeats", "1", "--verbose")
+    assert out.returncode == 0, out.stderr
+    assert "corner-90: simulated in" in out.stderr
+    assert "compare: 1/2 pm" in out.stderr and "compare: 2/2 tbf" in out.stderr
+    assert "tbf: parameters in force: min_triangulations=3" in out.stderr
+    assert "min_angle_deg=5.0" in out.stderr
+
+
+def test_quiet_and_verbose_together_is_a_usage_error() -> None:
+    out = sonarmap("methods", "-q", "-v")
+    assert out.returncode == 2
+    assert "not allowed with" in out.stderr

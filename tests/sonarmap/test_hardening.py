@@ -395,7 +395,8 @@ def test_probe(name: str, probes) -> None:
     case = cases[name]
     proc = case.result
     assert proc is not None
-    err = proc.stderr.splitlines()
+    # "... simulating ..." is progress shown when work lasts (cli.STATUS_AFTER_S), not a message
+    err = [line for line in proc.stderr.splitlines() if not line.endswith(" ...")]
     assert proc.returncode == case.code, proc.stderr[-2000:]
     assert len(err) == case.stderr_lines, proc.stderr[-2000:]
     line = err[0]
