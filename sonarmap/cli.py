@@ -743,9 +743,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from sonarmap.run import Run
 
     _image_output(args.output, inputs=[args.input, *([args.run] if args.run else [])])
-    obj = read(args.input)
+    scenario = not os.path.exists(args.input) or args.input.lower().endswith(".toml")
+    obj = _load_run(args.input, args=args) if scenario else read(args.input)  # a name: simulate
     if isinstance(obj, Readings):  # recorded readings (a bag, CSV): their UAM and path
-        obj = _load_run(args.input)
+        obj = _load_run(args.input, args=args)
     if isinstance(obj, Run):
         save_run_figure(
             args.output,
@@ -775,14 +776,24 @@ def _add_plot(sub: Any) -> None:
     p = sub.add_parser(
         "plot",
         help="draw a run (environment, path, UAM) or a map",
-        description="Draw a run or a map to an image file.",
+        description="Draw a run or a map to an image file: a run file, a scenario (built-in "
+        "name or TOML file, simulated first), recorded readings (a ROS bag, CSV) or a map file.",
+        epilog="examples:\n  sonarmap plot room -o room.pdf\n"
+        "  sonarmap plot room.run.npz -o room.png --dpi 300\n"
+        "  sonarmap plot robot.bag -o robot.svg --sensors pioneer-p3dx\n"
+        "  sonarmap plot dm.map.npz --run room.run.npz -o dm.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", help="run, readings (e.g. a ROS bag) or map file")
+    p.add_argument(
+        "input",
+        help="run file, built-in scenario name or TOML file, readings (e.g. a ROS bag) or map file",
+    )
     p.add_argument("--run", help="run for a map's truth and grid")
     p.add_argument(
         "-o", "--output", required=True, help="image file (.png; .pdf or .svg for vector output)"
     )
     _add_dpi(p)
+    _add_read_options(p)
     p.set_defaults(func=_cmd_plot)
 
 

@@ -321,3 +321,22 @@ def test_quiet_and_verbose_together_is_a_usage_error() -> None:
     out = sonarmap("methods", "-q", "-v")
     assert out.returncode == 2
     assert "not allowed with" in out.stderr
+
+
+# ----------------------------------------------------------------- item 6: plot takes what map takes
+def test_plot_takes_a_scenario_name_readings_and_refuses_an_unknown_name(tmp_path: Path) -> None:
+    pdf = tmp_path / "c.pdf"
+    out = sonarmap("plot", "corner-60", "-o", str(pdf))
+    assert out.returncode == 0, out.stderr
+    assert pdf.read_bytes().startswith(b"%PDF") and f"wrote {pdf}" in out.stderr
+    run, csv = tmp_path / "c.run.npz", tmp_path / "c.csv"
+    assert sonarmap("simulate", "corner-60", "-o", str(run)).returncode == 0
+    assert sonarmap("convert", str(run), str(csv)).returncode == 0
+    png = tmp_path / "readings.png"
+    out = sonarmap("plot", str(csv), "-o", str(png), "--dpi", "40")
+    assert out.returncode == 0, out.stderr
+    assert png.stat().st_size > 0
+    out = sonarmap("plot", "no-such-scenario", "-o", str(tmp_path / "x.png"))
+    assert out.returncode == 2
+    assert "no scenario named 'no-such-scenario'" in out.stderr
+    assert not (tmp_path / "x.png").exists()
