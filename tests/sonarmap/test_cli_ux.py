@@ -323,7 +323,7 @@ def test_quiet_and_verbose_together_is_a_usage_error() -> None:
     assert "not allowed with" in out.stderr
 
 
-# ----------------------------------------------------------------- item 6: plot takes what map takes
+# ----------------------------------------------------- item 6: plot takes what map takes
 def test_plot_takes_a_scenario_name_readings_and_refuses_an_unknown_name(tmp_path: Path) -> None:
     pdf = tmp_path / "c.pdf"
     out = sonarmap("plot", "corner-60", "-o", str(pdf))
