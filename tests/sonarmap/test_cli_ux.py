@@ -289,7 +289,7 @@ def test_progress_off_a_terminal_is_one_line_reports_from_the_start() -> None:
     out = sonarmap("compare", "corner-90", "--methods", "pm,dm", "--repeats", "1")
     assert out.returncode == 0, out.stderr
     lines = out.stderr.splitlines()
-    progress = [line for line in lines if not line.endswith(" ...")]
+    progress = [line for line in lines if not line.endswith(": simulating ...")]
     assert "compare: 1/2 pm" in progress[0]  # the first report comes with the first method
     assert "compare: 1/2 pm" in out.stderr and "compare: 2/2 done" in out.stderr
     assert "\r" not in out.stderr  # no bar redrawn in a log file

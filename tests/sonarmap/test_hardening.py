@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -396,7 +397,8 @@ def test_probe(name: str, probes) -> None:
     proc = case.result
     assert proc is not None
     # "... simulating ..." is progress shown when work lasts (cli.STATUS_AFTER_S), not a message
-    err = [line for line in proc.stderr.splitlines() if not line.endswith(" ...")]
+    status = re.compile(r"^\S+: (simulating|reading)( \(seed \d+\))? \.\.\.$")
+    err = [line for line in proc.stderr.splitlines() if not status.match(line)]
     assert proc.returncode == case.code, proc.stderr[-2000:]
     assert len(err) == case.stderr_lines, proc.stderr[-2000:]
     line = err[0]
