@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,7 @@ __all__ = [
     "save_map_figure",
     "save_run_figure",
     "save_sweep_figure",
+    "save_sweeps_figure",
 ]
 
 
@@ -272,17 +273,44 @@ def save_sweep_figure(
     title: str,
     dpi: int = DEFAULT_DPI,
 ) -> None:
-    """MAE (cm) and CDR_O against a parameter (paper Figs. 13-15)."""
+    """MAE (cm) and CDR_O against a parameter, for one method."""
+    series = {"": (values, mae_m, cdr_o)}
+    save_sweeps_figure(path, key=key, series=series, title=title, dpi=dpi)
+
+
+def save_sweeps_figure(
+    path: str | os.PathLike[str],
+    *,
+    key: str,
+    series: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float]]],
+    title: str,
+    dpi: int = DEFAULT_DPI,
+) -> None:
+    """MAE (cm) and CDR_O against a parameter, several methods on shared axes (paper Figs. 13-15).
+
+    Parameters
+    ----------
+    key : str
+        The parameter (its unit suffix becomes the axis unit: ``min_angle_deg``).
+    series : mapping
+        Label -> ``(values, mae_m, cdr_o)``; MAE in metres (drawn in cm), NaN
+        where undefined (no points: the curve stops). A single series may have
+        the label ``""`` (no legend).
+    """
     fig, axes = _figure(1, 2, size=3.6)
-    mae_cm = [m * 100 if m is not None and math.isfinite(m) else np.nan for m in mae_m]
     label = _parameter_label(key)
-    axes[0, 0].plot(values, mae_cm, "o-", ms=3)
-    axes[0, 0].set_xlabel(label)
-    axes[0, 0].set_ylabel("MAE (cm), lower is better")
-    axes[0, 1].plot(values, cdr_o, "o-", ms=3, color="tab:orange")
-    axes[0, 1].set_xlabel(label)
-    axes[0, 1].set_ylabel("CDR$_O$, higher is better")
-    axes[0, 1].set_ylim(0, 1.02)
+    mae_ax, cdr_ax = axes[0, 0], axes[0, 1]
+    for name, (values, mae_m, cdr_o) in series.items():
+        mae_cm = [m * 100 if m is not None and math.isfinite(m) else np.nan for m in mae_m]
+        mae_ax.plot(values, mae_cm, "o-", ms=2.5, lw=1.2, label=name or "_nolegend_")
+        cdr_ax.plot(values, cdr_o, "o-", ms=2.5, lw=1.2, label=name or "_nolegend_")
+    mae_ax.set_xlabel(label)
+    mae_ax.set_ylabel("MAE (cm), lower is better")
+    cdr_ax.set_xlabel(label)
+    cdr_ax.set_ylabel("CDR$_O$, higher is better")
+    cdr_ax.set_ylim(0, 1.02)
+    if any(series):
+        _legend(fig, [mae_ax])
     fig.suptitle(title, fontsize=10)
     save_figure(fig, path, dpi=dpi)
 

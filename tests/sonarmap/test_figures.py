@@ -115,3 +115,26 @@ def test_bad_dpi_is_a_usage_error(tmp_path: Path) -> None:
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert done.returncode == 2 and "--dpi" in done.stderr
+
+
+def test_sweeps_share_axes_with_a_legend(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sonarmap.plot as plot
+
+    seen = {}
+    monkeypatch.setattr(plot, "save_figure", lambda fig, path, dpi: seen.update(fig=fig))
+    nan = float("nan")
+    plot.save_sweeps_figure(
+        tmp_path / "s.png",
+        key="min_angle_deg",
+        series={"ATM-org": ([1, 3], [0.02, 0.03], [0.5, 0.6]), "ATM-mod": ([1, 3], [0.01, nan],
+                                                                       [0.4, 0.2])},
+        title="t",
+    )  # fmt: skip
+    fig = seen["fig"]
+    mae, cdr = fig.axes[:2]
+    assert mae.get_xlabel() == "min_angle (deg)" and mae.get_ylabel().startswith("MAE (cm)")
+    assert cdr.get_ylabel().startswith("CDR")
+    assert len(mae.get_lines()) == 2 and len(cdr.get_lines()) == 2
+    assert list(mae.get_lines()[0].get_ydata()) == pytest.approx([2.0, 3.0])  # metres -> cm
+    labels = {t.get_text() for legend in fig.legends for t in legend.get_texts()}
+    assert labels == {"ATM-org", "ATM-mod"}
