@@ -209,8 +209,21 @@ def _add_dpi(p: argparse.ArgumentParser) -> None:
 
 
 #: Seconds of work after which :func:`_while` says what is going on (a quick failure stays
-#: one line on stderr).
+#: one line on stderr); ``$SONARMAP_STATUS_AFTER_S`` overrides it (``inf``: never).
 STATUS_AFTER_S = 1.0
+
+
+def _status_after_s() -> float:
+    text = os.environ.get("SONARMAP_STATUS_AFTER_S")
+    if text is None:
+        return STATUS_AFTER_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value >= 0:
+        raise UsageError(f"SONARMAP_STATUS_AFTER_S={text[:40]!r} is not a number of seconds >= 0")
+    return value
 
 
 def _simulate(source: str, *, seed: int | None) -> Any:
@@ -238,8 +251,10 @@ class _while:
 
         self.message = message
         self.stream = sys.stderr
-        self.timer = threading.Timer(0.0 if _VERBOSITY >= 2 else STATUS_AFTER_S, self._say)
+        after = _status_after_s()
+        self.timer = threading.Timer(0.0 if _VERBOSITY >= 2 else min(after, 1e6), self._say)
         self.timer.daemon = True
+        self.silent = math.isinf(after) and _VERBOSITY < 2
 
     def _say(self) -> None:
         print(self.message, file=self.stream, flush=True)
@@ -247,7 +262,7 @@ class _while:
     def __enter__(self) -> _while:
         if _VERBOSITY >= 2:
             self._say()
-        elif _VERBOSITY == 1:
+        elif _VERBOSITY == 1 and not self.silent:
             self.timer.start()
         return self
 

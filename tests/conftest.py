@@ -10,6 +10,11 @@ from hypothesis import settings
 # purpose); they are not test modules.
 collect_ignore = ["data"]
 
+# "X: simulating ..." status lines appear when work lasts over a second, so how many lines a
+# command prints on stderr would depend on the machine's load; the suite turns them off, and
+# tests/sonarmap/test_cli_ux.py turns them on where it checks them.
+os.environ.setdefault("SONARMAP_STATUS_AFTER_S", "inf")
+
 # CI runs the property tests on a fixed sequence of examples, so a submission's result does not
 # depend on the draw; locally they explore new examples on every run.
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)

@@ -99,11 +99,12 @@ def test_readme_tour_conversion_runs_in_the_core_install(tmp_path: Path) -> None
             capture_output=True,
             text=True,
             cwd=tmp_path,
+            env={**os.environ, "SONARMAP_STATUS_AFTER_S": "1"},  # the default (conftest: off)
             timeout=300,
             check=False,
         )
         assert out.returncode == 0, out.stderr
-        if words[1] == "simulate":  # seconds of work, said after cli.STATUS_AFTER_S = 1 s
+        if words[1] == "simulate":  # seconds of work, said after STATUS_AFTER_S = 1 s
             assert out.stderr.startswith("room: simulating ...")
     assert (tmp_path / "room.csv").stat().st_size > 0
     # ... and without the extra, the bag line fails in one line naming it
@@ -340,3 +341,16 @@ def test_plot_takes_a_scenario_name_readings_and_refuses_an_unknown_name(tmp_pat
     assert out.returncode == 2
     assert "no scenario named 'no-such-scenario'" in out.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_bad_status_delay_is_a_usage_error(tmp_path: Path) -> None:
+    env = {**os.environ, "SONARMAP_STATUS_AFTER_S": "soon"}
+    out = subprocess.run(
+        [sys.executable, "-m", "sonarmap", "simulate", "corner-90", "-o", str(tmp_path / "c.npz")],
+        capture_output=True, text=True, env=env, check=False,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert out.stderr.splitlines() == [
+        "sonarmap: error: SONARMAP_STATUS_AFTER_S='soon' is not a number of seconds >= 0"
+    ]
+    assert not (tmp_path / "c.npz").exists()
