@@ -354,3 +354,23 @@ def test_a_bad_status_delay_is_a_usage_error(tmp_path: Path) -> None:
         "sonarmap: error: SONARMAP_STATUS_AFTER_S='soon' is not a number of seconds >= 0"
     ]
     assert not (tmp_path / "c.npz").exists()
+
+
+# ----------------------------------------- item 8 (issue 11's checks, as a user)
+@pytest.mark.parametrize(
+    ("args", "code", "needle"),
+    [
+        (["sweep", "corner-90", "--method", "dm", "--param", "threshold=1:3", "--figure",
+          "nodir/x.png"], 1, "nodir"),
+        (["compare", "corner-90", "--figure", "x.txt"], 2, "is no image format"),
+        (["plot", "corner-90", "-o", "nodir/x.pdf"], 1, "nodir"),
+    ],
+)  # fmt: skip
+def test_output_paths_are_checked_before_any_work(
+    tmp_path: Path, args: list[str], code: int, needle: str
+) -> None:
+    out = sonarmap(*args, cwd=tmp_path)
+    assert out.returncode == code
+    assert out.stdout == ""  # no table printed before the failure
+    assert len(out.stderr.splitlines()) == 1 and needle in out.stderr
+    assert "simulating" not in out.stderr and "compare:" not in out.stderr
