@@ -487,7 +487,7 @@ MISSING = {
     "F9": "the replica's edge points are not more accurate than its wall points",
     "F10": "the replica's arcs have fewer intersections per arc, so ATM-org keeps fewer rays",
     "F11": "BU or MP covers rays that VT and DM at the paper's thresholds leave below threshold "
-    "(the replicas' arc density is not the paper's, design.md §8)",
+    "(the replicas' arc density is not the paper's, docs/simulator.md)",
 }
 
 

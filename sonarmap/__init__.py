@@ -1,6 +1,6 @@
 """sonarmap: 2-D maps from ultrasonic arc maps.
 
-The pipeline (design.md section 3)::
+The pipeline (docs/explanation/architecture.md)::
 
     Readings --arcs_from_readings--> ArcSet
         --vote_grid / intersection_graph--> method --> Map --evaluate--> Scores
@@ -118,9 +118,11 @@ __all__ = [
     "points_to_grid",
     "pose_rays",
     "ray_cells",
+    "read",
     "simulate",
     "vote_grid",
     "wrap_angle",
+    "write",
 ]
 
 if TYPE_CHECKING:
@@ -131,6 +133,7 @@ if TYPE_CHECKING:
         candidate_pairs,
         intersection_graph,
     )
+    from sonarmap.io import read, write
     from sonarmap.sim import Scenario, load_scenario, simulate
 
 #: Public names whose module is imported on first use (the simulator).
@@ -148,6 +151,9 @@ _LAZY.update(
         "sonarmap.graph",
     )
 )
+
+#: ... and reading and writing files (:mod:`sonarmap.io`, which finds the format plugins).
+_LAZY.update(dict.fromkeys(["read", "write"], "sonarmap.io"))
 
 
 def __getattr__(name: str) -> Any:

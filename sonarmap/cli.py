@@ -30,6 +30,8 @@ examples:
   sonarmap evaluate dm.map.npz --run room.run.npz
   sonarmap convert room.run.npz readings.csv
   sonarmap methods --json
+
+what the numbers mean: 'sonarmap compare --explain' and docs/glossary.md
 """
 
 
@@ -84,14 +86,73 @@ def _listing(kind: str) -> Callable[[argparse.Namespace], int]:
     return run
 
 
+#: How much the command says on stderr: 0 ``--quiet`` (errors only), 1 default, 2 ``--verbose``.
+_VERBOSITY = 1
+
+#: Seconds between the one-line progress reports on a stderr that is not a terminal.
+PROGRESS_EVERY_S = 5.0
+
+
 def _progress(desc: str) -> Callable[[Any], Any]:
-    """A tqdm wrapper on stderr (silent when stderr is not a terminal)."""
-    from tqdm import tqdm
+    """Progress over items on stderr: a tqdm bar on a terminal, else one-line reports.
+
+    Off a terminal (a log file, CI) a line ``desc: k/n item (t s)`` is printed
+    at the first item, then at most every :data:`PROGRESS_EVERY_S` seconds
+    (every item with ``--verbose``), and at the end. ``--quiet`` shows nothing.
+    """
 
     def wrap(items: Any) -> Any:
-        return tqdm(items, desc=desc, file=sys.stderr, disable=None, leave=False)
+        if _VERBOSITY == 0:
+            return items
+        if sys.stderr.isatty() and _VERBOSITY < 2:
+            from tqdm import tqdm
+
+            return tqdm(items, desc=desc, file=sys.stderr, leave=False)
+        return _report_lines(desc, items)
 
     return wrap
+
+
+def _report_lines(desc: str, items: Any) -> Any:
+    """Yield ``items``, printing periodic one-line progress to stderr (see :func:`_progress`)."""
+    import time
+
+    items = list(items)
+    start = last = time.monotonic()
+    for k, item in enumerate(items):
+        now = time.monotonic()
+        if k == 0 or _VERBOSITY >= 2 or now - last >= PROGRESS_EVERY_S:
+            shown = f"{item:g}" if isinstance(item, float) else str(item)
+            print(f"{desc}: {k + 1}/{len(items)} {shown} ({now - start:.1f} s)", file=sys.stderr)
+            last = now
+        yield item
+    print(
+        f"{desc}: {len(items)}/{len(items)} done ({time.monotonic() - start:.1f} s)",
+        file=sys.stderr,
+    )
+
+
+def _add_verbosity(p: argparse.ArgumentParser) -> None:
+    """``--quiet`` and ``--verbose`` (``-q``/``-v``) on a command."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "-q",
+        "--quiet",
+        action="store_const",
+        dest="verbosity",
+        const=0,
+        default=argparse.SUPPRESS,
+        help="print nothing on stderr but errors (no progress, no summaries)",
+    )
+    g.add_argument(
+        "-v",
+        "--verbose",
+        action="store_const",
+        dest="verbosity",
+        const=2,
+        default=argparse.SUPPRESS,
+        help="print more on stderr: progress at every step, each method's parameters in force",
+    )
 
 
 def _count(minimum: int) -> Callable[[str], int]:
@@ -131,6 +192,86 @@ def _image_output(path: str | None, *, inputs: Sequence[str] = ()) -> None:
     check_distinct([i for i in inputs if os.path.exists(i)], [path])
 
 
+def _names_type(text: str) -> list[str]:
+    """An argparse type: a comma-separated list of names (``dm,pm``), none empty."""
+    names = [t.strip() for t in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected NAME[,NAME...], got {text[:60]!r}")
+    return names
+
+
+def _add_dpi(p: argparse.ArgumentParser) -> None:
+    """``--dpi``: the resolution of raster figures (PNG)."""
+    p.add_argument(
+        "--dpi",
+        type=_count(10),
+        default=200,
+        help="dots per inch of a raster figure such as .png (default 200)",
+    )
+
+
+#: Seconds of work after which :func:`_while` says what is going on (a quick failure stays
+#: one line on stderr); ``$SONARMAP_STATUS_AFTER_S`` overrides it (``inf``: never).
+STATUS_AFTER_S = 1.0
+
+
+def _status_after_s() -> float:
+    text = os.environ.get("SONARMAP_STATUS_AFTER_S")
+    if text is None:
+        return STATUS_AFTER_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value >= 0:
+        raise UsageError(f"SONARMAP_STATUS_AFTER_S={text[:40]!r} is not a number of seconds >= 0")
+    return value
+
+
+def _simulate(source: str, *, seed: int | None) -> Any:
+    """Simulate a scenario, saying so on stderr once it takes a while (it can take seconds)."""
+    import time
+
+    from sonarmap.sim import simulate
+
+    start = time.monotonic()
+    with _while(f"{source}: simulating{'' if seed is None else f' (seed {seed})'} ..."):
+        run = simulate(source, seed=seed)
+    if _VERBOSITY >= 2:
+        print(f"{source}: simulated in {time.monotonic() - start:.1f} s", file=sys.stderr)
+    return run
+
+
+class _while:
+    """A context printing ``message`` on stderr if the work inside lasts :data:`STATUS_AFTER_S`.
+
+    ``--verbose`` prints it at once; ``--quiet`` never.
+    """
+
+    def __init__(self, message: str) -> None:
+        import threading
+
+        self.message = message
+        self.stream = sys.stderr
+        after = _status_after_s()
+        self.timer = threading.Timer(0.0 if _VERBOSITY >= 2 else min(after, 1e6), self._say)
+        self.timer.daemon = True
+        self.silent = math.isinf(after) and _VERBOSITY < 2
+
+    def _say(self) -> None:
+        print(self.message, file=self.stream, flush=True)
+
+    def __enter__(self) -> _while:
+        if _VERBOSITY >= 2:
+            self._say()
+        elif _VERBOSITY == 1 and not self.silent:
+            self.timer.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.timer.cancel()
+
+
 def _check_methods(reg: Registries, names: Sequence[str]) -> None:
     """Every name is an installed method (an unknown one is a usage error)."""
     for name in names:
@@ -158,9 +299,7 @@ def _load_run(
             raise FormatError(f"{source}: no such file or directory")
         if options or _grid_options(args):
             raise FormatError(f"{source}: read and grid options apply to recorded data only")
-        from sonarmap.sim import simulate
-
-        return simulate(source, seed=seed)
+        return _simulate(source, seed=seed)
     obj = read(path, options=options)
     if isinstance(obj, Readings):
         resolution, bounds = _grid_options(args) or (None, None)
@@ -360,6 +499,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from sonarmap.arcs import arcs_from_readings
     from sonarmap.compare import compare, default_order
 
+    if args.explain:
+        from sonarmap.compare import GLOSSARY
+
+        print(GLOSSARY)
+        return 0
     reg = _registries()
     _check_methods(reg, args.methods or [])
     _image_output(args.figure, inputs=[args.scenario])
@@ -385,11 +529,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _compare_features(args, reg, run, arcs, results)
     else:
         _write_json_or_table(args, results)
+    if not args.json:
+        _print_explained(run, results)
     if args.figure:
         from sonarmap.plot import save_compare_figure
 
-        maps = [(f"{r.method} {_short(r.overrides)}".strip(), r.map) for r in results]
-        save_compare_figure(args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps)
+        maps = [(f"{r.method} {r.label()}".strip(), r.map) for r in results]
+        save_compare_figure(
+            args.figure, spec=run.grid, arcs=arcs, truth=run.truth, maps=maps, dpi=args.dpi
+        )
         print(f"wrote {args.figure}", file=sys.stderr)
     return 0
 
@@ -455,6 +603,34 @@ def _compare_features(
         )
 
 
+def _print_explained(run: Any, results: Any, **balanced: Any) -> None:
+    """Under a table on stdout: the run's one-line description, the legend and the notes.
+
+    With ``--verbose``, every parameter in force of each method follows on stderr.
+    """
+    from sonarmap.compare import format_legend, format_notes
+
+    if _VERBOSITY >= 2:
+        for r in results:
+            shown = ", ".join(f"{k}={v}" for k, v in r.shown_params().items()) or "none"
+            print(f"{r.method}: parameters in force: {shown}", file=sys.stderr)
+
+    description = run.meta.get("description") if isinstance(run.meta, dict) else None
+    print(f"\n{run.name}: {description}" if description else f"\n{run.name}")
+    print(format_legend())
+    for line in format_notes(results, has_truth=run.truth is not None, **balanced):
+        print(line)
+
+
+COMPARE_EPILOG = """\
+examples:
+  sonarmap compare room --methods dm,pm       methods are one comma-separated argument
+  sonarmap compare --methods dm room          ... so the scenario may come after it
+  sonarmap compare curved-surface --json --figure curved.pdf
+  sonarmap compare --explain                  what each column means (docs/glossary.md)
+"""
+
+
 def _short(overrides: Any) -> str:
     return " ".join(
         f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in overrides.items()
@@ -467,6 +643,8 @@ def _add_compare(sub: Any) -> None:
         help="run every method on one run and score it (the paper's tables)",
         description="Run every installed method (or --methods) on a run and print MAE, CDR and "
         "CPU time as in the paper's Tables 1, 7 and 8.",
+        epilog=COMPARE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "scenario",
@@ -474,9 +652,24 @@ def _add_compare(sub: Any) -> None:
         default="room",
         help="built-in scenario name, scenario TOML file or run file (default: room)",
     )
-    p.add_argument("--methods", nargs="+", metavar="NAME", help="methods to run (default: all)")
+    p.add_argument(
+        "--methods",
+        type=_names_type,
+        metavar="NAME[,NAME...]",
+        help="methods to run, separated by commas: --methods dm,pm (default: all installed)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--figure", metavar="PATH", help="write the UAM and every map to an image")
+    p.add_argument(
+        "--explain",
+        action="store_true",
+        help="print what each column means (a glossary; docs/glossary.md) and exit",
+    )
+    p.add_argument(
+        "--figure",
+        metavar="PATH",
+        help="write the UAM and every map to an image (.png; .pdf or .svg for vector output)",
+    )
+    _add_dpi(p)
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument(
         "--repeats", type=_count(1), default=3, help="builds per method for the CPU time"
@@ -492,14 +685,23 @@ def _add_compare(sub: Any) -> None:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from sonarmap.compare import balanced, check_sweep_values, parse_range, sweep
+    from sonarmap.methods import configure, parameter_name, parse_assignments
 
     reg = _registries()
     method = reg.methods[args.method]
     key, values = parse_range(args.param)
+    overrides = parse_assignments(args.set)
+    configure(method, overrides)  # a bad --set is a usage error, before any work
+    swept = parameter_name(method, key)
+    if any(parameter_name(method, k) == swept for k in overrides):
+        raise UsageError(f"--set {swept}: the parameter --param sweeps cannot also be fixed")
     check_sweep_values(method, key, values)
     _image_output(args.figure, inputs=[args.scenario])
     run = _load_run(args.scenario, seed=args.seed)
-    results = sweep(run, method, key, values, repeats=args.repeats, progress=_progress("sweep"))
+    base = {**run.methods.get(method.name, {}), **overrides}
+    results = sweep(
+        run, method, key, values, base=base, repeats=args.repeats, progress=_progress("sweep")
+    )
     if args.figure:  # the whole curve, also when only the balanced value is reported
         from sonarmap.plot import save_sweep_figure
 
@@ -510,9 +712,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             mae_m=[r.scores.mae for r in results],
             cdr_o=[r.scores.cdr_o for r in results],
             title=f"{method.name} on {run.name}",
+            dpi=args.dpi,
         )
+        print(f"wrote {args.figure}", file=sys.stderr)
     shown = [balanced(results)] if args.select == "balanced" else results
     _write_json_or_table(args, shown, key=key)
+    if not args.json:
+        chosen = {"selected": shown[0], "key": key, "among": results} if args.select else {}
+        _print_explained(run, shown, **chosen)
     return 0
 
 
@@ -526,9 +733,16 @@ def _add_sweep(sub: Any) -> None:
     p.add_argument("scenario", help="built-in scenario name, scenario TOML file or run file")
     p.add_argument("--method", required=True, help="method name")
     p.add_argument("--param", required=True, metavar="KEY=LO:HI[:STEP]", help="parameter range")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="fix another parameter of the method (repeatable), e.g. --set fraction=0.6",
+    )
     p.add_argument("--select", choices=["balanced"], help="report only the chosen value")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--figure", metavar="PATH", help="plot MAE and CDR_O against the parameter")
+    _add_dpi(p)
     p.add_argument("--seed", type=_count(0), help="simulation seed (overrides the scenario's)")
     p.add_argument("--repeats", type=_count(1), default=1, help="builds per value for the CPU time")
     p.set_defaults(func=_cmd_sweep)
@@ -615,11 +829,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from sonarmap.run import Run
 
     _image_output(args.output, inputs=[args.input, *([args.run] if args.run else [])])
-    obj = read(args.input)
+    scenario = not os.path.exists(args.input) or args.input.lower().endswith(".toml")
+    obj = _load_run(args.input, args=args) if scenario else read(args.input)  # a name: simulate
     if isinstance(obj, Run) and getattr(args, "features", None):
         raise FormatError(f"{args.input}: --features draws over a map; give a map file")
     if isinstance(obj, Readings):  # recorded readings (a bag, CSV): their UAM and path
-        obj = _load_run(args.input)
+        obj = _load_run(args.input, args=args)
     if isinstance(obj, Run):
         save_run_figure(
             args.output,
@@ -628,20 +843,23 @@ def _cmd_plot(args: argparse.Namespace) -> int:
             truth=obj.truth,
             environment=obj.environment,
             poses=obj.readings.pose,
+            sensors=obj.readings.tx_pose,
             title=obj.name,
+            dpi=args.dpi,
         )
     elif isinstance(obj, Map):
         run = _load_run(args.run) if args.run else None
         spec = obj.spec if obj.spec is not None else (run.grid if run else None)
         if spec is None:
             raise FormatError(f"{args.input}: a point map needs --run to know its grid")
+        truth = run.truth if run else None
         features = None
         if getattr(args, "features", None):
             from sonarmap.features import read_features
 
             features = read_features(args.features)
         save_map_figure(
-            args.output, map_=obj, spec=spec, truth=run.truth if run else None, features=features
+            args.output, map_=obj, spec=spec, truth=truth, features=features, dpi=args.dpi
         )
     else:
         raise FormatError(f"{args.input}: holds {type(obj).__name__}; plot takes a run or a map")
@@ -653,12 +871,25 @@ def _add_plot(sub: Any) -> None:
     p = sub.add_parser(
         "plot",
         help="draw a run (environment, path, UAM) or a map",
-        description="Draw a run or a map to an image file.",
+        description="Draw a run or a map to an image file: a run file, a scenario (built-in "
+        "name or TOML file, simulated first), recorded readings (a ROS bag, CSV) or a map file.",
+        epilog="examples:\n  sonarmap plot room -o room.pdf\n"
+        "  sonarmap plot room.run.npz -o room.png --dpi 300\n"
+        "  sonarmap plot robot.bag -o robot.svg --sensors pioneer-p3dx\n"
+        "  sonarmap plot dm.map.npz --run room.run.npz -o dm.png",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", help="run, readings (e.g. a ROS bag) or map file")
+    p.add_argument(
+        "input",
+        help="run file, built-in scenario name or TOML file, readings (e.g. a ROS bag) or map file",
+    )
     p.add_argument("--run", help="run for a map's truth and grid")
     p.add_argument("--features", metavar="FILE", help="features to draw over a map (.geojson)")
-    p.add_argument("-o", "--output", required=True, help="image file (.png, .svg, .pdf)")
+    p.add_argument(
+        "-o", "--output", required=True, help="image file (.png; .pdf or .svg for vector output)"
+    )
+    _add_dpi(p)
+    _add_read_options(p)
     p.set_defaults(func=_cmd_plot)
 
 
@@ -677,9 +908,10 @@ def _cmd_convert(args: argparse.Namespace) -> int:
         raise FormatError("convert writes readings, not a grid: --resolution/--bounds do not apply")
     options = _read_options(args)
     try:
-        obj = convert(
-            src, dst, from_format=args.from_format, to_format=args.to_format, options=options
-        )
+        with _while(f"{src}: reading ..."):
+            obj = convert(
+                src, dst, from_format=args.from_format, to_format=args.to_format, options=options
+            )
     except (SonarmapError, OSError):
         raise
     except Exception as exc:  # a plugin's reader or writer failed unexpectedly: one line, exit 1
@@ -777,10 +1009,9 @@ def _add_replay(sub: Any) -> None:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from sonarmap.io import write
-    from sonarmap.sim import simulate
 
     _data_output(args.output, format=args.format, inputs=[args.scenario])
-    run = simulate(args.scenario, seed=args.seed)
+    run = _simulate(args.scenario, seed=args.seed)
     write(run, args.output, format=args.format)
     m = run.meta
     per_m = f", {m['arcs_per_m']:.1f} arcs per metre of surface" if m.get("arcs_per_m") else ""
@@ -1042,6 +1273,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_replay(sub)
     _add_study(sub)
     _add_study_report(sub)
+    for command in sub.choices.values():  # every command, also those registered above
+        _add_verbosity(command)
     return parser
 
 
@@ -1063,8 +1296,10 @@ def _log_notes() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    global _VERBOSITY
     parser = build_parser()
     args = parser.parse_args(argv)
+    _VERBOSITY = getattr(args, "verbosity", 1)
     _log_notes()
     from sonarmap.budget import parse_size, set_limits
 
@@ -1072,6 +1307,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.memory_budget is not None:
             previous = set_limits(memory=parse_size(args.memory_budget, "--memory-budget"))
+        if _VERBOSITY == 0:  # messages and notes off; errors are printed below, after it
+            import contextlib
+
+            with open(os.devnull, "w") as null, contextlib.redirect_stderr(null):
+                return int(args.func(args))
         return int(args.func(args))
     except UsageError as exc:
         print(f"sonarmap: error: {exc}", file=sys.stderr)

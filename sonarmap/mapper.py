@@ -1,4 +1,4 @@
-"""On-line mapping: readings in, map updates out (design.md section 5; paper section 5).
+"""On-line mapping: readings in, map updates out (docs/embedding.md; paper section 5).
 
 ``mapper = sonarmap.online("vt", sensors=array, grid=spec)`` makes a
 :class:`Mapper`; ``mapper.update(readings)`` takes any number of new readings

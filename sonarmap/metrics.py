@@ -223,7 +223,7 @@ def reference_of(
     MAE to "the nearest point in the structured-light profile (taken as
     reference)", CDR from whether "the actual profile revealed by the
     structured-light data" crosses a DOI, so that rays the reference sensor
-    never saw do not count as missed (design.md section 4). What the profile is
+    never saw do not count as missed (docs/simulator.md, Ground truth). What the profile is
     comes with the run: a simulated scenario says so in its ``[truth]`` table
     (``reference = "seen"``, what the light saw, gaps included, as the paper's
     rooms; ``"span"``, the surface between the first and last point seen, gaps

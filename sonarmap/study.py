@@ -71,7 +71,7 @@ __all__ = [
     "score_variants",
 ]
 
-#: The metric columns of a result row: the keys of ``compare --json`` (design.md 6.2).
+#: The metric columns of a result row: the keys of ``compare --json`` (docs/glossary.md).
 METRIC_COLUMNS = ("mae_m", "cdr_o", "cdr_f", "cdr_e", "cpu_s", "n_points")
 
 #: Columns before the parameter columns, and after the metrics.
@@ -481,7 +481,6 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     The metric values are those of ``compare SCENARIO --seed SEED --json``
     (the method context's seed is the simulation seed, as there).
     """
-    from sonarmap.compare import json_row
     from sonarmap.sim import simulate
 
     run = simulate(task.ref.scenario, seed=task.seed)
@@ -490,7 +489,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     )
     rows = []
     for v, rid, result in zip(task.variants, task.row_ids, results, strict=True):
-        j = json_row(result.map, result.scores, result.cpu_s)
+        j = result.to_json()  # the parameters in force with their unit keys, as compare
         row: dict[str, Any] = {"scenario": task.ref.label, "seed": task.seed, "method": v.method}
         row.update(v.given)
         row.update({k: j[k] for k in METRIC_COLUMNS})

@@ -3,7 +3,7 @@
 Each motion produces a :class:`Trajectory`: the poses at which the mapping
 sensors fire (the pose of the sensor frame, i.e. the turret, whose heading is
 the forward direction of the mapping array), the robot centre, the base
-heading, and the direction of interest of every pose (design.md section 4).
+heading, and the direction of interest of every pose (docs/simulator.md).
 
 The wall follower (:func:`wall_follow`) is a rule-based controller that uses
 only its own simulated sonar readings, a Nomad 200 ring of 16 with the run's

@@ -1,4 +1,4 @@
-"""Scenario files: what to simulate (design.md section 6.1).
+"""Scenario files: what to simulate (docs/simulator.md).
 
 A scenario is a TOML file; lengths are in metres and angles in degrees there
 (keys carry ``_m``, ``_deg``, ``_s`` suffixes), and in metres and radians once
@@ -86,7 +86,7 @@ from sonarmap.sim.shade import Shade, shade_slats
 
 __all__ = ["DOI_KINDS", "Scenario", "load_scenario"]
 
-#: Where directions of interest come from (design.md section 4).
+#: Where directions of interest come from (docs/simulator.md).
 DOI_KINDS = ("fixed", "wall", "los", "estimated")
 
 _MOTION_DOI = {"straight": "fixed", "rotate": "los", "wall-follow": "wall"}
@@ -323,7 +323,7 @@ class _Table:
             raise self.fail(unknown[0], "unknown key")
 
 
-#: The tables and keys a scenario file may have at its top level (design.md section 6.1).
+#: The tables and keys a scenario file may have at its top level (docs/simulator.md).
 _TOP_LEVEL = (
     "name", "description", "seed", "sensor", "array", "environment", "noise", "physics",
     "motion", "grid", "doi", "truth", "methods",

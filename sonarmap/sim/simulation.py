@@ -13,7 +13,7 @@ or a scenario file) into a :class:`~sonarmap.Run`:
   ``c * firing_interval``) compete with it;
 * :func:`~sonarmap.sim.noise.apply_noise` adds drop-outs, spurious readings,
   jitter and quantisation;
-* the truth is the *reference profile* (design.md section 4): every point of
+* the truth is the *reference profile* (docs/simulator.md): every point of
   the environment that lies, at some pose, 0.305-3.05 m from the robot centre,
   within +/-30 degrees of the array's forward heading, with a clear line of
   sight (the paper's Sensus 500 structured light), and that the structured
@@ -246,7 +246,7 @@ def reference_profile(
     spacing: float = 0.005,
     light: StructuredLight | None = None,
 ) -> BaseGeometry:
-    """What a structured-light sensor on the turret sees over a run (design.md section 4).
+    """What a structured-light sensor on the turret sees over a run (docs/simulator.md).
 
     A point of the environment belongs to the profile when, at some pose, it
     lies ``min_range``-``max_range`` from the robot centre, within

@@ -74,7 +74,7 @@ def test_small_study_gives_the_same_numbers_on_one_and_two_workers(small):
 
 def _compare_rows(scenario: str, seed: int) -> list[dict[str, object]]:
     buf = io.StringIO()
-    argv = ["compare", scenario, "--seed", str(seed), "--json", "--methods", "pm", "dm"]
+    argv = ["compare", scenario, "--seed", str(seed), "--json", "--methods", "pm,dm"]
     with redirect_stdout(buf):
         assert main([*argv, "--repeats", "1"]) == 0
     return json.loads(buf.getvalue())
@@ -276,7 +276,8 @@ def test_parameter_ranges_keep_units_and_integers(tmp_path):
             row_ids=(st.row_id(study.scenarios[0], 0, study.variants[0]),),
         )
     )
-    assert math.isclose(json.loads(row["params"])["min_angle"], math.radians(2))
+    # params as compare --json shows them: in force, with unit keys, angles in degrees
+    assert math.isclose(json.loads(row["params"])["min_angle_deg"], 2.0)
     assert row["min_angle_deg"] == 2
 
 
