@@ -2,11 +2,17 @@
 
 Barshan (2007) reports one run per experiment: Tables 1, 7 and 8 compare the
 methods on the curved surface, the room and the room with a cylinder; Tables
-2-6 sweep one parameter. :data:`FINDINGS` are the statements the paper makes
-from them (section cited in each), written as predicates over the scores of
-*one* run (:class:`RunScores`), so that ``docs/make_reproduction.py`` checks them
-on the replicas' default seed and ``sonarmap study-report`` counts in how many
-seeds of a study each one holds.
+2-6 sweep one parameter. :data:`FINDINGS` are the paper's eleven headline
+statements F1-F11 (issue 12; section or table cited in each), each a predicate
+over the scores of *one seed's* runs of the three replicas (:data:`SeedScores`,
+one :class:`RunScores` per scenario) that says whether it holds and gives the
+numbers that decide it (:class:`Check`). :data:`FURTHER_FINDINGS` are two more
+statements of the tables that F1-F11 do not imply. Each finding names the maps it
+reads (:class:`Need`, gathered by :func:`needed_maps`), so that
+``docs/make_reproduction.py`` builds exactly those on each seed and
+``docs/studies/paper.toml`` can be checked to request them; ``sonarmap
+study-report`` counts in how many seeds of a study each one holds, with a
+:func:`wilson` interval.
 
 The tables are transcribed from the paper (MAE in cm, t_CPU in s, measured on
 a real Nomad 200 and a 3 GHz Pentium 4).
@@ -14,6 +20,7 @@ a real Nomad 200 and a 3 GHz Pentium 4).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +32,7 @@ from sonarmap.registry import MethodRegistry
 
 __all__ = [
     "FINDINGS",
+    "FURTHER_FINDINGS",
     "PAPER_ARCS",
     "PAPER_TABLES",
     "TABLE1",
@@ -38,9 +46,13 @@ __all__ = [
     "Check",
     "Entry",
     "Finding",
+    "Need",
     "PaperRow",
     "PaperTable",
     "RunScores",
+    "SeedScores",
+    "check_all",
+    "needed_maps",
     "wilson",
 ]
 
@@ -263,36 +275,61 @@ class RunScores:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Check:
-    """A finding checked on one run: whether it holds, and the numbers that decide it.
-
-    ``why`` says what happened on this run when it does not hold (``None``: the
-    finding's general reason).
-    """
+    """A finding checked on one seed's runs: whether it holds, and the numbers that decide it."""
 
     holds: bool
     ours: str
-    why: str | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Need:
+    """A map a finding needs: a method with parameters (as typed, over the scenario's choices)."""
+
+    scenario: str
+    method: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+#: The scores of one seed's runs of the paper's replicas, by scenario name.
+SeedScores = Mapping[str, RunScores]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Finding:
-    """One of the paper's findings, for one scenario.
+    """One of the paper's findings, checked over one seed's runs of its replicas.
 
     Attributes
     ----------
+    key : str
+        ``F1`` ... ``F11``, the numbering of docs/reproduction.md (issue 12).
     text : str
-        The finding and the paper section.
-    scenario : str
+        The finding, the replicas it is checked on and the paper's table or section.
     why : str
-        What it means on the replica when it does not hold.
-    check : callable
-        ``RunScores -> Check``, or ``None`` when the run lacks the maps it needs.
+        Where it fails on the replicas: the mechanism they lack, or the measured cause.
+    needs : tuple of Need
+        Every map the check reads; :meth:`check` is ``None`` unless all were run.
     """
 
+    key: str
     text: str
-    scenario: str
     why: str
-    check: Callable[[RunScores], Check | None] = field(repr=False)
+    needs: tuple[Need, ...]
+    predicate: Callable[[SeedScores], Check] = field(repr=False)
+
+    def check(self, scores: SeedScores) -> Check | None:
+        """The finding on one seed's runs, or ``None`` when a map it needs is missing."""
+        for n in self.needs:
+            run = scores.get(n.scenario)
+            if run is None or run.get(n.method, n.params) is None:
+                return None
+        return self.predicate(scores)
+
+
+SCENARIOS = tuple(METHOD_TABLES)
+ROOMS = ("room", "room-cylinder")
+_THRESHOLDS = range(1, 11)
+_MP_M = range(0, 9)
+_TBF_NT = range(2, 9)
 
 
 def _cm(v: float) -> str:
@@ -303,197 +340,326 @@ def _r(v: float) -> str:
     return f"{v:.3f}" if math.isfinite(v) else "–"
 
 
-def _cdr_dm_vt(s: RunScores) -> Check | None:
-    t = s.table()
-    if not {"vt", "dm"} <= set(t):
-        return None
-    v, d = t["vt"], t["dm"]
-    same = (v.cdr_o, v.cdr_f, v.cdr_e) == (d.cdr_o, d.cdr_f, d.cdr_e)
-    return Check(holds=same, ours=f"VT {_r(v.cdr_o)}, DM {_r(d.cdr_o)}")
+def _mae(e: Entry) -> float:
+    """MAE with an empty map (NaN) last in an ordering."""
+    return e.mae_m if math.isfinite(e.mae_m) else math.inf
 
 
-def _mae_dm_vt(s: RunScores) -> Check | None:
-    t = s.table()
-    if not {"vt", "dm"} <= set(t):
-        return None
-    v, d = t["vt"], t["dm"]
-    return Check(holds=d.mae_m <= v.mae_m, ours=f"VT {_cm(v.mae_m)} cm, DM {_cm(d.mae_m)} cm")
+def _at(s: SeedScores, scenario: str, method: str, **params: Any) -> Entry:
+    e = s[scenario].get(method, params)
+    assert e is not None  # Finding.check saw every need
+    return e
 
 
-def _finite(entries: Mapping[str, Entry], attr: str) -> dict[str, float]:
-    return {n: getattr(e, attr) for n, e in entries.items() if math.isfinite(getattr(e, attr))}
-
-
-def _pm_worst(s: RunScores) -> Check | None:
-    maes = _finite(s.table(), "mae_m")
-    if not {"pm", "vt", "dm"} <= set(maes):
-        return None
-    worst = max(("pm", "vt", "dm"), key=lambda n: maes[n])
-    ours = f"PM {_cm(maes['pm'])}, VT {_cm(maes['vt'])}, DM {_cm(maes['dm'])} cm"
-    return Check(holds=worst == "pm", ours=ours, why=f"{worst} is worst on the replica")
-
-
-def _atm_mod(s: RunScores) -> Check | None:
-    maes = _finite(s.table(), "mae_m")
-    if not {"atm_org", "atm_mod"} <= set(maes):
-        return None
-    ours = f"org {_cm(maes['atm_org'])}, mod {_cm(maes['atm_mod'])} cm"
-    return Check(holds=maes["atm_mod"] < maes["atm_org"], ours=ours)
-
-
-def _tbf_lowest(s: RunScores) -> Check | None:
-    cdro = _finite(s.table(), "cdr_o")
-    if "tbf" not in cdro or len(cdro) < 2:
-        return None
-    low = min(cdro, key=lambda n: cdro[n])
-    ours = f"lowest: {low} ({_r(cdro[low])}); TBF {_r(cdro['tbf'])}"
-    return Check(holds=low == "tbf", ours=ours, why=f"{low} is sparser on the replica")
-
-
-def _dm_vt_highest(s: RunScores) -> Check | None:
-    cdro = _finite(s.table(), "cdr_o")
-    if not {"dm", "vt"} <= set(cdro) or len(cdro) < 3:
-        return None
-    best = max(cdro, key=lambda n: cdro[n])
-    holds = best in ("dm", "vt") or math.isclose(cdro[best], cdro["dm"])
-    ours = f"highest: {best} ({_r(cdro[best])})"
-    return Check(holds=holds, ours=ours, why=f"{best} detects more rays")
-
-
-def _cpu_order(s: RunScores) -> Check | None:
-    cpu = _finite(s.table(), "cpu_s")
-    if not {"pm", "bu", "vt"} <= set(cpu):
-        return None
-    ours = f"PM {cpu['pm']:.4f}, VT {cpu['vt']:.4f}, BU {cpu['bu']:.4f} s"
-    return Check(holds=cpu["pm"] < cpu["vt"] < cpu["bu"], ours=ours)
-
-
-def _series(s: RunScores, method: str, key: str, values: Iterable[Any], **base: Any) -> list[Entry]:
-    out = [s.get(method, {**base, key: v}) for v in values]
-    return [e for e in out if e is not None] if all(e is not None for e in out) else []
-
-
-def _dm_vt_low_thresholds(s: RunScores) -> Check | None:
-    vt, dm = _series(s, "vt", "threshold", range(1, 5)), _series(s, "dm", "threshold", range(1, 5))
-    if not vt or not dm:
-        return None
-    ok = all(d.mae_m <= v.mae_m for v, d in zip(vt, dm, strict=True))
-    ours = ", ".join(
-        f"{k + 1}: {_cm(v.mae_m)}/{_cm(d.mae_m)}"
-        for k, (v, d) in enumerate(zip(vt, dm, strict=True))
-    )
-    return Check(holds=ok, ours=ours)
-
-
-def _cdr_f_falls(s: RunScores) -> Check | None:
-    vt = _series(s, "vt", "threshold", range(1, 11))
-    if not vt:
-        return None
-    dec = all(vt[k + 1].cdr_f <= vt[k].cdr_f for k in range(len(vt) - 1))
-    return Check(holds=dec, ours=" → ".join(_r(e.cdr_f) for e in vt))
-
-
-def _mp_m(s: RunScores) -> Check | None:
-    m0, m8 = s.get("mp", {"m": 0}), s.get("mp", {"m": 8})
-    if m0 is None or m8 is None:
-        return None
-    ours = f"m=0: {_cm(m0.mae_m)} cm, CDR_E {_r(m0.cdr_e)}; m=8: {_cm(m8.mae_m)} cm"
-    return Check(holds=m8.mae_m < m0.mae_m and m0.cdr_f >= m0.cdr_e, ours=ours)
-
-
-def _tbf_edges(s: RunScores) -> Check | None:
-    a2 = s.get("tbf", {"min_triangulations": 2, "edges_only": False})
-    e2 = s.get("tbf", {"min_triangulations": 2, "edges_only": True})
-    if a2 is None or e2 is None:
-        return None
-    holds = (e2.mae_m <= a2.mae_m or not math.isfinite(e2.mae_m)) and e2.cdr_o <= a2.cdr_o
-    ours = f"all {_cm(a2.mae_m)} cm / {_r(a2.cdr_o)}; edges {_cm(e2.mae_m)} cm / {_r(e2.cdr_o)}"
-    return Check(holds=holds, ours=ours)
-
-
-def _per_scenario() -> list[Finding]:
-    out = []
-    for scen in METHOD_TABLES:
-        out += [
-            Finding(
-                text="CDR(DM) = CDR(VT) at equal thresholds (§4.3)",
-                scenario=scen,
-                why="a kept cell lies on another ray",
-                check=_cdr_dm_vt,
-            ),
-            Finding(
-                text="MAE(DM) ≤ MAE(VT) (§3.8, §4.3)",
-                scenario=scen,
-                why="DM kept off-surface maxima on rays where VT's extra cells were closer",
-                check=_mae_dm_vt,
-            ),
-            Finding(
-                text="PM has the largest MAE of PM, VT, DM (§3.1, Tables 1, 7, 8)",
-                scenario=scen,
-                why="another of the three is worst on the replica",
-                check=_pm_worst,
-            ),
-            Finding(
-                text="ATM-mod is more accurate than ATM-org (§3.6, §4.3)",
-                scenario=scen,
-                why="arcs without intersections were accurate here",
-                check=_atm_mod,
-            ),
-            Finding(
-                text="TBF has the lowest CDR_O (§4.3)",
-                scenario=scen,
-                why="another method is sparser on the replica",
-                check=_tbf_lowest,
-            ),
-        ]
-        if scen != "curved-surface":
-            out.append(
-                Finding(
-                    text="DM and VT have the highest CDR_O in the rooms (§4.2)",
-                    scenario=scen,
-                    why="another method detects more rays",
-                    check=_dm_vt_highest,
-                )
-            )
-        out.append(
-            Finding(
-                text="PM is faster than VT, and BU slower than VT (§4.4)",
-                scenario=scen,
-                why="vectorised BU is as cheap as voting here",
-                check=_cpu_order,
-            )
-        )
+def _table_needs(scenarios: Sequence[str], methods: Iterable[str] | None = None) -> list[Need]:
+    """The first parameters each paper table lists for each method (``methods``: only those)."""
+    out: list[Need] = []
+    for scen in scenarios:
+        seen: set[str] = set()
+        for name, params, *_ in METHOD_TABLES[scen]:
+            if name not in seen and (methods is None or name in methods):
+                seen.add(name)
+                out.append(Need(scenario=scen, method=name, params=params))
     return out
 
 
-#: The paper's findings, each checkable on one run of its scenario.
+def _series_needs(
+    scenario: str, method: str, key: str, values: Iterable[Any], **base: Any
+) -> list[Need]:
+    return [Need(scenario=scenario, method=method, params={**base, key: v}) for v in values]
+
+
+def _f1(s: SeedScores) -> Check:
+    k4 = range(1, 5)
+    vt = [_at(s, "room", "vt", threshold=t) for t in k4]
+    dm = [_at(s, "room", "dm", threshold=t) for t in k4]
+    pairs = list(zip(k4, vt, dm, strict=True))
+    return Check(
+        holds=all(d.mae_m <= v.mae_m for _, v, d in pairs),
+        ours=", ".join(f"{t}: {_cm(v.mae_m)}/{_cm(d.mae_m)}" for t, v, d in pairs) + " cm (VT/DM)",
+    )
+
+
+def _f2(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        v, d = t["vt"], t["dm"]
+        ok &= (v.cdr_o, v.cdr_f, v.cdr_e) == (d.cdr_o, d.cdr_f, d.cdr_e)
+        txt.append(f"{scen}: {_r(v.cdr_o)}/{_r(d.cdr_o)}")
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _f3(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        m = {n: _mae(t[n]) for n in ("pm", "vt", "dm")}
+        ok &= max(m, key=lambda n: m[n]) == "pm"
+        txt.append(f"{scen}: {_cm(m['pm'])}/{_cm(m['vt'])}/{_cm(m['dm'])}")
+    return Check(holds=ok, ours="PM/VT/DM cm " + "; ".join(txt))
+
+
+def _f4(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        m = {n: _mae(e) for n, e in t.items()}
+        c = sorted(t, key=lambda n: t[n].cdr_o)
+        best = min(m, key=lambda n: m[n])
+        ok &= m["atm_mod"] <= m[best] and "atm_mod" in c[:2]
+        txt.append(
+            f"{scen}: lowest MAE {best} {_cm(m[best])}, ATM-mod CDR_O rank {c.index('atm_mod') + 1}"
+        )
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _f5(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        low = min(t, key=lambda n: t[n].cdr_o)
+        ok &= low == "tbf"
+        txt.append(f"{scen}: lowest {low} {_r(t[low].cdr_o)}, TBF {_r(t['tbf'].cdr_o)}")
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _f6(s: SeedScores) -> Check:
+    mp = [_at(s, "curved-surface", "mp", m=m) for m in _MP_M]
+    cf = [e.cdr_f for e in mp]
+    ce = [e.cdr_e for e in mp]
+    return Check(
+        holds=min(cf[:8]) >= 0.99
+        and all(b >= a for a, b in itertools.pairwise(ce))
+        and ce[-1] > ce[0],
+        ours=f"CDR_F min(m ≤ 7) {_r(min(cf[:8]))}; CDR_E " + " → ".join(_r(v) for v in ce),
+    )
+
+
+def _f7(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        order = sorted(t, key=lambda n: t[n].cpu_s)
+        ok &= set(order[:2]) == {"pm", "tbf"} and set(order[-3:]) == {"bu", "atm_org", "atm_mod"}
+        txt.append(f"{scen}: " + " < ".join(order))
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _falls(vals: Sequence[float]) -> bool:
+    return all(b <= a + 1e-12 for a, b in itertools.pairwise(vals))
+
+
+def _f8(s: SeedScores) -> Check:
+    vt = [_at(s, "room", "vt", threshold=t) for t in _THRESHOLDS]
+    dm = [_at(s, "room", "dm", threshold=t) for t in _THRESHOLDS]
+    parts = {
+        "VT MAE": [e.mae_m for e in vt],
+        "DM MAE": [e.mae_m for e in dm],
+        "CDR_F": [e.cdr_f for e in vt],
+    }
+    return Check(
+        holds=all(_falls(v) for v in parts.values()),
+        ours="; ".join(
+            f"{k} " + " → ".join(_cm(v) if "MAE" in k else _r(v) for v in vals)
+            for k, vals in parts.items()
+        ),
+    )
+
+
+def _f9(s: SeedScores) -> Check:
+    def tbf(n: int, edges: bool) -> Entry:
+        return _at(s, "room", "tbf", min_triangulations=n, edges_only=edges)
+
+    rows = [(n, tbf(n, False), tbf(n, True)) for n in _TBF_NT]
+    return Check(
+        holds=all(_mae(e) < _mae(a) and e.cdr_o < a.cdr_o for _, a, e in rows),
+        ours=", ".join(
+            f"{n}: {_cm(a.mae_m)}/{_cm(e.mae_m)} cm {_r(a.cdr_o)}/{_r(e.cdr_o)}" for n, a, e in rows
+        )
+        + " (all/edges)",
+    )
+
+
+def _f10(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        d = t["pm"].cdr_o - t["atm_org"].cdr_o
+        ok &= 0.0 < d <= 0.1
+        txt.append(f"{scen}: PM − ATM-org {d:+.3f}")
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _f11(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in ROOMS:
+        t = s[scen].table()
+        best = max(t, key=lambda n: t[n].cdr_o)
+        top = t[best].cdr_o
+        ok &= max(t["dm"].cdr_o, t["vt"].cdr_o) >= top
+        txt.append(f"{scen}: highest {best} {_r(top)}, DM {_r(t['dm'].cdr_o)}")
+    return Check(holds=ok, ours="; ".join(txt))
+
+
+def _s1(s: SeedScores) -> Check:
+    ok, txt = True, []
+    for scen in SCENARIOS:
+        t = s[scen].table()
+        v, d = t["vt"], t["dm"]
+        ok &= d.mae_m <= v.mae_m
+        txt.append(f"{scen}: {_cm(v.mae_m)}/{_cm(d.mae_m)}")
+    return Check(holds=ok, ours="VT/DM cm " + "; ".join(txt))
+
+
+def _s2(s: SeedScores) -> Check:
+    m0, m8 = _at(s, "curved-surface", "mp", m=0), _at(s, "curved-surface", "mp", m=8)
+    return Check(
+        holds=m8.mae_m < m0.mae_m and m0.cdr_f >= m0.cdr_e,
+        ours=f"m=0: {_cm(m0.mae_m)} cm, CDR_F {_r(m0.cdr_f)}, CDR_E {_r(m0.cdr_e)}; "
+        f"m=8: {_cm(m8.mae_m)} cm",
+    )
+
+
+_ALL = ("pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf")
+
+#: The paper's eleven headline findings (issue 12, docs/reproduction.md), each checked on
+#: one seed's runs of the three replicas.
 FINDINGS: tuple[Finding, ...] = (
-    *_per_scenario(),
     Finding(
-        text="MAE(DM) ≤ MAE(VT) at thresholds 1–4 (§4.3, Table 2)",
-        scenario="room",
-        why="see the thresholds where DM is above VT",
-        check=_dm_vt_low_thresholds,
+        key="F1",
+        text="MAE(DM) ≤ MAE(VT) at thresholds 1–4 (room, Table 2)",
+        why="DM keeps off-surface maxima where VT's extra cells lie nearer (density, design.md §8)",
+        needs=(
+            *_series_needs("room", "vt", "threshold", range(1, 5)),
+            *_series_needs("room", "dm", "threshold", range(1, 5)),
+        ),
+        predicate=_f1,
     ),
     Finding(
-        text="CDR_F falls as the VT/DM threshold rises (Table 2)",
-        scenario="room",
-        why="not monotonic on the replica",
-        check=_cdr_f_falls,
+        key="F2",
+        text="CDR(DM) = CDR(VT) at equal thresholds (all replicas, §4.3)",
+        why="a cell DM keeps lies on another DOI ray",
+        needs=tuple(_table_needs(SCENARIOS, ("vt", "dm"))),
+        predicate=_f2,
     ),
     Finding(
-        text="MP: larger m lowers the MAE; m = 0 over-detects full (Table 3)",
-        scenario="curved-surface",
-        why="erosion removed the profile",
-        check=_mp_m,
+        key="F3",
+        text="PM has the largest MAE of PM, VT, DM (all replicas, Tables 1, 7, 8)",
+        why="PM's error comes from off-axis echoes, which the piston pattern (second null at "
+        "22.8°, beside the Nomad's 22.5° spacing) rarely lets the side sensors hear",
+        needs=tuple(_table_needs(SCENARIOS, ("pm", "vt", "dm"))),
+        predicate=_f3,
     ),
     Finding(
-        text="TBF edge-only points: lower MAE and lower CDR than all points (Tables 5, 6)",
-        scenario="room",
-        why="the room's edges are few and their points not more accurate than the walls'",
-        check=_tbf_edges,
+        key="F4",
+        text="ATM-mod has the lowest MAE and one of the two lowest CDR_O (all replicas, §4.3)",
+        why="on the curved surface TBF's points are as accurate as ATM-mod's: the replica's "
+        "cardboard has no range errors that move triangulation points (ripples, misaligned "
+        "sensors)",
+        needs=tuple(_table_needs(SCENARIOS, _ALL)),
+        predicate=_f4,
+    ),
+    Finding(
+        key="F5",
+        text="TBF has the lowest CDR_O (all replicas, §4.3)",
+        why="ATM-mod keeps fewer rays than TBF on the replica",
+        needs=tuple(_table_needs(SCENARIOS, _ALL)),
+        predicate=_f5,
+    ),
+    Finding(
+        key="F6",
+        text="MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
+        why="MP at m ≤ 7 leaves full rays without a cell: the replica's UAM has thin stretches "
+        "along the profile",
+        needs=tuple(_series_needs("curved-surface", "mp", "m", _MP_M)),
+        predicate=_f6,
+    ),
+    Finding(
+        key="F7",
+        text="BU and ATM are the three slowest, PM and TBF the two fastest (all replicas, §4.4)",
+        why="our TBF's sliding-window triangulation costs more than numpy voting "
+        "(implementation speed, not physics)",
+        needs=tuple(_table_needs(SCENARIOS, _ALL)),
+        predicate=_f7,
+    ),
+    Finding(
+        key="F8",
+        text="VT and DM: MAE and CDR_F fall as the threshold rises 1–10 (room, Table 2)",
+        why="with few cells left per ray at high thresholds DM's maximum moves between surfaces",
+        needs=(
+            *_series_needs("room", "vt", "threshold", _THRESHOLDS),
+            *_series_needs("room", "dm", "threshold", _THRESHOLDS),
+        ),
+        predicate=_f8,
+    ),
+    Finding(
+        key="F9",
+        text="TBF edge-only: lower MAE and lower CDR_O than all points, n_t = 2–8 "
+        "(room, Tables 5–6)",
+        why="the replica's edge points are not more accurate than its wall points",
+        needs=tuple(
+            n
+            for edges in (False, True)
+            for n in _series_needs("room", "tbf", "min_triangulations", _TBF_NT, edges_only=edges)
+        ),
+        predicate=_f9,
+    ),
+    Finding(
+        key="F10",
+        text="ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
+        why="the replica's arcs have fewer intersections per arc, so ATM-org keeps fewer rays",
+        needs=tuple(_table_needs(SCENARIOS, ("pm", "atm_org"))),
+        predicate=_f10,
+    ),
+    Finding(
+        key="F11",
+        text="DM or VT has the highest CDR_O (rooms, §4.2)",
+        why="BU or MP covers rays that VT and DM at the paper's thresholds leave below "
+        "threshold (the replicas' arc density is not the paper's, design.md §8)",
+        needs=tuple(_table_needs(ROOMS, _ALL)),
+        predicate=_f11,
     ),
 )
+
+#: Two statements of the paper's tables that F1-F11 do not imply, checked the same way.
+FURTHER_FINDINGS: tuple[Finding, ...] = (
+    Finding(
+        key="S1",
+        text="MAE(DM) ≤ MAE(VT) at each table's threshold (all replicas, Tables 1, 7, 8)",
+        why="DM kept off-surface maxima on rays where VT's extra cells were closer",
+        needs=tuple(_table_needs(SCENARIOS, ("vt", "dm"))),
+        predicate=_s1,
+    ),
+    Finding(
+        key="S2",
+        text="MP: m = 8 has a lower MAE than m = 0, which over-detects full rays "
+        "(curved surface, Table 3)",
+        why="erosion removed the profile",
+        needs=tuple(_series_needs("curved-surface", "mp", "m", (0, 8))),
+        predicate=_s2,
+    ),
+)
+
+
+def needed_maps(
+    findings: Iterable[Finding] = (*FINDINGS, *FURTHER_FINDINGS),
+) -> dict[str, list[Need]]:
+    """Every map ``findings`` need, per scenario, each once, in the order first needed."""
+    out: dict[str, list[Need]] = {}
+    for f in findings:
+        for n in f.needs:
+            have = out.setdefault(n.scenario, [])
+            if all(h.method != n.method or dict(h.params) != dict(n.params) for h in have):
+                have.append(n)
+    return out
+
+
+def check_all(
+    scores: SeedScores, findings: Iterable[Finding] = (*FINDINGS, *FURTHER_FINDINGS)
+) -> dict[str, Check | None]:
+    """Each finding's :class:`Check` on one seed's runs (``None``: a map it needs is missing)."""
+    return {f.key: f.check(scores) for f in findings}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
