@@ -315,7 +315,8 @@ def main() -> int:
         f"### Over {len(seeds)} seeds",
         "",
         f"Each finding checked on the three replicas simulated with seeds {seeds[0]}–{seeds[-1]} "
-        "(every random draw of the simulator, the wall follower included, changes with it):",
+        "(every random draw of the simulator, the wall follower included, changes with it); "
+        "the interval is the 95 % Wilson score interval of the proportion of seeds:",
         "",
         "| # | holds in | of | 95 % interval |",
         "|---|---|---|---|",

@@ -35,6 +35,7 @@ __all__ = [
     "FURTHER_FINDINGS",
     "PAPER_ARCS",
     "PAPER_TABLES",
+    "SCENARIOS",
     "TABLE1",
     "TABLE2",
     "TABLE3",
@@ -325,8 +326,9 @@ class Finding:
         return self.predicate(scores)
 
 
-SCENARIOS = tuple(METHOD_TABLES)
-ROOMS = ("room", "room-cylinder")
+#: The paper's three replicas, in the order of its Tables 1, 7 and 8.
+SCENARIOS: tuple[str, ...] = tuple(METHOD_TABLES)
+_ROOMS = ("room", "room-cylinder")
 _THRESHOLDS = range(1, 11)
 _MP_M = range(0, 9)
 _TBF_NT = range(2, 9)
@@ -493,7 +495,7 @@ def _f10(s: SeedScores) -> Check:
 
 def _f11(s: SeedScores) -> Check:
     ok, txt = True, []
-    for scen in ROOMS:
+    for scen in _ROOMS:
         t = s[scen].table()
         best = max(t, key=lambda n: t[n].cdr_o)
         top = t[best].cdr_o
@@ -617,7 +619,7 @@ FINDINGS: tuple[Finding, ...] = (
         text="DM or VT has the highest CDR_O (rooms, §4.2)",
         why="BU or MP covers rays that VT and DM at the paper's thresholds leave below "
         "threshold (the replicas' arc density is not the paper's, design.md §8)",
-        needs=tuple(_table_needs(ROOMS, _ALL)),
+        needs=tuple(_table_needs(_ROOMS, _ALL)),
         predicate=_f11,
     ),
 )

@@ -3,9 +3,10 @@
 :func:`write_report` reads the rows of a study (:func:`sonarmap.study.read_rows`)
 and writes a Markdown report beside its figures:
 
-- for each of the paper's findings (:data:`sonarmap.findings.FINDINGS`) whose
-  scenario the study ran with the maps it needs, in how many seeds it holds and
-  the 95 % Wilson score interval of that proportion;
+- for each of the paper's findings F1-F11 (:data:`sonarmap.findings.FINDINGS`,
+  then :data:`~sonarmap.findings.FURTHER_FINDINGS`) the study ran every map of
+  on some seed, in how many such seeds it holds and the 95 % Wilson score
+  interval of that proportion;
 - the paper's tables (:data:`sonarmap.findings.PAPER_TABLES`) beside the mean ±
   sample standard deviation across seeds of the matching rows;
 - every (scenario, method, parameters) group's mean ± std;
@@ -23,7 +24,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sonarmap.findings import FINDINGS, PAPER_TABLES, Entry, RunScores, wilson
+from sonarmap.errors import SonarmapError
+from sonarmap.findings import (
+    FINDINGS,
+    FURTHER_FINDINGS,
+    PAPER_TABLES,
+    SCENARIOS,
+    Entry,
+    RunScores,
+    wilson,
+)
 from sonarmap.registry import MethodRegistry
 
 __all__ = ["finding_counts", "mean_std", "paper_tables", "write_report"]
@@ -53,7 +63,6 @@ def _param_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 def _scenario_info(label: str) -> tuple[str, Mapping[str, Mapping[str, Any]]]:
     """The scenario's name and its ``[methods.NAME]`` choices (label itself if unresolvable)."""
-    from sonarmap.errors import SonarmapError
     from sonarmap.sim import resolve_scenario
 
     try:
@@ -81,42 +90,58 @@ def _views(
     return out
 
 
+def _per_seed(views: Mapping[tuple[str, int], RunScores]) -> dict[int, dict[str, RunScores]]:
+    """Each seed's runs of the paper's replicas by name; two labels naming one are an error."""
+    out: dict[int, dict[str, RunScores]] = {}
+    label_of: dict[str, str] = {}
+    for (label, seed), view in sorted(views.items(), key=lambda kv: kv[0][1]):
+        if view.scenario not in SCENARIOS:
+            continue
+        other = label_of.setdefault(view.scenario, label)
+        if other != label:
+            raise SonarmapError(
+                f"scenarios {other!r} and {label!r} are both named {view.scenario!r}: the "
+                "findings need one run of each replica per seed"
+            )
+        out.setdefault(seed, {})[view.scenario] = view
+    return out
+
+
 def finding_counts(
     rows: Sequence[Mapping[str, Any]], methods: MethodRegistry
 ) -> list[dict[str, Any]]:
-    """Per finding and scenario of the study: seeds where it holds, seeds checked, interval.
+    """Per finding the study can check: seeds where it holds, seeds checked, interval.
 
-    Each item has ``text``, ``scenario`` (the study's label), ``holds``, ``n``,
-    ``low``, ``high`` (95 % Wilson interval of ``holds / n``) and ``failing``
-    (the seeds where it does not hold).
+    A finding is checked on a seed when the study ran, on that seed, every map it
+    needs (:attr:`~sonarmap.findings.Finding.needs`). Each item has ``key``,
+    ``text``, ``holds``, ``n``, ``low``, ``high`` (95 % Wilson interval of
+    ``holds / n``) and ``failing`` (the seeds where it does not hold), for
+    :data:`~sonarmap.findings.FINDINGS` then
+    :data:`~sonarmap.findings.FURTHER_FINDINGS`.
     """
-    views = _views(rows, methods)
-    labels = list(dict.fromkeys(label for label, _ in views))
+    seeds = _per_seed(_views(rows, methods))
     out = []
-    for finding in FINDINGS:
-        for label in labels:
-            checks = []
-            for (lab, seed), view in sorted(views.items()):
-                if lab != label or view.scenario != finding.scenario:
-                    continue
-                check = finding.check(view)
-                if check is not None:
-                    checks.append((seed, check.holds))
-            if not checks:
-                continue
-            k = sum(1 for _, h in checks if h)
-            lo, hi = wilson(k, len(checks))
-            out.append(
-                {
-                    "text": finding.text,
-                    "scenario": label,
-                    "holds": k,
-                    "n": len(checks),
-                    "low": lo,
-                    "high": hi,
-                    "failing": [s for s, h in checks if not h],
-                }
-            )
+    for finding in (*FINDINGS, *FURTHER_FINDINGS):
+        checks = [
+            (seed, check.holds)
+            for seed, scores in sorted(seeds.items())
+            if (check := finding.check(scores)) is not None
+        ]
+        if not checks:
+            continue
+        k = sum(1 for _, h in checks if h)
+        lo, hi = wilson(k, len(checks))
+        out.append(
+            {
+                "key": finding.key,
+                "text": finding.text,
+                "holds": k,
+                "n": len(checks),
+                "low": lo,
+                "high": hi,
+                "failing": [s for s, h in checks if not h],
+            }
+        )
     return out
 
 
@@ -274,9 +299,11 @@ def write_report(
     counts = finding_counts(rows, methods)
     if counts:
         lines += [
+            "F1–F11 are the paper's findings as docs/reproduction.md checks them, each on one",
+            "seed's runs of the three replicas; S1–S2 are two more statements of its tables.",
             "The 95 % interval is the Wilson score interval of the proportion of seeds.",
             "",
-            "| finding (paper section) | scenario | holds in | 95 % interval | seeds where not |",
+            "| # | finding | holds in | 95 % interval | seeds where not |",
             "|---|---|---|---|---|",
         ]
         for c in counts:
@@ -284,14 +311,14 @@ def write_report(
                 " …" if len(c["failing"]) > 8 else ""
             )
             lines.append(
-                f"| {c['text']} | {c['scenario']} | {c['holds']} / {c['n']} "
+                f"| {c['key']} | {c['text']} | {c['holds']} / {c['n']} "
                 f"| {c['low']:.2f}–{c['high']:.2f} | {failing or '–'} |"
             )
         lines.append("")
     else:
         lines += [
-            "No finding applies: the findings need the paper's replicas (curved-surface, room,",
-            "room-cylinder) with the maps of the paper's tables (docs/studies.md).",
+            "No finding applies: each needs, on one seed, the paper's replicas (curved-surface,",
+            "room, room-cylinder) with the maps it reads (docs/studies/paper.toml has them all).",
             "",
         ]
     tables = paper_tables(rows, methods)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -16,7 +17,15 @@ import sonarmap.sim as sim
 from sonarmap import study as st
 from sonarmap.cli import main
 from sonarmap.compare import compare
-from sonarmap.findings import FINDINGS, wilson
+from sonarmap.findings import (
+    FINDINGS,
+    FURTHER_FINDINGS,
+    SCENARIOS,
+    Entry,
+    RunScores,
+    needed_maps,
+    wilson,
+)
 from sonarmap.maps import Provenance
 from sonarmap.methods import configure
 from sonarmap.study_report import finding_counts
@@ -291,19 +300,18 @@ def _row(scenario, seed, method, params, **metrics):
 
 
 def test_findings_are_counted_per_seed_with_a_wilson_interval(tmp_path):
-    # hand-made rows of the curved surface (its table runs VT and DM at threshold 4)
+    # hand-made rows of the room: F1 reads VT and DM at thresholds 1-4, nothing else
     rows = []
-    for seed, (vt, dm) in enumerate([(0.03, 0.02), (0.03, 0.04), (0.03, 0.01)]):
-        rows.append(_row("curved-surface", seed, "vt", {"threshold": 4}, mae_m=vt))
-        rows.append(_row("curved-surface", seed, "dm", {"threshold": 4}, mae_m=dm))
-    rows.append(_row("curved-surface", 9, "dm", {"threshold": 7}, mae_m=0.0))  # not the table's
-    counts = {c["text"]: c for c in finding_counts(rows, sm.load_registries().methods)}
-    mae = counts["MAE(DM) ≤ MAE(VT) (§3.8, §4.3)"]
-    assert (mae["holds"], mae["n"], mae["failing"]) == (2, 3, [1])
-    assert (mae["low"], mae["high"]) == wilson(2, 3)
-    cdr = counts["CDR(DM) = CDR(VT) at equal thresholds (§4.3)"]
-    assert (cdr["holds"], cdr["n"]) == (3, 3)
-    assert "PM has the largest MAE of PM, VT, DM (§3.1, Tables 1, 7, 8)" not in counts  # no PM
+    for seed, dm in enumerate([0.02, 0.09, 0.01]):  # VT is 0.05 throughout
+        for t in range(1, 5):
+            rows.append(_row("room", seed, "vt", {"threshold": t}, mae_m=0.05))
+            rows.append(_row("room", seed, "dm", {"threshold": t}, mae_m=dm))
+    rows.append(_row("room", 9, "dm", {"threshold": 7}, mae_m=0.0))  # seed 9 lacks F1's maps
+    counts = {c["key"]: c for c in finding_counts(rows, sm.load_registries().methods)}
+    assert set(counts) == {"F1"}  # the others need maps (or replicas) the rows lack
+    f1 = counts["F1"]
+    assert (f1["holds"], f1["n"], f1["failing"]) == (2, 3, [1])
+    assert (f1["low"], f1["high"]) == wilson(2, 3)
 
     results = tmp_path / "r.csv"
     with results.open("w", newline="") as fh:
@@ -312,8 +320,24 @@ def test_findings_are_counted_per_seed_with_a_wilson_interval(tmp_path):
         w.writerows(rows)
     assert main(["study-report", str(results), "-o", str(tmp_path / "rep.md")]) == 0
     text = (tmp_path / "rep.md").read_text()
-    assert "| 2 / 3 |" in text and "Table 1 — curved surface" in text
-    assert "dm (threshold=4) | 3 |" in text
+    lo, hi = wilson(2, 3)
+    assert f"| F1 | {FINDINGS[0].text} | 2 / 3 | {lo:.2f}–{hi:.2f} | 1 |" in text
+    assert "Table 2 — VT and DM on the room" in text and "| dm (threshold=4) | 3 | 2.36 |" in text
+
+
+def test_two_runs_of_one_replica_in_a_seed_are_an_error(tmp_path, capsys):
+    scene = tmp_path / "my-room.toml"
+    scene.write_text((Path(sim.__file__).parent / "scenarios" / "room.toml").read_text())
+    rows = [_row("room", 0, "pm", {}), {**_row("room", 0, "pm", {}), "scenario": str(scene)}]
+    results = tmp_path / "r.csv"
+    with results.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=[*rows[0], "row_id"], restval="x")
+        w.writeheader()
+        w.writerows(rows)
+    assert main(["study-report", str(results), "-o", str(tmp_path / "rep.md")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "both named 'room'" in err[0], err
+    assert not (tmp_path / "rep.md").exists()
 
 
 def test_a_results_file_with_a_bad_value_is_one_line(tmp_path, capsys):
@@ -332,8 +356,151 @@ def test_wilson_interval_contains_the_proportion_and_narrows_with_n():
     assert wilson(40, 80)[1] - wilson(40, 80)[0] < wilson(4, 8)[1] - wilson(4, 8)[0]
 
 
-def test_every_finding_names_a_paper_replica():
-    assert {f.scenario for f in FINDINGS} <= {"curved-surface", "room", "room-cylinder"}
+def test_the_findings_are_f1_to_f11_on_the_papers_replicas():
+    assert [f.key for f in FINDINGS] == [f"F{k}" for k in range(1, 12)]
+    assert [f.key for f in FURTHER_FINDINGS] == ["S1", "S2"]
+    assert all(f.needs and f.why and f.text for f in (*FINDINGS, *FURTHER_FINDINGS))
+    assert set(needed_maps()) == set(SCENARIOS) == {"curved-surface", "room", "room-cylinder"}
+
+
+@functools.cache
+def _methods():
+    return sm.load_registries().methods
+
+
+@functools.cache
+def _defaults(scenario):
+    return sim.resolve_scenario(scenario).methods
+
+
+def _full(scenario, method, given):
+    methods = _methods()
+    merged = {**_defaults(scenario).get(method, {}), **given}
+    return Provenance.of(method, configure(methods[method], merged)).params
+
+
+def test_paper_study_requests_every_map_the_findings_need():
+    path = Path(__file__).parents[2] / "docs" / "studies" / "paper.toml"
+    study = st.load_study(path)
+    methods = sm.load_registries().methods
+    for ref in study.scenarios:
+        entries = [
+            Entry(
+                method=v.method,
+                params=_full(ref.label, v.method, v.given),
+                mae_m=0.0,
+                cdr_o=0.0,
+                cdr_f=0.0,
+                cdr_e=0.0,
+                cpu_s=0.0,
+            )
+            for v in study.variants
+        ]
+        run = RunScores(
+            scenario=ref.label,
+            entries=entries,
+            methods=methods,
+            defaults=sim.resolve_scenario(ref.label).methods,
+        )
+        for need in needed_maps()[ref.label]:
+            assert run.get(need.method, need.params) is not None, need
+    assert {r.label for r in study.scenarios} == set(SCENARIOS)
+
+
+# hand-made scores under which every finding holds; each metric a rule of the full parameters
+_CPU = {"pm": 0.001, "tbf": 0.002, "mp": 0.04, "vt": 0.05, "dm": 0.06}
+_CPU.update({"atm_org": 0.3, "atm_mod": 0.31, "bu": 0.5})
+
+
+def _good(method, p):
+    cdr_o, cdr_f, cdr_e, mae = 0.5, 0.5, 0.5, 0.05
+    if method == "pm":
+        mae, cdr_o = 0.12, 0.70
+    elif method in ("vt", "dm"):
+        t = p["threshold"]
+        mae = (0.02 + 0.004 * (10 - t)) if method == "vt" else (0.01 + 0.002 * (10 - t))
+        cdr_o = cdr_f = 0.99 - 0.01 * t
+    elif method == "mp":
+        mae, cdr_o = 0.2 - 0.015 * p["m"], 0.85
+        cdr_f, cdr_e = (1.0 if p["m"] <= 7 else 0.995), 0.01 + 0.1 * p["m"]
+    elif method == "tbf":
+        n, edges = p["min_triangulations"], p["edges_only"]
+        mae, cdr_o = (0.02, 0.20 - 0.01 * n) if edges else (0.03, 0.40 - 0.01 * n)
+    elif method == "bu":
+        cdr_o = 0.80
+    elif method == "atm_org":
+        mae, cdr_o = 0.04, 0.65
+    elif method == "atm_mod":
+        mae, cdr_o = 0.005, 0.39
+    return {"mae_m": mae, "cdr_o": cdr_o, "cdr_f": cdr_f, "cdr_e": cdr_e, "cpu_s": _CPU[method]}
+
+
+def _scores(changes=(), drop=()):
+    """SeedScores of every needed map; ``changes``: (scenario, method, params, metric, value)."""
+    methods = _methods()
+    out = {}
+    for scen, needs in needed_maps().items():
+        entries = {}
+        for n in needs:
+            if (scen, n.method) in drop:
+                continue
+            full = _full(scen, n.method, n.params)
+            entries.setdefault((n.method, json.dumps(full, sort_keys=True)), (n.method, full))
+        made = []
+        for method, full in entries.values():
+            metrics = _good(method, full)
+            for c_scen, c_method, c_params, metric, value in changes:
+                if (c_scen, c_method) == (scen, method) and _full(scen, method, c_params) == full:
+                    metrics[metric] = value
+            made.append(Entry(method=method, params=full, **metrics))
+        out[scen] = RunScores(
+            scenario=scen, entries=made, methods=methods, defaults=_defaults(scen)
+        )
+    return out
+
+
+def _failing(scores):
+    checks = {f.key: f.check(scores) for f in (*FINDINGS, *FURTHER_FINDINGS)}
+    assert all(c is not None for c in checks.values())
+    return {k for k, c in checks.items() if not c.holds}
+
+
+BREAKS = [  # (finding, change) -> the findings that then fail
+    ("room", "dm", {"threshold": 2}, "mae_m", 0.5, {"F1", "F8"}),
+    ("curved-surface", "vt", {}, "cdr_e", 0.1, {"F2"}),
+    ("curved-surface", "pm", {}, "mae_m", 0.01, {"F3"}),
+    ("room-cylinder", "atm_mod", {}, "mae_m", 0.06, {"F4"}),
+    ("room", "tbf", {"min_triangulations": 2, "edges_only": False}, "cdr_o", 0.9, {"F5"}),
+    ("curved-surface", "mp", {"m": 3}, "cdr_e", 0.0, {"F6"}),
+    ("curved-surface", "mp", {"m": 5}, "cdr_f", 0.98, {"F6"}),
+    ("curved-surface", "tbf", {}, "cpu_s", 1.0, {"F7"}),
+    ("room", "vt", {"threshold": 7}, "cdr_f", 0.99, {"F8"}),
+    ("room", "tbf", {"min_triangulations": 5, "edges_only": True}, "mae_m", 0.05, {"F9"}),
+    ("curved-surface", "atm_org", {}, "cdr_o", 0.75, {"F10"}),
+    ("room", "bu", {"threshold": 0.997}, "cdr_o", 0.97, {"F11"}),  # Table 7's first BU
+    ("room-cylinder", "dm", {}, "mae_m", 0.05, {"S1"}),
+    ("curved-surface", "mp", {"m": 8}, "mae_m", 0.3, {"S2"}),
+]
+
+
+def test_every_finding_holds_on_scores_made_to_fit_the_paper():
+    scores = _scores()
+    assert _failing(scores) == set()
+    f1 = FINDINGS[0].check(scores)
+    assert f1 is not None and f1.ours.startswith("1: 5.60/2.80, 2: 5.20/2.60")
+
+
+@pytest.mark.parametrize("change", BREAKS, ids=lambda c: "-".join(sorted(c[-1])))
+def test_each_finding_fails_when_its_numbers_go_against_the_paper(change):
+    *edit, expected = change
+    assert _failing(_scores(changes=[tuple(edit)])) == expected
+
+
+def test_a_finding_without_its_maps_is_not_checked():
+    scores = _scores(drop={("room", "bu")})
+    checks = {f.key: f.check(scores) for f in FINDINGS}
+    assert {k for k, c in checks.items() if c is None} == {"F4", "F5", "F7", "F11"}
+    assert checks["F1"] is not None and checks["F1"].holds
 
 
 def test_report_plots_metrics_against_parameters_with_bands(small, tmp_path):
