@@ -52,7 +52,6 @@ __all__ = [
     "PaperTable",
     "RunScores",
     "SeedScores",
-    "check_all",
     "needed_maps",
     "wilson",
 ]
@@ -655,13 +654,6 @@ def needed_maps(
             if all(h.method != n.method or dict(h.params) != dict(n.params) for h in have):
                 have.append(n)
     return out
-
-
-def check_all(
-    scores: SeedScores, findings: Iterable[Finding] = (*FINDINGS, *FURTHER_FINDINGS)
-) -> dict[str, Check | None]:
-    """Each finding's :class:`Check` on one seed's runs (``None``: a map it needs is missing)."""
-    return {f.key: f.check(scores) for f in findings}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -299,6 +299,14 @@ def _row(scenario, seed, method, params, **metrics):
     return row
 
 
+def _write_rows(path, rows):
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=[*rows[0], "row_id"], restval="x")
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
 def test_findings_are_counted_per_seed_with_a_wilson_interval(tmp_path):
     # hand-made rows of the room: F1 reads VT and DM at thresholds 1-4, nothing else
     rows = []
@@ -313,11 +321,7 @@ def test_findings_are_counted_per_seed_with_a_wilson_interval(tmp_path):
     assert (f1["holds"], f1["n"], f1["failing"]) == (2, 3, [1])
     assert (f1["low"], f1["high"]) == wilson(2, 3)
 
-    results = tmp_path / "r.csv"
-    with results.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[*rows[0], "row_id"], restval="x")
-        w.writeheader()
-        w.writerows(rows)
+    results = _write_rows(tmp_path / "r.csv", rows)
     assert main(["study-report", str(results), "-o", str(tmp_path / "rep.md")]) == 0
     text = (tmp_path / "rep.md").read_text()
     lo, hi = wilson(2, 3)
@@ -329,11 +333,7 @@ def test_two_runs_of_one_replica_in_a_seed_are_an_error(tmp_path, capsys):
     scene = tmp_path / "my-room.toml"
     scene.write_text((Path(sim.__file__).parent / "scenarios" / "room.toml").read_text())
     rows = [_row("room", 0, "pm", {}), {**_row("room", 0, "pm", {}), "scenario": str(scene)}]
-    results = tmp_path / "r.csv"
-    with results.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[*rows[0], "row_id"], restval="x")
-        w.writeheader()
-        w.writerows(rows)
+    results = _write_rows(tmp_path / "r.csv", rows)
     assert main(["study-report", str(results), "-o", str(tmp_path / "rep.md")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "both named 'room'" in err[0], err
