@@ -43,7 +43,7 @@ from sonarmap.findings import (
     wilson,
 )
 from sonarmap.metrics import truth_full_rays
-from sonarmap.plot import save_compare_figure, save_sweep_figure
+from sonarmap.plot import save_compare_figure, save_sweeps_figure
 from sonarmap.study import Variant, score_variants
 
 DOCS = Path(__file__).resolve().parent
@@ -273,25 +273,36 @@ def main() -> int:
         "Table 6 — TBF on the room, edge-like points only, n_t ≥ 1–8", "n_t", TABLE6, tbf_edge
     )
 
-    angles = list(range(1, 31, 2))
-    atm_o = _sweep_rows(curved, methods, "atm_org", "min_angle_deg", angles)
-    atm_m = _sweep_rows(curved, methods, "atm_mod", "min_angle_deg", angles)
-    for tag, res in (("org", atm_o), ("mod", atm_m)):
-        save_sweep_figure(
-            figures / f"sweep-atm_{tag}-curved-surface.png",
-            key="θ_t (deg)",
-            values=angles,
-            mae_m=[r.scores.mae for r in res],
-            cdr_o=[r.scores.cdr_o for r in res],
-            title=f"ATM-{tag} on curved-surface (cf. paper Fig. 13)",
+    # Figs. 13-15: theta_t over the paper's whole range (ATM-mod kept points to 83 deg on the
+    # curved surface), both variants on shared axes
+    angles = list(range(1, 86, 2))
+    lines += ["### Figures 13–15 — ATM-org and ATM-mod against θ_t", ""]
+    for fig_no, scen in ((13, "curved-surface"), (14, "room"), (15, "room-cylinder")):
+        series = {}
+        for name, tag in (("atm_org", "ATM-org"), ("atm_mod", "ATM-mod")):
+            res = _sweep_rows(runs[scen], methods, name, "min_angle_deg", angles)
+            series[tag] = (angles, [r.scores.mae for r in res], [r.scores.cdr_o for r in res])
+        save_sweeps_figure(
+            figures / f"sweep-atm-{scen}.png",
+            key="θ_t_deg",
+            series=series,
+            title=f"ATM on {scen}, θ_t 1–85° (cf. paper Fig. {fig_no})",
         )
-    lines += [
-        "### Figure 13 — ATM against θ_t on the curved surface",
-        "",
-        "![ATM-org](figures/sweep-atm_org-curved-surface.png)",
-        "![ATM-mod](figures/sweep-atm_mod-curved-surface.png)",
-        "",
-    ]
+        lines += [f"![ATM on {scen}](figures/sweep-atm-{scen}.png)", ""]
+
+    # Figs. 4-5: the corner replicas, every method's map
+    lines += ["### Figures 4–5 — the corners, every method", ""]
+    for scen in ("corner-90", "corner-60", "corner-30"):
+        run = sm.simulate(scen)
+        res = compare(run, methods, repeats=1)
+        save_compare_figure(
+            figures / f"compare-{scen}.png",
+            spec=run.grid,
+            arcs=sm.arcs_from_readings(run.readings),
+            truth=run.truth,
+            maps=[(f"{r.method} {r.label()}".strip(), r.map) for r in res],
+        )
+        lines += [f"![{scen}](figures/compare-{scen}.png)", ""]
 
     # ---------------------------------------------------------- findings
     lines += ["## The paper's eleven findings, checked", ""]
