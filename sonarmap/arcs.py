@@ -361,7 +361,7 @@ class ArcSet:
         ph = np.asarray(phi, dtype=np.float64).reshape(-1)
         i = self._index(index, ph.shape[0])
         a_all, f_all, b2_all, alpha_all = self._derived()
-        if not np.any(f_all):  # circles only: rho = a
+        if not self._has_ellipse():  # circles only: rho = a
             return np.asarray(a_all[i])
         f = f_all[i]
         return np.asarray(b2_all[i] / (a_all[i] - f * np.cos(ph - alpha_all[i])))
@@ -401,8 +401,24 @@ class ArcSet:
         rel = np.where(rel < -1e-12, rel + 2.0 * np.pi, np.maximum(rel, 0.0))
         return np.asarray(rel <= (self.phi_hi[i] - self.phi_lo[i]) + 1e-12)
 
+    def _has_ellipse(self) -> bool:
+        """True when some arc has distinct foci (computed once per ArcSet)."""
+        if "has_ellipse" not in self._cache:
+            self._cache["has_ellipse"] = bool(np.any(self.focal_half))
+        has: bool = self._cache["has_ellipse"]
+        return has
+
     def _speed_bound(self) -> FloatArray:
-        """Upper bound of ``|dP/dphi|`` over each arc, in metres per radian."""
+        """Upper bound of ``|dP/dphi|`` over each arc, in metres per radian (computed once
+        per ArcSet, read-only)."""
+        if "speed_bound" not in self._cache:
+            bound = self._speed_bound_of()
+            bound.flags.writeable = False
+            self._cache["speed_bound"] = bound
+        cached: FloatArray = self._cache["speed_bound"]
+        return cached
+
+    def _speed_bound_of(self) -> FloatArray:
         a, f, b2 = self.semi_major, self.focal_half, self.semi_minor_sq
         rho_max = np.maximum(self.radius_at(self.phi_lo), self.radius_at(self.phi_hi))
         # rho is maximal at phi = alpha; include it when inside the interval.
@@ -448,7 +464,7 @@ class ArcSet:
         if not spacing > 0:
             raise ValueError(f"spacing must be positive, got {spacing!r}")
         sel = np.arange(len(self)) if index is None else np.asarray(index, dtype=np.int64)
-        span = (self.phi_hi - self.phi_lo)[sel]
+        span = self.phi_hi[sel] - self.phi_lo[sel]  # only the selected arcs: chunks stay O(chunk)
         bound = self._speed_bound()[sel]
         n = np.maximum(np.ceil(span * bound / spacing).astype(np.int64), 1)
         counts = n + 1
