@@ -191,6 +191,31 @@ def _sector_pairs(
     return arc[ok], row[ok], c_lo[ok].astype(np.int64), n[ok]
 
 
+#: Arcs whose sector rows are computed at a time by :func:`_sector_pairs_chunked`.
+_CHUNK_SECTOR_ARCS = 4096
+
+
+def _sector_pairs_chunked(
+    sx: FloatArray,
+    sy: FloatArray,
+    psi: FloatArray,
+    radius: FloatArray,
+    half_beam: float,
+    spec: sm.GridSpec,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """:func:`_sector_pairs` over chunks of arcs (same output, bounded intermediates)."""
+    parts = []
+    for lo in range(0, sx.shape[0], _CHUNK_SECTOR_ARCS):
+        sl = slice(lo, lo + _CHUNK_SECTOR_ARCS)
+        arc, row, c_lo, n = _sector_pairs(sx[sl], sy[sl], psi[sl], radius[sl], half_beam, spec)
+        parts.append((arc + lo, row, c_lo, n))
+    if not parts:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, empty
+    arc, row, c_lo, n = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    return arc, row, c_lo, n
+
+
 def elfes_grids(
     arcs: sm.ArcSet,
     spec: sm.GridSpec,
@@ -233,64 +258,71 @@ def elfes_grids(
         r = arcs.path / 2.0
         reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
         t_xy, r_xy, psi = arcs.tx_xy, arcs.rx_xy, arcs.tx_heading
-        arc, row, c_lo, n = _sector_pairs(t_xy[:, 0], t_xy[:, 1], psi, reach, half_beamwidth, spec)
+        arc, row, c_lo, n = _sector_pairs_chunked(
+            t_xy[:, 0], t_xy[:, 1], psi, reach, half_beamwidth, spec
+        )
         # Pairs sorted by their number of cells: a chunk of consecutive pairs is
         # laid out as a (pairs, width) array, per-pair values broadcast along rows.
+        # Only (arc, row, c_lo, n) are kept for all pairs; the rest is per chunk.
         order = np.argsort(n, kind="stable")
         arc, row, c_lo, n = arc[order], row[order], c_lo[order], n[order]
         ox, oy = spec.origin
         res = spec.resolution
-        x_first = ox + (c_lo + 0.5) * res
-        y_row = oy + (row + 0.5) * res
-        dx0, dy0 = x_first - t_xy[arc, 0], y_row - t_xy[arc, 1]
-        ex0, ey0 = x_first - r_xy[arc, 0], y_row - r_xy[arc, 1]
-        ux, uy = np.cos(psi)[arc], np.sin(psi)[arc]
-        vx, vy = np.cos(arcs.rx_heading)[arc], np.sin(arcs.rx_heading)[arc]
+        ux_all, uy_all = np.cos(psi), np.sin(psi)
+        vx_all, vy_all = np.cos(arcs.rx_heading), np.sin(arcs.rx_heading)
+        ell_all = arcs.kind == int(sm.ArcKind.ELLIPSE)
         common = bistatic_sector == "common"
-        rp = r[arc]
-        span = rp - r_eps - r_min
-        has_e = span > 0
-        inv_span = np.where(has_e, 1.0 / np.where(has_e, span, 1.0), 0.0)
-        top_e = np.where(has_e, rp - r_eps, -np.inf)
-        ell = arcs.kind[arc] == int(sm.ArcKind.ELLIPSE)
-        flat0 = row * spec.shape[1] + c_lo
         size = spec.size
         a, n_pairs = 0, arc.shape[0]
         while a < n_pairs:
             # (b - a) * width <= _CHUNK, since n is sorted.
             guess = int(n[min(n_pairs - 1, a + _CHUNK // int(n[a]) - 1)])
             b = min(n_pairs, a + max(1, _CHUNK // guess))
+            k = arc[a:b]
+            x_first = ox + (c_lo[a:b] + 0.5) * res
+            y_row = oy + (row[a:b] + 0.5) * res
+            rp = r[k]
+            span = rp - r_eps - r_min
+            has_e = span > 0
+            inv_span = np.where(has_e, 1.0 / np.where(has_e, span, 1.0), 0.0)
+            top_e = np.where(has_e, rp - r_eps, -np.inf)
             j = np.arange(int(n[b - 1]))
             jr = j * res
             valid = j < n[a:b, None]
-            dx = dx0[a:b, None] + jr
-            dy = dy0[a:b, None]
+            dx = (x_first - t_xy[k, 0])[:, None] + jr
+            dy = (y_row - t_xy[k, 1])[:, None]
             sigma = np.sqrt(dx * dx + dy * dy)
-            e = np.flatnonzero(ell[a:b])
-            cx, cy = ux[a:b, None], uy[a:b, None]
+            e = np.flatnonzero(ell_all[k])
+            cx, cy = ux_all[k][:, None], uy_all[k][:, None]
             theta = np.arctan2(cx * dy - cy * dx, cx * dx + cy * dy)  # off the line of sight
             theta /= half_beamwidth
             ang = 1.0 - theta * theta
             ang = np.where(valid & (ang > 0.0), ang, 0.0)  # padding and rounding: no update
             if e.size:
-                ex = ex0[a:b][e, None] + jr
-                ey = ey0[a:b][e, None]
+                ke = k[e]
+                ex = (x_first[e] - r_xy[ke, 0])[:, None] + jr
+                ey = (y_row[e] - r_xy[ke, 1])[:, None]
                 sigma[e] = 0.5 * (sigma[e] + np.sqrt(ex * ex + ey * ey))
                 if common:  # outside the receiver's beam: no update
-                    wx, wy = vx[a:b][e, None], vy[a:b][e, None]
+                    wx, wy = vx_all[ke][:, None], vy_all[ke][:, None]
                     theta_r = np.arctan2(wx * ey - wy * ex, wx * ex + wy * ey)
                     ang[e] = np.where(np.abs(theta_r) <= half_beamwidth, ang[e], 0.0)
-            u = (sigma - r_min) * inv_span[a:b, None]
-            in_e = (sigma >= r_min) & (sigma <= top_e[a:b, None])
+            u = (sigma - r_min) * inv_span[:, None]
+            in_e = (sigma >= r_min) & (sigma <= top_e[:, None])
             q_e = np.where(in_e, 1.0 - u * u, 0.0) * ang
-            flat = np.minimum(flat0[a:b, None] + j, size - 1).ravel()
-            d = np.abs(sigma - rp[a:b, None]).ravel()
+            flat = np.minimum((row[a:b] * spec.shape[1] + c_lo[a:b])[:, None] + j, size - 1).ravel()
+            d = np.abs(sigma - rp[:, None]).ravel()
             band = np.flatnonzero((d <= r_eps) & valid.ravel())
             v = d[band] / r_eps
             q_o = (1.0 - v * v) * ang.ravel()[band]
+            # Accumulate into the touched cells only: the per-cell sums of the
+            # chunk (bincount keeps the order of the additions), then one add.
+            cells, local = np.unique(flat, return_inverse=True)
             with np.errstate(divide="ignore"):
-                log_e += np.bincount(flat, weights=np.log1p(-q_e).ravel(), minlength=size)
-                log_o += np.bincount(flat[band], weights=np.log1p(-q_o), minlength=size)
+                w_e = np.log1p(-q_e).ravel()
+                log_e[cells] += np.bincount(local, weights=w_e, minlength=cells.shape[0])
+                w_o = np.log1p(-q_o)
+                log_o[cells] += np.bincount(local[band], weights=w_o, minlength=cells.shape[0])
             a = b
     p_e = -np.expm1(log_e).reshape(spec.shape)
     p_o = -np.expm1(log_o).reshape(spec.shape)
