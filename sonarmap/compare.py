@@ -20,6 +20,7 @@ from sonarmap.methods import ConfigError, MapMethod, MethodContext, configure, p
 from sonarmap.metrics import Reference, Scores, evaluate, reference_of, time_build
 from sonarmap.registry import MethodRegistry
 from sonarmap.run import Run
+from sonarmap.shared import SharedCache
 
 __all__ = [
     "Result",
@@ -49,8 +50,15 @@ class Result:
         The parameters that differ from the method's defaults, as given.
     scores : Scores
     cpu_s : float
-        Median process time of ``build``, in seconds.
+        Median process time of ``build``, in seconds, *cold*: each timed build
+        computes its own vote grid, ray cells and arc intersections
+        (:meth:`MethodContext.cold`), as the paper's programs did. This is the
+        time the tables show.
     map : Map
+    cpu_warm_s : float
+        Median process time of ``build`` with the run's shared structures warm
+        (:mod:`sonarmap.shared`), in seconds: what the method adds to a
+        ``compare`` once another method (or an earlier build) made them.
     """
 
     method: str
@@ -59,6 +67,7 @@ class Result:
     scores: Scores
     cpu_s: float
     map: Map = field(repr=False)
+    cpu_warm_s: float = math.nan
 
     def to_json(self) -> dict[str, Any]:
         """The row of the JSON contract (design.md section 6.2)."""
@@ -97,14 +106,22 @@ def default_order(names: Iterable[str]) -> list[str]:
 
 
 def context_for(run: Run, *, seed: int = 0, arcs: ArcSet | None = None) -> MethodContext:
-    """The method context of a run (its grid, DOI rays and readings; with ``arcs``, their
-    shared :class:`~sonarmap.graph.ArcGraph`)."""
+    """The method context of a run (its grid, DOI rays and readings, a fresh
+    :class:`~sonarmap.shared.SharedCache`; with ``arcs``, their shared
+    :class:`~sonarmap.graph.ArcGraph`)."""
     graph = None
     if arcs is not None:
         from sonarmap.graph import ArcGraph
 
         graph = ArcGraph.of(arcs)
-    return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=seed, graph=graph)
+    return MethodContext(
+        spec=run.grid,
+        rays=run.doi,
+        readings=run.readings,
+        seed=seed,
+        graph=graph,
+        shared=SharedCache(),
+    )
 
 
 def compare(
@@ -145,7 +162,7 @@ def compare(
     params = run.methods if overrides is None else overrides
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
     context = context_for(run, seed=seed, arcs=arcs)
-    reference = reference_of(run) if run.truth is not None else None
+    reference = reference_of(run, shared=context.shared) if run.truth is not None else None
     iterator: Iterable[str] = progress(chosen) if progress is not None else chosen
     results = []
     for name in iterator:
@@ -167,7 +184,8 @@ def _score(
     repeats: int,
 ) -> Result:
     try:
-        built, cpu = time_build(method, arcs, config, context=context, repeats=repeats)
+        built, cpu = time_build(method, arcs, config, context=context, repeats=repeats, cold=True)
+        _, warm = time_build(method, arcs, config, context=context, repeats=repeats)
     except SonarmapError:
         raise
     except Exception as exc:
@@ -185,6 +203,7 @@ def _score(
         scores=scores,
         cpu_s=cpu,
         map=built,
+        cpu_warm_s=warm,
     )
 
 
@@ -257,8 +276,8 @@ def sweep(
     first; ``key`` may carry a unit suffix (``min_angle_deg``).
     """
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
-    context = context_for(run, seed=seed)
-    reference = reference_of(run) if run.truth is not None else None
+    context = context_for(run, seed=seed, arcs=arcs)
+    reference = reference_of(run, shared=context.shared) if run.truth is not None else None
     fixed = dict(run.methods.get(method.name, {}) if base is None else base)
     # drop a base entry for the same field under another unit suffix
     swept = parameter_name(method, key)

@@ -26,6 +26,7 @@ from sonarmap.readings import Readings
 
 if TYPE_CHECKING:
     from sonarmap.graph import ArcGraph
+    from sonarmap.shared import SharedCache
 
 __all__ = [
     "ConfigError",
@@ -142,6 +143,9 @@ class MethodContext:
         The run's arc intersections and graph, built on first use and shared
         with every method and extractor given the same arcs
         (:meth:`sonarmap.graph.ArcGraph.of`).
+    shared : SharedCache, optional
+        Vote grids and ray cells computed once per run and parameters and
+        shared by the methods given this context (:mod:`sonarmap.shared`).
     """
 
     spec: GridSpec
@@ -149,6 +153,20 @@ class MethodContext:
     readings: Readings | None = None
     seed: int = 0
     graph: ArcGraph | None = None
+    shared: SharedCache | None = None
+
+    def cold(self) -> MethodContext:
+        """This context with every shared structure not yet computed: a fresh
+        :class:`~sonarmap.shared.SharedCache` and :class:`~sonarmap.graph.ArcGraph`
+        where this one has them, so a build pays for all its own work."""
+        from sonarmap.graph import ArcGraph
+        from sonarmap.shared import SharedCache
+
+        return dataclasses.replace(
+            self,
+            graph=None if self.graph is None else ArcGraph(self.graph.arcs),
+            shared=None if self.shared is None else SharedCache(),
+        )
 
 
 @runtime_checkable

@@ -32,10 +32,11 @@ from shapely.geometry.base import BaseGeometry
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
 from sonarmap.errors import SonarmapError
-from sonarmap.grid import GridSpec, RayCells, ray_cells
+from sonarmap.grid import GridSpec, RayCells
 from sonarmap.maps import Map
 from sonarmap.methods import MapMethod, MethodContext
 from sonarmap.run import Run
+from sonarmap.shared import SharedCache, shared_ray_cells
 
 __all__ = [
     "Reference",
@@ -203,7 +204,10 @@ class Reference:
 
 
 def reference_of(
-    run: Run, *, mae_reference: Literal["environment", "truth"] = "truth"
+    run: Run,
+    *,
+    mae_reference: Literal["environment", "truth"] = "truth",
+    shared: SharedCache | None = None,
 ) -> Reference:
     """The :class:`Reference` of a run, to score many maps of it with :func:`evaluate`.
 
@@ -216,6 +220,9 @@ def reference_of(
         profile, as CDR. ``"environment"``: every surface of the run's
         environment inside the grid, when the run has one (a simulated run),
         else the truth.
+    shared : SharedCache, optional
+        Where the DOI rays' cells are looked up (and kept), shared with the
+        methods of the run (:mod:`sonarmap.shared`).
 
     Notes
     -----
@@ -241,7 +248,7 @@ def reference_of(
     if run.truth is None:
         raise SonarmapError(f"run {run.name!r} has no truth to score against")
     spec = run.grid
-    cells = ray_cells(spec, run.doi)
+    cells = shared_ray_cells(shared, spec, run.doi)
     # a ray with no cell in the grid can be neither full nor detected: it does not count
     scored = np.diff(cells.offsets) > 0
     use_env = mae_reference == "environment" and run.environment is not None
@@ -312,19 +319,26 @@ def time_build(
     *,
     context: MethodContext,
     repeats: int = 3,
+    cold: bool = False,
 ) -> tuple[Map, float]:
     """Build a map ``repeats`` times; return it and the median process time, in seconds.
 
     Process time (``time.process_time``) counts CPU time of this process only,
     as the paper's ``t_CPU``; reading and writing files are not included.
+    With ``cold``, every build gets ``context.cold()``: the structures shared
+    by a run's methods (vote grid, ray cells, arc intersections) are not yet
+    computed, so each build pays for all its own work. Otherwise the builds
+    share ``context``'s structures: the first may compute them, the others
+    find them warm.
     """
     if repeats < 1:
         raise ValueError("repeats must be >= 1")
     times = []
     result: Map | None = None
     for _ in range(repeats):
+        ctx = context.cold() if cold else context
         start = time.process_time()
-        result = method.build(arcs, config, context=context)
+        result = method.build(arcs, config, context=ctx)
         times.append(time.process_time() - start)
     assert result is not None
     return result, float(np.median(times))

@@ -31,8 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
 from sonarmap.doi import make_rays
-from sonarmap.grid import ray_cells, vote_grid
 from sonarmap.methods import ConfigError, check_ranges, ranged
+from sonarmap.shared import shared_ray_cells, shared_vote_grid
 
 __all__ = ["DM", "DMConfig", "directional_maxima", "doi_rays"]
 
@@ -228,11 +228,11 @@ class DM:
             Occupied cells and layer ``"votes"`` on ``context.spec``.
         """
         spec = context.spec
-        votes = vote_grid(arcs, spec)
+        votes = shared_vote_grid(context.shared, arcs, spec)
         rays = doi_rays(
             arcs, kind=config.doi, context=context, angle=config.angle, reach=config.reach
         )
-        cells = ray_cells(spec, rays)
+        cells = shared_ray_cells(context.shared, spec, rays)
         keep = directional_maxima(
             votes.ravel()[cells.row * spec.shape[1] + cells.col],
             cells.offsets,

@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
-from sonarmap.grid import vote_grid
 from sonarmap.methods import ConfigError, check_ranges, ranged
+from sonarmap.shared import shared_vote_grid
 
 __all__ = ["MP", "MPConfig", "neighbour_counts", "thin"]
 
@@ -149,7 +149,7 @@ class MP:
         Map
             Occupied cells and layer ``"votes"`` on ``context.spec``.
         """
-        votes = vote_grid(arcs, context.spec)
+        votes = shared_vote_grid(context.shared, arcs, context.spec)
         grid = thin(votes > 0, config.m, iterations=config.iterations)
         return sm.Map(
             grid=grid,

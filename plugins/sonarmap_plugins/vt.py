@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import sonarmap as sm
-from sonarmap.grid import vote_grid
 from sonarmap.methods import ConfigError, check_ranges, ranged
+from sonarmap.shared import shared_vote_grid
 
 __all__ = ["VT", "VTConfig"]
 
@@ -73,7 +73,7 @@ class VT:
         Map
             Occupied cells and layer ``"votes"`` (int32 counts) on ``context.spec``.
         """
-        votes = vote_grid(arcs, context.spec)
+        votes = shared_vote_grid(context.shared, arcs, context.spec)
         grid = votes >= max(config.threshold, 1)
         return sm.Map(
             grid=grid,
