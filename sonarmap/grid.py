@@ -649,6 +649,13 @@ def vote_grid(
 # ---------------------------------------------------------------------------- rays -> cells
 
 
+def _copy_of(a: object) -> bool | None:
+    """``None`` (no copy) for a read-only int64 array that owns its data, else ``True``."""
+    if isinstance(a, np.ndarray) and a.base is None and a.dtype == np.int64:
+        return None if not a.flags.writeable else True
+    return True
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class RayCells:
     """The cells of a set of rays, in compressed sparse row (CSR) layout.
@@ -660,6 +667,9 @@ class RayCells:
     offsets : numpy.ndarray of int64, shape (n_rays + 1,)
         The cells of ray ``k`` are ``row[offsets[k]:offsets[k + 1]]`` (and
         ``col`` likewise), ordered by distance from the ray's origin.
+
+    Arrays are copied unless they are already read-only int64 arrays that own
+    their data (as :func:`ray_cells` makes them): those are kept without a copy.
     """
 
     row: IntArray
@@ -667,9 +677,9 @@ class RayCells:
     offsets: IntArray
 
     def __post_init__(self) -> None:
-        row = frozen(self.row, dtype=np.int64, reshape=-1)
-        col = frozen(self.col, dtype=np.int64, reshape=-1)
-        off = frozen(self.offsets, dtype=np.int64, reshape=-1)
+        row = frozen(self.row, dtype=np.int64, reshape=-1, copy=_copy_of(self.row))
+        col = frozen(self.col, dtype=np.int64, reshape=-1, copy=_copy_of(self.col))
+        off = frozen(self.offsets, dtype=np.int64, reshape=-1, copy=_copy_of(self.offsets))
         if row.shape != col.shape:
             raise ValueError(f"RayCells.row has {row.shape[0]} cells but col {col.shape[0]}")
         if off.shape[0] < 1 or off[0] != 0 or off[-1] != row.shape[0] or np.any(np.diff(off) < 0):
@@ -909,4 +919,6 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     col = np.concatenate(cls) if cls else np.zeros(0, dtype=np.int64)
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(owner, minlength=n), out=offsets[1:])
+    for arr in (row, col, offsets):  # this function's own arrays: RayCells keeps them as they are
+        arr.flags.writeable = False
     return RayCells(row=row, col=col, offsets=offsets)

@@ -1,0 +1,87 @@
+"""Run the performance goals' benchmarks (issue 13) and write ``docs/performance.md``.
+
+Usage::
+
+    python -m benchmarks                      # every goal at full size (several minutes)
+    python -m benchmarks --only goal_vote_grid
+    python -m benchmarks --smoke --inline --out /tmp/perf.md   # CI-sized, as the test suite
+
+Each measurement runs in a fresh Python process (unless ``--inline``), so its peak RSS
+(``resource.getrusage``) is its own. Times are process times, medians of several calls;
+compare ratios within one run, not absolute times across machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import ROOT
+
+GOALS = ["goal_methods", "goal_vote_grid", "goal_scaling", "goal_vector"]
+
+
+def _run_task(module: str, task: dict[str, Any], inline: bool) -> dict[str, Any]:
+    if inline:
+        result: dict[str, Any] = importlib.import_module(f"benchmarks.{module}").measure(task)
+        return result
+    out = subprocess.run(
+        [sys.executable, "-m", "benchmarks._child", module, json.dumps(task)],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    parsed: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return parsed
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true", help="CI sizes (checks the code, not speed)")
+    ap.add_argument("--inline", action="store_true", help="measure in this process")
+    ap.add_argument("--only", nargs="*", choices=GOALS, help="goals to run (default all)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "performance.md")
+    args = ap.parse_args(argv)
+    sections = []
+    for name in args.only or GOALS:
+        module = importlib.import_module(f"benchmarks.{name}")
+        started = time.perf_counter()
+        results = []
+        for task in module.tasks(args.smoke):
+            results.append(_run_task(name, task, args.inline))
+            print(f"{name}: {json.dumps(results[-1])}", file=sys.stderr, flush=True)
+        took = time.perf_counter() - started
+        doc = (module.__doc__ or "").strip().partition("\n\n")[2]  # without the title line
+        sections.append(
+            f"## {module.TITLE}\n\n{doc}\n\n{module.report(results)}\n\n"
+            f"(`benchmarks/{name}.py`, {took:.0f} s wall.)\n"
+        )
+    mode = "smoke (CI sizes)" if args.smoke else "full"
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    header = (
+        "# Performance\n\n"
+        f"Written by `python -m benchmarks` ({mode}) on {when}: "
+        f"{os.cpu_count()} CPUs (shared with other work), Python {platform.python_version()}, "
+        f"numpy {np.__version__}. Times are process times (medians); peak RSS is each "
+        "measurement's own process (`resource.getrusage`). Results of the methods are proven "
+        "unchanged by the optimisations by `tests/test_equivalence.py`.\n"
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(header + "\n" + "\n".join(sections))
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

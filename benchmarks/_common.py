@@ -1,0 +1,130 @@
+"""Shared helpers of the goal benchmarks (issue 13): timing, tiling the room replica, fits.
+
+Times are process times (``time.process_time``), medians of several calls, so other
+processes on a shared machine count as little as possible; every goal reports ratios of
+times measured in the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely import affinity
+
+from sonarmap import io
+from sonarmap.arcs import ArcSet, arcs_from_readings
+from sonarmap.doi import Rays
+from sonarmap.grid import GridSpec
+from sonarmap.run import Run
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The stored room replica (the equivalence guard's run): the same input in every run.
+ROOM = ROOT / "tests" / "data" / "replicas" / "room.run.npz"
+
+#: The paper's CPU times on the room (Table 7, C on a 3 GHz Pentium 4), in seconds.
+PAPER_ROOM_S = {
+    "pm": 0.004,
+    "vt": 0.077,
+    "dm": 0.085,
+    "mp": 0.083,
+    "bu": 0.584,
+    "atm_org": 1.126,
+    "atm_mod": 1.128,
+    "tbf": 0.010,
+}
+
+
+def cpu_median(fn: Callable[[], Any], repeats: int) -> float:
+    """Median process time of ``repeats`` calls of ``fn``, in seconds."""
+    times = []
+    for _ in range(repeats):
+        t = time.process_time()
+        fn()
+        times.append(time.process_time() - t)
+    return float(np.median(times))
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, in MB (``resource.getrusage``)."""
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kb / (1024.0 * 1024.0) if sys.platform == "darwin" else kb / 1024.0
+
+
+def exponent(sizes: Sequence[float], times: Sequence[float]) -> float:
+    """Least-squares slope of ``log(time)`` against ``log(size)`` (NaN with < 2 sizes)."""
+    s, t = np.asarray(sizes, dtype=float), np.asarray(times, dtype=float)
+    ok = (s > 0) & (t > 0)
+    if ok.sum() < 2:
+        return math.nan
+    return float(np.polyfit(np.log(s[ok]), np.log(t[ok]), 1)[0])
+
+
+def room() -> Run:
+    """The stored room replica."""
+    run: Run = io.read(ROOM)
+    return run
+
+
+@dataclass(frozen=True)
+class Tiled:
+    """The room replica repeated ``k`` times side by side: fixed density, ``k`` times the work."""
+
+    k: int
+    arcs: ArcSet
+    spec: GridSpec
+    rays: Rays
+    truth: Any
+
+
+def tiled(run: Run, k: int) -> Tiled:
+    """``k`` copies of the run's arcs, grid, DOI rays and truth, one grid width apart in x."""
+    arcs = arcs_from_readings(run.readings)
+    spec = run.grid
+    x0, y0, x1, y1 = spec.bounds
+    width = x1 - x0
+    shift = np.repeat(np.arange(k) * width, len(arcs))
+    offset = np.column_stack([shift, np.zeros_like(shift)])
+    names = ("kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi", "tx_heading", "rx_heading")
+    cols = {n: np.concatenate([getattr(arcs, n)] * k) for n in names}
+    cols["tx_xy"] = cols["tx_xy"] + offset
+    cols["rx_xy"] = cols["rx_xy"] + offset
+    for n in ("tx", "rx", "source"):
+        cols[n] = np.full(len(arcs) * k, -1, dtype=np.int64)
+    big = ArcSet(**cols)
+    big_spec = GridSpec.from_bounds((x0, y0, x0 + k * width, y1), spec.resolution)
+    n = len(run.doi)
+    rshift = np.repeat(np.arange(k) * width, n)
+    rays = Rays(
+        origins=np.concatenate([run.doi.origins] * k) + np.column_stack([rshift, 0 * rshift]),
+        angles=np.concatenate([run.doi.angles] * k),
+        kind=run.doi.kind,
+        reach=np.concatenate([np.asarray(run.doi.reach)] * k),
+    )
+    truth = shapely.union_all([affinity.translate(run.truth, xoff=i * width) for i in range(k)])
+    return Tiled(k=k, arcs=big, spec=big_spec, rays=rays, truth=truth)
+
+
+def table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A Markdown table."""
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            if math.isnan(v):
+                return "—"
+            return f"{v:.3g}" if abs(v) < 1000 else f"{v:,.0f}"
+        if isinstance(v, int):
+            return f"{v:,}"
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)

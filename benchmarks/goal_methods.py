@@ -1,0 +1,56 @@
+"""Goals 1 and 5: every method on the room replica, cold and warm, against the paper's C.
+
+Each method is built on the stored room run (``tests/data/replicas/room.run.npz``) with the
+run's parameters. *Cold*: every build gets a fresh context (:meth:`MethodContext.cold`), so it
+computes its own vote grid, ray cells and arc intersections, as the paper's programs did; this
+is what ``compare``'s ``cpu_s`` and its table show. *Warm*: the run's shared structures
+(:mod:`sonarmap.shared`, :meth:`ArcGraph.of`) already made by an earlier build. The ratio is
+ours (cold) over the paper's Table 7 time (C on a 3 GHz Pentium 4); goal 1 asks <= 0.1.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from benchmarks._common import PAPER_ROOM_S, cpu_median, peak_rss_mb, room, table
+
+TITLE = "Goals 1 and 5: methods on `room`, cold and warm, against the paper (Table 7)"
+
+
+def tasks(smoke: bool) -> list[dict[str, Any]]:
+    names = ["pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf"]
+    return [{"method": n, "repeats": 1 if smoke else 7} for n in names]
+
+
+def measure(task: dict[str, Any]) -> dict[str, Any]:
+    from sonarmap.arcs import arcs_from_readings
+    from sonarmap.compare import context_for
+    from sonarmap.methods import configure
+    from sonarmap.registry import load_registries
+
+    run = room()
+    arcs = arcs_from_readings(run.readings)
+    method = load_registries().methods[task["method"]]
+    config = configure(method, dict(run.methods.get(task["method"], {})))
+    context = context_for(run, arcs=arcs)
+    reps = task["repeats"]
+    cold = cpu_median(lambda: method.build(arcs, config, context=context.cold()), reps)
+    method.build(arcs, config, context=context)  # make the shared structures
+    warm = cpu_median(lambda: method.build(arcs, config, context=context), reps)
+    return {**task, "arcs": len(arcs), "cold_s": cold, "warm_s": warm, "rss_mb": peak_rss_mb()}
+
+
+def report(results: list[dict[str, Any]]) -> str:
+    rows = []
+    for r in results:
+        paper = PAPER_ROOM_S[r["method"]]
+        rows.append([
+            r["method"], r["arcs"], r["cold_s"] * 1e3, r["warm_s"] * 1e3, paper * 1e3,
+            r["cold_s"] / paper, "yes" if r["cold_s"] / paper <= 0.1 else "**no**", r["rss_mb"],
+        ])  # fmt: skip
+    head = ["method", "arcs", "cold (ms)", "warm (ms)", "paper (ms)", "cold / paper",
+            "≤ 0.1", "peak RSS (MB)"]  # fmt: skip
+    return table(head, rows) + (
+        "\n\nThe `compare` table's `cpu_s` is the **cold** time (median of the repeats);"
+        " `Result.cpu_warm_s` is the warm one."
+    )

@@ -1,0 +1,88 @@
+"""Goal 3: the grid methods, the reference and ``evaluate`` as the run grows at fixed density.
+
+The room replica tiled ``k`` times side by side (``k`` x the arcs, DOI rays and cells); each
+method is built cold (a context without shared structures), the reference is
+``ray_cells`` + the truth's full rays + the clipped truth, ``evaluate`` scores DM's map
+against it. Each (item, k) runs in its own process, so the peak RSS is its own.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import cpu_median, exponent, peak_rss_mb, room, table, tiled
+
+TITLE = "Goal 3: grid methods, reference and evaluate on `room` tiled ×k"
+ITEMS = ["pm", "vt", "dm", "mp", "bu", "reference", "evaluate"]
+
+
+def tasks(smoke: bool) -> list[dict[str, Any]]:
+    ks = [1, 2] if smoke else [1, 10, 30, 100]
+    return [
+        {"item": item, "k": k, "repeats": 1 if smoke else (5 if k <= 10 else 3)}
+        for item in ITEMS
+        for k in ks
+    ]
+
+
+def measure(task: dict[str, Any]) -> dict[str, Any]:
+    from sonarmap.methods import MethodContext
+    from sonarmap.metrics import Reference, _clip_truth, evaluate, truth_full_rays
+    from sonarmap.registry import load_registries
+    from sonarmap.shared import SharedCache, shared_ray_cells
+
+    run = room()
+    t = tiled(run, task["k"])
+    methods = load_registries().methods
+
+    def reference() -> Reference:
+        cells = shared_ray_cells(None, t.spec, t.rays)
+        scored = np.diff(cells.offsets) > 0
+        full = truth_full_rays(t.truth, t.spec, t.rays)[scored]
+        return Reference(
+            spec=t.spec, cells=cells, scored=scored, full=full, surface=_clip_truth(t.truth, t.spec)
+        )
+
+    def context() -> MethodContext:
+        return MethodContext(spec=t.spec, rays=t.rays, shared=SharedCache())
+
+    item = task["item"]
+    if item == "reference":
+        fn = reference
+    elif item == "evaluate":
+        ref = reference()
+        dm = methods["dm"]
+        built = dm.build(t.arcs, dm.default_config(), context=context())
+
+        def fn() -> Any:
+            return evaluate(built, None, reference=ref)  # type: ignore[arg-type]
+    else:
+        method = methods[item]
+        config = method.default_config()
+
+        def fn() -> Any:
+            return method.build(t.arcs, config, context=context())
+
+    s = cpu_median(fn, task["repeats"])
+    return {**task, "arcs": len(t.arcs), "cells": t.spec.size, "rays": len(t.rays),
+            "cpu_s": s, "rss_mb": peak_rss_mb()}  # fmt: skip
+
+
+def report(results: list[dict[str, Any]]) -> str:
+    ks = sorted({r["k"] for r in results})
+    by = {(r["item"], r["k"]): r for r in results}
+    head = ["item"] + [f"×{k} (s)" for k in ks] + ["exponent", f"peak RSS ×{ks[-1]} (MB)"]
+    rows = []
+    for item in ITEMS:
+        sel = [by[(item, k)] for k in ks if (item, k) in by]
+        e = exponent([r["arcs"] for r in sel], [r["cpu_s"] for r in sel])
+        rows.append([item] + [r["cpu_s"] for r in sel] + [e, sel[-1]["rss_mb"]])
+    sizes = ", ".join(
+        f"×{k}: {by[('pm', k)]['arcs']:,} arcs, {by[('pm', k)]['cells']:,} cells, "
+        f"{by[('pm', k)]['rays']:,} rays"
+        for k in ks
+        if ("pm", k) in by
+    )
+    return f"Sizes: {sizes}.\n\n" + table(head, rows) + "\n\nGoal: exponents ≤ 1.1."

@@ -1,0 +1,73 @@
+"""Goal 2: ``vote_grid`` against the bare scatter-add of its own (arc, cell) indices.
+
+Random arcs of 0.3-1 m radius (25 degree beams, one in ten elliptical) at a fixed density of
+one arc per 25 cells of a 1 cm grid, 10^3 to 10^6 arcs. The *floor* is
+``numpy.bincount`` of the cells of the unique (arc, cell) pairs, measured in the same process
+on the same indices: the least any vote grid can cost once the pairs are known. Peak memory
+is the process's peak RSS over the index array's size (8 bytes per pair).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import cpu_median, exponent, peak_rss_mb, table
+
+TITLE = "Goal 2: `vote_grid` against the scatter-add floor"
+
+
+def tasks(smoke: bool) -> list[dict[str, Any]]:
+    sizes = [1_000, 10_000] if smoke else [1_000, 10_000, 100_000, 1_000_000]
+    return [
+        {"arcs": m, "rule": rule, "repeats": 1 if smoke else (5 if m < 10**6 else 3)}
+        for rule in ("supercover", "chain")
+        for m in sizes
+    ]
+
+
+def measure(task: dict[str, Any]) -> dict[str, Any]:
+    from sonarmap.arcs import ArcSet
+    from sonarmap.grid import GridSpec, _arc_keys, vote_grid
+
+    m = task["arcs"]
+    rng = np.random.default_rng(0)
+    side = math.sqrt(m * 25) * 0.01
+    spec = GridSpec.from_bounds((0.0, 0.0, side, side), 0.01)
+    heading = rng.uniform(-math.pi, math.pi, m)
+    tx = rng.uniform(0.0, side, (m, 2))
+    rx = tx + rng.uniform(-0.1, 0.1, (m, 2)) * (rng.random((m, 1)) < 0.1)
+    arcs = ArcSet.from_arrays(
+        tx_xy=tx, rx_xy=rx, path=np.linalg.norm(rx - tx, axis=1) + 2.0 * rng.uniform(0.3, 1.0, m),
+        phi_lo=heading - math.radians(12.5), phi_hi=heading + math.radians(12.5),
+    )  # fmt: skip
+    rule = task["rule"]
+    base_rss = peak_rss_mb()
+    t = cpu_median(lambda: vote_grid(arcs, spec, cells=rule), task["repeats"])
+    rss = peak_rss_mb()
+    key = np.unique(_arc_keys(arcs, spec, rule, None))
+    flat = key % spec.size
+    floor = cpu_median(lambda: np.bincount(flat, minlength=spec.size), max(task["repeats"], 5))
+    return {
+        **task, "cells": spec.size, "pairs": int(key.shape[0]), "vote_s": t, "floor_s": floor,
+        "rss_mb": rss, "rss_before_mb": base_rss, "index_mb": key.nbytes / 2**20,
+    }  # fmt: skip
+
+
+def report(results: list[dict[str, Any]]) -> str:
+    rows = []
+    for r in results:
+        rows.append([
+            r["rule"], r["arcs"], r["cells"], r["pairs"], r["vote_s"], r["floor_s"],
+            r["vote_s"] / r["floor_s"], r["rss_mb"] - r["rss_before_mb"], r["index_mb"],
+        ])  # fmt: skip
+    head = ["rule", "arcs", "cells", "(arc, cell) pairs", "vote_grid (s)", "floor (s)",
+            "vote / floor", "RSS growth (MB)", "index array (MB)"]  # fmt: skip
+    out = [table(head, rows), ""]
+    for rule in ("supercover", "chain"):
+        sel = [r for r in results if r["rule"] == rule]
+        e = exponent([r["arcs"] for r in sel], [r["vote_s"] for r in sel])
+        out.append(f"- growth exponent, {rule}: **{e:.2f}** (goal ≤ 1.1)")
+    return "\n".join(out)
