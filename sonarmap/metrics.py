@@ -83,6 +83,24 @@ def _clip_truth(truth: BaseGeometry, spec: GridSpec) -> BaseGeometry:
     return shapely.clip_by_rect(truth, *spec.bounds)
 
 
+def _pieces(geom: BaseGeometry) -> NDArray[np.object_]:
+    """``geom`` as small pieces whose union it is: every line as its two-point segments,
+    other parts (points, polygons) whole; empty parts dropped.
+
+    A distance to ``geom`` is the least distance to a piece, and a geometry meets
+    ``geom`` when it meets a piece: GEOS computes both segment by segment, so the
+    values are the same; an ``STRtree`` of the pieces makes each query cost about
+    ``log`` of their number instead of the length of ``geom``.
+    """
+    parts = shapely.get_parts(geom)
+    parts = parts[~shapely.is_empty(parts)]
+    linear = np.isin(shapely.get_type_id(parts), (1, 2))  # LineString, LinearRing
+    coords, owner = shapely.get_coordinates(parts[linear], return_index=True)
+    same = owner[1:] == owner[:-1]
+    segs = shapely.linestrings(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
+    return np.asarray(np.concatenate([segs, parts[~linear]]))
+
+
 def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) -> float:
     """Mean distance from ``points`` to the nearest point of ``truth``, in metres.
 
@@ -104,7 +122,11 @@ def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) ->
     ref = truth if spec is None else _clip_truth(truth, spec)
     if p.shape[0] == 0 or ref.is_empty:
         return math.nan
-    d = shapely.distance(shapely.points(p), ref)
+    # The least distance to a piece (_pieces), found with an index: linear in the run.
+    tree = shapely.STRtree(_pieces(ref))
+    idx, dist = tree.query_nearest(shapely.points(p), return_distance=True)
+    d = np.full(p.shape[0], np.inf)
+    np.minimum.at(d, idx[0], dist)
     return float(np.mean(d))
 
 
@@ -141,7 +163,11 @@ def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> N
     if truth is None or truth.is_empty or len(rays) == 0:
         return np.zeros(len(rays), dtype=bool)
     segs = ray_segments(spec, rays)
-    return np.asarray(shapely.intersects(segs, _clip_truth(truth, spec)), dtype=bool)
+    # A ray meets the truth where it meets one of its pieces (_pieces), found with an index.
+    full = np.zeros(len(rays), dtype=bool)
+    hit = shapely.STRtree(_pieces(_clip_truth(truth, spec))).query(segs, predicate="intersects")
+    full[hit[0]] = True
+    return full
 
 
 def detected_full_rays(grid: NDArray[np.bool_], cells: RayCells) -> NDArray[np.bool_]:
