@@ -109,6 +109,10 @@ class PairTriangulation:
         return int(self.ok.shape[0])
 
 
+#: Pairs triangulated at a time by :func:`triangulate_arcs` (about 0.3 KB of work per pair).
+_CHUNK_PAIRS = 1 << 16
+
+
 def triangulate_arcs(
     arcs: ArcSet,
     pairs: ArrayLike,
@@ -164,6 +168,28 @@ def triangulate_arcs(
     """
     pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     n = pr.shape[0]
+    if n > _CHUNK_PAIRS:  # bounded memory: every value is per pair, so chunks concatenate
+        parts = [
+            triangulate_arcs(
+                arcs,
+                pr[lo : lo + _CHUNK_PAIRS],
+                range_sigma=range_sigma,
+                min_baseline=min_baseline,
+                max_baseline=max_baseline,
+                min_angle=min_angle,
+                max_sigma=max_sigma,
+                beam_margin=beam_margin,
+            )
+            for lo in range(0, n, _CHUNK_PAIRS)
+        ]
+        return PairTriangulation(
+            pairs=_frozen(pr),
+            ok=_frozen(np.concatenate([t.ok for t in parts])),
+            reason=_frozen(np.concatenate([t.reason for t in parts])),
+            points=_frozen(np.concatenate([t.points for t in parts])),
+            cov=_frozen(np.concatenate([t.cov for t in parts])),
+            gamma=_frozen(np.concatenate([t.gamma for t in parts])),
+        )
     i, j = pr[:, 0], pr[:, 1]
     reason = np.zeros(n, dtype=np.int8)
 
