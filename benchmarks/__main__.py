@@ -46,6 +46,11 @@ def _run_task(module: str, task: dict[str, Any], inline: bool) -> dict[str, Any]
     return parsed
 
 
+def when() -> str:
+    """The current time, UTC, to the minute."""
+    return time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     ap.add_argument("--smoke", action="store_true", help="CI sizes (checks the code, not speed)")
@@ -53,7 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", choices=GOALS, help="goals to run (default all)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "performance.md")
     args = ap.parse_args(argv)
-    sections = []
+    sections: dict[str, str] = {}
+    if args.only and args.out.exists():  # keep the other goals' sections of an earlier run
+        for part in args.out.read_text().split("\n## ")[1:]:
+            for name in GOALS:
+                if part.startswith(importlib.import_module(f"benchmarks.{name}").TITLE):
+                    sections[name] = "## " + part.rstrip("\n") + "\n"
     for name in args.only or GOALS:
         module = importlib.import_module(f"benchmarks.{name}")
         started = time.perf_counter()
@@ -63,22 +73,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: {json.dumps(results[-1])}", file=sys.stderr, flush=True)
         took = time.perf_counter() - started
         doc = (module.__doc__ or "").strip().partition("\n\n")[2]  # without the title line
-        sections.append(
+        sections[name] = (
             f"## {module.TITLE}\n\n{doc}\n\n{module.report(results)}\n\n"
-            f"(`benchmarks/{name}.py`, {took:.0f} s wall.)\n"
+            f"(`benchmarks/{name}.py`, {took:.0f} s wall, {when()}.)\n"
         )
     mode = "smoke (CI sizes)" if args.smoke else "full"
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     header = (
         "# Performance\n\n"
-        f"Written by `python -m benchmarks` ({mode}) on {when}: "
+        f"Written by `python -m benchmarks` ({mode}): "
         f"{os.cpu_count()} CPUs (shared with other work), Python {platform.python_version()}, "
         f"numpy {np.__version__}. Times are process times (medians); peak RSS is each "
         "measurement's own process (`resource.getrusage`). Results of the methods are proven "
         "unchanged by the optimisations by `tests/test_equivalence.py`.\n"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(header + "\n" + "\n".join(sections))
+    ordered = [sections[n] for n in GOALS if n in sections]
+    args.out.write_text(header + "\n" + "\n".join(ordered))
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 

@@ -73,11 +73,13 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
 def report(results: list[dict[str, Any]]) -> str:
     ks = sorted({r["k"] for r in results})
     by = {(r["item"], r["k"]): r for r in results}
-    head = ["item"] + [f"×{k} (s)" for k in ks] + ["exponent", f"peak RSS ×{ks[-1]} (MB)"]
+    head = ["item"] + [f"×{k} (s)" for k in ks] + ["exponent (×10 up)", f"peak RSS ×{ks[-1]} (MB)"]
     rows = []
     for item in ITEMS:
         sel = [by[(item, k)] for k in ks if (item, k) in by]
-        e = exponent([r["arcs"] for r in sel], [r["cpu_s"] for r in sel])
+        big = [r for r in sel if r["k"] >= 10]  # x1 has the grid's edges close: fit from x10
+        fit = big if len(big) >= 2 else sel
+        e = exponent([r["arcs"] for r in fit], [r["cpu_s"] for r in fit])
         rows.append([item] + [r["cpu_s"] for r in sel] + [e, sel[-1]["rss_mb"]])
     sizes = ", ".join(
         f"×{k}: {by[('pm', k)]['arcs']:,} arcs, {by[('pm', k)]['cells']:,} cells, "

@@ -20,6 +20,7 @@ rays, samples or cells.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -260,12 +261,17 @@ def _chain_keys(arcs: ArcSet, spec: GridSpec, step: float) -> IntArray:
     Cells outside the grid are dropped and runs of equal consecutive keys are
     collapsed; an arc that leaves a cell and comes back still repeats its key.
     """
+    parts = list(_chain_key_chunks(arcs, spec, step))
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+def _chain_key_chunks(arcs: ArcSet, spec: GridSpec, step: float) -> Iterator[IntArray]:
+    """:func:`_chain_keys` chunk by chunk (no arc's keys span two chunks)."""
     if len(arcs) == 0:
-        return np.zeros(0, dtype=np.int64)
+        return
     _check_keys(arcs, spec)
     # Arcs go in chunks of about _CHUNK_ARCS, so the sample buffers stay small
     # and are reused (cold page faults on one huge buffer cost more than the work).
-    parts = []
     for lo in range(0, len(arcs), _CHUNK_ARCS):
         samples = arcs.sample(step, index=np.arange(lo, min(lo + _CHUNK_ARCS, len(arcs))))
         row, col = spec.rowcol(samples.points[:, 0], samples.points[:, 1])
@@ -275,8 +281,7 @@ def _chain_keys(arcs: ArcSet, spec: GridSpec, step: float) -> IntArray:
             change = np.empty(key.shape[0], dtype=bool)
             change[0] = True
             np.not_equal(key[1:], key[:-1], out=change[1:])
-            parts.append(key[change])
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+            yield key[change]
 
 
 def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[NDArray[Any], ...]:
@@ -488,8 +493,14 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], .
 
 def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
     """Keys ``arc * size + cell`` of every arc's supercover, grouped by arc, along each arc."""
+    parts = list(_supercover_key_chunks(arcs, spec))
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+def _supercover_key_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[IntArray]:
+    """:func:`_supercover_keys` chunk by chunk (no arc's keys span two chunks)."""
     if len(arcs) == 0:
-        return np.zeros(0, dtype=np.int64)
+        return
     _check_keys(arcs, spec)
     boxes = _arc_boxes(arcs, spec)
     umin, umax, vmin, vmax = boxes[:4]
@@ -499,12 +510,10 @@ def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
     work = np.cumsum(2 * (nx + ny) + 2)
     cuts = np.searchsorted(work, np.arange(_CHUNK_CROSSINGS, int(work[-1]), _CHUNK_CROSSINGS))
     edges = np.unique(np.concatenate([[0], cuts, [len(arcs)]])).astype(np.int64)
-    parts = []
     for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
         sl = slice(lo, hi)
         chunk = tuple(b[sl] for b in boxes)
-        parts.append(_supercover_chunk(arcs.take(sl), spec, chunk) + lo * spec.size)
-    return np.concatenate(parts)
+        yield _supercover_chunk(arcs.take(sl), spec, chunk) + lo * spec.size
 
 
 def _arc_keys(arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None) -> IntArray:
@@ -512,6 +521,16 @@ def _arc_keys(arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None) -
     if cells == "chain":
         return _chain_keys(arcs, spec, step)
     return _supercover_keys(arcs, spec)
+
+
+def _arc_key_chunks(
+    arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None
+) -> Iterator[IntArray]:
+    """:func:`_arc_keys` chunk by chunk; the keys of one arc all lie in one chunk."""
+    step = _check_rule(cells, spec, spacing)
+    if cells == "chain":
+        return _chain_key_chunks(arcs, spec, step)
+    return _supercover_key_chunks(arcs, spec)
 
 
 def arc_cells(
@@ -618,9 +637,10 @@ def vote_grid(
     at most once per cell. The cells of an arc are those of :func:`arc_cells`
     under the same ``cells`` rule: by default the exact supercover (every cell
     whose interior the arc passes through), or the sampled 8-connected
-    ``"chain"``. The work is one vectorised pass, one sort of the
-    ``(arc, cell)`` keys and one :func:`numpy.bincount`; there is no loop over
-    arcs.
+    ``"chain"``. The work is vectorised over chunks of arcs: each chunk's
+    ``(arc, cell)`` keys are sorted and made unique (an arc lies in one chunk),
+    only their cells are kept (4 bytes a pair on grids below 2**31 cells), and
+    one :func:`numpy.bincount` counts them; there is no loop over arcs.
 
     Parameters
     ----------
@@ -639,10 +659,18 @@ def vote_grid(
     numpy.ndarray of int32, shape ``spec.shape``
         ``votes[row, col]``, the number of arcs through each cell.
     """
-    key = np.sort(_arc_keys(arcs, spec, cells, spacing))
-    if key.shape[0]:
-        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
-    counts = np.bincount(key % spec.size, minlength=spec.size)
+    small = np.int32 if spec.size < 2**31 else np.int64
+    flat = []
+    for key in _arc_key_chunks(arcs, spec, cells, spacing):
+        key.sort()
+        first = np.empty(key.shape[0], dtype=bool)
+        first[:1] = True
+        np.not_equal(key[1:], key[:-1], out=first[1:])
+        key = key[first]
+        np.remainder(key, spec.size, out=key)
+        flat.append(key.astype(small))
+    cells_hit = np.concatenate(flat) if flat else np.zeros(0, dtype=small)
+    counts = np.bincount(cells_hit, minlength=spec.size)
     return np.asarray(counts.astype(np.int32).reshape(spec.shape))
 
 
