@@ -76,7 +76,7 @@ def room() -> Run:
 
 @dataclass(frozen=True)
 class Tiled:
-    """The room replica repeated ``k`` times side by side: fixed density, ``k`` times the work."""
+    """The room replica repeated ``k`` times, square-ish: fixed density, ``k`` x the work."""
 
     k: int
     arcs: ArcSet
@@ -86,13 +86,18 @@ class Tiled:
 
 
 def tiled(run: Run, k: int) -> Tiled:
-    """``k`` copies of the run's arcs, grid, DOI rays and truth, one grid width apart in x."""
+    """``k`` copies of the run's arcs, grid, DOI rays and truth, in rows of ``ceil(sqrt(k))``
+    tiles one grid width (height) apart: a square-ish grid, so a ray's steps across rows do
+    not grow longer in memory with ``k`` (use square ``k`` for exactly ``k`` x the cells)."""
     arcs = arcs_from_readings(run.readings)
     spec = run.grid
     x0, y0, x1, y1 = spec.bounds
-    width = x1 - x0
-    shift = np.repeat(np.arange(k) * width, len(arcs))
-    offset = np.column_stack([shift, np.zeros_like(shift)])
+    width, height = x1 - x0, y1 - y0
+    per_row = math.ceil(math.sqrt(k))
+    n_rows = math.ceil(k / per_row)
+    tile_x = (np.arange(k) % per_row) * width
+    tile_y = (np.arange(k) // per_row) * height
+    offset = np.column_stack([np.repeat(tile_x, len(arcs)), np.repeat(tile_y, len(arcs))])
     names = ("kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi", "tx_heading", "rx_heading")
     cols = {n: np.concatenate([getattr(arcs, n)] * k) for n in names}
     cols["tx_xy"] = cols["tx_xy"] + offset
@@ -100,16 +105,20 @@ def tiled(run: Run, k: int) -> Tiled:
     for n in ("tx", "rx", "source"):
         cols[n] = np.full(len(arcs) * k, -1, dtype=np.int64)
     big = ArcSet(**cols)
-    big_spec = GridSpec.from_bounds((x0, y0, x0 + k * width, y1), spec.resolution)
+    big_spec = GridSpec.from_bounds(
+        (x0, y0, x0 + per_row * width, y0 + n_rows * height), spec.resolution
+    )
     n = len(run.doi)
-    rshift = np.repeat(np.arange(k) * width, n)
+    rshift = np.column_stack([np.repeat(tile_x, n), np.repeat(tile_y, n)])
     rays = Rays(
-        origins=np.concatenate([run.doi.origins] * k) + np.column_stack([rshift, 0 * rshift]),
+        origins=np.concatenate([run.doi.origins] * k) + rshift,
         angles=np.concatenate([run.doi.angles] * k),
         kind=run.doi.kind,
         reach=np.concatenate([np.asarray(run.doi.reach)] * k),
     )
-    truth = shapely.union_all([affinity.translate(run.truth, xoff=i * width) for i in range(k)])
+    truth = shapely.union_all(
+        [affinity.translate(run.truth, xoff=dx, yoff=dy) for dx, dy in zip(tile_x, tile_y)]
+    )
     return Tiled(k=k, arcs=big, spec=big_spec, rays=rays, truth=truth)
 
 

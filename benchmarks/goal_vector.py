@@ -18,7 +18,7 @@ ITEMS = ["candidate_pairs", "strtree_predicate", "arc_intersections", "tbf"]
 
 
 def tasks(smoke: bool) -> list[dict[str, Any]]:
-    ks = [1, 2] if smoke else [1, 10, 30]
+    ks = [1, 4] if smoke else [1, 9, 36]
     return [
         {"item": item, "k": k, "repeats": 1 if smoke else (5 if k <= 10 else 3)}
         for item in ITEMS
@@ -61,11 +61,11 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
 def report(results: list[dict[str, Any]]) -> str:
     ks = sorted({r["k"] for r in results})
     by = {(r["item"], r["k"]): r for r in results}
-    head = ["item"] + [f"×{k} (s)" for k in ks] + ["exponent (×10 up)", f"peak RSS ×{ks[-1]} (MB)"]
+    head = ["item"] + [f"×{k} (s)" for k in ks] + ["exponent (×9 up)", f"peak RSS ×{ks[-1]} (MB)"]
     rows = []
     for item in ITEMS:
         sel = [by[(item, k)] for k in ks if (item, k) in by]
-        big = [r for r in sel if r["k"] >= 10]  # x1 has the grid's edges close: fit from x10
+        big = [r for r in sel if r["k"] >= 9]  # x1 has the grid's edges close: fit from x9
         fit = big if len(big) >= 2 else sel
         e = exponent([r["arcs"] for r in fit], [r["cpu_s"] for r in fit])
         rows.append([item] + [r["cpu_s"] for r in sel] + [e, sel[-1]["rss_mb"]])
