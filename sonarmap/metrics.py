@@ -32,10 +32,11 @@ from shapely.geometry.base import BaseGeometry
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
 from sonarmap.errors import SonarmapError
-from sonarmap.grid import GridSpec, RayCells, ray_cells
+from sonarmap.grid import GridSpec, RayCells
 from sonarmap.maps import Map
 from sonarmap.methods import MapMethod, MethodContext
 from sonarmap.run import Run
+from sonarmap.shared import SharedCache, shared_ray_cells
 
 __all__ = [
     "Reference",
@@ -82,6 +83,24 @@ def _clip_truth(truth: BaseGeometry, spec: GridSpec) -> BaseGeometry:
     return shapely.clip_by_rect(truth, *spec.bounds)
 
 
+def _pieces(geom: BaseGeometry) -> NDArray[np.object_]:
+    """``geom`` as small pieces whose union it is: every line as its two-point segments,
+    other parts (points, polygons) whole; empty parts dropped.
+
+    A distance to ``geom`` is the least distance to a piece, and a geometry meets
+    ``geom`` when it meets a piece: GEOS computes both segment by segment, so the
+    values are the same; an ``STRtree`` of the pieces makes each query cost about
+    ``log`` of their number instead of the length of ``geom``.
+    """
+    parts = shapely.get_parts(geom)
+    parts = parts[~shapely.is_empty(parts)]
+    linear = np.isin(shapely.get_type_id(parts), (1, 2))  # LineString, LinearRing
+    coords, owner = shapely.get_coordinates(parts[linear], return_index=True)
+    same = owner[1:] == owner[:-1]
+    segs = shapely.linestrings(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
+    return np.asarray(np.concatenate([segs, parts[~linear]]))
+
+
 def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) -> float:
     """Mean distance from ``points`` to the nearest point of ``truth``, in metres.
 
@@ -103,7 +122,11 @@ def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) ->
     ref = truth if spec is None else _clip_truth(truth, spec)
     if p.shape[0] == 0 or ref.is_empty:
         return math.nan
-    d = shapely.distance(shapely.points(p), ref)
+    # The least distance to a piece (_pieces), found with an index: linear in the run.
+    tree = shapely.STRtree(_pieces(ref))
+    idx, dist = tree.query_nearest(shapely.points(p), return_distance=True)
+    d = np.full(p.shape[0], np.inf)
+    np.minimum.at(d, idx[0], dist)
     return float(np.mean(d))
 
 
@@ -140,7 +163,11 @@ def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> N
     if truth is None or truth.is_empty or len(rays) == 0:
         return np.zeros(len(rays), dtype=bool)
     segs = ray_segments(spec, rays)
-    return np.asarray(shapely.intersects(segs, _clip_truth(truth, spec)), dtype=bool)
+    # A ray meets the truth where it meets one of its pieces (_pieces), found with an index.
+    full = np.zeros(len(rays), dtype=bool)
+    hit = shapely.STRtree(_pieces(_clip_truth(truth, spec))).query(segs, predicate="intersects")
+    full[hit[0]] = True
+    return full
 
 
 def detected_full_rays(grid: NDArray[np.bool_], cells: RayCells) -> NDArray[np.bool_]:
@@ -203,7 +230,10 @@ class Reference:
 
 
 def reference_of(
-    run: Run, *, mae_reference: Literal["environment", "truth"] = "truth"
+    run: Run,
+    *,
+    mae_reference: Literal["environment", "truth"] = "truth",
+    shared: SharedCache | None = None,
 ) -> Reference:
     """The :class:`Reference` of a run, to score many maps of it with :func:`evaluate`.
 
@@ -216,6 +246,9 @@ def reference_of(
         profile, as CDR. ``"environment"``: every surface of the run's
         environment inside the grid, when the run has one (a simulated run),
         else the truth.
+    shared : SharedCache, optional
+        Where the DOI rays' cells are looked up (and kept), shared with the
+        methods of the run (:mod:`sonarmap.shared`).
 
     Notes
     -----
@@ -241,7 +274,7 @@ def reference_of(
     if run.truth is None:
         raise SonarmapError(f"run {run.name!r} has no truth to score against")
     spec = run.grid
-    cells = ray_cells(spec, run.doi)
+    cells = shared_ray_cells(shared, spec, run.doi)
     # a ray with no cell in the grid can be neither full nor detected: it does not count
     scored = np.diff(cells.offsets) > 0
     use_env = mae_reference == "environment" and run.environment is not None
@@ -312,19 +345,26 @@ def time_build(
     *,
     context: MethodContext,
     repeats: int = 3,
+    cold: bool = False,
 ) -> tuple[Map, float]:
     """Build a map ``repeats`` times; return it and the median process time, in seconds.
 
     Process time (``time.process_time``) counts CPU time of this process only,
     as the paper's ``t_CPU``; reading and writing files are not included.
+    With ``cold``, every build gets ``context.cold()``: the structures shared
+    by a run's methods (vote grid, ray cells, arc intersections) are not yet
+    computed, so each build pays for all its own work. Otherwise the builds
+    share ``context``'s structures: the first may compute them, the others
+    find them warm.
     """
     if repeats < 1:
         raise ValueError("repeats must be >= 1")
     times = []
     result: Map | None = None
     for _ in range(repeats):
+        ctx = context.cold() if cold else context
         start = time.process_time()
-        result = method.build(arcs, config, context=context)
+        result = method.build(arcs, config, context=ctx)
         times.append(time.process_time() - start)
     assert result is not None
     return result, float(np.median(times))

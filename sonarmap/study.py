@@ -454,8 +454,8 @@ def score_variants(
     from sonarmap.metrics import reference_of
 
     arcs = arcs_from_readings(run.readings) if arcs is None else arcs
-    context = context_for(run, seed=seed)
-    reference = reference_of(run) if run.truth is not None else None
+    context = context_for(run, seed=seed, arcs=arcs)  # shared structures built once per run
+    reference = reference_of(run, shared=context.shared) if run.truth is not None else None
     choices = run.methods if base is None else base
     iterator: Iterable[Variant] = progress(variants) if progress is not None else variants
     results = []

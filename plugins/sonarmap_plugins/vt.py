@@ -17,9 +17,9 @@ from typing import Literal
 import numpy as np
 
 import sonarmap as sm
-from sonarmap.grid import vote_grid
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells, layer_spec
 from sonarmap.methods import ConfigError, check_ranges, ranged
+from sonarmap.shared import shared_vote_grid
 
 __all__ = ["VT", "VTConfig", "VTOnline"]
 
@@ -80,7 +80,7 @@ class VT:
         Map
             Occupied cells and layer ``"votes"`` (int32 counts) on ``context.spec``.
         """
-        votes = vote_grid(arcs, context.spec)
+        votes = shared_vote_grid(context.shared, arcs, context.spec)
         grid = votes >= max(config.threshold, 1)
         return sm.Map(
             grid=grid,
