@@ -1,7 +1,7 @@
 """TBF's reading selection: the range-margin test (C1) and the edge-only rule.
 
 Each test here pins one rule of :func:`sonarmap_plugins.tbf.analyse` whose
-mutation the rest of the suite did not notice (see docs/testing.md).
+mutation the rest of the suite did not notice (issue 16).
 """
 
 from __future__ import annotations
