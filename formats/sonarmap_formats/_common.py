@@ -214,7 +214,11 @@ def from_json(text: str | bytes) -> Any:
 
 
 def interpolate_poses(
-    stamps: NDArray[Any], poses: NDArray[np.float64], at: NDArray[Any]
+    stamps: NDArray[Any],
+    poses: NDArray[np.float64],
+    at: NDArray[Any],
+    *,
+    extrapolate: bool = False,
 ) -> NDArray[np.float64]:
     """Robot poses at times ``at``, interpolated linearly between samples.
 
@@ -226,12 +230,16 @@ def interpolate_poses(
         ``(x, y, yaw)`` at the samples, metres and radians.
     at : numpy.ndarray, shape (N,)
         Query times, in the unit of ``stamps``.
+    extrapolate : bool
+        Queries outside the samples continue the end segments linearly instead
+        of taking the nearest end.
 
     Returns
     -------
     numpy.ndarray, shape (N, 3)
         Interpolated poses; yaw turns the shorter way; a query at a sample time
-        gives that sample exactly; queries outside the samples take the nearest end.
+        gives that sample exactly; queries outside the samples take the nearest end
+        (or, with ``extrapolate``, continue the end segment).
     """
     order = np.argsort(stamps, kind="stable")
     s, p = stamps[order], poses[order]
@@ -241,7 +249,9 @@ def interpolate_poses(
         return np.asarray(np.repeat(p, at.shape[0], axis=0), dtype=np.float64)
     i = np.clip(np.searchsorted(s, at), 1, s.size - 1)
     t0, t1 = s[i - 1], s[i]
-    w = np.clip((at - t0) / (t1 - t0), 0.0, 1.0)[:, None]
+    w = ((at - t0) / (t1 - t0))[:, None]
+    if not extrapolate:
+        w = np.clip(w, 0.0, 1.0)
     p0, p1 = p[i - 1], p[i]
     d = p1 - p0
     d[:, 2] = wrap_angle(d[:, 2])

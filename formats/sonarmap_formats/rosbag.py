@@ -85,7 +85,7 @@ from sonarmap.readings import (
     TransducerModel,
     wrap_angle,
 )
-from sonarmap_formats._common import reading, readings_of
+from sonarmap_formats._common import interpolate_poses, reading, readings_of
 
 __all__ = [
     "ROS2_METADATA_VERSION",
@@ -557,31 +557,6 @@ def _from_clouds(
     return array, np.concatenate(ns_parts), np.concatenate(r_parts), k_all, k_all.copy()
 
 
-def _interp(
-    s: NDArray[np.int64], p: FloatArray, at: NDArray[np.int64], extrapolate: bool
-) -> FloatArray:
-    """Linear interpolation of poses (yaw the shorter way); ends extrapolated or held."""
-    order = np.argsort(s, kind="stable")
-    s, p = s[order], p[order]
-    s, keep = np.unique(s, return_index=True)
-    p = p[keep]
-    if s.size == 1:
-        return np.asarray(np.repeat(p, at.shape[0], axis=0), dtype=np.float64)
-    i = np.clip(np.searchsorted(s, at), 1, s.size - 1)
-    t0, t1 = s[i - 1], s[i]
-    w = ((at - t0) / (t1 - t0))[:, None]
-    if not extrapolate:
-        w = np.clip(w, 0.0, 1.0)
-    p0, p1 = p[i - 1], p[i]
-    d = p1 - p0
-    d[:, 2] = wrap_angle(d[:, 2])
-    out = np.asarray(p0 + w * d, dtype=np.float64)
-    exact = at == t1
-    out[exact] = p1[exact]  # exact where a sample was taken
-    out[:, 2] = wrap_angle(out[:, 2])
-    return out
-
-
 def _poses(
     path: Path, scan: _Scan, at: NDArray[np.int64], source: str, base: str, extrapolate: bool
 ) -> tuple[FloatArray, int, int, str]:
@@ -606,7 +581,7 @@ def _poses(
     if topic is not None:
         rows = np.array(scan.odom[topic], dtype=np.float64)
         stamps = np.array([r[0] for r in scan.odom[topic]], dtype=np.int64)
-        pose = _interp(stamps, rows[:, 1:], at, extrapolate)
+        pose = interpolate_poses(stamps, rows[:, 1:], at, extrapolate=extrapolate)
         child = scan.odom_child.get(topic, "")
         if child and child != base:  # the odometry is of another robot frame: go to base
             found = _static_pose(scan, base, child)
@@ -630,7 +605,7 @@ def _poses(
             arr = np.array(samples, dtype=np.float64)
             stamps = np.array([r[0] for r in samples], dtype=np.int64)
             lo, hi = max(lo, int(stamps.min())), min(hi, int(stamps.max()))
-            chain.append(_interp(stamps, arr[:, 1:], at, extrapolate))
+            chain.append(interpolate_poses(stamps, arr[:, 1:], at, extrapolate=extrapolate))
         elif frame in scan.static:
             parent, x, y, _, yaw = scan.static[frame]
             chain.append(np.broadcast_to(np.array([x, y, yaw]), (at.shape[0], 3)))
