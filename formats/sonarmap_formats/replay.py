@@ -41,13 +41,11 @@ from sonarmap.io import atomic_output
 from sonarmap.maps import Map
 from sonarmap.readings import Readings
 from sonarmap_formats.rosbag import (
-    _TF_MSG,
     SENSORS_TOPIC,
-    TF,
-    _bag_messages,
     _import_rosbags,
     _Messages,
     _quaternion,
+    _writer_messages,
 )
 from sonarmap_formats.rosmap import occupancy_values
 
@@ -163,15 +161,7 @@ def write_replay(
         raise FormatError(f"{p}: replay writes .bag, .db3 or .mcap bags, not {p.suffix!r}")
     rb = _import_rosbags(p)
     ros1 = p.suffix.lower() == ".bag"
-    store = rb.typesys.Stores.ROS1_NOETIC if ros1 else rb.typesys.Stores.ROS2_HUMBLE
-    ts = rb.typesys.get_typestore(store)
-    if TF not in ts.types:  # the Noetic store lacks tf2_msgs
-        ts.register(rb.typesys.get_types_from_msg(_TF_MSG, TF))
-    msgs = _Messages(ts, ros1)
-    try:
-        messages = _bag_messages(readings, msgs)
-    except ValueError as exc:
-        raise FormatError(f"{p}: {exc}") from None
+    ts, msgs, messages = _writer_messages(rb, ros1, readings, p)
     count = 0
     with _bag_writer(p, rb) as (w, is_ros1):
         conns: dict[str, Any] = {}

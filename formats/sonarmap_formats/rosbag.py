@@ -882,6 +882,23 @@ def _humble_metadata(bag: Path) -> None:
         yaml.dump(doc, fh)
 
 
+def _writer_messages(
+    rb: Any, ros1: bool, readings: Readings, path: Path
+) -> tuple[Any, _Messages, Any]:
+    """The stock typestore of the bag's ROS version (Noetic for ROS 1, Humble for ROS 2;
+    tf2_msgs registered where missing), its message builder, and the messages of
+    ``readings`` serialized with it."""
+    store = rb.typesys.Stores.ROS1_NOETIC if ros1 else rb.typesys.Stores.ROS2_HUMBLE
+    ts = rb.typesys.get_typestore(store)
+    if TF not in ts.types:  # the Noetic store lacks tf2_msgs
+        ts.register(rb.typesys.get_types_from_msg(_TF_MSG, TF))
+    msgs = _Messages(ts, ros1)
+    try:
+        return ts, msgs, _bag_messages(readings, msgs)
+    except ValueError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+
+
 def write_bag(readings: Readings, path: str | Path) -> None:
     """Write readings as a ROS bag; the suffix picks ROS 1 (``.bag``) or ROS 2 (see module doc).
 
@@ -894,15 +911,7 @@ def write_bag(readings: Readings, path: str | Path) -> None:
     rb = _import_rosbags(p)
     suffix = p.suffix.lower()
     ros1 = suffix == ".bag"
-    store = rb.typesys.Stores.ROS1_NOETIC if ros1 else rb.typesys.Stores.ROS2_HUMBLE
-    ts = rb.typesys.get_typestore(store)
-    if TF not in ts.types:  # the Noetic store lacks tf2_msgs
-        ts.register(rb.typesys.get_types_from_msg(_TF_MSG, TF))
-    msgs = _Messages(ts, ros1)
-    try:
-        messages = _bag_messages(readings, msgs)
-    except ValueError as exc:
-        raise FormatError(f"{p}: {exc}") from None
+    _, msgs, messages = _writer_messages(rb, ros1, readings, p)
     with atomic_output(p, directory=True) as tmp:
         if ros1:
             with rb.rosbag1.Writer(tmp) as w:
