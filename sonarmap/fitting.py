@@ -28,6 +28,7 @@ from sonarmap.features import POINT_SUBTYPES
 from sonarmap.readings import wrap_angle
 
 __all__ = [
+    "CHI2_1DOF_999",
     "Fit",
     "circle_fit",
     "fit_circle_to_arcs",
@@ -40,6 +41,11 @@ __all__ = [
     "snap_ends",
     "tls_line",
 ]
+
+#: 99.9 % quantile of chi-square with 1 degree of freedom: the F-test threshold of an extra
+#: parameter (the cylinder-vs-point decision of the extractors).
+CHI2_1DOF_999 = 10.83
+
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -54,6 +54,7 @@ from sonarmap.features import (
     Segments,
 )
 from sonarmap.fitting import (
+    CHI2_1DOF_999,
     Fit,
     fit_circle_to_arcs,
     fit_line_to_arcs,
@@ -71,9 +72,6 @@ __all__ = ["Hough", "HoughConfig"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-#: 99.9 % quantile of chi-square with 1 degree of freedom (the cylinder-vs-point test).
-_F_CRIT = 10.83
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -609,7 +607,7 @@ class Hough:
                 rss_c = float(fit.residuals @ fit.residuals)
                 rss_p = float(pfit.residuals @ pfit.residuals)
                 dof = max(len(support) - 3, 1)
-                if (rss_p - rss_c) / max(rss_c / dof, config.range_sigma**2) >= _F_CRIT:
+                if (rss_p - rss_c) / max(rss_c / dof, config.range_sigma**2) >= CHI2_1DOF_999:
                     return fit, support, True
             xy0 = fit.x[:2] + 0.0
             r0 = 0.0

@@ -52,6 +52,7 @@ from sonarmap.features import (
     Segments,
 )
 from sonarmap.fitting import (
+    CHI2_1DOF_999,
     fit_circle_to_arcs,
     fit_line_to_arcs,
     fit_point_to_arcs,
@@ -65,9 +66,6 @@ __all__ = ["RCD", "RCDConfig", "regions_of_constant_depth"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-#: 99.9 % quantile of chi-square with 1 degree of freedom (cylinder-vs-point test).
-_F_CRIT = 10.83
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -259,7 +257,7 @@ class RCD:
             if (
                 r >= config.min_radius
                 and r >= 3 * sr
-                and (rss_p - rss_c) / max(rss_c / dof, config.range_sigma**2) >= _F_CRIT
+                and (rss_p - rss_c) / max(rss_c / dof, config.range_sigma**2) >= CHI2_1DOF_999
             ):
                 circ.append((cfit, support))
                 continue
