@@ -14,12 +14,14 @@ report there and its figures to ``figures/`` beside it (default: docs/).
 
 from __future__ import annotations
 
+import json
 import math
 import platform
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +30,7 @@ from sonarmap.compare import Result, balanced, compare, sweep
 from sonarmap.findings import (
     FINDINGS,
     PAPER_ARCS,
+    PAPER_TABLES,
     SCENARIOS,
     TABLE1,
     TABLE2,
@@ -44,7 +47,8 @@ from sonarmap.findings import (
 )
 from sonarmap.metrics import truth_full_rays
 from sonarmap.plot import save_compare_figure, save_sweeps_figure
-from sonarmap.study import Variant, score_variants
+from sonarmap.study import Variant, result_row, score_variants
+from sonarmap.study_report import paper_tables
 
 DOCS = Path(__file__).resolve().parent
 
@@ -310,7 +314,7 @@ def main() -> int:
     # ---------------------------------------------------------- findings
     lines += ["## The paper's eleven findings, checked", ""]
     seeds = _seeds_arg()
-    per_seed = _findings_over_seeds(seeds, runs)
+    per_seed, seed_table_rows = _findings_over_seeds(seeds, runs)
     main_f = per_seed[runs["room"].meta["seed"]]
     lines += [
         f"On the replicas as generated above (seed {runs['room'].meta['seed']}, the built-in one):",
@@ -347,7 +351,17 @@ def main() -> int:
         f"ours drops in {drops} of {len(seeds)} seeds (room → room-cylinder, seeds "
         f"{seeds[0]}–{min(seeds[-1], seeds[0] + 5)}: {counts}).",
     ]
-    lines += ["", f"Generated in {time.perf_counter() - started:.0f} s."]
+    lines += [
+        "",
+        f"## The paper's tables over {len(seeds)} seeds",
+        "",
+        f"Every row of Tables 1–8 built on the three replicas of seeds {seeds[0]}–{seeds[-1]}, "
+        "one build per map (CPU time of that build, not a median of 3); each cell is the mean ± "
+        "sample standard deviation across the seeds (`seeds`: how many had the row).",
+        "",
+        *paper_tables(seed_table_rows, methods),
+    ]
+    lines += [f"Generated in {time.perf_counter() - started:.0f} s."]
     target.write_text("\n".join(lines) + "\n")
     print(f"wrote {target}", file=sys.stderr)
     return 0
@@ -372,26 +386,45 @@ def _sweep_table(title: str, key: str, paper: Sequence[tuple], ours: Sequence[Re
 
 
 # ---------------------------------------------------------------- the eleven findings
-def seed_scores(runs: dict[str, sm.Run], methods: sm.MethodRegistry) -> dict[str, RunScores]:
-    """Each replica's scores of every map the findings need (one build each, as a study does)."""
-    out = {}
-    for scen, needs in needed_maps().items():
-        run = runs[scen]
-        variants = [Variant(method=n.method, given=dict(n.params)) for n in needs]
-        results = score_variants(run, variants, methods=methods, repeats=1)
-        out[scen] = RunScores(
-            scenario=scen,
-            entries=[Entry.from_row(r.to_json()) for r in results],
-            methods=methods,
-            defaults=run.methods,
-        )
+Row = dict[str, Any]
+
+
+def seed_variants() -> dict[str, list[Variant]]:
+    """Per replica, every map the findings and the paper's tables need, each once."""
+    out: dict[str, list[Variant]] = {}
+    seen: set[tuple[str, str, str]] = set()
+    wanted = [(n.scenario, n.method, n.params) for ns in needed_maps().values() for n in ns]
+    wanted += [(t.scenario, r.method, r.params) for t in PAPER_TABLES for r in t.rows]
+    for scen, method, params in wanted:
+        key = (scen, method, json.dumps(dict(params), sort_keys=True))
+        if key not in seen:
+            seen.add(key)
+            out.setdefault(scen, []).append(Variant(method=method, given=dict(params)))
     return out
 
 
-def _one_seed(seed: int) -> tuple[int, dict[str, tuple[bool, str]]]:
+def seed_rows(runs: dict[str, sm.Run], methods: sm.MethodRegistry, seed: int) -> list[Row]:
+    """Study rows of every map of :func:`seed_variants` (one build each, as a study task)."""
+    rows = []
+    for scen, variants in seed_variants().items():
+        results = score_variants(runs[scen], variants, methods=methods, seed=seed, repeats=1)
+        rows += [result_row(scen, seed, v, r) for v, r in zip(variants, results, strict=True)]
+    return rows
+
+
+def _one_seed(seed: int) -> tuple[int, dict[str, tuple[bool, str]], list[Row]]:
     methods = sm.load_registries().methods
     runs = {name: sm.simulate(name, seed=seed) for name in SCENARIOS}
-    scores = seed_scores(runs, methods)
+    rows = seed_rows(runs, methods, seed)
+    scores = {
+        scen: RunScores(
+            scenario=scen,
+            entries=[Entry.from_row(r) for r in rows if r["scenario"] == scen],
+            methods=methods,
+            defaults=runs[scen].methods,
+        )
+        for scen in SCENARIOS
+    }
     found: dict[str, tuple[bool, str]] = {}
     for f in FINDINGS:
         check = f.check(scores)
@@ -401,7 +434,7 @@ def _one_seed(seed: int) -> tuple[int, dict[str, tuple[bool, str]]]:
     arcs = {name: int(run.meta["arcs"]) for name, run in runs.items()}
     drop = arcs["room-cylinder"] < arcs["room"]
     found["arcs"] = (drop, f"{arcs['room']} → {arcs['room-cylinder']}")
-    return seed, found
+    return seed, found, rows
 
 
 def _seeds_arg() -> list[int]:
@@ -413,14 +446,19 @@ def _seeds_arg() -> list[int]:
 
 def _findings_over_seeds(
     seeds: list[int], runs: dict[str, sm.Run]
-) -> dict[int, dict[str, tuple[bool, str]]]:
-    """F1-F11 per seed (two processes); the generated runs' own seed included."""
+) -> tuple[dict[int, dict[str, tuple[bool, str]]], list[Row]]:
+    """F1-F11 per seed and every seed's rows (two processes); the runs' own seed included."""
     from concurrent.futures import ProcessPoolExecutor
 
     main_seed = int(runs["room"].meta["seed"])
     todo = sorted(set(seeds) | {main_seed})
+    found, rows = {}, []
     with ProcessPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(_one_seed, todo))
+        for seed, f, r in pool.map(_one_seed, todo):
+            found[seed] = f
+            if seed in seeds:
+                rows += r
+    return found, rows
 
 
 if __name__ == "__main__":

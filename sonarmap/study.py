@@ -65,6 +65,7 @@ __all__ = [
     "parse_study",
     "pending_tasks",
     "read_rows",
+    "result_row",
     "row_id",
     "run_study",
     "run_task",
@@ -487,16 +488,39 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     results = score_variants(
         run, task.variants, methods=_methods(), seed=task.seed, repeats=task.repeats
     )
-    rows = []
-    for v, rid, result in zip(task.variants, task.row_ids, results, strict=True):
-        j = result.to_json()  # the parameters in force with their unit keys, as compare
-        row: dict[str, Any] = {"scenario": task.ref.label, "seed": task.seed, "method": v.method}
-        row.update(v.given)
-        row.update({k: j[k] for k in METRIC_COLUMNS})
-        row["params"] = json.dumps(j["params"], sort_keys=True)
-        row["row_id"] = rid
-        rows.append(row)
-    return rows
+    return [
+        {**result_row(task.ref.label, task.seed, v, result), "row_id": rid}
+        for v, rid, result in zip(task.variants, task.row_ids, results, strict=True)
+    ]
+
+
+def result_row(scenario: str, seed: int, variant: Variant, result: Any) -> dict[str, Any]:
+    """A study's result row (without ``row_id``) for one scored variant.
+
+    Parameters
+    ----------
+    scenario : str
+        The scenario's label (a built-in name or the study file's path).
+    seed : int
+        The simulation seed.
+    variant : Variant
+        What was built; its parameters become columns named as typed.
+    result : Result
+        Its :func:`score_variants` result.
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``seed``, ``method``, the variant's parameters, the
+        :data:`METRIC_COLUMNS` and ``params`` (JSON of the parameters in force,
+        unit keys as ``compare --json`` gives them).
+    """
+    j = result.to_json()
+    row: dict[str, Any] = {"scenario": scenario, "seed": seed, "method": variant.method}
+    row.update(variant.given)
+    row.update({k: j[k] for k in METRIC_COLUMNS})
+    row["params"] = json.dumps(j["params"], sort_keys=True)
+    return row
 
 
 # ------------------------------------------------------------------ output
