@@ -41,6 +41,7 @@ __all__ = [
     "GridSpec",
     "RayCells",
     "arc_cells",
+    "arc_cells_few",
     "ray_cells",
     "vote_grid",
 ]
@@ -955,3 +956,240 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     for arr in (row, col, offsets):  # this function's own arrays: RayCells keeps them as they are
         arr.flags.writeable = False
     return RayCells(row=row, col=col, offsets=offsets)
+
+
+# ---------------------------------------------------------------------------- few arcs -> cells
+
+#: Arcs up to which :func:`arc_cells_few` computes the cells itself (beyond: :func:`arc_cells`).
+_FEW_ARCS = 64
+
+
+def arc_cells_few(arcs: ArcSet, spec: GridSpec) -> tuple[IntArray, IntArray, IntArray]:
+    """``(arc, row, col)`` of :func:`arc_cells` (``"supercover"``), fast for a few arcs.
+
+    The on-line mappers' path for one firing (a few arcs). :func:`arc_cells`
+    is written for whole runs: it chunks, builds sub-arc-sets, and goes through
+    :class:`~sonarmap.arcs.ArcSet`'s evaluation helpers, some 200 numpy calls
+    for three arcs, most of them on arrays of a handful of elements. This
+    function does the same arithmetic, operation for operation, in one pass
+    with the per-arc quantities stacked (the arcs' two end points, four
+    extreme points and transcendental functions each in one call), so the
+    result is bit-identical: numpy's element results do not depend on the
+    length or layout of the array they are computed in
+    (``tests/sonarmap/test_grid_few.py`` checks the equality with hypothesis
+    on random circles and ellipses, grid-aligned ones included).
+
+    More than ``_FEW_ARCS`` arcs, or more candidate crossings than one chunk of
+    :func:`arc_cells` holds, go to :func:`arc_cells` itself.
+
+    Parameters
+    ----------
+    arcs : ArcSet
+        The arcs.
+    spec : GridSpec
+        The raster.
+
+    Returns
+    -------
+    tuple of numpy.ndarray of int64
+        ``(arc, row, col)``, equal to ``arc_cells(arcs, spec)``'s arrays (writable,
+        owned by the caller).
+
+    Examples
+    --------
+    >>> from sonarmap.arcs import ArcSet
+    >>> spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4))
+    >>> arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[2 * 2.24], phi_lo=[0.3],
+    ...                           phi_hi=[0.6])
+    >>> arc, row, col = arc_cells_few(arcs, spec)
+    >>> list(zip(row.tolist(), col.tolist()))
+    [(0, 2), (1, 2), (1, 1)]
+    """
+    m = len(arcs)
+    if m == 0 or m > _FEW_ARCS:
+        return _arc_cells_arrays(arcs, spec)
+    _check_keys(arcs, spec)
+    rows, cols = spec.shape
+    ox, oy = spec.origin
+    res = spec.resolution
+    txy, rxy = arcs.tx_xy, arcs.rx_xy
+    tx, ty = txy[:, 0], txy[:, 1]
+    phi_lo, phi_hi = arcs.phi_lo, arcs.phi_hi
+    # (Method calls and ufuncs on arrays of m elements: numpy's Python-level
+    # wrappers such as np.where, np.tile or np.any cost several ufunc calls each.)
+    # ArcSet._derived: a, f, b**2, alpha.
+    d = rxy - txy
+    dx, dy = d[:, 0], d[:, 1]
+    a = arcs.path / 2.0
+    f = np.sqrt(dx * dx + dy * dy) / 2.0
+    b2 = (a - f) * (a + f)
+    alpha = np.arctan2(dy, dx)
+    ellipse = bool(f.any())  # ArcSet._has_ellipse
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    # The end points (ArcSet.points_at at phi_lo, phi_hi): rows 0 and 1.
+    ends = np.concatenate((phi_lo, phi_hi)).reshape(2, m)
+    c_end, s_end = np.cos(ends), np.sin(ends)
+    cl, ch = c_end[0], c_end[1]
+    sl, sh = s_end[0], s_end[1]
+    rho_end = b2 / (a - f * np.cos(ends - alpha)) if ellipse else a  # ArcSet.radius_at
+    u_end = (tx + rho_end * c_end - ox) / res
+    v_end = (ty + rho_end * s_end - oy) / res
+    if not ellipse:
+        u_end, v_end = u_end.reshape(2, m), v_end.reshape(2, m)
+    u_lo, u_hi, v_lo, v_hi = u_end[0], u_end[1], v_end[0], v_end[1]
+    # _arc_boxes: the four extreme points of each curve, rows k = 0..3.
+    b = np.sqrt(b2)
+    cx, cy = (tx + rxy[:, 0]) / 2.0, (ty + rxy[:, 1]) / 2.0
+    shear = f * f * sa * ca
+    rx_amp = np.hypot(a * ca, b * sa)
+    ry_amp = np.hypot(a * sa, b * ca)
+    nshear = -shear
+    off_x = np.concatenate((rx_amp, -rx_amp, shear / ry_amp, nshear / ry_amp)).reshape(4, m)
+    off_y = np.concatenate((shear / rx_amp, nshear / rx_amp, ry_amp, -ry_amp)).reshape(4, m)
+    px, py = cx + off_x, cy + off_y
+    # ArcSet.contains_angle of the extreme points' bearings (rows 0..3) and, for
+    # the speed bound, of alpha (row 4).
+    bearing = np.concatenate((np.arctan2(py - ty, px - tx).reshape(-1), alpha)).reshape(5, m)
+    rel = np.pi - np.mod(np.pi - (bearing - phi_lo), 2.0 * np.pi)
+    rel = np.where(rel < -1e-12, rel + 2.0 * np.pi, np.maximum(rel, 0.0))
+    on5 = rel <= (phi_hi - phi_lo) + 1e-12
+    pu, pv = (px - ox) / res, (py - oy) / res
+    ue = np.where(on5[:2], pu[:2], u_lo)
+    ve = np.where(on5[2:4], pv[2:], v_lo)
+    turn = np.concatenate((on5[0] | on5[1], on5[2] | on5[3]))
+    rising = np.concatenate((u_hi > u_lo, v_hi > v_lo))
+    # _lines_within for x-lines (first m) and y-lines (next m) at once.
+    lo_b = np.concatenate((np.minimum(np.minimum(u_lo, u_hi), np.minimum(ue[0], ue[1])),
+                           np.minimum(np.minimum(v_lo, v_hi), np.minimum(ve[0], ve[1]))))
+    hi_b = np.concatenate((np.maximum(np.maximum(u_lo, u_hi), np.maximum(ue[0], ue[1])),
+                           np.maximum(np.maximum(v_lo, v_hi), np.maximum(ve[0], ve[1]))))
+    limit = np.array((cols, rows)).repeat(m)
+    first = np.maximum(np.floor(lo_b).astype(np.int64) + 1, 0)
+    last = np.minimum(np.ceil(hi_b).astype(np.int64) - 1, limit)
+    count = np.maximum(last - first + 1, 0)
+    counts = count.tolist()
+    n_x = sum(counts[:m])
+    if 2 * sum(counts) + 2 * m > _CHUNK_CROSSINGS:  # several chunks: arc_cells's own
+        return _arc_cells_arrays(arcs, spec)
+    # _ragged over both: owner 0..m-1 is arc k's x-lines, m..2m-1 arc k - m's y-lines.
+    own = np.arange(2 * m).repeat(count)
+    start = count.cumsum() - count
+    line = first[own] + np.arange(own.shape[0]) - start[own]
+    xk, yk = own[:n_x], own[n_x:] - m
+    # _supercover_chunk (its arc set is arcs.take(slice(0, m)): the same arrays).
+    fc, fs = f * ca, f * sa
+    dd = ox + line[:n_x] * res - tx[xk]
+    ee = oy + line[n_x:] * res - ty[yk]
+    owner = own - (own >= m) * m
+    cca = np.concatenate((b2[xk] + dd * fc[xk], ee * fc[yk]))
+    ccb = np.concatenate((dd * fs[xk], b2[yk] + ee * fs[yk]))
+    ccc = np.concatenate((dd * a[xk], ee * a[yk]))
+    disc = cca * cca + ccb * ccb - ccc * ccc
+    real = disc >= 0.0
+    turns = turn[own]
+    one, two = (real & ~turns).nonzero()[0], (real & turns).nonzero()[0]
+    sq = np.sqrt(disc[one])
+    sense = np.where(rising[own[one]], 1.0, -1.0) * sq
+    ca1, cb1, cc1 = cca[one], ccb[one], ccc[one]
+    wx1 = ca1 * cc1 + cb1 * sense
+    wy1 = cb1 * cc1 - ca1 * sense
+    if two.shape[0]:
+        ca2, cb2, cc2 = cca[two], ccb[two], ccc[two]
+        sq = np.sqrt(disc[two])
+        acc, bcc, asq, bsq = ca2 * cc2, cb2 * cc2, ca2 * sq, cb2 * sq
+        wx2 = np.concatenate((acc + bsq, acc - bsq))
+        wy2 = np.concatenate((bcc - asq, bcc + asq))
+        own2 = owner[np.concatenate((two, two))]
+        keep2 = ((wy2 * cl[own2] - wx2 * sl[own2] >= 0.0)
+                 & (wx2 * sh[own2] - wy2 * ch[own2] >= 0.0)).nonzero()[0]  # fmt: skip
+        wx = np.concatenate((wx1, wx2[keep2]))
+        wy = np.concatenate((wy1, wy2[keep2]))
+        cross = np.concatenate((owner[one], own2[keep2]))
+    else:
+        wx, wy, cross = wx1, wy1, owner[one]
+    norm = np.sqrt(wx * wx + wy * wy)
+    idx = np.arange(m)
+    owner = np.concatenate((idx, cross, idx))
+    wx = np.concatenate((cl, wx / norm, ch))
+    wy = np.concatenate((sl, wy / norm, sh))
+    clo, slo = cl[owner], sl[owner]
+    c_rel = wx * clo + wy * slo
+    s_rel = np.maximum(wy * clo - wx * slo, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(c_rel >= 0.0, s_rel / (c_rel + s_rel), 1.0 - c_rel / (s_rel - c_rel))
+    order = (owner * 4.0 + p).argsort(kind="stable")
+    owner, wx, wy = owner[order], wx[order], wy[order]
+    # ArcSet._speed_bound.
+    rho_max = np.maximum(rho_end[0], rho_end[1]) if ellipse else a
+    rho_max = np.where(on5[4], b2 / (a - f), rho_max)
+    q = rho_max * f / b2
+    bound = rho_max * np.sqrt(1.0 + q * q)
+    k = owner[:-1]
+    w0x, w0y, w1x, w1y = wx[:-1], wy[:-1], wx[1:], wy[1:]
+    sin_gap = w0x * w1y - w0y * w1x
+    gap = np.where(w0x * w1x + w0y * w1y > 0.0, sin_gap, 1.0)
+    speed = bound[k] / res
+    same = owner[1:] == k
+    long = (gap * speed > _ARC_TOL) | ((phi_hi - phi_lo)[k] * speed <= _ARC_TOL)
+    keep = (same & long).nonzero()[0]
+    short = (same & ~long).nonzero()[0]
+    kk = k[keep]
+    w0x, w0y, w1x, w1y = w0x[keep], w0y[keep], w1x[keep], w1y[keep]
+    sx, sy = w0x + w1x, w0y + w1y
+    n = np.sqrt(sx * sx + sy * sy)
+    mx, my = sx / n, sy / n
+    curve = bool(fc.any() or fs.any())  # _on_curve's test
+
+    def on_curve(wx_: FloatArray, wy_: FloatArray, k_: IntArray) -> tuple[FloatArray, FloatArray]:
+        rho = b2[k_] / (a[k_] - (wx_ * fc[k_] + wy_ * fs[k_])) if curve else a[k_]
+        return tx[k_] + rho * wx_, ty[k_] + rho * wy_
+
+    x, y = on_curve(mx, my, kk)
+    u, v = (x - ox) / res, (y - oy) / res
+    on_u = np.abs(u - np.rint(u)) <= _ARC_TOL
+    on_v = np.abs(v - np.rint(v)) <= _ARC_TOL
+    redo = (on_u | on_v).nonzero()[0]
+    if redo.shape[0]:
+        qx, qy = _unit(w0x[redo] + mx[redo], w0y[redo] + my[redo])
+        x, y = on_curve(qx, qy, kk[redo])
+        u[redo] = np.where(on_u[redo], (x - ox) / res, u[redo])
+        v[redo] = np.where(on_v[redo], (y - oy) / res, v[redo])
+    col, row = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    if short.shape[0]:
+        ks = k[short]
+        mx, my = _unit(wx[:-1][short] + wx[1:][short], wy[:-1][short] + wy[1:][short])
+        x, y = on_curve(mx, my, ks)
+        u, v = (x - ox) / res, (y - oy) / res
+        ru, rv = np.rint(u), np.rint(v)
+        vert = ((np.abs(u - ru) <= _VERTEX_NEAR) & (np.abs(v - rv) <= _VERTEX_NEAR)).nonzero()[0]
+        if vert.shape[0]:
+            vc = (ru[vert].astype(np.int64)[:, None] + np.array([[-1, 0, -1, 0]])).reshape(-1)
+            vr = (rv[vert].astype(np.int64)[:, None] + np.array([[-1, -1, 0, 0]])).reshape(-1)
+            at = np.concatenate((keep, short[vert].repeat(4)))
+            kk = np.concatenate((kk, ks[vert].repeat(4)))
+            col = np.concatenate((col, vc))
+            row = np.concatenate((row, vr))
+            order = at.argsort(kind="stable")
+            kk, col, row = kk[order], col[order], row[order]
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    if not inside.all():
+        pick = inside.nonzero()[0]
+        kk, row, col = kk[pick], row[pick], col[pick]
+    # arc_cells's unique (first occurrence of each (arc, cell), in order along the arcs).
+    if kk.shape[0] > 1:
+        key = (kk * rows + row) * cols + col
+        order = key.argsort()
+        sk = key[order]
+        first_of = np.empty(sk.shape[0], dtype=bool)
+        first_of[0] = True
+        np.not_equal(sk[1:], sk[:-1], out=first_of[1:])
+        if not first_of.all():
+            pick = np.minimum.reduceat(order, first_of.nonzero()[0])
+            pick.sort()
+            kk, row, col = kk[pick], row[pick], col[pick]
+    return kk, row, col
+
+
+def _arc_cells_arrays(arcs: ArcSet, spec: GridSpec) -> tuple[IntArray, IntArray, IntArray]:
+    cells = arc_cells(arcs, spec)
+    return cells.arc.copy(), cells.row.copy(), cells.col.copy()

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from sonarmap.arcs import ArcSet, ArcStats, arcs_from_readings
 from sonarmap.doi import Rays
 from sonarmap.errors import ReadingsError, SonarmapError
-from sonarmap.grid import GridSpec, arc_cells
+from sonarmap.grid import GridSpec, arc_cells_few
 from sonarmap.maps import Map, Provenance
 from sonarmap.methods import MapMethod, MethodContext, configure
 from sonarmap.readings import _FIELDS as _READING_FIELDS
@@ -178,20 +178,22 @@ def concatenate_arcs(parts: list[ArcSet]) -> ArcSet:
 def arc_canvas_cells(arcs: ArcSet, canvas: Canvas) -> tuple[IntArray, IntArray, IntArray]:
     """``(arc, row, col)`` canvas cells of each arc, by :func:`sonarmap.grid.arc_cells`.
 
+    (Computed by :func:`~sonarmap.grid.arc_cells_few`, its bit-identical fast path
+    for the few arcs of an on-line update.)
+
     On a bounded canvas these are exactly the cells :func:`~sonarmap.grid.vote_grid`
     counts on its grid; on an unbounded one, the cells on a local grid around the
     arcs, shifted to canvas indices.
     """
     if canvas.spec is not None and len(arcs):  # the batch grid itself: no frame to find
-        cells = arc_cells(arcs, canvas.spec)
-        return cells.arc, cells.row, cells.col
+        return arc_cells_few(arcs, canvas.spec)
     frame = canvas.frame(arc_bounds(arcs))
     if len(arcs) == 0 or frame is None:
         z = np.zeros(0, dtype=np.int64)
         return z, z, z
     spec, row0, col0 = frame
-    cells = arc_cells(arcs, spec)
-    return cells.arc, cells.row + row0, cells.col + col0
+    arc, row, col = arc_cells_few(arcs, spec)
+    return arc, row + row0, col + col0
 
 
 def point_cells(canvas: Canvas, points: ArrayLike) -> tuple[IntArray, IntArray, NDArray[np.bool_]]:
