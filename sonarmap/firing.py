@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval, effective_half_beamwidth
+from sonarmap.arcs import ArcSet, ArcStats
 from sonarmap.errors import ReadingsError
-from sonarmap.readings import Readings, SensorArray, wrap_angle
+from sonarmap.readings import Readings, SensorArray
 
 __all__ = ["FiringArcs", "stack_arcs", "take_arcs"]
 
@@ -123,14 +123,50 @@ class FiringArcs:
             self._hbs, self._hb = None, hb
             self._min = sensors.transducer.min_range
             self._max = sensors.transducer.max_range
+        # effective_half_beamwidth's spread(2 * detect_range), computed as it computes it
+        ref = np.asarray(2.0 * self.detect_range)
+        self._spread_ref = np.asarray(10.0 ** (-self.absorption * ref / 20.0) / ref)
+
+    def _bistatic(
+        self,
+        tx_pose: FloatArray,
+        rx_pose: FloatArray,
+        path: FloatArray,
+        psi_t: FloatArray,
+        psi_r: FloatArray,
+        hb: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """``_bistatic_interval`` of ``effective_half_beamwidth`` (arcs.py), the same arithmetic.
+
+        The two beam edges are stacked as rows of (2, n) arrays, so each step
+        is one numpy call for both; element for element the operations are
+        those of the two functions.
+        """
+        # effective_half_beamwidth(path, hb, detect_range, absorption)
+        ratio = np.maximum(10.0 ** (-self.absorption * path / 20.0) / path / self._spread_ref, 1.0)
+        half = np.maximum(hb * np.sqrt(np.log(ratio) / 2.0), hb)
+        # _bistatic_interval(t_xy, r_xy, path, psi_t, psi_r, half)
+        n = path.shape[0]
+        a = path / 2.0
+        tx, ty, rx, ry = tx_pose[:, 0], tx_pose[:, 1], rx_pose[:, 0], rx_pose[:, 1]
+        dx, dy = rx - tx, ry - ty
+        f = np.sqrt(dx * dx + dy * dy) / 2.0
+        b2 = (a - f) * (a + f)
+        alpha_r = np.arctan2(-dy, -dx)
+        chi = psi_r + np.concatenate((-half, half)).reshape(2, n)
+        rho = b2 / (a - f * np.cos(chi - alpha_r))
+        qx = rx + rho * np.cos(chi)
+        qy = ry + rho * np.sin(chi)
+        bearing = np.arctan2(qy - ty, qx - tx) - psi_t
+        bounds = np.pi - np.mod(np.pi - bearing, 2.0 * np.pi)  # wrap_angle
+        return np.maximum(-half, bounds[0]), np.minimum(half, bounds[1])
 
     def valid(self, readings: Readings) -> NDArray[np.bool_]:
         """``readings.valid`` (finite range within the receiver's limits)."""
         r = readings.path / 2.0
         lo, hi = (self._min, self._max) if self._hbs is None else (
             self._min[readings.rx], self._max[readings.rx])  # fmt: skip
-        with np.errstate(invalid="ignore"):
-            return np.asarray(np.isfinite(r) & (r >= lo) & (r <= hi))
+        return np.isfinite(r) & (r >= lo) & (r <= hi)  # (comparisons with NaN do not warn)
 
     def __call__(self, readings: Readings, valid: NDArray[np.bool_] | None = None) -> ArcSet:
         """The arcs of ``readings``, equal to ``arcs_from_readings(readings)``.
@@ -152,11 +188,10 @@ class FiringArcs:
         if bistatic.any():
             d = rx_pose[:, :2] - tx_pose[:, :2]
             focal = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])  # np.linalg.norm's sum
-            with np.errstate(invalid="ignore"):
-                degenerate = ok & bistatic & ~(path > focal)
-            n_degenerate = int(np.count_nonzero(degenerate))
+            degenerate = ok & bistatic & ~(path > focal)  # (comparisons with NaN do not warn)
+            n_degenerate = int(degenerate.sum())
             cand_mask = ok & ~degenerate
-        cand = np.flatnonzero(cand_mask)
+        cand = cand_mask.nonzero()[0]
         psi_t = tx_pose[cand, 2]
         psi_r = rx_pose[cand, 2]
         if self._hbs is None:
@@ -168,23 +203,21 @@ class FiringArcs:
         keep_all = True
         if bi.any():
             rows = cand[bi]
-            path_bi = path[rows]
-            half = effective_half_beamwidth(path_bi, hb_c[bi], self.detect_range, self.absorption)
-            blo, bhi = _bistatic_interval(
-                tx_pose[rows, :2], rx_pose[rows, :2], path_bi, psi_t[bi], psi_r[bi], half
+            blo, bhi = self._bistatic(
+                tx_pose[rows], rx_pose[rows], path[rows], psi_t[bi], psi_r[bi], hb_c[bi]
             )
             lo[bi], hi[bi] = blo, bhi
-            keep_all = bool(np.all(blo <= bhi))
+            keep_all = bool((blo <= bhi).all())
         if keep_all:
             sel, n_keep = cand, cand.shape[0]
-            start = wrap_angle(psi_t + lo)
+            start = np.pi - np.mod(np.pi - (psi_t + lo), 2.0 * np.pi)  # wrap_angle
             width = hi - lo
             head_t, head_r = psi_t, psi_r
         else:
             keep = lo <= hi
             sel = cand[keep]
             n_keep = sel.shape[0]
-            start = wrap_angle(psi_t[keep] + lo[keep])
+            start = np.pi - np.mod(np.pi - (psi_t[keep] + lo[keep]), 2.0 * np.pi)
             width = hi[keep] - lo[keep]
             head_t, head_r = psi_t[keep], psi_r[keep]
         stats = ArcStats(
