@@ -166,7 +166,7 @@ class FiringArcs:
         r = readings.path / 2.0
         lo, hi = (self._min, self._max) if self._hbs is None else (
             self._min[readings.rx], self._max[readings.rx])  # fmt: skip
-        return np.isfinite(r) & (r >= lo) & (r <= hi)  # (comparisons with NaN do not warn)
+        return np.asarray(np.isfinite(r) & (r >= lo) & (r <= hi))  # (NaN compares silently)
 
     def __call__(self, readings: Readings, valid: NDArray[np.bool_] | None = None) -> ArcSet:
         """The arcs of ``readings``, equal to ``arcs_from_readings(readings)``.

@@ -1059,10 +1059,11 @@ def arc_cells_few(arcs: ArcSet, spec: GridSpec) -> tuple[IntArray, IntArray, Int
     turn = np.concatenate((on5[0] | on5[1], on5[2] | on5[3]))
     rising = np.concatenate((u_hi > u_lo, v_hi > v_lo))
     # _lines_within for x-lines (first m) and y-lines (next m) at once.
-    lo_b = np.concatenate((np.minimum(np.minimum(u_lo, u_hi), np.minimum(ue[0], ue[1])),
-                           np.minimum(np.minimum(v_lo, v_hi), np.minimum(ve[0], ve[1]))))
-    hi_b = np.concatenate((np.maximum(np.maximum(u_lo, u_hi), np.maximum(ue[0], ue[1])),
-                           np.maximum(np.maximum(v_lo, v_hi), np.maximum(ve[0], ve[1]))))
+    umin = np.minimum(np.minimum(u_lo, u_hi), np.minimum(ue[0], ue[1]))
+    vmin = np.minimum(np.minimum(v_lo, v_hi), np.minimum(ve[0], ve[1]))
+    umax = np.maximum(np.maximum(u_lo, u_hi), np.maximum(ue[0], ue[1]))
+    vmax = np.maximum(np.maximum(v_lo, v_hi), np.maximum(ve[0], ve[1]))
+    lo_b, hi_b = np.concatenate((umin, vmin)), np.concatenate((umax, vmax))
     limit = np.array((cols, rows)).repeat(m)
     first = np.maximum(np.floor(lo_b).astype(np.int64) + 1, 0)
     last = np.minimum(np.ceil(hi_b).astype(np.int64) - 1, limit)

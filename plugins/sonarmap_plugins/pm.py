@@ -61,6 +61,30 @@ def point_marks(arcs: sm.ArcSet) -> NDArray[np.float64]:
     return marks
 
 
+def _marks_xy(arcs: sm.ArcSet) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``point_marks(arcs)`` as ``(x, y)``, the same arithmetic in fewer numpy calls.
+
+    The on-line path for a firing's few arcs: a circle's mark is its
+    line-of-sight point, an ellipse's the curve point at ``phi_mid``
+    (:meth:`ArcSet.points_at`), each coordinate ``T + rho * (cos, sin)`` of one
+    angle and one radius per arc, selected per arc instead of computed for all
+    arcs and overwritten for the circles.
+    """
+    tx, ty = arcs.tx_xy[:, 0], arcs.tx_xy[:, 1]
+    a = arcs.path / 2.0
+    circle = arcs.kind == int(sm.ArcKind.CIRCLE)
+    if circle.all():
+        psi = arcs.tx_heading
+        return tx + a * np.cos(psi), ty + a * np.sin(psi)
+    phi = (arcs.phi_lo + arcs.phi_hi) / 2.0  # ArcSet.phi_mid
+    dx, dy = arcs.rx_xy[:, 0] - tx, arcs.rx_xy[:, 1] - ty  # ArcSet._derived
+    f = np.sqrt(dx * dx + dy * dy) / 2.0
+    b2 = (a - f) * (a + f)
+    rho = np.where(circle, a, b2 / (a - f * np.cos(phi - np.arctan2(dy, dx))))
+    ang = np.where(circle, arcs.tx_heading, phi)
+    return tx + rho * np.cos(ang), ty + rho * np.sin(ang)
+
+
 class PM:
     """Point marking along the line of sight (paper section 3.1).
 
@@ -132,11 +156,23 @@ class PMOnline:
         valid = self._arcs.valid(readings)
         if not valid.any():  # no echo: nothing to draw
             return Changes()
-        marks = point_marks(self._arcs(readings, valid))
-        rows, cols, inside = point_cells(self.canvas, marks)
-        self._grid.put(rows[inside], cols[inside], True)
-        self._marks.append(marks[inside])
-        return Changes(rows=rows[inside], cols=cols[inside])
+        x, y = _marks_xy(self._arcs(readings, valid))
+        spec = self.canvas.spec
+        if spec is None:
+            marks = np.column_stack([x, y])
+            rows, cols, _ = point_cells(self.canvas, marks)
+        else:  # point_cells on a grid: GridSpec.rowcol and inside, inlined
+            ox, oy = spec.origin
+            cols = np.floor((x - ox) / spec.resolution).astype(np.int64)
+            rows = np.floor((y - oy) / spec.resolution).astype(np.int64)
+            inside = (rows >= 0) & (rows < spec.shape[0]) & (cols >= 0) & (cols < spec.shape[1])
+            if not inside.all():
+                keep = inside.nonzero()[0]
+                x, y, rows, cols = x[keep], y[keep], rows[keep], cols[keep]
+            marks = np.column_stack([x, y])
+        self._grid.put(rows, cols, True)
+        self._marks.append(marks)
+        return Changes(rows=rows, cols=cols)
 
     def map(self) -> sm.Map:
         """The marks so far and the cells holding them."""

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from geometry_strategies import arc_sets
+from hypothesis import given, settings
 from sonarmap_plugins import pm
 
 import sonarmap as sm
@@ -122,3 +124,14 @@ def test_pm_marks_fall_in_the_cells_the_grid_view_reports():
     assert sorted(zip(rows.tolist(), cols.tolist())) == sorted(
         zip(*(a.tolist() for a in spec.rowcol(result.coords[:, 0], result.coords[:, 1])))
     )
+
+
+@settings(max_examples=80, deadline=None)
+@given(arc_sets(min_arcs=1, max_arcs=8))
+def test_the_online_marks_are_point_marks_bit_for_bit(arcs: ArcSet) -> None:
+    # PMOnline's few-arcs path: same arithmetic as point_marks, circles and ellipses mixed
+    x, y = pm._marks_xy(arcs)
+    np.testing.assert_array_equal(np.column_stack([x, y]), pm.point_marks(arcs))
+    circles = arcs.take(np.flatnonzero(arcs.kind == int(ArcKind.CIRCLE)))
+    x, y = pm._marks_xy(circles)
+    np.testing.assert_array_equal(np.column_stack([x, y]), pm.point_marks(circles))

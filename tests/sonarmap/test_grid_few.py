@@ -70,8 +70,12 @@ def scenes(draw: st.DrawFn) -> tuple[ArcSet, GridSpec]:
 @given(scenes())
 @example(  # a circle through the vertex (2, 1) (radius sqrt(5)) and one just past it
     (
-        ArcSet.from_arrays(tx_xy=[[0.0, 0.0]] * 2, path=[2 * math.sqrt(5.0), 2 * 2.24],
-                           phi_lo=[0.3] * 2, phi_hi=[0.6] * 2),  # fmt: skip
+        ArcSet.from_arrays(
+            tx_xy=[[0.0, 0.0]] * 2,
+            path=[2 * math.sqrt(5.0), 2 * 2.24],
+            phi_lo=[0.3] * 2,
+            phi_hi=[0.6] * 2,
+        ),
         GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4)),
     )
 )
@@ -95,8 +99,9 @@ def test_arc_cells_few_hands_large_sets_to_arc_cells(monkeypatch: pytest.MonkeyP
     m = 80  # above _FEW_ARCS
     tx = rng.uniform(-1, 1, (m, 2))
     lo = rng.uniform(-3, 3, m)
-    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=tx + rng.uniform(-0.1, 0.1, (m, 2)),
-                              path=rng.uniform(0.5, 2.0, m), phi_lo=lo, phi_hi=lo + 0.4)  # fmt: skip
+    rx = tx + rng.uniform(-0.1, 0.1, (m, 2))
+    path = rng.uniform(0.5, 2.0, m)
+    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=lo, phi_hi=lo + 0.4)
     spec = GridSpec.from_bounds((-2.0, -2.0, 2.0, 2.0), 0.02)
     assert_same(arcs, spec)
     assert_same(arcs.take(np.arange(5)), spec)
