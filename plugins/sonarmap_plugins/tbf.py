@@ -228,6 +228,15 @@ def analyse(
     )
 
 
+_CIRCLE = int(ArcKind.CIRCLE)
+
+
+def _member(values: IntArray, sorted_set: IntArray) -> NDArray[np.bool_]:
+    """``np.isin(values, sorted_set)`` for a sorted, non-empty ``sorted_set`` (by bisection)."""
+    at = np.minimum(sorted_set.searchsorted(values), sorted_set.shape[0] - 1)
+    return np.asarray(sorted_set[at] == values)
+
+
 class TBFOnline:
     """TBF on-line: its sliding window of scans, kept as it slides (paper section 3.7).
 
@@ -299,7 +308,7 @@ class TBFOnline:
         valid = self._arcs.valid(readings)
         if valid.any():
             arcs = self._arcs(readings, valid)
-            used = np.flatnonzero(arcs.kind == ArcKind.CIRCLE)
+            used = (arcs.kind == _CIRCLE).nonzero()[0]  # (an IntEnum operand costs ~10 us)
             used = used[arcs.path[used] / 2.0 <= self._limit]
             if used.size:
                 self._add(take_arcs(arcs, used), scans[arcs.source[used]], arcs.source[used])
@@ -351,9 +360,7 @@ class TBFOnline:
         found, so the result does not depend on which update found which pair.
         """
         cfg = self.config
-        touch = np.flatnonzero(
-            np.isin(self._pairs[:, 0], affected) | np.isin(self._pairs[:, 1], affected)
-        )
+        touch = _member(self._pairs, affected).any(axis=1).nonzero()[0]
         ids, local = np.unique(self._pairs[touch], return_inverse=True)
         local = local.reshape(-1, 2)
         fused = fuse_by_reading(local, self._points[touch], self._cov[touch], ids.shape[0])
@@ -362,8 +369,8 @@ class TBFOnline:
         sel = fused.n_t >= cfg.min_triangulations
         if cfg.edges_only:
             sel &= fused.edge_like(cfg.max_deviation, measure=cfg.deviation)
-        mine = np.isin(ids, affected)
-        stay = ~np.isin(self._f_id, affected)
+        mine = _member(ids, affected)
+        stay = ~_member(self._f_id, affected)
         f_id = np.concatenate([self._f_id[stay], ids[mine]])
         order = np.argsort(f_id, kind="stable")
         self._f_id = f_id[order]
