@@ -198,6 +198,18 @@ def doi_rays(
         raise ConfigError(f"dm: doi={kind!r}: {exc}") from exc
 
 
+def _sorted_unique(a: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique(a)`` of a 1-D integer array by a sort (cheaper than numpy's for few values)."""
+    out = np.sort(a)
+    if out.shape[0] > 1:
+        first = np.empty(out.shape[0], dtype=bool)
+        first[0] = True
+        np.not_equal(out[1:], out[:-1], out=first[1:])
+        if not first.all():
+            out = out[first.nonzero()[0]]
+    return out
+
+
 def _ragged(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[np.int64]:
     """``concatenate([arange(s, s + n) for s, n in zip(starts, lengths)])``, vectorised."""
     total = int(lengths.sum())
@@ -330,12 +342,12 @@ class DMOnline:
         flat = np.zeros(0, dtype=np.int64)
         if rows.size:
             self.votes.add(rows, cols, 1)
-            flat = np.unique(rows * self.spec.shape[1] + cols)
+            flat = _sorted_unique(rows * self.spec.shape[1] + cols)
             entries = self._entries_of(flat)
             ray = self.owner[entries]
             v = self.votes.values[self.entry[entries]]
             np.maximum.at(self.ray_max, ray, v)
-            moved.append(self._rerank(np.unique(ray[v >= self.ray_max[ray]])))
+            moved.append(self._rerank(_sorted_unique(ray[v >= self.ray_max[ray]])))
         if self.per_reading:
             rays = self._new_los_rays(readings)
             if rays is not None and len(rays):
