@@ -19,7 +19,9 @@ Three measurements (issue 14's goals; numbers, not timed tests):
    (``Mapper.nbytes``) and the peak traced allocation (tracemalloc).
 
 Run: ``python benchmarks/bench_online.py [--quick]`` (``--quick``: a 20 m corridor x 10,
-fewer updates).
+fewer updates). ``--bu-tiles``: only what BU's two tile layers hold on a 20 m corridor path
+(non-zero cells per tile, the bits the sums span within a tile, the bytes of a sparse form),
+the figures behind docs/embedding.md's sizing of a compact store.
 """
 
 from __future__ import annotations
@@ -166,10 +168,50 @@ def corridor_memory(*, length: float, copies: int) -> None:
               f"{rect:>13.1f} {elapsed:>6.1f}")  # fmt: skip
 
 
+def bu_tiles(*, length: float, copies: int) -> None:
+    """What BU's tiles hold after a corridor path (public TileLayer API only)."""
+    from sonarmap.sim import load_scenario, simulate
+    from sonarmap.sim.builtin import builtin_path
+
+    sc = load_scenario(builtin_path("corridor"))
+    sc = dataclasses.replace(sc, motion=dataclasses.replace(sc.motion, end=(length, 0.0)))
+    run = simulate(sc)
+    span = float(run.readings.t.max() - run.readings.t.min()) + 0.04
+    mapper = sm.online("bu", sensors=run.readings.sensors, resolution=0.01, tile=64)
+    for k in range(copies):
+        for part in _parts(run.readings, 75):
+            mapper.update(_shifted(part, k * length, k * span))
+    print(f"BU tiles after a {length * copies:g} m corridor path at 1 cm: layers "
+          f"{mapper.nbytes / 1e6:.1f} MB (allocated tiles and the pool's spare slots)")  # fmt: skip
+    print(f"{'layer':<6} {'tiles':>6} {'sealed':>7} {'MB':>6} {'non-zero':>9} {'< 25 %':>7} "
+          f"{'bits med/max':>13} {'sparse MB':>10}")  # fmt: skip
+    for name in ("log_e", "log_o"):
+        layer = getattr(mapper.state, name)
+        n = layer.tile
+        t = layer.tile_index()
+        r, c = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        rows = (t[:, :1] * n + r.reshape(1, -1)).reshape(-1)
+        cols = (t[:, 1:] * n + c.reshape(1, -1)).reshape(-1)
+        v = layer.get(rows, cols).reshape(t.shape[0], n * n)
+        nz = v != 0
+        bits = np.ceil(np.log2(np.maximum(v.max(axis=1) - v.min(axis=1), 1) + 1))
+        sparse = nz.mean(axis=1) < 0.25
+        # sparse tiles as (uint16 cell, int64 sum) pairs, the others dense int64
+        sparse_bytes = np.where(sparse, nz.sum(axis=1) * 10, n * n * 8).sum()
+        print(f"{name:<6} {t.shape[0]:>6} {layer.n_sealed:>7} {v.nbytes / 1e6:>6.1f} "
+              f"{nz.mean():>9.1%} {sparse.mean():>7.1%} "
+              f"{np.median(bits):>6.0f} / {bits.max():<4.0f} "
+              f"{sparse_bytes / 1e6:>10.1f}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller corridor, fewer updates")
+    parser.add_argument("--bu-tiles", action="store_true", help="only BU's tile contents")
     args = parser.parse_args()
+    if args.bu_tiles:
+        bu_tiles(length=5.0, copies=4)
+        return
     run = sm.simulate("room")
     throughput(run, max_updates=300 if args.quick else 1500)
     print("\n2. map() latency: the last column above (median, ms, after an update of 3 readings)")
