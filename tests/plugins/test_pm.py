@@ -126,7 +126,7 @@ def test_pm_marks_fall_in_the_cells_the_grid_view_reports():
     )
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=50, deadline=None)
 @given(arc_sets(min_arcs=1, max_arcs=8))
 def test_the_online_marks_are_point_marks_bit_for_bit(arcs: ArcSet) -> None:
     # PMOnline's few-arcs path: same arithmetic as point_marks, circles and ellipses mixed

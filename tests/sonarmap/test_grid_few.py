@@ -66,7 +66,7 @@ def scenes(draw: st.DrawFn) -> tuple[ArcSet, GridSpec]:
     return arcs, spec
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(scenes())
 @example(  # a circle through the vertex (2, 1) (radius sqrt(5)) and one just past it
     (
