@@ -79,6 +79,14 @@ def scenes(draw: st.DrawFn) -> tuple[ArcSet, GridSpec]:
         GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4)),
     )
 )
+@example(  # tangent to x = 2 at phi = 0 (the stretch's middle is on the line) and y = 2
+    (
+        ArcSet.from_arrays(
+            tx_xy=[[1.0, 0.5], [1.5, 1.0]], path=[2.0, 2.0], phi_lo=[-0.2, 1.2], phi_hi=[0.2, 1.9]
+        ),
+        GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 4)),
+    )
+)
 def test_arc_cells_few_equals_arc_cells(scene: tuple[ArcSet, GridSpec]) -> None:
     assert_same(*scene)
 
