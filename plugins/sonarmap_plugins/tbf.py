@@ -308,7 +308,7 @@ class TBFOnline:
         valid = self._arcs.valid(readings)
         if valid.any():
             arcs = self._arcs(readings, valid)
-            used = (arcs.kind == _CIRCLE).nonzero()[0]  # (an IntEnum operand costs ~10 us)
+            used = (arcs.kind == _CIRCLE).nonzero()[0]  # (an IntEnum operand: ~5 us against ~0.5)
             used = used[arcs.path[used] / 2.0 <= self._limit]
             if used.size:
                 self._add(take_arcs(arcs, used), scans[arcs.source[used]], arcs.source[used])
