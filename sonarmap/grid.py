@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap import _supercover_jit
 from sonarmap._arrays import frozen
 from sonarmap.errors import GridError
 
@@ -501,7 +502,19 @@ def _supercover_keys(arcs: ArcSet, spec: GridSpec) -> IntArray:
 
 def _supercover_key_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[IntArray]:
     """:func:`_supercover_keys` chunk by chunk (no arc's keys span two chunks)."""
+    chunks = _supercover_chunks(arcs, spec)
+    fast = next(chunks, False)
+    for lo, sub, boxes in chunks:
+        key = _supercover_chunk_jit(sub, spec, boxes) if fast else None
+        if key is None:
+            key = _supercover_chunk(sub, spec, boxes)
+        yield key + lo * spec.size
+
+
+def _supercover_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[Any]:
+    """Whether to use the compiled kernels, then ``(lo, arcs, boxes)`` per chunk of arcs."""
     if len(arcs) == 0:
+        yield False
         return
     _check_keys(arcs, spec)
     boxes = _arc_boxes(arcs, spec)
@@ -512,10 +525,85 @@ def _supercover_key_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[IntArray]:
     work = np.cumsum(2 * (nx + ny) + 2)
     cuts = np.searchsorted(work, np.arange(_CHUNK_CROSSINGS, int(work[-1]), _CHUNK_CROSSINGS))
     edges = np.unique(np.concatenate([[0], cuts, [len(arcs)]])).astype(np.int64)
+    yield _supercover_jit.wanted(int(work[-1]), _JIT_MIN_WORK)
     for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
         sl = slice(lo, hi)
-        chunk = tuple(b[sl] for b in boxes)
-        yield _supercover_chunk(arcs.take(sl), spec, chunk) + lo * spec.size
+        yield lo, arcs.take(sl), tuple(b[sl] for b in boxes)
+
+
+#: Fewest candidate crossings (summed over arcs) for which :func:`arc_cells` and
+#: :func:`vote_grid` use the compiled kernels by default: below it numba's import
+#: and cache load (about 0.5 CPU s a process) cost more than they save. The
+#: ``room`` replica has about 1.1e5.
+_JIT_MIN_WORK = 2_000_000
+
+
+def _jit_inputs(
+    arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...]
+) -> tuple[tuple[NDArray[Any], ...], bool]:
+    """The per-arc inputs of the compiled supercover kernel, and whether ``rho`` needs the
+    ellipse formula (as in :func:`_on_curve`: any focal offset in the chunk)."""
+    rows, cols = spec.shape
+    umin, umax, vmin, vmax, turn_u, turn_v, up_u, up_v = boxes
+    f, alpha = arcs.focal_half, arcs.axis_angle
+    fc, fs = f * np.cos(alpha), f * np.sin(alpha)
+    xfirst, xcount = _lines_within(umin, umax, cols)
+    yfirst, ycount = _lines_within(vmin, vmax, rows)
+    # Fresh writable C arrays of fixed dtypes: one compiled signature for every input.
+    arrays = tuple(
+        np.array(x, dtype=np.bool_ if x.dtype == np.bool_ else x.dtype, order="C", copy=True)
+        for x in (
+            arcs.semi_major, arcs.semi_minor_sq, fc, fs, arcs.tx_xy[:, 0], arcs.tx_xy[:, 1],
+            np.cos(arcs.phi_lo), np.sin(arcs.phi_lo), np.cos(arcs.phi_hi), np.sin(arcs.phi_hi),
+            arcs.phi_hi - arcs.phi_lo, arcs._speed_bound(),
+            xfirst, xcount, yfirst, ycount, turn_u, turn_v, up_u, up_v,
+        )
+    )  # fmt: skip
+    return arrays, bool(np.any(fc) or np.any(fs))
+
+
+def _supercover_chunk_jit(
+    arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...]
+) -> IntArray | None:
+    """:func:`_supercover_chunk` by the compiled kernel: the same keys, or None where
+    the numpy code must decide (a NaN or an infinity on the way)."""
+    arrays, ellipses = _jit_inputs(arcs, spec, boxes)
+    capacity = 4 * int(np.sum(2 * (arrays[13] + arrays[15]) + 1))
+    return _supercover_jit.supercover_keys(
+        arrays, *spec.origin, spec.resolution, spec.shape, ellipses, _ARC_TOL, _VERTEX_NEAR,
+        capacity,
+    )  # fmt: skip
+
+
+def _vote_grid_jit(
+    arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None
+) -> NDArray[np.int32] | None:
+    """:func:`vote_grid` by the compiled kernels, or None when they are not in use."""
+    counts = np.zeros(spec.size, dtype=np.int32)
+    # np.zeros maps pages lazily: the stamps cost memory only where an arc needs them.
+    stamp = np.zeros(spec.size, dtype=np.int32 if len(arcs) < 2**31 - 1 else np.int64)
+    if cells == "chain":
+        step = _check_rule(cells, spec, spacing)
+        if not _supercover_jit.wanted(len(arcs) * 16, _JIT_MIN_WORK):
+            return None
+        for key in _chain_key_chunks(arcs, spec, step):
+            _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
+        return counts.reshape(spec.shape)
+    _check_rule(cells, spec, spacing)
+    chunks = _supercover_chunks(arcs, spec)
+    if not next(chunks, False):
+        return None
+    for lo, sub, boxes in chunks:
+        arrays, ellipses = _jit_inputs(sub, spec, boxes)
+        done = _supercover_jit.supercover_votes(
+            arrays, *spec.origin, spec.resolution, spec.shape, ellipses, _ARC_TOL,
+            _VERTEX_NEAR, lo, stamp, counts,
+        )  # fmt: skip
+        if done < len(sub):  # the numpy code decides the rest of the chunk
+            key = _supercover_chunk(sub, spec, boxes)
+            key = key[key >= done * spec.size] + lo * spec.size
+            _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
+    return counts.reshape(spec.shape)
 
 
 def _arc_keys(arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None) -> IntArray:
@@ -661,6 +749,9 @@ def vote_grid(
     numpy.ndarray of int32, shape ``spec.shape``
         ``votes[row, col]``, the number of arcs through each cell.
     """
+    fast = _vote_grid_jit(arcs, spec, cells, spacing)
+    if fast is not None:
+        return fast
     small = np.int32 if spec.size < 2**31 else np.int64
     flat = []
     for key in _arc_key_chunks(arcs, spec, cells, spacing):

@@ -1,0 +1,126 @@
+"""Compiled kernels for the arc supercover and the vote grid (optional, numba).
+
+:func:`sonarmap.grid.arc_cells` and :func:`sonarmap.grid.vote_grid` run these
+kernels when numba is installed (the ``fast`` extra) and fall back to their numpy
+code otherwise. The kernels give **the same keys bit for bit** as the numpy code
+of ``grid._supercover_chunk``: they evaluate the same expressions in the same
+order with only IEEE-754 operations that are correctly rounded (``+ - * /``,
+``sqrt``, ``floor``, ``rint``) and no fast-math, so no rounding differs; every
+trigonometric value is computed by numpy before the kernel runs (the libm
+``sin``/``atan2`` of a compiled kernel may differ from numpy's in the last bit,
+which is why the other kernels of the library stay numpy). Where the numpy code
+would meet a NaN or an infinity (degenerate input) a kernel stops and reports it,
+and the caller runs the numpy code on that chunk instead.
+
+Importing numba and loading the cached kernels costs about 0.5 CPU seconds once per
+process, more than the kernels save on a run the size of the ``room`` replica (a few
+thousand arcs). So by default (``SONARMAP_NUMBA`` unset or ``auto``) they run only on
+inputs of at least ``min_work`` candidate crossings; ``SONARMAP_NUMBA=1`` runs them on
+every input and ``SONARMAP_NUMBA=0`` never.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+__all__ = ["accumulate_votes", "available", "supercover_keys", "supercover_votes", "wanted"]
+
+_KERNELS: dict[str, Any] = {}
+
+
+def wanted(work: int, min_work: int) -> bool:
+    """Whether to run the kernels on ``work`` candidate crossings (see the module notes)."""
+    mode = os.environ.get("SONARMAP_NUMBA", "auto")
+    if mode == "0" or (mode != "1" and work < min_work):
+        return False
+    return available()
+
+
+def available() -> bool:
+    """True when numba is installed and not turned off by ``SONARMAP_NUMBA=0``."""
+    if os.environ.get("SONARMAP_NUMBA", "auto") == "0":
+        return False
+    if "supercover" in _KERNELS:
+        return True
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    _compile()
+    return True
+
+
+def _compile() -> None:
+    from sonarmap import _supercover_kernels as k
+
+    _KERNELS["supercover"] = k.supercover
+    _KERNELS["accumulate"] = k.accumulate
+
+
+def supercover_keys(
+    arrays: tuple[np.ndarray[Any, Any], ...],
+    ox: float,
+    oy: float,
+    res: float,
+    shape: tuple[int, int],
+    ellipses: bool,
+    arc_tol: float,
+    vertex_near: float,
+    capacity: int,
+) -> np.ndarray[Any, np.dtype[np.int64]] | None:
+    """Keys ``arc * size + cell`` of one chunk, or None where numpy must decide.
+
+    ``arrays`` are the per-arc inputs of ``grid._supercover_chunk`` in the
+    kernel's order; ``capacity`` bounds the number of keys (4 per stretch).
+    """
+    out = np.empty(max(capacity, 1), dtype=np.int64)
+    rows, cols = shape
+    none = np.zeros(0, dtype=np.int32)
+    n = _KERNELS["supercover"](
+        *arrays, ox, oy, res, rows, cols, rows * cols, ellipses, arc_tol, vertex_near, out,
+        False, 0, none, none,
+    )  # fmt: skip
+    if n < 0:
+        return None
+    return out[:n].copy()
+
+
+def supercover_votes(
+    arrays: tuple[np.ndarray[Any, Any], ...],
+    ox: float,
+    oy: float,
+    res: float,
+    shape: tuple[int, int],
+    ellipses: bool,
+    arc_tol: float,
+    vertex_near: float,
+    arc0: int,
+    stamp: np.ndarray[Any, Any],
+    counts: np.ndarray[Any, Any],
+) -> int:
+    """Add one chunk's votes to ``counts`` (its arcs numbered from ``arc0`` in ``stamp``).
+
+    Returns the number of arcs voted, from the first: all of them, or fewer where
+    the kernel met an arc the numpy code must decide (that arc and the later ones
+    are left to the caller).
+    """
+    rows, cols = shape
+    none = np.zeros(0, dtype=np.int64)
+    n = _KERNELS["supercover"](
+        *arrays, ox, oy, res, rows, cols, rows * cols, ellipses, arc_tol, vertex_near, none,
+        True, arc0, stamp, counts,
+    )  # fmt: skip
+    return int(arrays[0].shape[0]) if n >= 0 else -n - 1
+
+
+def accumulate_votes(
+    keys: np.ndarray[Any, np.dtype[np.int64]],
+    size: int,
+    stamp: np.ndarray[Any, Any],
+    counts: np.ndarray[Any, Any],
+) -> None:
+    """Add one vote per distinct ``(arc, cell)`` key to ``counts`` (keys grouped by arc)."""
+    _KERNELS["accumulate"](keys, size, stamp, counts)

@@ -1,0 +1,291 @@
+"""The numba kernels behind :mod:`sonarmap._supercover_jit` (imported only when numba is).
+
+Module-level functions, so that numba's on-disk cache finds them again in the next
+process. See :mod:`sonarmap._supercover_jit` for why they give numpy's results bit for bit.
+"""
+
+# mypy: disable-error-code="misc"
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+__all__ = ["accumulate", "supercover"]
+
+#: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
+_jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
+
+
+@_jit
+def merge_sort(key: Any, perm: Any, tmp: Any, n: int, runs: Any) -> None:
+    # A stable natural merge sort of perm[:n] by key[perm] (timsort's run rule:
+    # a strictly falling run is reversed, which keeps the sort stable).
+    nr = 0
+    i = 0
+    while i < n:
+        j = i + 1
+        if j < n and key[perm[j]] < key[perm[i]]:
+            while j < n and key[perm[j]] < key[perm[j - 1]]:
+                j += 1
+            lo, hi = i, j - 1
+            while lo < hi:
+                perm[lo], perm[hi] = perm[hi], perm[lo]
+                lo += 1
+                hi -= 1
+        else:
+            while j < n and key[perm[j]] >= key[perm[j - 1]]:
+                j += 1
+        runs[nr] = i
+        nr += 1
+        i = j
+    runs[nr] = n
+    while nr > 1:
+        out = 0
+        r = 0
+        while r < nr:
+            if r + 1 >= nr:
+                runs[out] = runs[r]
+                out += 1
+                r += 1
+                continue
+            a0, a1, b1 = runs[r], runs[r + 1], runs[r + 2]
+            p, q, t = a0, a1, a0
+            while p < a1 and q < b1:
+                if key[perm[q]] < key[perm[p]]:
+                    tmp[t] = perm[q]
+                    q += 1
+                else:
+                    tmp[t] = perm[p]
+                    p += 1
+                t += 1
+            while p < a1:
+                tmp[t] = perm[p]
+                p += 1
+                t += 1
+            while q < b1:
+                tmp[t] = perm[q]
+                q += 1
+                t += 1
+            for s in range(a0, b1):
+                perm[s] = tmp[s]
+            runs[out] = a0
+            out += 1
+            r += 2
+        runs[out] = n
+        nr = out
+
+
+@_jit
+def supercover(
+    a: Any, b2: Any, fc: Any, fs: Any, tx: Any, ty: Any,
+    cl: Any, sl: Any, ch: Any, sh: Any, span: Any, speed_m: Any,
+    xfirst: Any, xcount: Any, yfirst: Any, ycount: Any,
+    turn_u: Any, turn_v: Any, up_u: Any, up_v: Any,
+    ox: float, oy: float, res: float, rows: int, cols: int, size: int,
+    ellipses: bool, arc_tol: float, vertex_near: float, out: Any,
+    vote: bool, arc0: int, stamp: Any, counts: Any,
+) -> int:  # fmt: skip
+    m = a.shape[0]
+    cap = 2
+    for j in range(m):
+        cap = max(cap, 2 + 2 * (xcount[j] + ycount[j]))
+    wx = np.empty(cap)
+    wy = np.empty(cap)
+    key = np.empty(cap)
+    perm = np.empty(cap, dtype=np.int64)
+    tmp = np.empty(cap, dtype=np.int64)
+    runs = np.empty(cap + 1, dtype=np.int64)
+    rbuf = np.empty(4 * cap, dtype=np.int64)
+    cbuf = np.empty(4 * cap, dtype=np.int64)
+    nout = 0
+    inv_res = 1.0 / res
+    for j in range(m):
+        aj, b2j, fcj, fsj, txj, tyj = a[j], b2[j], fc[j], fs[j], tx[j], ty[j]
+        clj, slj, chj, shj = cl[j], sl[j], ch[j], sh[j]
+        # Entries in the order numpy concatenates them: the start point, the
+        # single roots (x-lines, then y-lines), the first roots of two, the
+        # second roots of two, the end point.
+        n = 0
+        wx[n] = clj
+        wy[n] = slj
+        n += 1
+        for rnd in range(3):
+            for axis in range(2):
+                if axis == 0:
+                    turns, rising, first, count = turn_u[j], up_u[j], xfirst[j], xcount[j]
+                else:
+                    turns, rising, first, count = turn_v[j], up_v[j], yfirst[j], ycount[j]
+                if (rnd == 0) == turns:
+                    continue
+                for li in range(count):
+                    line = first + li
+                    if axis == 0:
+                        d = ox + line * res - txj
+                        ca = b2j + d * fcj
+                        cb = d * fsj
+                        cc = d * aj
+                    else:
+                        e = oy + line * res - tyj
+                        ca = e * fcj
+                        cb = b2j + e * fsj
+                        cc = e * aj
+                    disc = ca * ca + cb * cb - cc * cc
+                    if not disc >= 0.0:
+                        continue
+                    sq = np.sqrt(disc)
+                    if rnd == 0:
+                        sense = (1.0 if rising else -1.0) * sq
+                        px = ca * cc + cb * sense
+                        py = cb * cc - ca * sense
+                    else:
+                        acc, bcc, asq, bsq = ca * cc, cb * cc, ca * sq, cb * sq
+                        if rnd == 1:
+                            px, py = acc + bsq, bcc - asq
+                        else:
+                            px, py = acc - bsq, bcc + asq
+                        if not (py * clj - px * slj >= 0.0 and px * shj - py * chj >= 0.0):
+                            continue
+                    nrm = np.sqrt(px * px + py * py)
+                    wx[n] = px / nrm
+                    wy[n] = py / nrm
+                    n += 1
+        wx[n] = chj
+        wy[n] = shj
+        n += 1
+        base = j * 4.0
+        for i in range(n):
+            c_rel = wx[i] * clj + wy[i] * slj
+            s_rel = wy[i] * clj - wx[i] * slj
+            if s_rel != s_rel:
+                return -(j + 1)
+            if s_rel < 0.0:
+                s_rel = 0.0
+            p = s_rel / (c_rel + s_rel) if c_rel >= 0.0 else 1.0 - c_rel / (s_rel - c_rel)
+            if not np.isfinite(p):
+                return -(j + 1)
+            key[i] = base + p
+            perm[i] = i
+        merge_sort(key, perm, tmp, n, runs)
+        sp = speed_m[j] / res
+        whole_short = span[j] * sp <= arc_tol
+        na = 0
+        for s in range(n - 1):
+            i0, i1 = perm[s], perm[s + 1]
+            w0x, w0y, w1x, w1y = wx[i0], wy[i0], wx[i1], wy[i1]
+            sin_gap = w0x * w1y - w0y * w1x
+            gap = sin_gap if w0x * w1x + w0y * w1y > 0.0 else 1.0
+            sx, sy = w0x + w1x, w0y + w1y
+            nrm = np.sqrt(sx * sx + sy * sy)
+            mx, my = sx / nrm, sy / nrm
+            if not (np.isfinite(mx) and np.isfinite(my)):
+                return -(j + 1)
+            rho = b2j / (aj - (mx * fcj + my * fsj)) if ellipses else aj
+            xr = txj + rho * mx - ox
+            yr = tyj + rho * my - oy
+            if not (np.isfinite(xr) and np.isfinite(yr)):
+                return -(j + 1)
+            if gap * sp > arc_tol or whole_short:
+                # u = xr / res, unless the product by 1 / res (within 3 ulp of it)
+                # is far from any grid line: then both have the same floor and
+                # neither is within arc_tol of a line.
+                tu, tv = xr * inv_res, yr * inv_res
+                if (
+                    np.abs(tu) < 1e9 and np.abs(tv) < 1e9
+                    and np.abs(tu - np.rint(tu)) > 1e-6 and np.abs(tv - np.rint(tv)) > 1e-6
+                ):  # fmt: skip
+                    rbuf[na] = np.int64(np.floor(tv))
+                    cbuf[na] = np.int64(np.floor(tu))
+                    na += 1
+                    continue
+                u = xr / res
+                v = yr / res
+                on_u = np.abs(u - np.rint(u)) <= arc_tol
+                on_v = np.abs(v - np.rint(v)) <= arc_tol
+                if on_u or on_v:
+                    qx0, qy0 = w0x + mx, w0y + my
+                    nq = np.sqrt(qx0 * qx0 + qy0 * qy0)
+                    qx, qy = qx0 / nq, qy0 / nq
+                    rq = b2j / (aj - (qx * fcj + qy * fsj)) if ellipses else aj
+                    if on_u:
+                        u = (txj + rq * qx - ox) / res
+                    if on_v:
+                        v = (tyj + rq * qy - oy) / res
+                    if not (np.isfinite(u) and np.isfinite(v)):
+                        return -(j + 1)
+                rbuf[na] = np.int64(np.floor(v))
+                cbuf[na] = np.int64(np.floor(u))
+                na += 1
+            else:
+                u = xr / res
+                v = yr / res
+                ru, rv = np.rint(u), np.rint(v)
+                if np.abs(u - ru) <= vertex_near and np.abs(v - rv) <= vertex_near:
+                    cu, cv = np.int64(ru), np.int64(rv)
+                    for q in range(4):
+                        rbuf[na] = cv - 1 + (q >> 1)
+                        cbuf[na] = cu - 1 + (q & 1)
+                        na += 1
+        if not vote:
+            arc_key = j * size
+            for i in range(na):
+                row, col = rbuf[i], cbuf[i]
+                if row >= 0 and row < rows and col >= 0 and col < cols:
+                    out[nout] = arc_key + row * cols + col
+                    nout += 1
+            continue
+        # Votes: one per distinct cell of the arc. Where rows and columns are both
+        # monotone along the arc, equal cells are consecutive; elsewhere the stamp
+        # of the last arc counted in a cell decides.
+        monotone = True
+        dr = 0
+        dc = 0
+        for i in range(1, na):
+            sr = rbuf[i] - rbuf[i - 1]
+            sc = cbuf[i] - cbuf[i - 1]
+            if sr != 0:
+                if dr == 0:
+                    dr = sr
+                elif (sr > 0) != (dr > 0):
+                    monotone = False
+                    break
+            if sc != 0:
+                if dc == 0:
+                    dc = sc
+                elif (sc > 0) != (dc > 0):
+                    monotone = False
+                    break
+        prev = -1
+        for i in range(na):
+            row, col = rbuf[i], cbuf[i]
+            if row >= 0 and row < rows and col >= 0 and col < cols:
+                cell = row * cols + col
+                if monotone:
+                    if cell != prev:
+                        counts[cell] += 1
+                        prev = cell
+                elif stamp[cell] != arc0 + j + 1:
+                    stamp[cell] = arc0 + j + 1
+                    counts[cell] += 1
+    return nout
+
+
+@_jit
+def accumulate(keys: Any, size: int, stamp: Any, counts: Any) -> None:
+    # Counts each (arc, cell) key once: stamp[cell] holds 1 + the last arc
+    # counted there. One arc's keys are contiguous and arcs come in order, so
+    # the arc is found by a division only where it changes.
+    arc = -1
+    lo = 0
+    hi = 0
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        if k >= hi or k < lo:
+            arc = k // size
+            lo = arc * size
+            hi = lo + size
+        cell = k - lo
+        if stamp[cell] != arc + 1:
+            stamp[cell] = arc + 1
+            counts[cell] += 1
