@@ -5,11 +5,17 @@ one arc per 25 cells of a 1 cm grid, 10^3 to 10^6 arcs. The *floor* is
 ``numpy.bincount`` of the cells of the unique (arc, cell) pairs, measured in the same process
 on the same indices: the least any vote grid can cost once the pairs are known. Peak memory
 is the process's peak RSS over the index array's size (8 bytes per pair).
+
+Each size runs with the numpy code (``SONARMAP_NUMBA=0``) and with the compiled kernels
+(``SONARMAP_NUMBA=1``, the ``fast`` extra; bit-identical). For the kernels, numba's import
+and cache load (about 0.5 CPU s, once per process) happen before the clock and the RSS
+baseline: the table shows the steady state.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -21,11 +27,20 @@ TITLE = "Goal 2: `vote_grid` against the scatter-add floor"
 
 def tasks(smoke: bool) -> list[dict[str, Any]]:
     sizes = [1_000, 10_000] if smoke else [1_000, 10_000, 100_000, 1_000_000]
+    engines = ["numpy", "numba"] if _has_numba() else ["numpy"]
     return [
-        {"arcs": m, "rule": rule, "repeats": 1 if smoke else (5 if m < 10**6 else 3)}
+        {"arcs": m, "rule": rule, "engine": engine,
+         "repeats": 1 if smoke else (5 if m < 10**6 else 3)}
+        for engine in engines
         for rule in ("supercover", "chain")
         for m in sizes
-    ]
+    ]  # fmt: skip
+
+
+def _has_numba() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 def measure(task: dict[str, Any]) -> dict[str, Any]:
@@ -44,12 +59,17 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
         phi_lo=heading - math.radians(12.5), phi_hi=heading + math.radians(12.5),
     )  # fmt: skip
     rule = task["rule"]
+    engine = task.get("engine", "numpy")
+    os.environ["SONARMAP_NUMBA"] = "1" if engine == "numba" else "0"
+    if engine == "numba":  # import and load the kernels before the clock and the baseline
+        vote_grid(arcs.take(slice(0, 10)), spec, cells=rule)
     base_rss = peak_rss_mb()
     t = cpu_median(lambda: vote_grid(arcs, spec, cells=rule), task["repeats"])
     rss = peak_rss_mb()
     key = np.unique(_arc_keys(arcs, spec, rule, None))
     flat = key % spec.size
     floor = cpu_median(lambda: np.bincount(flat, minlength=spec.size), max(task["repeats"], 5))
+    os.environ.pop("SONARMAP_NUMBA")
     return {
         **task, "cells": spec.size, "pairs": int(key.shape[0]), "vote_s": t, "floor_s": floor,
         "rss_mb": rss, "rss_before_mb": base_rss, "index_mb": key.nbytes / 2**20,
@@ -60,14 +80,17 @@ def report(results: list[dict[str, Any]]) -> str:
     rows = []
     for r in results:
         rows.append([
-            r["rule"], r["arcs"], r["cells"], r["pairs"], r["vote_s"], r["floor_s"],
-            r["vote_s"] / r["floor_s"], r["rss_mb"] - r["rss_before_mb"], r["index_mb"],
+            r.get("engine", "numpy"), r["rule"], r["arcs"], r["cells"], r["pairs"], r["vote_s"],
+            r["floor_s"], r["vote_s"] / r["floor_s"], r["rss_mb"] - r["rss_before_mb"],
+            r["index_mb"],
         ])  # fmt: skip
-    head = ["rule", "arcs", "cells", "(arc, cell) pairs", "vote_grid (s)", "floor (s)",
+    head = ["engine", "rule", "arcs", "cells", "(arc, cell) pairs", "vote_grid (s)", "floor (s)",
             "vote / floor", "RSS growth (MB)", "index array (MB)"]  # fmt: skip
     out = [table(head, rows), ""]
-    for rule in ("supercover", "chain"):
-        sel = [r for r in results if r["rule"] == rule]
-        e = exponent([r["arcs"] for r in sel], [r["vote_s"] for r in sel])
-        out.append(f"- growth exponent, {rule}: **{e:.2f}** (goal ≤ 1.1)")
+    for engine in ("numpy", "numba"):
+        for rule in ("supercover", "chain"):
+            sel = [r for r in results if r["rule"] == rule and r.get("engine", "numpy") == engine]
+            if len(sel) > 1:
+                e = exponent([r["arcs"] for r in sel], [r["vote_s"] for r in sel])
+                out.append(f"- growth exponent, {engine}, {rule}: **{e:.2f}** (goal ≤ 1.1)")
     return "\n".join(out)

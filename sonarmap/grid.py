@@ -809,6 +809,23 @@ class RayCells:
         object.__setattr__(self, "col", col)
         object.__setattr__(self, "offsets", off)
 
+    def values(self, grid: NDArray[Any]) -> NDArray[Any]:
+        """``grid[row, col]`` for every cell, shape (K,), in CSR order.
+
+        Gathered by flat index in chunks (``take``), without the full-length
+        index temporaries of ``grid[self.row, self.col]``.
+        """
+        flat = np.ascontiguousarray(grid).reshape(-1)
+        cols = int(grid.shape[1])
+        out = np.empty(self.row.shape[0], dtype=grid.dtype)
+        step = 1 << 20
+        for lo in range(0, out.shape[0], step):
+            hi = min(lo + step, out.shape[0])
+            idx = self.row[lo:hi] * cols
+            idx += self.col[lo:hi]
+            np.take(flat, idx, out=out[lo:hi])
+        return out
+
     def ray_index(self) -> IntArray:
         """The ray of each cell, shape (K,)."""
         return np.repeat(np.arange(len(self), dtype=np.int64), np.diff(self.offsets))
@@ -1028,21 +1045,28 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     total = int(work[-1]) if work.shape[0] else 0
     cuts = np.searchsorted(work, np.arange(_CHUNK_EVENTS, total, _CHUNK_EVENTS))
     edges = np.unique(np.concatenate([[0], cuts, [hit.shape[0]]])).astype(np.int64)
-    owners, rws, cls = [], [], []
+    # The cells go straight into arrays sized for the most a ray can have (a start cell,
+    # one per crossing, one more per vertex): np.empty commits memory only where it is
+    # written, and the arrays are cut to length in place at the end (no copy).
+    bound = total + int(hit.shape[0]) + int(nx.sum())
+    row = np.empty(bound, dtype=np.int64)
+    col = np.empty(bound, dtype=np.int64)
+    per_ray = np.zeros(n, dtype=np.int64)
+    at = 0
     for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
         sl = slice(lo, hi)
         k, r, c = _ray_cells_chunk(
             spec, u0[sl], v0[sl], du[sl], dv[sl], t0[sl], t1[sl],
             xf[sl], sx[sl], nx[sl], yf[sl], sy[sl], ny[sl],
         )  # fmt: skip
-        owners.append(hit[k + lo])
-        rws.append(r)
-        cls.append(c)
-    owner = np.concatenate(owners) if owners else np.zeros(0, dtype=np.int64)
-    row = np.concatenate(rws) if rws else np.zeros(0, dtype=np.int64)
-    col = np.concatenate(cls) if cls else np.zeros(0, dtype=np.int64)
+        per_ray[hit[lo:hi]] += np.bincount(k, minlength=hi - lo)
+        row[at : at + r.shape[0]] = r
+        col[at : at + c.shape[0]] = c
+        at += r.shape[0]
+    row.resize(at, refcheck=False)
+    col.resize(at, refcheck=False)
     offsets = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(owner, minlength=n), out=offsets[1:])
+    np.cumsum(per_ray, out=offsets[1:])
     for arr in (row, col, offsets):  # this function's own arrays: RayCells keeps them as they are
         arr.flags.writeable = False
     return RayCells(row=row, col=col, offsets=offsets)

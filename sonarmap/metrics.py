@@ -174,9 +174,12 @@ def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> N
 
 def detected_full_rays(grid: NDArray[np.bool_], cells: RayCells) -> NDArray[np.bool_]:
     """True for each ray with an occupied cell of ``grid`` among its cells."""
-    hits = grid[cells.row, cells.col].astype(np.float64)
-    counts = np.bincount(cells.ray_index(), weights=hits, minlength=len(cells))
-    return np.asarray(counts > 0)
+    # The rays of the occupied entries (CSR: entry i belongs to the ray whose offsets
+    # bracket it), without a per-entry ray index.
+    hit = np.flatnonzero(cells.values(np.asarray(grid, dtype=bool)))
+    full = np.zeros(len(cells), dtype=bool)
+    full[np.searchsorted(cells.offsets, hit, side="right") - 1] = True
+    return full
 
 
 def cdr(detected: ArrayLike, full: ArrayLike) -> tuple[float, float, float]:

@@ -434,13 +434,14 @@ class DM:
         )
         cells = shared_ray_cells(context.shared, spec, rays)
         keep = directional_maxima(
-            votes.ravel()[cells.row * spec.shape[1] + cells.col],
+            cells.values(votes),
             cells.offsets,
             threshold=config.threshold,
             rng=np.random.default_rng(context.seed),
         )
         grid = np.zeros(spec.shape, dtype=bool)
-        grid[cells.row[keep], cells.col[keep]] = True
+        kept = np.flatnonzero(keep)  # an index gather: faster than two boolean masks
+        grid[cells.row.take(kept), cells.col.take(kept)] = True
         return sm.Map(
             grid=grid,
             spec=spec,
