@@ -6,6 +6,11 @@ computes its own vote grid, ray cells and arc intersections, as the paper's prog
 is what ``compare``'s ``cpu_s`` and its table show. *Warm*: the run's shared structures
 (:mod:`sonarmap.shared`, :meth:`ArcGraph.of`) already made by an earlier build. The ratio is
 ours (cold) over the paper's Table 7 time (C on a 3 GHz Pentium 4); goal 1 asks <= 0.1.
+
+Rows marked *numba* run the vote grid's compiled kernels (the ``fast`` extra,
+``SONARMAP_NUMBA=1``; bit-identical), which by default only start at about 20 times the room's
+arcs. Their one-off import and cache load (about 0.5 CPU s a process) falls in the first
+build and is left out by the median; the other rows are the numpy code.
 """
 
 from __future__ import annotations
@@ -19,15 +24,26 @@ TITLE = "Goals 1 and 5: methods on `room`, cold and warm, against the paper (Tab
 
 def tasks(smoke: bool) -> list[dict[str, Any]]:
     names = ["pm", "vt", "dm", "mp", "bu", "atm_org", "atm_mod", "tbf"]
-    return [{"method": n, "repeats": 1 if smoke else 7} for n in names]
+    tasks = [{"method": n, "repeats": 1 if smoke else 7, "engine": "numpy"} for n in names]
+    import importlib.util
+
+    if importlib.util.find_spec("numba") is not None:
+        tasks += [
+            {"method": n, "repeats": 1 if smoke else 7, "engine": "numba"}
+            for n in ("vt", "dm", "mp")
+        ]
+    return tasks
 
 
 def measure(task: dict[str, Any]) -> dict[str, Any]:
+    import os
+
     from sonarmap.arcs import arcs_from_readings
     from sonarmap.compare import context_for
     from sonarmap.methods import configure
     from sonarmap.registry import load_registries
 
+    os.environ["SONARMAP_NUMBA"] = "1" if task.get("engine") == "numba" else "0"
     run = room()
     arcs = arcs_from_readings(run.readings)
     method = load_registries().methods[task["method"]]
@@ -45,7 +61,8 @@ def report(results: list[dict[str, Any]]) -> str:
     for r in results:
         paper = PAPER_ROOM_S[r["method"]]
         rows.append([
-            r["method"], r["arcs"], r["cold_s"] * 1e3, r["warm_s"] * 1e3, paper * 1e3,
+            r["method"] + (" (numba)" if r.get("engine") == "numba" else ""), r["arcs"],
+            r["cold_s"] * 1e3, r["warm_s"] * 1e3, paper * 1e3,
             r["cold_s"] / paper, "yes" if r["cold_s"] / paper <= 0.1 else "**no**", r["rss_mb"],
         ])  # fmt: skip
     head = ["method", "arcs", "cold (ms)", "warm (ms)", "paper (ms)", "cold / paper",

@@ -342,15 +342,15 @@ class _Pairs:
     """
 
     def __init__(self, arcs: ArcSet, u: IntArray, v: IntArray) -> None:
-        a, f = arcs.semi_major[u], arcs.focal_half[u]
-        alpha = arcs.axis_angle[u]
-        self.ux, self.uy = arcs.tx_xy[u, 0], arcs.tx_xy[u, 1]
+        a, f = arcs.semi_major.take(u), arcs.focal_half.take(u)
+        alpha = arcs.axis_angle.take(u)
+        self.ux, self.uy = arcs.tx_xy[:, 0].take(u), arcs.tx_xy[:, 1].take(u)
         self.b2 = (a - f) * (a + f)
         self.a = a
         self.fc, self.fs = f * np.cos(alpha), f * np.sin(alpha)
-        self.tx, self.ty = arcs.tx_xy[v, 0], arcs.tx_xy[v, 1]
-        self.rx, self.ry = arcs.rx_xy[v, 0], arcs.rx_xy[v, 1]
-        self.path = arcs.path[v]
+        self.tx, self.ty = arcs.tx_xy[:, 0].take(v), arcs.tx_xy[:, 1].take(v)
+        self.rx, self.ry = arcs.rx_xy[:, 0].take(v), arcs.rx_xy[:, 1].take(v)
+        self.path = arcs.path.take(v)
 
     def g(
         self, phi: FloatArray, k: IntArray, *, derivative: bool = True
@@ -622,19 +622,22 @@ def _intersect(
 ) -> IntersectionTable:
     """:func:`arc_intersections` of normalised pairs; ``closed_form=False`` (for tests)
     sends circle-circle pairs through the numeric method too."""
-    p = p[~_coincident(arcs, p[:, 0], p[:, 1], tol)]
-    if p.shape[0] == 0:
+    # Index gathers on 1-D columns (``take``) throughout: in numpy 2.4 they are many times
+    # faster than row fancy indexing or boolean masks of (P, 2) arrays, and give the same.
+    fine = np.flatnonzero(~_coincident(arcs, p[:, 0], p[:, 1], tol))
+    p0, p1 = p[:, 0].take(fine), p[:, 1].take(fine)
+    if p0.shape[0] == 0:
         return IntersectionTable.empty()
-    circles = (arcs.kind[p[:, 0]] == 0) & (arcs.kind[p[:, 1]] == 0) & closed_form
+    circles = (arcs.kind.take(p0) == 0) & (arcs.kind.take(p1) == 0) & closed_form
     cc = np.flatnonzero(circles)
     nm = np.flatnonzero(~circles)
 
-    cc_pair, cc_pts = _circle_circle(arcs, p[cc, 0], p[cc, 1], tol)
-    nm_pair, nm_phi, nm_u = _numeric(arcs, p[nm, 0], p[nm, 1], tol)
+    cc_pair, cc_pts = _circle_circle(arcs, p0.take(cc), p1.take(cc), tol)
+    nm_pair, nm_phi, nm_u = _numeric(arcs, p0.take(nm), p1.take(nm), tol)
     nm_pts = arcs.points_at(nm_phi, nm_u)
     pair = np.concatenate([cc[cc_pair], nm[nm_pair]])
     pts = np.concatenate([cc_pts, nm_pts])
-    i, j = p[pair, 0], p[pair, 1]
+    i, j = p0.take(pair), p1.take(pair)
     phi_i = _unwrap(arcs, arcs.angle_of(pts, i), i)
     phi_j = _unwrap(arcs, arcs.angle_of(pts, j), j)
     # The parametrised arc of the numeric method knows its angle exactly.
@@ -646,20 +649,22 @@ def _intersect(
     phi_i = np.where(on_i, np.concatenate([np.zeros(n_cc), nm_phi]), phi_i)
     phi_j = np.where(on_j, np.concatenate([np.zeros(n_cc), nm_phi]), phi_j)
 
-    keep = _inside(arcs, phi_i, i) & _inside(arcs, phi_j, j)
-    pair, pts, i, j = pair[keep], pts[keep], i[keep], j[keep]
-    phi_i = np.clip(phi_i[keep], arcs.phi_lo[i], arcs.phi_hi[i])
-    phi_j = np.clip(phi_j[keep], arcs.phi_lo[j], arcs.phi_hi[j])
+    keep = np.flatnonzero(_inside(arcs, phi_i, i) & _inside(arcs, phi_j, j))
+    pair, pts, i, j = pair.take(keep), pts.take(keep, axis=0), i.take(keep), j.take(keep)
+    phi_i = np.clip(phi_i.take(keep), arcs.phi_lo.take(i), arcs.phi_hi.take(i))
+    phi_j = np.clip(phi_j.take(keep), arcs.phi_lo.take(j), arcs.phi_hi.take(j))
 
     # Sort along each pair and merge points closer than 3 tol (keep the first).
     # Pairs are sorted, so this also sorts the rows by (i, j, phi_i).
     order = np.lexsort((phi_i, pair))
-    pair, pts = pair[order], pts[order]
-    keep = np.ones(pair.shape[0], dtype=bool)
+    pair, pts = pair.take(order), pts.take(order, axis=0)
+    first = np.ones(pair.shape[0], dtype=bool)
     near = np.linalg.norm(np.diff(pts, axis=0), axis=1) < 3.0 * tol
-    keep[1:] = (pair[1:] != pair[:-1]) | ~near
-    sel = order[keep]
-    i, j, pts, phi_i, phi_j = i[sel], j[sel], pts[keep], phi_i[sel], phi_j[sel]
+    first[1:] = (pair[1:] != pair[:-1]) | ~near
+    keep = np.flatnonzero(first)
+    sel = order.take(keep)
+    i, j, pts = i.take(sel), j.take(sel), pts.take(keep, axis=0)
+    phi_i, phi_j = phi_i.take(sel), phi_j.take(sel)
 
     t_i = arcs.tangents_at(phi_i, i)
     t_j = arcs.tangents_at(phi_j, j)
