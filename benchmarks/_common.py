@@ -7,11 +7,13 @@ times measured in the same run.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import resource
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -157,3 +159,18 @@ def growth_table(results: Sequence[dict[str, Any]], items: Sequence[str]) -> str
         e = exponent([r["arcs"] for r in fit], [r["cpu_s"] for r in fit])
         rows.append([item] + [r["cpu_s"] for r in sel] + [e, sel[-1]["rss_mb"]])
     return table(head, rows)
+
+
+@contextlib.contextmanager
+def numba_engine(engine: str) -> Iterator[None]:
+    """``SONARMAP_NUMBA`` for ``engine`` (``"numba"``: the compiled kernels on every input,
+    anything else: the numpy code) while inside, restored after."""
+    before = os.environ.get("SONARMAP_NUMBA")
+    os.environ["SONARMAP_NUMBA"] = "1" if engine == "numba" else "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["SONARMAP_NUMBA"]
+        else:
+            os.environ["SONARMAP_NUMBA"] = before

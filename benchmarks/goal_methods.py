@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from benchmarks._common import PAPER_ROOM_S, cpu_median, peak_rss_mb, room, table
+from benchmarks._common import PAPER_ROOM_S, cpu_median, numba_engine, peak_rss_mb, room, table
 
 TITLE = "Goals 1 and 5: methods on `room`, cold and warm, against the paper (Table 7)"
 
@@ -36,23 +36,21 @@ def tasks(smoke: bool) -> list[dict[str, Any]]:
 
 
 def measure(task: dict[str, Any]) -> dict[str, Any]:
-    import os
-
     from sonarmap.arcs import arcs_from_readings
     from sonarmap.compare import context_for
     from sonarmap.methods import configure
     from sonarmap.registry import load_registries
 
-    os.environ["SONARMAP_NUMBA"] = "1" if task.get("engine") == "numba" else "0"
     run = room()
     arcs = arcs_from_readings(run.readings)
     method = load_registries().methods[task["method"]]
     config = configure(method, dict(run.methods.get(task["method"], {})))
     context = context_for(run, arcs=arcs)
     reps = task["repeats"]
-    cold = cpu_median(lambda: method.build(arcs, config, context=context.cold()), reps)
-    method.build(arcs, config, context=context)  # make the shared structures
-    warm = cpu_median(lambda: method.build(arcs, config, context=context), reps)
+    with numba_engine(task.get("engine", "numpy")):
+        cold = cpu_median(lambda: method.build(arcs, config, context=context.cold()), reps)
+        method.build(arcs, config, context=context)  # make the shared structures
+        warm = cpu_median(lambda: method.build(arcs, config, context=context), reps)
     return {**task, "arcs": len(arcs), "cold_s": cold, "warm_s": warm, "rss_mb": peak_rss_mb()}
 
 

@@ -15,12 +15,11 @@ baseline: the table shows the steady state.
 from __future__ import annotations
 
 import math
-import os
 from typing import Any
 
 import numpy as np
 
-from benchmarks._common import cpu_median, exponent, peak_rss_mb, table
+from benchmarks._common import cpu_median, exponent, numba_engine, peak_rss_mb, table
 
 TITLE = "Goal 2: `vote_grid` against the scatter-add floor"
 
@@ -60,16 +59,15 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
     )  # fmt: skip
     rule = task["rule"]
     engine = task.get("engine", "numpy")
-    os.environ["SONARMAP_NUMBA"] = "1" if engine == "numba" else "0"
-    if engine == "numba":  # import and load the kernels before the clock and the baseline
-        vote_grid(arcs.take(slice(0, 10)), spec, cells=rule)
-    base_rss = peak_rss_mb()
-    t = cpu_median(lambda: vote_grid(arcs, spec, cells=rule), task["repeats"])
-    rss = peak_rss_mb()
-    key = np.unique(_arc_keys(arcs, spec, rule, None))
+    with numba_engine(engine):
+        if engine == "numba":  # import and load the kernels before the clock and the baseline
+            vote_grid(arcs.take(slice(0, 10)), spec, cells=rule)
+        base_rss = peak_rss_mb()
+        t = cpu_median(lambda: vote_grid(arcs, spec, cells=rule), task["repeats"])
+        rss = peak_rss_mb()
+        key = np.unique(_arc_keys(arcs, spec, rule, None))
     flat = key % spec.size
     floor = cpu_median(lambda: np.bincount(flat, minlength=spec.size), max(task["repeats"], 5))
-    os.environ.pop("SONARMAP_NUMBA")
     return {
         **task, "cells": spec.size, "pairs": int(key.shape[0]), "vote_s": t, "floor_s": floor,
         "rss_mb": rss, "rss_before_mb": base_rss, "index_mb": key.nbytes / 2**20,
