@@ -42,6 +42,9 @@ __all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays"]
 
 DoiKind = Literal["auto", "fixed", "wall", "los", "estimated"]
 
+#: Ray entries :func:`directional_maxima` compares with their ray's maximum at a time.
+_CHUNK_ENTRIES = 1 << 20
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class DMConfig:
@@ -154,7 +157,18 @@ def directional_maxima(
     seg_max = np.zeros(n_rays, dtype=v.dtype)
     # Empty segments are dropped, so consecutive start indices bound each segment exactly.
     seg_max[nonempty] = np.maximum.reduceat(v, off[:-1][nonempty])
-    cand = np.flatnonzero((v == np.repeat(seg_max, counts)) & (v >= max(int(threshold), 1)))
+    low = max(int(threshold), 1)
+    # Candidates chunk by chunk of entries: no full-length copy of the ray maxima.
+    parts = []
+    step = _CHUNK_ENTRIES
+    for lo in range(0, v.size, step):
+        hi = min(lo + step, v.size)
+        r0 = int(np.searchsorted(off, lo, side="right")) - 1
+        r1 = int(np.searchsorted(off, hi - 1, side="right"))
+        ray_max = np.repeat(seg_max[r0:r1], np.diff(np.clip(off[r0 : r1 + 1], lo, hi)))
+        chunk = v[lo:hi]
+        parts.append(np.flatnonzero((chunk == ray_max) & (chunk >= low)) + lo)
+    cand = np.concatenate(parts)
     if cand.size == 0:
         return keep
     # Candidates are few; rank them within their ray (they come in ray order).

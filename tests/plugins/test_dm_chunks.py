@@ -1,0 +1,41 @@
+"""directional_maxima in chunks of entries gives the one-pass formula's cells."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sonarmap_plugins import dm
+
+
+def _one_pass(v: np.ndarray, off: np.ndarray, threshold: int) -> np.ndarray:
+    counts = np.diff(off)
+    seg_max = np.zeros(counts.size, dtype=v.dtype)
+    nonempty = counts > 0
+    seg_max[nonempty] = np.maximum.reduceat(v, off[:-1][nonempty])
+    return np.flatnonzero((v == np.repeat(seg_max, counts)) & (v >= max(threshold, 1)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    counts=st.lists(st.integers(0, 7), min_size=1, max_size=30),
+    seed=st.integers(0, 2**32 - 1),
+    step=st.integers(1, 9),
+    threshold=st.integers(0, 5),
+)
+def test_chunked_candidates_match_one_pass(
+    counts: list[int], seed: int, step: int, threshold: int
+) -> None:
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    v = np.random.default_rng(seed).integers(0, 6, int(off[-1])).astype(np.int32)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dm, "_CHUNK_ENTRIES", step)
+        chunked = dm.directional_maxima(v, off, threshold=threshold, rng=seed)
+    whole = dm.directional_maxima(v, off, threshold=threshold, rng=seed)
+    assert np.array_equal(chunked, whole)
+    # every kept cell is a candidate of the one-pass formula, one per ray that has any
+    cand = _one_pass(v, off, threshold)
+    assert set(np.flatnonzero(whole)) <= set(cand.tolist())
+    rays_with = np.unique(np.searchsorted(off, cand, side="right") - 1)
+    assert int(whole.sum()) == rays_with.size
