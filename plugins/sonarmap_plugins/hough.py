@@ -133,6 +133,17 @@ class HoughConfig:
         searches the arcs left, for points and cylinders.
     min_angle : float, default 10 degrees
         Smallest transversal angle for the graph's groups (the paper's theta_t), in radians.
+    bistatic : {'either', 'arc'}, default 'either'
+        Where a bistatic reading's reflector may be, for its votes and its support: inside
+        the transmitter's *or* the receiver's nominal beam (the hull of their union, about
+        the transmitter), or only inside its arc (``'arc'``: the common part of both
+        effective beams, as :func:`sonarmap.arcs_from_readings` draws it). A wall square
+        to one transducer echoes into its neighbour too: the specular point is then on the
+        first one's axis and off the second's, outside their common part (on ``room``,
+        none of the left wall's 319 bistatic tangent points lies in its arc +- beam_slack;
+        they are 2.7 degrees, median, off one axis). ``'either'`` needs the transducers'
+        beamwidths from the context's readings; without readings the arcs are used as
+        they are.
     vertices : bool, default True
         Also report vertices where two segments meet
         (:func:`sonarmap.fitting.segment_vertices`, within ``corner_reach``) that no
@@ -164,6 +175,7 @@ class HoughConfig:
     max_features: int = 200
     points: Literal["votes", "graph"] = "votes"
     min_angle: float = math.radians(10.0)
+    bistatic: Literal["either", "arc"] = "either"
     vertices: bool = True
     snap_ends: bool = True
 
@@ -184,6 +196,8 @@ class HoughConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"hough: {name} must be a number >= 0, got {v!r}")
+        if self.bistatic not in ("either", "arc"):
+            raise ConfigError(f"hough: bistatic must be 'either' or 'arc', got {self.bistatic!r}")
         for name in ("min_votes", "min_poses", "max_features"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"hough: {name} must be at least 1")
@@ -208,6 +222,51 @@ def _grouped(arcs: ArcSet, idx: IntArray, config: HoughConfig) -> bool:
         len(idx) >= config.min_votes
         and _distinct_positions(xy, config.pose_spacing) >= config.min_poses
         and _baseline(xy) >= config.min_baseline
+    )
+
+
+def _either_beam(arcs: ArcSet, half_beams: FloatArray) -> ArcSet:
+    """``arcs`` with each bistatic arc's interval widened to the hull of the transmitter's
+    and the receiver's nominal beams (``half_beams``: each transducer's half beamwidth,
+    radians). The receiver's beam edges are carried to polar angles about the transmitter
+    by intersecting their rays with the ellipse (polar form about the receiver)."""
+    b = np.flatnonzero(arcs.kind == 1)
+    if b.size == 0:
+        return arcs
+    hb_t, hb_r = half_beams[arcs.tx[b]], half_beams[arcs.rx[b]]
+    psi_t = arcs.tx_heading[b]
+    t, r = arcs.tx_xy[b], arcs.rx_xy[b]
+    a = arcs.path[b] / 2.0
+    d = r - t
+    f = np.hypot(d[:, 0], d[:, 1]) / 2.0
+    b2 = (a - f) * (a + f)
+    axis = np.arctan2(-d[:, 1], -d[:, 0])  # seen from the receiver: towards the transmitter
+    edges = []
+    for sign in (-1.0, 1.0):
+        chi = arcs.rx_heading[b] + sign * hb_r
+        q = r + (b2 / (a - f * np.cos(chi - axis)))[:, None] * np.column_stack(
+            [np.cos(chi), np.sin(chi)]
+        )
+        edges.append(wrap_angle(np.arctan2(q[:, 1] - t[:, 1], q[:, 0] - t[:, 0]) - psi_t))
+    lo = np.minimum(np.minimum(-hb_t, edges[0]), arcs.phi_lo[b] - psi_t)
+    hi = np.maximum(np.maximum(hb_t, edges[1]), arcs.phi_hi[b] - psi_t)
+    hi = np.minimum(hi, lo + math.pi - 1e-9)  # an interval is shorter than pi
+    phi_lo, phi_hi = arcs.phi_lo.copy(), arcs.phi_hi.copy()
+    phi_lo[b] = wrap_angle(psi_t + lo)
+    phi_hi[b] = phi_lo[b] + (hi - lo)
+    return ArcSet(
+        kind=arcs.kind,
+        tx_xy=arcs.tx_xy,
+        rx_xy=arcs.rx_xy,
+        path=arcs.path,
+        phi_lo=phi_lo,
+        phi_hi=phi_hi,
+        tx_heading=arcs.tx_heading,
+        rx_heading=arcs.rx_heading,
+        tx=arcs.tx,
+        rx=arcs.rx,
+        source=arcs.source,
+        stats=arcs.stats,
     )
 
 
@@ -238,17 +297,25 @@ class _Votes:
     """Distinct (arc, cell) votes with a running count per cell."""
 
     def __init__(self, arc: IntArray, cell: IntArray) -> None:
-        # one vote per (arc, cell): unique of a 1-D key (arc-major), far faster than axis=0
-        span = int(cell.max()) + 1 if cell.size else 1
-        key = np.unique(arc.astype(np.int64) * span + cell)
-        self.arc = key // span
-        self.cell = key % span
-        self.cells, inverse = np.unique(self.cell, return_inverse=True)
-        self.inv = inverse.reshape(-1)
+        # one vote per (arc, cell), grouped by cell: one sort of a 1-D cell-major key (far
+        # faster than unique over axis=0, and than a second sort to group by cell)
+        n_arc = int(arc.max()) + 1 if arc.size else 1
+        key = np.sort(cell.astype(np.int64) * n_arc + arc)
+        if key.size:
+            key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+        self.arc = key % n_arc
+        self.cell = key // n_arc
+        new_cell = np.concatenate([[True], self.cell[1:] != self.cell[:-1]]) if key.size else key
+        self.cells = self.cell[new_cell]
+        self.inv = np.cumsum(new_cell) - 1
         self.count = np.bincount(self.inv, minlength=self.cells.shape[0]).astype(np.int64)
-        # votes grouped by cell, so that a cell's voters are one slice
-        self.by_cell = np.argsort(self.inv, kind="stable")
+        # votes are grouped by cell, so that a cell's voters are one slice
+        self.by_cell = np.arange(key.shape[0])
         self.start = np.concatenate([[0], np.cumsum(self.count)])
+        # and each arc's votes, for removing them
+        self.by_arc = np.argsort(self.arc, kind="stable")
+        self.arc_start = np.concatenate([[0], np.cumsum(np.bincount(self.arc, minlength=n_arc))])
+        self.removed = np.zeros(n_arc, dtype=bool)
 
     def best(self) -> tuple[int, int]:
         """(cell, votes) of the fullest cell."""
@@ -269,40 +336,58 @@ class _Votes:
 
     def drop_cells(self, cells: IntArray) -> None:
         """Zero the given cells (those that hold votes)."""
-        k = np.searchsorted(self.cells, cells)
-        k = k[k < self.cells.shape[0]]
-        self.count[k[np.isin(self.cells[k], cells)]] = 0
+        k = np.minimum(np.searchsorted(self.cells, cells), self.cells.shape[0] - 1)
+        self.count[k[self.cells[k] == cells]] = 0
 
     def remove(self, arcs_removed: NDArray[np.bool_]) -> None:
-        gone = arcs_removed[self.arc]
-        np.subtract.at(self.count, self.inv[gone], 1)
-        self.arc[gone] = -1  # counted out; never removed twice
+        n = self.removed.shape[0]
+        out = np.flatnonzero(arcs_removed[:n] & ~self.removed)
+        self.removed[out] = True  # counted out; never removed twice
+        lo, hi = self.arc_start[out], self.arc_start[out + 1]
+        size = hi - lo
+        pos = np.repeat(lo - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(
+            int(size.sum())
+        )
+        gone = self.by_arc[pos]
+        self.count -= np.bincount(self.inv[gone], minlength=self.count.shape[0])
+        self.arc[gone] = -1
 
 
 _SCREEN_CHUNK = 8  # peaks screened together at first, doubling up to _SCREEN_MAX
 _SCREEN_MAX = 64  # (memory: _SCREEN_MAX x arcs per array)
 
 
-def _peak_sequence(
-    votes: _Votes, near: Callable[[int], IntArray], min_votes: int, limit: int
-) -> list[int]:
-    """The next ``limit`` peaks the greedy loop takes if it rejects each of them: the
-    cells by decreasing count (ties by cell, as ``argmax``), skipping the cells that a
-    rejected peak suppresses (``near``)."""
-    order = np.lexsort((np.arange(votes.count.shape[0]), -votes.count))
-    gone = np.zeros(votes.count.shape[0], dtype=bool)
-    seq: list[int] = []
-    for k in order:
-        if len(seq) >= limit or votes.count[k] < min_votes:
-            break
-        if gone[k]:
-            continue
-        c = int(votes.cells[k])
-        seq.append(c)
-        nb = near(c)
-        j = np.minimum(np.searchsorted(votes.cells, nb), votes.cells.shape[0] - 1)
-        gone[j[votes.cells[j] == nb]] = True
-    return seq
+class _PeakWalk:
+    """The peaks the greedy loop takes next if it rejects each of them: the cells by
+    decreasing count (ties by cell, as ``argmax``), skipping the cells that a rejected
+    peak suppresses (``near``). Taken lazily, a chunk at a time: an acceptance changes
+    the counts, and the walk is then started again."""
+
+    def __init__(self, votes: _Votes, near: Callable[[int], IntArray], min_votes: int) -> None:
+        cand = np.flatnonzero(votes.count >= min_votes)
+        count = votes.count[cand]
+        key = -count.astype(np.int16) if count.size and count.max() < 2**15 else -count
+        self.order = cand[np.argsort(key, kind="stable")]  # stable: ties by cell
+        self.gone = np.zeros(votes.count.shape[0], dtype=bool)
+        self.pos = 0
+        self.votes = votes
+        self.near = near
+
+    def take(self, limit: int) -> list[int]:
+        """The next ``limit`` peaks (fewer at the end)."""
+        cells = self.votes.cells
+        seq: list[int] = []
+        while len(seq) < limit and self.pos < self.order.shape[0]:
+            k = int(self.order[self.pos])
+            self.pos += 1
+            if self.gone[k]:
+                continue
+            c = int(cells[k])
+            seq.append(c)
+            nb = self.near(c)
+            j = np.minimum(np.searchsorted(cells, nb), cells.shape[0] - 1)
+            self.gone[j[cells[j] == nb]] = True
+        return seq
 
 
 # ---------------------------------------------------------------------- batch screening
@@ -328,15 +413,62 @@ def _pair_sums(pk: IntArray, k: int, cols: list[FloatArray]) -> FloatArray:
     return out
 
 
+def _solve(jtj: FloatArray, jtr: FloatArray) -> FloatArray:
+    """``jtj^-1 jtr`` for a stack of normal equations, (K, p, p) and (K, p); a singular
+    system gets the least-squares (pseudo-inverse) step."""
+    empty = ~np.any(jtj, axis=(1, 2))  # peaks without pairs (finished or empty): no step
+    if empty.any():
+        jtj = jtj.copy()
+        jtj[empty] = np.eye(jtj.shape[1])
+    try:
+        return np.asarray(np.linalg.solve(jtj, jtr[:, :, None])[:, :, 0])
+    except np.linalg.LinAlgError:
+        return np.asarray((np.linalg.pinv(jtj) @ jtr[:, :, None])[:, :, 0])
+
+
 def _pair_dot(pk: IntArray, k: int, cols: list[FloatArray], res: FloatArray) -> FloatArray:
     return np.column_stack([np.bincount(pk, weights=c * res, minlength=k) for c in cols])
+
+
+def _echo_in_beam(
+    tx: FloatArray,
+    rx: FloatArray,
+    mid: FloatArray,
+    half: FloatArray,
+    xy: FloatArray,
+    radius: FloatArray | float,
+    slack: float,
+) -> NDArray[np.bool_]:
+    """Can an echo off the circle (``xy``, ``radius``) come from inside each arc's beam (+- slack)?
+
+    (All arguments broadcast; points are ``(..., 2)``.) The echo point of a convex circle lies
+    on it between its points nearest the transmitter and nearest the receiver (where the normal
+    bisects the angle transmitter - point - receiver). The first is on the line from the
+    transmitter to the centre, so its bearing is the centre's; the second is the centre plus
+    ``radius`` towards the receiver. The bearing interval they span must meet the beam. A
+    monostatic reading (and a point, ``radius`` 0) has one bearing: the centre's.
+    """
+    dt = xy - tx
+    b_c = np.arctan2(dt[..., 1], dt[..., 0])
+    lo = wrap_angle(b_c - mid)
+    hi = lo
+    if np.any(np.asarray(radius) > 0):
+        dr = rx - xy
+        nr = np.maximum(np.hypot(dr[..., 0], dr[..., 1]), 1e-12)
+        q = xy + (np.asarray(radius)[..., None] if np.ndim(radius) else radius) * dr / nr[..., None]
+        dq = q - tx
+        b_q = wrap_angle(np.arctan2(dq[..., 1], dq[..., 0]) - mid)
+        lo, hi = np.minimum(lo, b_q), np.maximum(lo, b_q)
+    h = half + slack
+    return np.asarray((lo <= h) & (hi >= -h))
 
 
 class _Pairs:
     """Supports of a batch of peaks as (peak, arc) pairs over the free arcs."""
 
-    def __init__(self, arcs: ArcSet, free: IntArray) -> None:
+    def __init__(self, arcs: ArcSet, free: IntArray, slack: float) -> None:
         self.free = free
+        self.slack = slack
         self.tx = arcs.tx_xy[free]
         self.rx = arcs.rx_xy[free]
         self.path = arcs.path[free]
@@ -344,17 +476,18 @@ class _Pairs:
         self.mid = arcs.phi_mid[free]
         self.half = (arcs.phi_hi[free] - arcs.phi_lo[free]) / 2.0
 
-    def support(
-        self, xy: FloatArray, radius: FloatArray, gate: float, slack: FloatArray
-    ) -> NDArray[np.bool_]:
-        """(K, n) mask, as ``Hough._support_point`` for each of the K peaks."""
+    def support(self, xy: FloatArray, radius: FloatArray, gate: float) -> NDArray[np.bool_]:
+        """(K, n) mask, as ``Hough._support_point`` for each of the K peaks (the range gate
+        over all pairs, the beam only on the pairs inside the gate)."""
         dt = xy[:, None, :] - self.tx[None, :, :]
         dr = xy[:, None, :] - self.rx[None, :, :]
         d = np.hypot(dt[..., 0], dt[..., 1]) + np.hypot(dr[..., 0], dr[..., 1])
-        res = d / 2 - radius[:, None] - self.semi[None, :]
-        phi = np.arctan2(dt[..., 1], dt[..., 0])
-        beam = np.abs(wrap_angle(phi - self.mid[None, :])) <= self.half[None, :] + slack[:, None]
-        return np.asarray((np.abs(res) <= gate) & beam)
+        ok = np.abs(d / 2 - radius[:, None] - self.semi[None, :]) <= gate
+        pk, pa = np.nonzero(ok)
+        ok[pk, pa] = _echo_in_beam(
+            self.tx[pa], self.rx[pa], self.mid[pa], self.half[pa], xy[pk], radius[pk], self.slack
+        )
+        return ok
 
     def fit(
         self, mask: NDArray[np.bool_], x0: FloatArray, circle: bool, iterations: int, floor: float
@@ -387,7 +520,7 @@ class _Pairs:
         for _ in range(iterations):
             q, res, cols = evaluate(live)
             jtr = _pair_dot(q, k, cols, res)
-            step = (np.linalg.pinv(_pair_sums(q, k, cols)) @ jtr[:, :, None])[:, :, 0]
+            step = _solve(_pair_sums(q, k, cols), jtr)
             x = x - step
             # as the one-at-a-time fits: a peak whose step is below 1e-10 has converged
             live &= ~np.all(np.abs(step) < 1e-10, axis=1)[pk]
@@ -401,6 +534,101 @@ class _Pairs:
         sigma = np.maximum(np.sqrt(rss / dof), floor)
         cov = np.linalg.pinv(jtj) * (sigma**2)[:, None, None]
         return x, cov, rss
+
+
+class _LineArcs:
+    """The free arcs' curves, for the tangency of a batch of lines (as
+    :func:`sonarmap.fitting.line_tangency`, vectorised over (line, arc) pairs)."""
+
+    def __init__(self, arcs: ArcSet, free: IntArray, slack: float) -> None:
+        self.free = free
+        self.slack = slack
+        self.c = (arcs.tx_xy[free] + arcs.rx_xy[free]) / 2.0
+        u = arcs.axis_angle[free]
+        self.u = np.column_stack([np.cos(u), np.sin(u)])
+        self.v = np.column_stack([-self.u[:, 1], self.u[:, 0]])
+        self.a = arcs.semi_major[free]
+        self.b = np.sqrt(arcs.semi_minor_sq[free])
+        self.tx = arcs.tx_xy[free]
+        self.mid = arcs.phi_mid[free]
+        self.half = (arcs.phi_hi[free] - arcs.phi_lo[free]) / 2.0
+
+    def tangency(
+        self, pk: IntArray, pa: IntArray, alpha: FloatArray, rho: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Residual, tangent point and sign of arc ``pa`` against line ``pk`` (per pair)."""
+        n = np.column_stack([np.cos(alpha), np.sin(alpha)])[pk]
+        tx, c, u, v = self.tx[pa], self.c[pa], self.u[pa], self.v[pa]
+        sign = np.where(rho[pk] - (tx[:, 0] * n[:, 0] + tx[:, 1] * n[:, 1]) >= 0, 1.0, -1.0)
+        mu = sign * (n[:, 0] * u[:, 0] + n[:, 1] * u[:, 1])
+        mv = sign * (n[:, 0] * v[:, 0] + n[:, 1] * v[:, 1])
+        a, b = self.a[pa], self.b[pa]
+        q = np.sqrt((a * mu) ** 2 + (b * mv) ** 2)
+        res = sign * (c[:, 0] * n[:, 0] + c[:, 1] * n[:, 1] - rho[pk]) + q
+        am_u, am_v = a**2 * mu / q, b**2 * mv / q
+        tangent = c + am_u[:, None] * u + am_v[:, None] * v
+        return res, tangent, sign
+
+    def support(self, alpha: FloatArray, rho: FloatArray, gate: float) -> NDArray[np.bool_]:
+        """(K, n) mask of the arcs tangent to each line within ``gate`` with the tangent
+        point in their beam (+- slack): the gate over all pairs, the beam on those inside."""
+        n = np.column_stack([np.cos(alpha), np.sin(alpha)])
+        sign = np.where(rho[:, None] - n @ self.tx.T >= 0, 1.0, -1.0)
+        q = np.sqrt((self.a * (n @ self.u.T)) ** 2 + (self.b * (n @ self.v.T)) ** 2)
+        ok = np.abs(sign * (n @ self.c.T - rho[:, None]) + q) <= gate
+        pk, pa = np.nonzero(ok)
+        _, tan, _ = self.tangency(pk, pa, alpha, rho)
+        d = tan - self.tx[pa]
+        phi = np.arctan2(d[:, 1], d[:, 0])
+        ok[pk, pa] = np.abs(wrap_angle(phi - self.mid[pa])) <= self.half[pa] + self.slack
+        return ok
+
+    def fit(
+        self, mask: NDArray[np.bool_], alpha: FloatArray, rho: FloatArray, iterations: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """Gauss-Newton fits of each row's line to its support (as
+        :func:`sonarmap.fitting.fit_line_to_arcs`); ``rho >= 0`` on return."""
+        k = mask.shape[0]
+        pk, pa = np.nonzero(mask)
+        x = np.column_stack([alpha, rho])
+        live = np.ones(len(pk), dtype=bool)
+        for _ in range(iterations):
+            q, a = pk[live], pa[live]
+            res, tan, sign = self.tangency(q, a, x[:, 0], x[:, 1])
+            th = x[q, 0]
+            j0 = sign * (-tan[:, 0] * np.sin(th) + tan[:, 1] * np.cos(th))
+            cols = [j0, -sign]
+            jtr = _pair_dot(q, k, cols, res)
+            step = _solve(_pair_sums(q, k, cols), jtr)
+            x = x - step
+            live &= ~np.all(np.abs(step) < 1e-10, axis=1)[pk]
+            if not live.any():
+                break
+        neg = x[:, 1] < 0
+        x[neg, 0] += math.pi
+        x[neg, 1] *= -1
+        return wrap_angle(x[:, 0]), x[:, 1]
+
+
+def _screen_lines(
+    lines: _LineArcs, pos_id: IntArray, a0: FloatArray, r0: FloatArray, config: HoughConfig
+) -> NDArray[np.bool_]:
+    """Which of K line peaks ``Hough._refine_line`` would refine into a fit with a grouped
+    support (the same gates, fits and tests, batched over the peaks)."""
+    least = max(config.min_votes, 3)
+    pid = pos_id[lines.free]
+    alive = np.ones(len(a0), dtype=bool)
+    alpha, rho = a0.astype(np.float64), r0.astype(np.float64)
+    gate = config.gate + config.rho_step
+    for it in range(3):
+        mask = lines.support(alpha, rho, gate)
+        alive &= (mask.sum(axis=1) >= least) & _grouped_rows(mask, pid, lines.tx, config)
+        if it == 2 or not alive.any():
+            break  # the third fit decides nothing: its support was tested above
+        mask &= alive[:, None]
+        alpha, rho = lines.fit(mask, alpha, rho, 8)
+        gate = config.gate
+    return alive
 
 
 def _grouped_rows(
@@ -445,9 +673,8 @@ def _screen_points(
     """Which of K point/cylinder peaks ``Hough._refine_point`` would refine into a feature
     whose support is grouped (the same gates, fits and tests, batched over the peaks)."""
     least = max(config.min_votes, 3)
-    slack = config.beam_slack + np.where(r0 > 0, np.arctan2(r0, 0.3), 0.0)
     pid = pos_id[pairs.free]
-    mask = pairs.support(xy0, r0, config.gate + config.xy_step, slack)
+    mask = pairs.support(xy0, r0, config.gate + config.xy_step)
     alive = mask.sum(axis=1) >= least
     start = xy0.copy()  # where the point fits start
     cyl = alive & (r0 > 0)
@@ -458,7 +685,7 @@ def _screen_points(
         x = np.column_stack([xy0[c], r0[c]])
         x, cov, rss_c = pairs.fit(cm, x, True, 12, config.range_sigma)
         for _ in range(2):
-            cm = pairs.support(x[:, :2], x[:, 2], config.gate, slack[c])
+            cm = pairs.support(x[:, :2], x[:, 2], config.gate)
             ok = cm.sum(axis=1) >= least
             alive[c[~ok]] = False
             x, cov, rss_c = pairs.fit(cm, x, True, 12, config.range_sigma)
@@ -485,7 +712,7 @@ def _screen_points(
         x, cov, _ = pairs.fit(pm, start[p], False, 10, config.range_sigma)
         ok = np.ones(len(p), dtype=bool)
         for _ in range(2):
-            pm = pairs.support(x, np.zeros(len(p)), config.gate, np.full(len(p), config.beam_slack))
+            pm = pairs.support(x, np.zeros(len(p)), config.gate)
             ok &= pm.sum(axis=1) >= least
             x, cov, _ = pairs.fit(pm, x, False, 10, config.range_sigma)
         ok &= np.all(np.isfinite(cov), axis=(1, 2))
@@ -508,6 +735,8 @@ class Hough:
         self, arcs: ArcSet, config: HoughConfig, /, *, context: ExtractorContext
     ) -> FeatureSet:
         """Features of ``arcs``: segments, then points and circles from the arcs left."""
+        if config.bistatic == "either" and context.readings is not None:
+            arcs = _either_beam(arcs, context.readings.sensors.half_beamwidths)
         used = np.zeros(len(arcs), dtype=bool)
         segs = self._lines(arcs, config, used)
         pts, circ = [], []
@@ -605,67 +834,113 @@ class Hough:
         ia = np.minimum(((alpha + math.pi) / config.alpha_step).astype(np.int64), n_alpha - 1)
         ir = (rho / config.rho_step).astype(np.int64)
         votes = _Votes(arc, ir * n_alpha + ia)
-        out = []
-        for _ in range(config.max_features):
-            cell, count = votes.best()
-            if count < config.min_votes:
-                break
-            voters = votes.voters(cell)
-            votes.drop_cell(cell)
-            if not _grouped(arcs, voters, config):
-                continue  # a peak's own votes must come from several distinct positions
-            a0 = (cell % n_alpha + 0.5) * config.alpha_step - math.pi
-            r0 = (cell // n_alpha + 0.5) * config.rho_step
-            free = np.flatnonzero(~used)
-            fit, support = self._refine_line(arcs, free, a0, r0, config)
-            if fit is None or not _grouped(arcs, support, config):
-                # non-maximum suppression: the cells around a rejected peak hold the same arcs
-                ia0, ir0 = cell % n_alpha, cell // n_alpha
-                da, dr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
-                near = (ir0 + dr.ravel()) * n_alpha + (ia0 + da.ravel()) % n_alpha
-                votes.drop_cells(near)
-                continue
+        out: list[tuple[FloatArray, FloatArray, Fit, IntArray]] = []
+        pos_id = _position_ids(arcs.tx_xy, config.pose_spacing)
+        da, dr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
+        da, dr = da.ravel(), dr.ravel()
+
+        def near_cells(c: int) -> IntArray:
+            # non-maximum suppression: the cells around a rejected peak hold the same arcs
+            return np.asarray((c // n_alpha + dr) * n_alpha + (c % n_alpha + da) % n_alpha)
+
+        def line_of(c: int) -> tuple[float, float]:
+            return (c % n_alpha + 0.5) * config.alpha_step - math.pi, (
+                c // n_alpha + 0.5
+            ) * config.rho_step
+
+        examined = 0
+        changed = True
+        while changed and examined < config.max_features:
+            # the peaks are screened in batches (_screen_lines) along the walk that holds
+            # while each is rejected; one that passes is taken one at a time, as before
+            walk = _PeakWalk(votes, near_cells, config.min_votes)
+            lines = _LineArcs(arcs, np.flatnonzero(~used), config.beam_slack)
+            changed = False
+            size = _SCREEN_CHUNK
+            while not changed and examined < config.max_features:
+                chunk = walk.take(min(size, config.max_features - examined))
+                size = min(2 * size, _SCREEN_MAX)
+                if not chunk:
+                    break
+                vmask = np.zeros((len(chunk), len(arcs)), dtype=bool)
+                for k, c in enumerate(chunk):
+                    vmask[k, votes.voters(c)] = True
+                # a peak's own votes must come from several distinct positions
+                passed = _grouped_rows(vmask, pos_id, arcs.tx_xy, config)
+                if passed.any():
+                    sel = np.flatnonzero(passed)
+                    ar = np.array([line_of(chunk[k]) for k in sel])
+                    passed[sel] = _screen_lines(lines, pos_id, ar[:, 0], ar[:, 1], config)
+                for k, c in enumerate(chunk):
+                    examined += 1
+                    votes.drop_cell(c)
+                    if not passed[k]:
+                        votes.drop_cells(near_cells(c))
+                        continue
+                    a0, r0 = line_of(c)
+                    fit, support = self._refine_line(arcs, lines.free, a0, r0, config)
+                    if fit is None or not _grouped(arcs, support, config):
+                        votes.drop_cells(near_cells(c))
+                        continue
+                    # the walk assumed a rejection with suppression: start it again
+                    changed = True
+                    found = self._line_feature(arcs, config, votes, used, fit, support)
+                    if found is not None:
+                        out.append(found)
+                    break
+        return out
+
+    def _line_feature(
+        self,
+        arcs: ArcSet,
+        config: HoughConfig,
+        votes: _Votes,
+        used: NDArray[np.bool_],
+        fit: Fit,
+        support: IntArray,
+    ) -> tuple[FloatArray, FloatArray, Fit, IntArray] | None:
+        """The segment of a refined line peak, or None when it is rejected (too short, split
+        into ungrouped stretches, or a point's arcs); an accepted one takes its arcs."""
+        _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
+        # a wall is seen continuously: where consecutive tangent points are more than
+        # max_gap apart along the line there is no evidence of it; keep the best-supported
+        # stretch and refit on it (the other arcs stay free for later peaks)
+        t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
+        t = tan @ t_dir
+        order = np.argsort(t)
+        pieces = np.split(order, np.flatnonzero(np.diff(t[order]) > config.max_gap) + 1)
+        if len(pieces) > 1:
+            best = max(pieces, key=len)
+            support = support[best]
+            if not _grouped(arcs, support, config):
+                return None
+            fit = fit_line_to_arcs(
+                arcs, support, float(fit.x[0]), float(fit.x[1]), sigma=config.range_sigma
+            )
             _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
-            # a wall is seen continuously: where consecutive tangent points are more than
-            # max_gap apart along the line there is no evidence of it; keep the best-supported
-            # stretch and refit on it (the other arcs stay free for later peaks)
-            t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
-            t = tan @ t_dir
-            order = np.argsort(t)
-            pieces = np.split(order, np.flatnonzero(np.diff(t[order]) > config.max_gap) + 1)
-            if len(pieces) > 1:
-                best = max(pieces, key=len)
-                support = support[best]
-                if not _grouped(arcs, support, config):
-                    continue
-                fit = fit_line_to_arcs(
-                    arcs, support, float(fit.x[0]), float(fit.x[1]), sigma=config.range_sigma
-                )
-                _, tan, _ = line_tangency(arcs, support, float(fit.x[0]), float(fit.x[1]))
-            # physical model choice: arcs through one point (an edge or a corner) are also
-            # nearly tangent to a line through it; leave them to the point stage when a
-            # point explains them at least as well (same number of parameters: compare RSS)
-            pfit = fit_point_to_arcs(arcs, support, tan.mean(axis=0), sigma=config.range_sigma)
-            if float(pfit.residuals @ pfit.residuals) <= float(fit.residuals @ fit.residuals):
-                # these arcs are a point reflector's: withdraw their line votes (they stay
-                # free for the point stage), or they would raise the same peak again
-                gone = np.zeros(len(arcs), dtype=bool)
-                gone[support] = True
-                votes.remove(gone)
-                continue
-            t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
-            nrm = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
-            t = tan @ t_dir
-            lo, hi = float(t.min()), float(t.max())
-            if hi - lo < config.min_length:
-                continue
-            foot = nrm * fit.x[1]
-            used[support] = True
+        # physical model choice: arcs through one point (an edge or a corner) are also
+        # nearly tangent to a line through it; leave them to the point stage when a
+        # point explains them at least as well (same number of parameters: compare RSS)
+        pfit = fit_point_to_arcs(arcs, support, tan.mean(axis=0), sigma=config.range_sigma)
+        if float(pfit.residuals @ pfit.residuals) <= float(fit.residuals @ fit.residuals):
+            # these arcs are a point reflector's: withdraw their line votes (they stay
+            # free for the point stage), or they would raise the same peak again
             gone = np.zeros(len(arcs), dtype=bool)
             gone[support] = True
             votes.remove(gone)
-            out.append((foot + lo * t_dir, foot + hi * t_dir, fit, support))
-        return out
+            return None
+        t_dir = np.array([-math.sin(fit.x[0]), math.cos(fit.x[0])])
+        nrm = np.array([math.cos(fit.x[0]), math.sin(fit.x[0])])
+        t = tan @ t_dir
+        lo, hi = float(t.min()), float(t.max())
+        if hi - lo < config.min_length:
+            return None
+        foot = nrm * fit.x[1]
+        used[support] = True
+        gone = np.zeros(len(arcs), dtype=bool)
+        gone[support] = True
+        votes.remove(gone)
+        return foot + lo * t_dir, foot + hi * t_dir, fit, support
 
     def _refine_line(
         self, arcs: ArcSet, free: IntArray, a0: float, r0: float, config: HoughConfig
@@ -715,12 +990,13 @@ class Hough:
         circles: list[tuple[Fit, IntArray]] = []
         pos_id = _position_ids(arcs.tx_xy, config.pose_spacing)
 
+        gx, gy, gr = (g.ravel() for g in np.meshgrid(*[np.arange(-1, 2)] * 3))
+
         def near_cells(c: int) -> IntArray:
             # non-maximum suppression over the 3 x 3 x 3 neighbourhood of a peak
             k_r, rest = c % nr, c // nr
-            gx, gy, gr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2), np.arange(-1, 2))
-            ix0, iy0 = rest % width + gx.ravel(), rest // width + gy.ravel()
-            kr = k_r + gr.ravel()
+            ix0, iy0 = rest % width + gx, rest // width + gy
+            kr = k_r + gr
             near = (iy0 * width + ix0) * nr + kr
             return np.asarray(near[(kr >= 0) & (kr < nr) & (ix0 >= 0) & (ix0 < width)])
 
@@ -730,18 +1006,18 @@ class Hough:
             return np.asarray(xy, dtype=np.float64)
 
         examined = 0
-        while examined < config.max_features:
-            seq = _peak_sequence(
-                votes, near_cells, config.min_votes, config.max_features - examined
-            )
-            if not seq:
-                break
-            pairs = _Pairs(arcs, np.flatnonzero(~used))
+        accepted = True
+        while accepted and examined < config.max_features:
+            walk = _PeakWalk(votes, near_cells, config.min_votes)
+            pairs = _Pairs(arcs, np.flatnonzero(~used), config.beam_slack)
             accepted = False
-            lo, size = 0, _SCREEN_CHUNK
-            while lo < len(seq):
-                # small chunks first: an acceptance changes the state and ends the sequence
-                chunk, lo, size = seq[lo : lo + size], lo + size, min(2 * size, _SCREEN_MAX)
+            size = _SCREEN_CHUNK
+            while not accepted and examined < config.max_features:
+                # small chunks first: an acceptance changes the state and ends the walk
+                chunk = walk.take(min(size, config.max_features - examined))
+                size = min(2 * size, _SCREEN_MAX)
+                if not chunk:
+                    break
                 voters = [votes.voters(c) for c in chunk]
                 vmask = np.zeros((len(chunk), len(arcs)), dtype=bool)
                 for k, v in enumerate(voters):
@@ -771,10 +1047,6 @@ class Hough:
                     (circles if is_circle else points).append((fit, support))
                     accepted = True
                     break
-                if accepted:
-                    break
-            if not accepted:
-                break
         return points, circles
 
     def _graph_points(
@@ -826,15 +1098,23 @@ class Hough:
             arcs.rx_xy[free] - xy, axis=1
         )
         res = d / 2 - radius - arcs.semi_major[free]
-        # the bearing to the surface point nearest the transmitter: towards the centre
-        ok = (np.abs(res) <= gate) & in_beam(arcs, free, np.broadcast_to(xy, (len(free), 2)), slack)
-        return free[ok]
+        cand = free[np.abs(res) <= gate]
+        ok = _echo_in_beam(
+            arcs.tx_xy[cand],
+            arcs.rx_xy[cand],
+            arcs.phi_mid[cand],
+            (arcs.phi_hi[cand] - arcs.phi_lo[cand]) / 2.0,
+            np.asarray(xy, dtype=np.float64),
+            radius,
+            slack,
+        )
+        return cand[ok]
 
     def _refine_point(
         self, arcs: ArcSet, free: IntArray, xy0: FloatArray, r0: float, config: HoughConfig
     ) -> tuple[Fit, IntArray, bool] | None:
         gate0 = config.gate + config.xy_step
-        slack = config.beam_slack + (math.atan2(r0, 0.3) if r0 > 0 else 0.0)
+        slack = config.beam_slack
         support = self._support_point(arcs, free, xy0, r0, gate0, slack)
         if len(support) < max(config.min_votes, 3):
             return None

@@ -678,7 +678,8 @@ def test_hough_batch_screen_agrees_with_the_one_at_a_time_refinement(cx, cy, rad
     r0 = np.array([s[2] for s in seeds])
     free = np.arange(len(arcs))
     pos_id = hg._position_ids(arcs.tx_xy, config.pose_spacing)
-    screen = hg._screen_points(arcs, hg._Pairs(arcs, free), pos_id, xy0, r0, config)
+    pairs = hg._Pairs(arcs, free, config.beam_slack)
+    screen = hg._screen_points(arcs, pairs, pos_id, xy0, r0, config)
     ex = hg.Hough()
     for k in range(len(seeds)):
         found = ex._refine_point(arcs, free, xy0[k], float(r0[k]), config)
