@@ -63,7 +63,6 @@ from sonarmap.fitting import (
     fit_circle_to_arcs,
     fit_line_to_arcs,
     fit_point_to_arcs,
-    in_beam,
     line_tangency,
     point_subtypes,
     segment_vertices,
@@ -248,8 +247,10 @@ def _either_beam(arcs: ArcSet, half_beams: FloatArray) -> ArcSet:
             [np.cos(chi), np.sin(chi)]
         )
         edges.append(wrap_angle(np.arctan2(q[:, 1] - t[:, 1], q[:, 0] - t[:, 0]) - psi_t))
-    lo = np.minimum(np.minimum(-hb_t, edges[0]), arcs.phi_lo[b] - psi_t)
-    hi = np.maximum(np.maximum(hb_t, edges[1]), arcs.phi_hi[b] - psi_t)
+    own_lo = wrap_angle(arcs.phi_lo[b] - psi_t)  # the arc's own interval, about psi_t
+    own_hi = own_lo + (arcs.phi_hi[b] - arcs.phi_lo[b])
+    lo = np.minimum(np.minimum(-hb_t, edges[0]), own_lo)
+    hi = np.maximum(np.maximum(hb_t, edges[1]), own_hi)
     hi = np.minimum(hi, lo + math.pi - 1e-9)  # an interval is shorter than pi
     phi_lo, phi_hi = arcs.phi_lo.copy(), arcs.phi_hi.copy()
     phi_lo[b] = wrap_angle(psi_t + lo)
@@ -612,23 +613,30 @@ class _LineArcs:
 
 def _screen_lines(
     lines: _LineArcs, pos_id: IntArray, a0: FloatArray, r0: FloatArray, config: HoughConfig
-) -> NDArray[np.bool_]:
-    """Which of K line peaks ``Hough._refine_line`` would refine into a fit with a grouped
-    support (the same gates, fits and tests, batched over the peaks)."""
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, NDArray[np.bool_]]:
+    """The least-squares refinement of K line peaks at once (Tardós et al. 2002): three
+    rounds of support (tangency within the gate, ``gate + rho_step`` at first, and the
+    tangent point in the beam) and Gauss-Newton fit on it. A peak survives while its
+    support has at least ``max(min_votes, 3)`` arcs from grouped positions (:func:`_grouped`).
+
+    Returns which peaks survive, their lines after the second fit and the (K, n) support
+    mask of the third round (over ``lines.free``), on which the final fit is made.
+    """
     least = max(config.min_votes, 3)
     pid = pos_id[lines.free]
     alive = np.ones(len(a0), dtype=bool)
     alpha, rho = a0.astype(np.float64), r0.astype(np.float64)
     gate = config.gate + config.rho_step
+    mask = np.zeros((len(a0), len(lines.free)), dtype=bool)
     for it in range(3):
         mask = lines.support(alpha, rho, gate)
         alive &= (mask.sum(axis=1) >= least) & _grouped_rows(mask, pid, lines.tx, config)
-        if it == 2 or not alive.any():
-            break  # the third fit decides nothing: its support was tested above
         mask &= alive[:, None]
+        if it == 2 or not alive.any():
+            break
         alpha, rho = lines.fit(mask, alpha, rho, 8)
         gate = config.gate
-    return alive
+    return alive, alpha, rho, mask
 
 
 def _grouped_rows(
@@ -642,12 +650,13 @@ def _grouped_rows(
     span = int(pos_id.max()) + 1 if pos_id.size else 1
     key = np.unique(pk * span + pos_id[pa])
     distinct = np.bincount(key // span, minlength=k)
-    lo = np.full((k, 2), np.inf)
-    hi = np.full((k, 2), -np.inf)
-    np.minimum.at(lo, pk, tx[pa])
-    np.maximum.at(hi, pk, tx[pa])
-    ext = hi - lo
-    base = np.where(n >= 2, np.hypot(ext[:, 0], ext[:, 1]), 0.0)
+    base = np.zeros(k)
+    rows = np.flatnonzero(n >= 1)
+    if rows.size:  # np.nonzero runs row by row: each non-empty row's pairs are one slice
+        start = (np.cumsum(n) - n)[rows]
+        xy = tx[pa]
+        ext = np.maximum.reduceat(xy, start, axis=0) - np.minimum.reduceat(xy, start, axis=0)
+        base[rows] = np.hypot(ext[:, 0], ext[:, 1])  # 0 for one pair
     return np.asarray(
         (n >= config.min_votes) & (distinct >= config.min_poses) & (base >= config.min_baseline)
     )
@@ -867,21 +876,21 @@ class Hough:
                     vmask[k, votes.voters(c)] = True
                 # a peak's own votes must come from several distinct positions
                 passed = _grouped_rows(vmask, pos_id, arcs.tx_xy, config)
-                if passed.any():
-                    sel = np.flatnonzero(passed)
+                sel = np.flatnonzero(passed)
+                refined: dict[int, tuple[float, float, IntArray]] = {}
+                if sel.size:
                     ar = np.array([line_of(chunk[k]) for k in sel])
-                    passed[sel] = _screen_lines(lines, pos_id, ar[:, 0], ar[:, 1], config)
+                    ok, al, rh, sup = _screen_lines(lines, pos_id, ar[:, 0], ar[:, 1], config)
+                    for j in np.flatnonzero(ok):
+                        refined[int(sel[j])] = (float(al[j]), float(rh[j]), lines.free[sup[j]])
                 for k, c in enumerate(chunk):
                     examined += 1
                     votes.drop_cell(c)
-                    if not passed[k]:
+                    if k not in refined:
                         votes.drop_cells(near_cells(c))
                         continue
-                    a0, r0 = line_of(c)
-                    fit, support = self._refine_line(arcs, lines.free, a0, r0, config)
-                    if fit is None or not _grouped(arcs, support, config):
-                        votes.drop_cells(near_cells(c))
-                        continue
+                    al0, rh0, support = refined[k]
+                    fit = fit_line_to_arcs(arcs, support, al0, rh0, sigma=config.range_sigma)
                     # the walk assumed a rejection with suppression: start it again
                     changed = True
                     found = self._line_feature(arcs, config, votes, used, fit, support)
@@ -941,24 +950,6 @@ class Hough:
         gone[support] = True
         votes.remove(gone)
         return foot + lo * t_dir, foot + hi * t_dir, fit, support
-
-    def _refine_line(
-        self, arcs: ArcSet, free: IntArray, a0: float, r0: float, config: HoughConfig
-    ) -> tuple[Fit | None, IntArray]:
-        alpha, rho = a0, r0
-        gate = config.gate + config.rho_step
-        support = free[:0]
-        fit = None
-        for _ in range(3):
-            res, tan, _ = line_tangency(arcs, free, alpha, rho)
-            ok = (np.abs(res) <= gate) & in_beam(arcs, free, tan, config.beam_slack)
-            support = free[ok]
-            if len(support) < max(config.min_votes, 3) or not _grouped(arcs, support, config):
-                return None, support
-            fit = fit_line_to_arcs(arcs, support, alpha, rho, sigma=config.range_sigma)
-            alpha, rho = float(fit.x[0]), float(fit.x[1])
-            gate = config.gate
-        return fit, support
 
     # ------------------------------------------------------------------ points and circles
     def _points(

@@ -1,0 +1,221 @@
+"""hough's mechanisms against slow, obviously-right references: the vote table, the batched
+line refinement, the cylinder beam test and the either-beam reach of bistatic readings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from sonarmap_plugins import hough as hg
+
+import sonarmap as sm
+from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval
+from sonarmap.fitting import fit_line_to_arcs, in_beam, line_tangency
+from sonarmap.readings import wrap_angle
+
+NOMINAL = math.radians(12.5)
+EFFECTIVE = math.radians(15.0)  # an effective half beamwidth for the common part
+SPACING = math.radians(22.5)  # adjacent Nomad sensors
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    votes=st.lists(st.tuples(st.integers(0, 12), st.integers(0, 30)), min_size=1, max_size=80),
+    removed=st.lists(st.integers(0, 12), max_size=6),
+)
+def test_vote_table_counts_distinct_arcs_per_cell(votes, removed):
+    arc = np.array([v[0] for v in votes])
+    cell = np.array([v[1] for v in votes])
+    table = hg._Votes(arc, cell)
+    ref: dict[int, set[int]] = {}
+    for a, c in votes:
+        ref.setdefault(c, set()).add(a)
+    assert table.cells.tolist() == sorted(ref)
+    for c in ref:
+        assert table.voters(c).tolist() == sorted(ref[c])
+    gone = np.zeros(13, dtype=bool)
+    for chunk in (removed[: len(removed) // 2], removed[len(removed) // 2 :]):
+        mask = np.zeros(13, dtype=bool)
+        mask[chunk] = True
+        table.remove(mask)  # twice over the same arcs must not count them out twice
+        table.remove(mask)
+        gone |= mask
+    for k, c in enumerate(table.cells.tolist()):
+        live = sorted(a for a in ref[c] if not gone[a])
+        assert table.count[k] == len(live)
+        assert table.voters(c).tolist() == live
+
+
+def _refine_line_one_at_a_time(arcs, free, a0, r0, config):
+    """The refinement the batch replaces, written plainly with sonarmap.fitting."""
+    alpha, rho, gate = a0, r0, config.gate + config.rho_step
+    support, fit = free[:0], None
+    for _ in range(3):
+        res, tan, _ = line_tangency(arcs, free, alpha, rho)
+        ok = (np.abs(res) <= gate) & in_beam(arcs, free, tan, config.beam_slack)
+        support = free[ok]
+        if len(support) < max(config.min_votes, 3) or not hg._grouped(arcs, support, config):
+            return None, support
+        fit = fit_line_to_arcs(arcs, support, alpha, rho, sigma=config.range_sigma)
+        alpha, rho = float(fit.x[0]), float(fit.x[1])
+        gate = config.gate
+    return fit, support
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    alpha=st.floats(-math.pi, math.pi),
+    rho=st.floats(1.0, 3.0),
+    noise=st.floats(0.0, 0.01),
+    peaks=st.lists(
+        st.tuples(st.floats(-0.1, 0.1), st.floats(-0.08, 0.08)), min_size=1, max_size=10
+    ),
+)
+def test_batched_line_refinement_agrees_with_the_one_at_a_time_one(alpha, rho, noise, peaks):
+    # a wall seen from 8 poses, plus clutter; peaks scattered around the wall's (alpha, rho)
+    rng = np.random.default_rng(0)
+    n = np.array([math.cos(alpha), math.sin(alpha)])
+    t = np.array([-n[1], n[0]])
+    sensors = (0.2 * np.arange(8) - 0.7)[:, None] * t + 0.3 * n
+    ranges = rho - sensors @ n + rng.normal(0, noise, 8)
+    clutter = sensors[:4] + rng.normal(0, 0.3, (4, 2))
+    heading = np.concatenate([np.full(8, alpha), rng.uniform(-3, 3, 4)])
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.vstack([sensors, clutter]),
+        path=2 * np.concatenate([ranges, rng.uniform(0.5, 2.0, 4)]),
+        phi_lo=heading - NOMINAL,
+        phi_hi=heading + NOMINAL,
+    )
+    config = hg.HoughConfig()
+    free = np.arange(len(arcs))
+    pos_id = hg._position_ids(arcs.tx_xy, config.pose_spacing)
+    a0 = alpha + np.array([p[0] for p in peaks])
+    r0 = rho + np.array([p[1] for p in peaks])
+    lines = hg._LineArcs(arcs, free, config.beam_slack)
+    ok, al, rh, mask = hg._screen_lines(lines, pos_id, a0, r0, config)
+    for k in range(len(peaks)):
+        fit, support = _refine_line_one_at_a_time(arcs, free, float(a0[k]), float(r0[k]), config)
+        assert bool(ok[k]) == (fit is not None), k
+        if fit is not None:
+            assert free[mask[k]].tolist() == support.tolist()
+            final = fit_line_to_arcs(arcs, support, float(al[k]), float(rh[k]), sigma=0.005)
+            assert abs(wrap_angle(final.x[0] - fit.x[0])) < 1e-9
+            assert abs(final.x[1] - fit.x[1]) < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    cx=st.floats(-1.0, 1.0),
+    cy=st.floats(0.8, 3.0),
+    radius=st.floats(0.0, 0.5),
+    baseline=st.floats(0.0, 0.3),
+    tilt=st.floats(-math.pi, math.pi),
+)
+def test_a_cylinder_echo_lies_between_the_bearings_the_beam_test_spans(
+    cx, cy, radius, baseline, tilt
+):
+    # brute force: the echo point minimises |T - P| + |P - R| over the circle (Fermat)
+    c = np.array([cx, cy])
+    tx = np.array([0.0, 0.0])
+    rx = baseline * np.array([math.cos(tilt), math.sin(tilt)])
+    assume(np.linalg.norm(c - tx) > radius + 0.3 and np.linalg.norm(c - rx) > radius + 0.3)
+    th = np.linspace(-math.pi, math.pi, 2001)
+    for _ in range(3):  # coarse to fine: each round searches the best sample's neighbours
+        p = c + radius * np.column_stack([np.cos(th), np.sin(th)])
+        k = np.argmin(np.linalg.norm(p - tx, axis=1) + np.linalg.norm(p - rx, axis=1))
+        th = np.linspace(th[max(k - 1, 0)], th[min(k + 1, len(th) - 1)], 2001)
+    echo = p[k]
+    bearing = math.atan2(echo[1] - tx[1], echo[0] - tx[0])
+    # a beam of width 0 pointing at the echo: the test must let it through
+    assert hg._echo_in_beam(tx, rx, np.array(bearing), np.array(0.0), c, radius, 1e-4)
+    # and a beam pointing 3 degrees past both bearings it spans must not
+    q = c + radius * (rx - c) / np.linalg.norm(rx - c)
+    spans = [math.atan2(c[1], c[0]), math.atan2(q[1], q[0])]
+    for side in (-1.0, 1.0):
+        edge = max(spans, key=lambda b: side * wrap_angle(b - bearing))
+        away = edge + side * math.radians(3.0)
+        assert not hg._echo_in_beam(
+            tx, rx, np.array(away), np.array(math.radians(1.0)), c, radius, 1e-4
+        )
+
+
+def _cross_echoes(alpha, rho, poses, facing_first):
+    """Bistatic readings between adjacent sensors (22.5 degrees apart, 0.2 m out from the
+    robot's centre) off the wall ``x . n(alpha) = rho``, one of them square to it; the arcs
+    are the common part of the two effective beams (as arcs_from_readings draws them)."""
+    n = np.array([math.cos(alpha), math.sin(alpha)])
+    t = np.array([-n[1], n[0]])
+    rows = []
+    for s in poses:
+        centre = s * t
+        h_sq, h_side = alpha, alpha + SPACING
+        p_sq = centre + 0.2 * np.array([math.cos(h_sq), math.sin(h_sq)])
+        p_side = centre + 0.2 * np.array([math.cos(h_side), math.sin(h_side)])
+        pairs = [((p_sq, h_sq, 0), (p_side, h_side, 1)), ((p_side, h_side, 1), (p_sq, h_sq, 0))]
+        for (tp, th, ti), (rp, rh, ri) in pairs if facing_first else pairs[::-1]:
+            mirror = rp + 2 * (rho - rp @ n) * n  # the receiver's image in the wall
+            rows.append((tp, rp, np.linalg.norm(mirror - tp), th, rh, ti, ri))
+    tx = np.array([r[0] for r in rows])
+    rx = np.array([r[1] for r in rows])
+    path = np.array([r[2] for r in rows])
+    psi_t = np.array([r[3] for r in rows])
+    psi_r = np.array([r[4] for r in rows])
+    lo, hi = _bistatic_interval(tx, rx, path, psi_t, psi_r, EFFECTIVE)
+    keep = lo <= hi  # no common part: no arc (as arcs_from_readings)
+    m = int(keep.sum())
+    arcs = ArcSet(
+        kind=np.ones(m, dtype=np.int8),
+        tx_xy=tx[keep],
+        rx_xy=rx[keep],
+        path=path[keep],
+        phi_lo=wrap_angle(psi_t + lo)[keep],
+        phi_hi=(wrap_angle(psi_t + lo) + (hi - lo))[keep],
+        tx_heading=psi_t[keep],
+        rx_heading=psi_r[keep],
+        tx=np.array([r[5] for r in rows])[keep],
+        rx=np.array([r[6] for r in rows])[keep],
+        source=np.arange(m),
+        stats=ArcStats(readings=m, arcs=m),
+    )
+    return arcs, n, tx[keep], rx[keep], path[keep]
+
+
+@settings(max_examples=30, deadline=None)
+@given(alpha=st.floats(-math.pi, math.pi), rho=st.floats(0.5, 2.5))
+def test_either_beam_reaches_the_specular_point_of_a_cross_echo(alpha, rho):
+    arcs, n, tx, rx, _ = _cross_echoes(alpha, rho, [0.0], True)
+    assume(len(arcs) > 0)
+    wide = hg._either_beam(arcs, np.full(2, NOMINAL))
+    for k in range(len(arcs)):
+        mirror = rx[k] + 2 * (rho - rx[k] @ n) * n
+        u = mirror - tx[k]
+        spec = tx[k] + u * (rho - tx[k] @ n) / (u @ n)  # where the ray to the image meets it
+        bearing = np.array([math.atan2(*(spec - tx[k])[::-1])])
+        # the common part of the two beams misses it; either beam holds it
+        assert not arcs.take([k]).contains_angle(bearing)[0]
+        assert wide.take([k]).contains_angle(bearing)[0]
+        # and the widened interval holds the arc's own and the transmitter's nominal beam
+        psi = arcs.tx_heading[k]
+        w_lo = wrap_angle(wide.phi_lo[k] - psi)
+        w_hi = w_lo + wide.phi_hi[k] - wide.phi_lo[k]
+        a_lo = wrap_angle(arcs.phi_lo[k] - psi)
+        assert w_lo <= a_lo + 1e-9 and w_hi >= a_lo + arcs.phi_hi[k] - arcs.phi_lo[k] - 1e-9
+        assert w_lo <= -NOMINAL + 1e-9 and w_hi >= NOMINAL - 1e-9
+
+
+def test_hough_finds_a_wall_from_cross_echoes_only_with_either_beam():
+    alpha, rho = math.radians(100.0), 1.5
+    arcs, *_ = _cross_echoes(alpha, rho, 0.1 * np.arange(10), True)
+    wide = hg._either_beam(arcs, np.full(2, NOMINAL))
+    fs = sm.extract(wide, "hough", bistatic="arc")
+    assert len(fs.segments) == 1
+    assert abs(wrap_angle(fs.segments.alpha[0] - alpha)) < math.radians(0.5)
+    assert abs(fs.segments.rho[0] - rho) < 0.01
+    # the arcs as drawn (common part of the two beams) do not find the wall
+    fs = sm.extract(arcs, "hough", bistatic="arc")
+    assert not any(
+        abs(wrap_angle(a - alpha)) < math.radians(2) and abs(r - rho) < 0.03
+        for a, r in zip(fs.segments.alpha, fs.segments.rho, strict=True)
+    )
