@@ -318,10 +318,14 @@ def point_subtypes(
     gap: float = 0.05,
     reach: float = 1.2,
     min_angle: float = math.radians(30.0),
+    cov: ArrayLike | None = None,
 ) -> NDArray[np.int8]:
     """Corner or edge, from the walls that end at each point.
 
-    A wall *ends at* a point when its line passes within ``gap`` of it, the
+    A wall *ends at* a point when its line passes within ``gap`` of it (with
+    ``cov``, each point's (P, 2, 2) covariance, within ``gap`` plus three of the
+    point's standard deviations along the wall's normal: a point fixed by arcs
+    from a short stretch of poses is uncertain along them), the
     point lies beyond (or within ``gap`` inside) one of its ends, and that end
     is at most ``reach`` away (sonar rarely sees a wall right up to its
     corner: a robot at distance ``d`` from two walls sees their tangent points
@@ -348,9 +352,15 @@ def point_subtypes(
     rel = p[:, None, :] - a[None, :, :]  # (P, S, 2)
     t = np.einsum("psd,sd->ps", rel, u)
     perp = np.abs(rel[..., 0] * u[None, :, 1] - rel[..., 1] * u[None, :, 0])
+    reach_perp = np.full(perp.shape, gap)
+    if cov is not None:
+        c = np.asarray(cov, dtype=np.float64).reshape(-1, 2, 2)
+        nrm = np.column_stack([-u[:, 1], u[:, 0]])  # each wall's unit normal
+        var = np.einsum("sd,pde,se->ps", nrm, c, nrm)
+        reach_perp = gap + 3.0 * np.sqrt(np.maximum(var, 0.0))
     beyond_b = (t >= length[None] - gap) & (t - length[None] <= reach)
     beyond_a = (t <= gap) & (-t <= reach)
-    ends = (perp <= gap) & (beyond_a | beyond_b)
+    ends = (perp <= reach_perp) & (beyond_a | beyond_b)
     # ray from the point along the wall, towards the wall's other end
     far = np.where(beyond_b[..., None], a[None], b[None])
     for k in np.flatnonzero(ends.sum(axis=1) >= 2).tolist():  # a few points with walls

@@ -759,8 +759,10 @@ class Hough:
         support_of = (lambda idx: source[idx]) if np.all(source >= 0) else (lambda idx: idx)
         xy = np.array([p[0].x for p in pts]).reshape(-1, 2)
         observers = np.array([arcs.tx_xy[p[1]].mean(axis=0) for p in pts]).reshape(-1, 2)
-        sub = point_subtypes(xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach)
         pcov = np.array([p[0].cov for p in pts]).reshape(-1, 2, 2)
+        sub = point_subtypes(
+            xy, observers, a, b, gap=config.corner_gap, reach=config.corner_reach, cov=pcov
+        )
         psup = [support_of(p[1]) for p in pts]
         if config.vertices and len(segs) >= 2:
             vxy, vcov, vsub, pairs = segment_vertices(
