@@ -613,14 +613,16 @@ class _LineArcs:
 
 def _screen_lines(
     lines: _LineArcs, pos_id: IntArray, a0: FloatArray, r0: FloatArray, config: HoughConfig
-) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, NDArray[np.bool_]]:
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
     """The least-squares refinement of K line peaks at once (Tardós et al. 2002): three
     rounds of support (tangency within the gate, ``gate + rho_step`` at first, and the
     tangent point in the beam) and Gauss-Newton fit on it. A peak survives while its
     support has at least ``max(min_votes, 3)`` arcs from grouped positions (:func:`_grouped`).
 
-    Returns which peaks survive, their lines after the second fit and the (K, n) support
-    mask of the third round (over ``lines.free``), on which the final fit is made.
+    Returns which peaks survive, their lines after the second fit, the (K, n) support mask
+    of the third round (over ``lines.free``), on which the final fit is made, and the arcs
+    each peak's rounds looked at (the union of its supports): the result stands while none
+    of those is taken by another feature.
     """
     least = max(config.min_votes, 3)
     pid = pos_id[lines.free]
@@ -628,15 +630,17 @@ def _screen_lines(
     alpha, rho = a0.astype(np.float64), r0.astype(np.float64)
     gate = config.gate + config.rho_step
     mask = np.zeros((len(a0), len(lines.free)), dtype=bool)
+    touched = mask.copy()
     for it in range(3):
         mask = lines.support(alpha, rho, gate)
+        touched |= mask & alive[:, None]
         alive &= (mask.sum(axis=1) >= least) & _grouped_rows(mask, pid, lines.tx, config)
         mask &= alive[:, None]
         if it == 2 or not alive.any():
             break
         alpha, rho = lines.fit(mask, alpha, rho, 8)
         gate = config.gate
-    return alive, alpha, rho, mask
+    return alive, alpha, rho, mask, touched
 
 
 def _grouped_rows(
@@ -861,11 +865,15 @@ class Hough:
 
         examined = 0
         changed = True
+        # screened peaks: (survives, line, support, arcs looked at); kept across restarts
+        # of the walk until another feature takes one of the arcs it looked at
+        screened: dict[int, tuple[bool, float, float, IntArray, IntArray]] = {}
         while changed and examined < config.max_features:
             # the peaks are screened in batches (_screen_lines) along the walk that holds
             # while each is rejected; one that passes is taken one at a time, as before
             walk = _PeakWalk(votes, near_cells, config.min_votes)
             lines = _LineArcs(arcs, np.flatnonzero(~used), config.beam_slack)
+            taken_before = int(used.sum())
             changed = False
             size = _SCREEN_CHUNK
             while not changed and examined < config.max_features:
@@ -878,20 +886,25 @@ class Hough:
                     vmask[k, votes.voters(c)] = True
                 # a peak's own votes must come from several distinct positions
                 passed = _grouped_rows(vmask, pos_id, arcs.tx_xy, config)
-                sel = np.flatnonzero(passed)
-                refined: dict[int, tuple[float, float, IntArray]] = {}
-                if sel.size:
-                    ar = np.array([line_of(chunk[k]) for k in sel])
-                    ok, al, rh, sup = _screen_lines(lines, pos_id, ar[:, 0], ar[:, 1], config)
-                    for j in np.flatnonzero(ok):
-                        refined[int(sel[j])] = (float(al[j]), float(rh[j]), lines.free[sup[j]])
+                new = [k for k in np.flatnonzero(passed).tolist() if chunk[k] not in screened]
+                if new:
+                    ar = np.array([line_of(chunk[k]) for k in new])
+                    ok, al, rh, sup, seen = _screen_lines(lines, pos_id, ar[:, 0], ar[:, 1], config)
+                    for j, k in enumerate(new):
+                        screened[chunk[k]] = (
+                            bool(ok[j]),
+                            float(al[j]),
+                            float(rh[j]),
+                            lines.free[sup[j]],
+                            lines.free[seen[j]],
+                        )
                 for k, c in enumerate(chunk):
                     examined += 1
                     votes.drop_cell(c)
-                    if k not in refined:
+                    if not passed[k] or not screened[c][0]:
                         votes.drop_cells(near_cells(c))
                         continue
-                    al0, rh0, support = refined[k]
+                    _, al0, rh0, support, _ = screened.pop(c)
                     fit = fit_line_to_arcs(arcs, support, al0, rh0, sigma=config.range_sigma)
                     # the walk assumed a rejection with suppression: start it again
                     changed = True
@@ -899,6 +912,8 @@ class Hough:
                     if found is not None:
                         out.append(found)
                     break
+            if int(used.sum()) > taken_before:  # a feature took arcs: drop what it changes
+                screened = {c: v for c, v in screened.items() if not used[v[4]].any()}
         return out
 
     def _line_feature(
