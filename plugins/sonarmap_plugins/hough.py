@@ -682,12 +682,15 @@ def _screen_points(
     xy0: FloatArray,
     r0: FloatArray,
     config: HoughConfig,
-) -> NDArray[np.bool_]:
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Which of K point/cylinder peaks ``Hough._refine_point`` would refine into a feature
-    whose support is grouped (the same gates, fits and tests, batched over the peaks)."""
+    whose support is grouped (the same gates, fits and tests, batched over the peaks), and
+    the (K, n) arcs (over ``pairs.free``) each peak's supports took in: the answer stands
+    while none of those is taken by another feature."""
     least = max(config.min_votes, 3)
     pid = pos_id[pairs.free]
     mask = pairs.support(xy0, r0, config.gate + config.xy_step)
+    touched = mask.copy()
     alive = mask.sum(axis=1) >= least
     start = xy0.copy()  # where the point fits start
     cyl = alive & (r0 > 0)
@@ -699,6 +702,7 @@ def _screen_points(
         x, cov, rss_c = pairs.fit(cm, x, True, 12, config.range_sigma)
         for _ in range(2):
             cm = pairs.support(x[:, :2], x[:, 2], config.gate)
+            touched[c] |= cm
             ok = cm.sum(axis=1) >= least
             alive[c[~ok]] = False
             x, cov, rss_c = pairs.fit(cm, x, True, 12, config.range_sigma)
@@ -726,13 +730,14 @@ def _screen_points(
         ok = np.ones(len(p), dtype=bool)
         for _ in range(2):
             pm = pairs.support(x, np.zeros(len(p)), config.gate)
+            touched[p] |= pm
             ok &= pm.sum(axis=1) >= least
             x, cov, _ = pairs.fit(pm, x, False, 10, config.range_sigma)
         ok &= np.all(np.isfinite(cov), axis=(1, 2))
         mask[p] = pm
         found[p] = ok
     grouped = _grouped_rows(mask, pid, pairs.tx, config)
-    return np.asarray(found & grouped)
+    return np.asarray(found & grouped), touched
 
 
 class Hough:
@@ -1015,9 +1020,13 @@ class Hough:
 
         examined = 0
         accepted = True
+        # screened peaks: (passes, arcs its supports took in), kept across restarts of the
+        # walk until an accepted feature takes one of those arcs
+        screened: dict[int, tuple[bool, IntArray]] = {}
         while accepted and examined < config.max_features:
             walk = _PeakWalk(votes, near_cells, config.min_votes)
             pairs = _Pairs(arcs, np.flatnonzero(~used), config.beam_slack)
+            screened = {c: v for c, v in screened.items() if not used[v[1]].any()}
             accepted = False
             size = _SCREEN_CHUNK
             while not accepted and examined < config.max_features:
@@ -1031,12 +1040,15 @@ class Hough:
                 for k, v in enumerate(voters):
                     vmask[k, v] = True
                 passed = _grouped_rows(vmask, pos_id, arcs.tx_xy, config)
-                if passed.any():
-                    sel = np.flatnonzero(passed)
-                    xy0 = np.array([centre(chunk[k]) for k in sel]).reshape(-1, 2)
-                    r0 = radii[np.array([chunk[k] % nr for k in sel], dtype=np.int64)]
-                    passed[sel] = _screen_points(arcs, pairs, pos_id, xy0, r0, config)
+                new = [k for k in np.flatnonzero(passed).tolist() if chunk[k] not in screened]
+                if new:
+                    xy0 = np.array([centre(chunk[k]) for k in new]).reshape(-1, 2)
+                    r0 = radii[np.array([chunk[k] % nr for k in new], dtype=np.int64)]
+                    ok, seen = _screen_points(arcs, pairs, pos_id, xy0, r0, config)
+                    for j, k in enumerate(new):
+                        screened[chunk[k]] = (bool(ok[j]), pairs.free[seen[j]])
                 for k, c in enumerate(chunk):
+                    passed[k] = passed[k] and screened[c][0]
                     examined += 1
                     votes.drop_cell(c)
                     found = None

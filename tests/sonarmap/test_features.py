@@ -679,7 +679,7 @@ def test_hough_batch_screen_agrees_with_the_one_at_a_time_refinement(cx, cy, rad
     free = np.arange(len(arcs))
     pos_id = hg._position_ids(arcs.tx_xy, config.pose_spacing)
     pairs = hg._Pairs(arcs, free, config.beam_slack)
-    screen = hg._screen_points(arcs, pairs, pos_id, xy0, r0, config)
+    screen, _ = hg._screen_points(arcs, pairs, pos_id, xy0, r0, config)
     ex = hg.Hough()
     for k in range(len(seeds)):
         found = ex._refine_point(arcs, free, xy0[k], float(r0[k]), config)
