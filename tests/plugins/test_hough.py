@@ -94,10 +94,11 @@ def test_batched_line_refinement_agrees_with_the_one_at_a_time_one(alpha, rho, n
     a0 = alpha + np.array([p[0] for p in peaks])
     r0 = rho + np.array([p[1] for p in peaks])
     lines = hg._LineArcs(arcs, free, config.beam_slack)
-    ok, al, rh, mask = hg._screen_lines(lines, pos_id, a0, r0, config)
+    ok, al, rh, mask, seen = hg._screen_lines(lines, pos_id, a0, r0, config)
     for k in range(len(peaks)):
         fit, support = _refine_line_one_at_a_time(arcs, free, float(a0[k]), float(r0[k]), config)
         assert bool(ok[k]) == (fit is not None), k
+        assert set(support.tolist()) <= set(free[seen[k]].tolist())  # what it looked at
         if fit is not None:
             assert free[mask[k]].tolist() == support.tolist()
             final = fit_line_to_arcs(arcs, support, float(al[k]), float(rh[k]), sigma=0.005)
