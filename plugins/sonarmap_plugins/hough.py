@@ -28,11 +28,18 @@ fitted as a circle; it becomes a cylinder when the fitted radius is at least
 extreme tangent points of the support; point subtypes come from the segments
 that end at them (:func:`sonarmap.fitting.point_subtypes`).
 
-Everything is vectorised over arcs and samples: each vote space is one
-``numpy.unique``/``bincount`` per peak over at most a few hundred thousand votes.
-The point and cylinder peaks are screened in batches before that one-at-a-time
-refinement (the same gates and fits, vectorised over the peaks and their support;
-see ``_screen_points``). This changes the run time, not the features.
+A bistatic reading votes, and may support a feature, inside the transmitter's or the
+receiver's nominal beam (``bistatic = "either"``): a wall square to one transducer echoes
+into its neighbour with the specular point on the first one's axis, outside the common
+part of the two beams that its arc spans. A cylinder's echo point lies between its points
+nearest the transmitter and nearest the receiver, so the beam test takes the bearings of
+both (one, the centre's, for a monostatic reading).
+
+Everything is vectorised over arcs and samples: each vote space is one sort of its votes.
+The line and the point/cylinder peaks are refined in batches (the same gates and fits,
+vectorised over the peaks and their support; ``_screen_lines``, ``_screen_points``) along
+the sequence the greedy loop takes while it rejects them; a batch's results are kept
+until a feature takes an arc they looked at. This changes the run time, not the features.
 Registered as ``hough = "sonarmap_plugins.hough"``.
 """
 
