@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from sonarmap_plugins import hough as hg
@@ -13,6 +14,7 @@ from sonarmap_plugins import hough as hg
 import sonarmap as sm
 from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval
 from sonarmap.fitting import fit_line_to_arcs, in_beam, line_tangency
+from sonarmap.methods import ConfigError
 from sonarmap.readings import wrap_angle
 
 NOMINAL = math.radians(12.5)
@@ -220,3 +222,8 @@ def test_hough_finds_a_wall_from_cross_echoes_only_with_either_beam():
         abs(wrap_angle(a - alpha)) < math.radians(2) and abs(r - rho) < 0.03
         for a, r in zip(fs.segments.alpha, fs.segments.rho, strict=True)
     )
+
+
+def test_bistatic_must_be_either_or_arc():
+    with pytest.raises(ConfigError, match="hough: bistatic must be 'either' or 'arc', got 'both'"):
+        hg.HoughConfig(bistatic="both")  # type: ignore[arg-type]
