@@ -95,6 +95,11 @@ def test_batched_line_refinement_agrees_with_the_one_at_a_time_one(alpha, rho, n
     pos_id = hg._position_ids(arcs.tx_xy, config.pose_spacing)
     a0 = alpha + np.array([p[0] for p in peaks])
     r0 = rho + np.array([p[1] for p in peaks])
+    # the batch rounds differently from line_tangency: keep arcs off the first gate's edge
+    # (a wall without noise and a peak exactly rho_step + gate off puts them all on it)
+    for k in range(len(peaks)):
+        res, _, _ = line_tangency(arcs, free, float(a0[k]), float(r0[k]))
+        assume(np.all(np.abs(np.abs(res) - (config.gate + config.rho_step)) > 1e-9))
     lines = hg._LineArcs(arcs, free, config.beam_slack)
     ok, al, rh, mask, seen = hg._screen_lines(lines, pos_id, a0, r0, config)
     for k in range(len(peaks)):
