@@ -747,6 +747,42 @@ def _screen_points(
     return np.asarray(found & grouped), touched
 
 
+def _with_cross_echo_lag(arcs: ArcSet, support: IntArray, fit: Fit, floor: float) -> Fit:
+    """The line refitted with one more unknown, a common lateness of the bistatic readings
+    (a cross echo off a wall is weaker than the monostatic one and the receiver detects it
+    late: on ``room``'s left wall by 9 mm, median), when the support has readings of both
+    kinds; the returned (alpha, rho) and their covariance are the line's, the lateness
+    marginalised. Otherwise ``fit`` unchanged."""
+    bi = (arcs.kind[support] == 1).astype(np.float64)
+    if not (2 <= bi.sum() <= len(support) - 2):
+        return fit
+    x = np.array([fit.x[0], fit.x[1], 0.0])
+    for _ in range(8):
+        res, tan, sign = line_tangency(arcs, support, float(x[0]), float(x[1]))
+        res = res - x[2] * bi
+        dn = np.array([-math.sin(x[0]), math.cos(x[0])])
+        jac = np.column_stack([sign * (tan @ dn), -sign, -bi])
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        x = x + step
+        if np.all(np.abs(step) < 1e-10):
+            break
+    res, tan, sign = line_tangency(arcs, support, float(x[0]), float(x[1]))
+    res = res - x[2] * bi
+    dn = np.array([-math.sin(x[0]), math.cos(x[0])])
+    jac = np.column_stack([sign * (tan @ dn), -sign, -bi])
+    dof = max(len(support) - 3, 1)
+    sigma = max(math.sqrt(float(res @ res) / dof), floor)
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * sigma**2
+    except np.linalg.LinAlgError:
+        return fit
+    if x[1] < 0 or not np.all(np.isfinite(cov)):
+        return fit
+    return Fit(
+        x=np.array([float(wrap_angle(x[0])), x[1]]), cov=cov[:2, :2], residuals=res, sigma=sigma
+    )
+
+
 class Hough:
     """Walls, edges, corners and cylinders by the arc-based Hough transform (Tardós et al. 2002)."""
 
@@ -973,6 +1009,7 @@ class Hough:
         lo, hi = float(t.min()), float(t.max())
         if hi - lo < config.min_length:
             return None
+        fit = _with_cross_echo_lag(arcs, support, fit, config.range_sigma)
         foot = nrm * fit.x[1]
         used[support] = True
         gone = np.zeros(len(arcs), dtype=bool)

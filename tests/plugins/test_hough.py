@@ -232,3 +232,28 @@ def test_hough_finds_a_wall_from_cross_echoes_only_with_either_beam():
 def test_bistatic_must_be_either_or_arc():
     with pytest.raises(ConfigError, match="hough: bistatic must be 'either' or 'arc', got 'both'"):
         hg.HoughConfig(bistatic="both")  # type: ignore[arg-type]
+
+
+@settings(max_examples=20, deadline=None)
+@given(alpha=st.floats(-math.pi, math.pi), rho=st.floats(1.0, 2.5), lag=st.floats(0.0, 0.02))
+def test_the_cross_echoes_lateness_is_fitted_not_taken_as_the_walls_offset(alpha, rho, lag):
+    # a wall seen monostatically from 8 poses and by cross echoes late by ``lag`` (range)
+    cross, n, *_ = _cross_echoes(alpha, rho, 0.1 * np.arange(8), True)
+    assume(len(cross) >= 4)
+    t = np.array([-n[1], n[0]])
+    sensors = (0.1 * np.arange(8))[:, None] * t + 0.2 * n
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.vstack([sensors, cross.tx_xy]),
+        rx_xy=np.vstack([sensors, cross.rx_xy]),
+        path=np.concatenate([2 * (rho - sensors @ n), cross.path + 2 * lag]),
+        phi_lo=np.concatenate([np.full(8, alpha - NOMINAL), cross.phi_lo]),
+        phi_hi=np.concatenate([np.full(8, alpha + NOMINAL), cross.phi_hi]),
+    )
+    support = np.arange(len(arcs))
+    plain = fit_line_to_arcs(arcs, support, alpha, rho, sigma=0.005)
+    fit = hg._with_cross_echo_lag(arcs, support, plain, 0.005)
+    assert abs(wrap_angle(fit.x[0] - alpha)) < 1e-6
+    assert abs(fit.x[1] - rho) < 1e-6  # the plain fit is pulled out by part of the lag
+    if lag > 0.005:
+        assert plain.x[1] - rho > lag / 4
+    assert fit.cov.shape == (2, 2) and np.all(np.isfinite(fit.cov))
