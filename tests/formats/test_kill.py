@@ -93,15 +93,17 @@ def test_a_killed_conversion_leaves_only_its_input(
         outcome = _run_and_kill(src, out, rnd, span, mid_write=k % 2 == 1)
         outcomes.append(outcome)
         names = sorted(p.name for p in tmp_path.iterdir())
+        stale = [n for n in names if TEMP_PATTERN.match(n)]
+        assert suffix in (".mcap", ".bag") or not stale  # single files leave nothing
+        assert all(n.startswith(f".{out.name}.sonarmap-tmp-") for n in stale)
         if out.name in names:  # finished, or killed after the output got its name: complete
-            assert names == sorted(["in.npz", out.name])
+            # a bag is built in a scratch directory: a kill between the rename of the bag
+            # into place and the removal of the (hidden) scratch directory leaves the latter
+            assert sorted(set(names) - set(stale)) == sorted(["in.npz", out.name]), names
             assert len(io.read(out)) == CASES[suffix]
             out.unlink()
         else:
-            stale = [n for n in names if TEMP_PATTERN.match(n)]
             assert sorted(set(names) - set(stale)) == ["in.npz"], names
-            assert suffix in (".mcap", ".bag") or not stale  # single files leave nothing
-            assert all(n.startswith(f".{out.name}.sonarmap-tmp-") for n in stale)
         assert hashlib.sha256(src.read_bytes()).hexdigest() == digest
     assert "killed" in outcomes
     # the next write to the directory removes what a killed writer left
