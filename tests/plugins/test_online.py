@@ -140,7 +140,7 @@ def curved():
     return run, sm.arcs_from_readings(run.readings)
 
 
-@pytest.mark.parametrize("parts", [1, 7, 200])
+@pytest.mark.parametrize("parts", [1, 2, 7, 200])
 def test_online_tbf_slides_its_window_to_the_batch_points(curved, parts):
     run, _ = curved
     batch = sm.build_map(METHODS["tbf"], sm.arcs_from_readings(run.readings),

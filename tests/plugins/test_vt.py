@@ -71,3 +71,23 @@ def test_vt_registers_through_its_hook(gm):
 def test_vt_threshold_accepts_numpy_integers_as_int():
     config = vt.VTConfig(threshold=np.int64(3))
     assert config.threshold == 3 and type(config.threshold) is int
+
+
+@pytest.mark.parametrize("tiled", [False, True])
+def test_vt_online_keeps_cells_with_exactly_the_threshold_of_votes(tiled):
+    # One reading fired three times from one pose: each of its arc's cells has exactly 3
+    # votes, so threshold 3 keeps every one of them and threshold 4 none (on a fixed grid
+    # and on growing tiles, whose map is thresholded when it is read).
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    readings = sm.Readings.from_robot(sensors=sensors, t=[0.0, 0.04, 0.08], tx=[1, 1, 1],
+                                      rx=[1, 1, 1], pose=[(0.0, 0.0, 0.0)] * 3,
+                                      path=[2.0] * 3)  # fmt: skip
+    grid = {"resolution": 1 / 64, "tile": 32} if tiled else {"grid": GridSpec.from_bounds(
+        (-0.5, -1.5, 3.0, 3.0), 1 / 64)}  # fmt: skip
+    for threshold, kept in [(3, True), (4, False)]:
+        mapper = sm.online("vt", sensors=sensors, threshold=threshold, **grid)
+        mapper.update(readings)
+        got = mapper.map()
+        votes = got.layers["votes"]
+        assert votes.max() == 3 and np.all(np.isin(votes, [0, 3]))
+        assert np.array_equal(got.grid, votes == 3 if kept else np.zeros_like(got.grid))

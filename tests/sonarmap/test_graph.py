@@ -294,6 +294,34 @@ def test_numeric_method_handles_several_extrema_along_an_arc() -> None:
     np.testing.assert_allclose(table.points, expected, atol=1e-9)
 
 
+def _dense_crossings(arcs: ArcSet, i: int, j: int, n: int = 200_001) -> np.ndarray:
+    """Where arc ``j``'s focal residual changes sign along arc ``i``, sampled at n angles."""
+    phi = np.linspace(arcs.phi_lo[i], arcs.phi_hi[i], n)
+    pts = arcs.points_at(phi, np.full(n, i))
+    g = arcs.path_residual(pts, np.full(n, j))
+    k = np.flatnonzero(np.sign(g[1:]) != np.sign(g[:-1]))
+    return np.asarray((pts[k] + pts[k + 1]) / 2.0)
+
+
+def test_a_needle_ellipse_is_sampled_by_its_length_not_its_angle() -> None:
+    # A needle-thin ellipse (path 2 mm over its 2.15 m focal distance) crosses a wide ellipse
+    # twice, 9 cm apart. Both arcs' intervals straddle the angle 0, so phi_lo + phi_hi is
+    # small: only sampling by the arcs' real spans and lengths (hundreds of intervals, not
+    # the minimum of four) brackets the two crossings. The reference walks both arcs in
+    # 200 001 angle steps and finds the sign changes of the other arc's focal residual.
+    def row(tx: float, ty: float, rx: float, ry: float, extra: float, lo: float, hi: float):
+        return (tx, ty, rx, ry, math.hypot(rx - tx, ry - ty) + extra, lo, hi)
+
+    arcs = _arcs([row(0, 0, 0, 2.5, 0.4, -1.2, 1.0), row(-0.25, 0.5, 1.9, 0.5, 0.002, -1.3, 1.15)])
+    table = arc_intersections(arcs, [[0, 1]])
+    for i, j in [(0, 1), (1, 0)]:
+        want = _dense_crossings(arcs, i, j)
+        assert want.shape == (2, 2)
+        assert len(table) == 2
+        assert np.all(np.linalg.norm(table.points - want, axis=1) < MATCH)
+    _check_on_both(arcs, table)
+
+
 # ---------------------------------------------------------------------- coincident arcs
 @pytest.mark.parametrize(
     "rows",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -255,3 +256,75 @@ def test_echo_kinds_are_distinct():
     names = ["NONE", "PLANE", "MULTIPATH", "SMOOTH", "EDGE", "CYLINDER", "ROUGH", "SPURIOUS"]
     assert [k.name for k in EchoKind][: len(names)] == names
     assert len({int(k) for k in EchoKind}) == len(EchoKind.__members__)
+
+
+@pytest.mark.parametrize(("aim", "rough_deg"), [(1.1, 4.0), (1.4, 6.0), (2.0, 12.0)])
+def test_rough_echo_comes_from_the_nearest_facet_its_gaussian_gain_lets_be_heard(aim, rough_deg):
+    # A rough wall seen obliquely: each facet scatters back with gain exp(-delta^2 / 2 sigma^2),
+    # delta its normal's angle to the line of sight, sigma the roughness. With a fixed threshold
+    # (the echo of a perfect mirror at 6.5 m) and no rise time, the reading is the path to the
+    # nearest facet whose amplitude, gain x beam^2 x spreading, reaches the threshold; the
+    # reference computes every facet's amplitude from those formulas, written out here.
+    sigma = math.radians(rough_deg)
+    model = EchoModel(mode="amplitude", detect_range=6.5, roughness=sigma)
+    x, y, heading = 0.0, -1.0, math.pi / 2 + aim * THETA0
+    res = first(WALL, [x, y, heading], model=model)
+    pts, nrm, _ = WALL.facets(model.facet_spacing)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    r = np.hypot(dx, dy)
+    cos_t = (dx * math.cos(heading) + dy * math.sin(heading)) / r
+    delta = np.arccos(np.abs(dx * nrm[:, 0] + dy * nrm[:, 1]) / r)
+
+    def spread(path: np.ndarray | float) -> np.ndarray:
+        return np.asarray(10 ** (-1.6 * np.asarray(path) / 20) / np.asarray(path))
+
+    amp = np.exp(-0.5 * (delta / sigma) ** 2) * beam_pattern(cos_t, POLAROID) ** 2 * spread(2 * r)
+    heard = amp >= spread(13.0)
+    assert 0 < heard.sum() < 0.5 * heard.size
+    assert res.kind[0] == EchoKind.ROUGH
+    assert res.path[0] == pytest.approx(2 * r[heard].min(), rel=0, abs=1e-9)
+
+
+def test_second_order_path_between_a_slanted_and_an_upright_wall():
+    # T -> the wall y = x at (1, 1) -> the wall x = 3 at (3, 2) -> R. The upright wall's
+    # midpoint (3, 3) lies on the slanted wall's line, so only the two walls' directions
+    # (45 degrees apart, not collinear) keep this pair among the image method's sequences.
+    env = Environment.from_wkt(["LINESTRING (0 0, 2 2)", "LINESTRING (3 1, 3 5)"])
+    t, q1, q2, r = (
+        np.array([0.5, 0.0]),
+        np.array([1.0, 1.0]),
+        np.array([3.0, 2.0]),
+        np.array([2.5, 2.25]),
+    )
+    tx = [*t, math.atan2(*(q1 - t)[::-1])]
+    rx = [*r, math.atan2(*(q2 - r)[::-1])]
+    assert np.isinf(first(env, tx, rx).path[0])
+    res = first(env, tx, rx, model=EchoModel(multipath_order=2))
+    assert res.kind[0] == EchoKind.MULTIPATH
+    # legs of sqrt(5) / 2, sqrt(5) and sqrt(5) / 4
+    assert res.path[0] == pytest.approx(1.75 * math.sqrt(5.0), abs=1e-9)
+    assert res.point[0] == pytest.approx(q1, abs=1e-9)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_a_double_bounce_at_a_shallow_corner_is_heard_at_every_multipath_order(order):
+    # Two walls from different line strings meet at (0, 0) turning 15 degrees: a sharp corner
+    # (not one polyline), though nearly collinear. Its double bounce is a corner echo: heard
+    # with direct echoes only (order 1) and still heard when multipath is on (order 2). A
+    # narrow (1 degree) beam keeps the single bounces out; the ray rises at 5 degrees off the
+    # first wall and leaves the second at 2 x 15 - 5 = 25 degrees.
+    narrow = dataclasses.replace(POLAROID, half_beamwidth=math.radians(1.0))
+    tu, al = math.radians(15.0), math.radians(5.0)
+    env = Environment.from_wkt(
+        ["LINESTRING (-3 0, 0 0)", f"LINESTRING (0 0, {3 * math.cos(tu)!r} {3 * math.sin(tu)!r})"]
+    )
+    q1 = np.array([-1.0, 0.0])
+    # the second bounce: q1 + a (cos al, sin al) on the line at angle tu through the origin
+    a = math.sin(tu) / math.sin(tu - al)
+    q2 = q1 + a * np.array([math.cos(al), math.sin(al)])
+    t = q1 - np.array([math.cos(al), -math.sin(al)])
+    out = 2 * tu - al
+    r = q2 + np.array([math.cos(out), math.sin(out)])
+    res = first(env, [*t, -al], [*r, out + math.pi], EchoModel(multipath_order=order), narrow)
+    assert res.kind[0] == EchoKind.MULTIPATH
+    assert res.path[0] == pytest.approx(1.0 + a + 1.0, abs=1e-9)
