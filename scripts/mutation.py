@@ -89,7 +89,13 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     "echoes": (
         "sonarmap/sim/echoes.py",
-        ("tests/sonarmap/sim/test_echoes.py", "tests/sonarmap/sim/test_occlusion_legs.py"),
+        (
+            "tests/sonarmap/sim/test_echoes.py",
+            "tests/sonarmap/sim/test_occlusion_legs.py",
+            "tests/sonarmap/sim/test_receiver.py",
+            "tests/sonarmap/sim/test_shade.py",
+            "tests/sonarmap/sim/test_simulate.py",
+        ),
     ),
     "pm": (
         "plugins/sonarmap_plugins/pm.py",
