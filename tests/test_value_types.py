@@ -80,6 +80,17 @@ def test_no_field_can_be_assigned(value):  # (PMConfig has no field)
             setattr(value, field.name, getattr(value, field.name))
 
 
+@pytest.mark.parametrize(
+    "value", [*_holders(), _arcs(), _rays(), *_values()], ids=lambda v: type(v).__name__
+)
+def test_value_types_have_slots_and_no_instance_dict(value):
+    # design.md: value objects are @dataclass(frozen=True, slots=True, kw_only=True); without
+    # slots an instance carries a __dict__ and object.__setattr__ can add stray attributes
+    assert not hasattr(value, "__dict__")
+    with pytest.raises((AttributeError, TypeError)):
+        object.__setattr__(value, "stray", 1)
+
+
 @pytest.mark.parametrize("value", _holders(), ids=lambda v: type(v).__name__)
 def test_array_holders_compare_by_identity(value):
     twin = dataclasses.replace(value)  # the same arrays in a new holder

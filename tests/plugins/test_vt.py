@@ -75,19 +75,25 @@ def test_vt_threshold_accepts_numpy_integers_as_int():
 
 @pytest.mark.parametrize("tiled", [False, True])
 def test_vt_online_keeps_cells_with_exactly_the_threshold_of_votes(tiled):
-    # One reading fired three times from one pose: each of its arc's cells has exactly 3
-    # votes, so threshold 3 keeps every one of them and threshold 4 none (on a fixed grid
-    # and on growing tiles, whose map is thresholded when it is read).
+    # One sensor fires once from (0, 0) and three times from (0, 2): the first arc's cells have
+    # exactly 1 vote, the second's exactly 3, so each threshold 1-4 keeps a known set (on a
+    # fixed grid, updated cell by cell, and on growing tiles, thresholded when read).
     sensors = sm.SensorArray.preset("nomad200-front3")
-    readings = sm.Readings.from_robot(sensors=sensors, t=[0.0, 0.04, 0.08], tx=[1, 1, 1],
-                                      rx=[1, 1, 1], pose=[(0.0, 0.0, 0.0)] * 3,
-                                      path=[2.0] * 3)  # fmt: skip
-    grid = {"resolution": 1 / 64, "tile": 32} if tiled else {"grid": GridSpec.from_bounds(
-        (-0.5, -1.5, 3.0, 3.0), 1 / 64)}  # fmt: skip
-    for threshold, kept in [(3, True), (4, False)]:
-        mapper = sm.online("vt", sensors=sensors, threshold=threshold, **grid)
+    pose = [(0.0, 0.0, 0.0)] + [(0.0, 2.0, 0.0)] * 3
+    readings = sm.Readings.from_robot(sensors=sensors, t=[0.0, 0.04, 0.08, 0.12], tx=[1] * 4,
+                                      rx=[1] * 4, pose=pose, path=[2.0] * 4)  # fmt: skip
+    where = {"resolution": 1 / 64, "tile": 32} if tiled else {"grid": GridSpec.from_bounds(
+        (-0.5, -1.5, 3.0, 3.5), 1 / 64)}  # fmt: skip
+    for threshold in (1, 2, 3, 4):
+        mapper = sm.online("vt", sensors=sensors, threshold=threshold, **where)
         mapper.update(readings)
         got = mapper.map()
         votes = got.layers["votes"]
-        assert votes.max() == 3 and np.all(np.isin(votes, [0, 3]))
-        assert np.array_equal(got.grid, votes == 3 if kept else np.zeros_like(got.grid))
+        assert np.any(votes == 1) and np.any(votes == 3) and np.all(np.isin(votes, [0, 1, 3]))
+        assert np.array_equal(got.grid, votes >= threshold)
+
+
+def test_vt_threshold_must_be_at_least_1():
+    vt.VTConfig(threshold=1)
+    with pytest.raises(ConfigError, match="threshold"):
+        vt.VTConfig(threshold=0)
