@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from simulated import simulated
 from sonarmap_formats.rosbag import RosbagFormat, read_bag
 
 import sonarmap.io as io
@@ -68,9 +69,7 @@ def test_ros2_bag_directory(tmp_path: Path, fx: SimpleNamespace) -> None:
 
 @pytest.mark.slow  # simulating the room takes about 13 s
 def test_simulated_room_run_reads_back_from_a_ros2_bag(tmp_path: Path) -> None:
-    from sonarmap.sim import simulate
-
-    run = simulate("room")
+    run = simulated("room")
     assert len(run.readings) > 100
     io.write(run, tmp_path / "room.db3")  # a Run's readings
     back = io.read(tmp_path / "room.db3")

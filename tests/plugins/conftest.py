@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import shapely
 from geometry_strategies import HALF_BEAM, SMALL
+from simulated import simulated
 
 import sonarmap as sm
 from sonarmap.arcs import ArcSet
@@ -187,9 +188,7 @@ _RUNS: dict[str, tuple[ArcSet, Run]] = {}
 def scenario(name: str) -> tuple[ArcSet, Run]:
     """A built-in scenario simulated once per session, with its arcs."""
     if name not in _RUNS:
-        from sonarmap.sim import simulate
-
-        run = simulate(name)
+        run = simulated(name)
         _RUNS[name] = (sm.arcs_from_readings(run.readings), run)
     return _RUNS[name]
 

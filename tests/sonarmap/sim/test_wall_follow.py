@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import shapely
+from simulated import simulated
 
 import sonarmap
 from sonarmap.sim import load_scenario
@@ -24,7 +25,7 @@ ROOM_WALLS = {  # the room's own walls (the lobby beyond the doorway excluded; t
 
 @pytest.fixture(scope="module", params=["room", "room-cylinder"])
 def run(request):
-    return sonarmap.simulate(request.param)
+    return simulated(request.param)
 
 
 def test_one_lap_without_touching_anything(run):
