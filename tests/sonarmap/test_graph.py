@@ -283,6 +283,28 @@ def test_near_tangent_crossings_give_two_points(elliptic: bool, depth: float, ex
     assert np.all(np.abs(moved.path_residual(table.points, table.i)) < 1e-9)
 
 
+@pytest.mark.parametrize("cut", [-1.0, 1.0])
+def test_a_near_tangent_crossing_cut_by_an_arc_end_keeps_only_its_inner_root(cut: float) -> None:
+    # The near-tangent crossing of depth 1e-6 (roots about 2 mrad either side of the circle's
+    # angle `toward`), with the circle's interval ending between one root and the extremum:
+    # one root is inside, and the extremum (within tol / 2 of zero but with a root on one
+    # side) is not a touch, whichever end cuts it.
+    base = _arcs([(0, 0, 0.2, 0.05, 3.0, 0.2, 1.0)])
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, 1.0)
+    c = arcs.tx_xy[1] + 1e-6 * (base.points_at([0.55], [0])[0] - arcs.tx_xy[1]) / 0.4
+    toward = float(arcs.phi_lo[1]) + 0.3
+    lo, hi = (toward - 0.001, toward + 0.2) if cut < 0 else (toward - 0.3, toward + 0.001)
+    row0 = (*arcs.tx_xy[0], *arcs.rx_xy[0], arcs.path[0], arcs.phi_lo[0], arcs.phi_hi[0])
+    full = _arcs([row0, (c[0], c[1], c[0], c[1], arcs.path[1], toward - 0.3, toward + 0.2)])
+    both = arc_intersections(full, [[0, 1]])
+    assert len(both) == 2
+    moved = _arcs([row0, (c[0], c[1], c[0], c[1], arcs.path[1], lo, hi)])
+    table = arc_intersections(moved, [[0, 1]])
+    inner = both.phi_j > toward if cut < 0 else both.phi_j < toward
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points, both.points[inner], atol=1e-9)
+
+
 def test_numeric_method_handles_several_extrema_along_an_arc() -> None:
     # A wide circular arc about the centre of an ellipse (foci (+-0.5, 0), a = 1): along
     # the circle g has a minimum at 0, a maximum at pi/2 and a minimum at pi, with
@@ -510,6 +532,26 @@ def test_intersection_graph_has_every_arc_and_edge_attributes() -> None:
     assert n_points == len(table)
 
 
+def test_intersection_graph_keeps_every_point_of_every_pair_on_its_edge() -> None:
+    # Arc 0 crosses arc 1 once; arcs 1 and 2 (a wide circle about the centre of an ellipse,
+    # as in test_numeric_method_handles_several_extrema_along_an_arc) cross twice. Each edge
+    # holds all of its pair's points, whichever pair comes first in the table.
+    arcs = _arcs(
+        [
+            (1.5, 0, 1.5, 0, 2 * 0.8, 2.3, 2.8),
+            (0, 0, 0, 0, 2 * 0.93, -0.2, 2.9),
+            (-0.5, 0, 0.5, 0, 2.0, 0.01, 3.1),
+        ]
+    )
+    table = arc_intersections(arcs)
+    counts = {(int(a), int(b)): int(np.sum((table.i == a) & (table.j == b))) for a, b in
+              zip(table.i, table.j)}  # fmt: skip
+    assert counts[(0, 1)] == 1 and counts[(1, 2)] == 2
+    graph = intersection_graph(arcs, table=table)
+    for (a, b), k in counts.items():
+        assert graph.edges[a, b]["points"].shape == (k, 2)
+
+
 def test_intersection_graph_min_angle_filters_points_not_nodes() -> None:
     arcs = _layout(200, seed=6)
     table = arc_intersections(arcs)
@@ -586,6 +628,65 @@ def test_arc_graph_groups_the_arcs_that_agree_on_one_reflector() -> None:
     groups = g.reflector_groups(min_angle=0.0, agree=0.01, min_size=3)
     assert [x.tolist() for x in groups] == [[0, 1, 2, 3, 4]]
     assert g.reflector_groups(min_angle=0.0, agree=0.01, min_size=6) == []
+
+
+def test_equal_groups_come_in_the_order_of_their_smallest_arc() -> None:
+    # Two five-arc fans, 3 m apart, their rows interleaved: fan A is arcs {0, 5, 6, 7, 8},
+    # fan B {1, 2, 3, 4, 9}. Equal sizes, so the group holding arc 0 comes first.
+    a = b = _fan((0.0, 1.0))
+    fan_b = ArcSet.from_arrays(
+        tx_xy=b.tx_xy[:5] + np.array([3.0, 0.0]),
+        path=b.path[:5],
+        phi_lo=b.phi_lo[:5],
+        phi_hi=b.phi_hi[:5],
+    )
+    order = [("a", 0), ("b", 0), ("b", 1), ("b", 2), ("b", 3),
+             ("a", 1), ("a", 2), ("a", 3), ("a", 4), ("b", 4)]  # fmt: skip
+    src = {"a": a, "b": fan_b}
+    arcs = ArcSet.from_arrays(
+        tx_xy=[src[f].tx_xy[k] for f, k in order],
+        path=[src[f].path[k] for f, k in order],
+        phi_lo=[src[f].phi_lo[k] for f, k in order],
+        phi_hi=[src[f].phi_hi[k] for f, k in order],
+    )
+    groups = ArcGraph.of(arcs).reflector_groups(min_angle=0.0, agree=0.01, min_size=3)
+    assert [x.tolist() for x in groups] == [[0, 5, 6, 7, 8], [1, 2, 3, 4, 9]]
+
+
+def test_near_tangent_points_merge_whichever_pair_they_belong_to() -> None:
+    # The merge of points closer than 3 tol runs along each pair: the pair (1, 2), after the
+    # pair (0, 1) with its own crossing, merges its two near-tangent crossings (5e-5 mm apart)
+    # just as it does alone.
+    base = _arcs([(0, 0, 0.2, 0.05, 3.0, 0.2, 1.0)])
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, 1.0)
+    c = arcs.tx_xy[1] + 1e-9 * (base.points_at([0.55], [0])[0] - arcs.tx_xy[1]) / 0.4
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    rows = [
+        (0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.2, 1.0),  # a circle about T crossing the ellipse at 0.8
+        (*arcs.tx_xy[0], *arcs.rx_xy[0], arcs.path[0], arcs.phi_lo[0], arcs.phi_hi[0]),
+        (c[0], c[1], c[0], c[1], arcs.path[1], arcs.phi_lo[1], arcs.phi_hi[1]),
+    ]
+    alone = arc_intersections(_arcs(rows[1:]), [[0, 1]])
+    both = arc_intersections(_arcs(rows), [[0, 1], [1, 2]])
+    assert len(alone) == 1
+    assert np.count_nonzero((both.i == 0) & (both.j == 1)) >= 1
+    assert np.count_nonzero((both.i == 1) & (both.j == 2)) == 1
+
+
+@pytest.mark.parametrize(("gap", "touch"), [(1e-5, True), (5e-5, False)])
+def test_a_near_miss_touches_only_within_half_the_tolerance(gap: float, touch: bool) -> None:
+    # An elliptic arc (numeric method) and a circle moved ``gap`` away from tangency: the
+    # nearest approach has a path residual of about 2 gap, a touch only below tol / 2 = 5e-5.
+    base = _arcs([(0, 0, 0.2, 0.05, 3.0, 0.2, 1.0)])
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, 1.0)
+    c = arcs.tx_xy[1] - gap * (base.points_at([0.55], [0])[0] - arcs.tx_xy[1]) / 0.4
+    moved = _arcs(
+        [
+            (*arcs.tx_xy[0], *arcs.rx_xy[0], arcs.path[0], arcs.phi_lo[0], arcs.phi_hi[0]),
+            (c[0], c[1], c[0], c[1], arcs.path[1], arcs.phi_lo[1], arcs.phi_hi[1]),
+        ]
+    )
+    assert len(arc_intersections(moved, [[0, 1]])) == (1 if touch else 0)
 
 
 @pytest.mark.parametrize("gap", [0.0, 1e-9, 1e-5])
