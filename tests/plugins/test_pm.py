@@ -122,3 +122,14 @@ def test_pm_marks_fall_in_the_cells_the_grid_view_reports():
     assert sorted(zip(rows.tolist(), cols.tolist())) == sorted(
         zip(*(a.tolist() for a in spec.rowcol(result.coords[:, 0], result.coords[:, 1])))
     )
+
+
+def test_pm_online_map_without_marks_has_no_points():
+    # before any reading, and after readings with no echo: an empty (0, 2) array of marks
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    mapper = sm.online("pm", sensors=sensors, resolution=0.05)
+    assert mapper.map().coords.shape == (0, 2)
+    silent = sm.Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1],
+                                    pose=[(0.0, 0.0, 0.0)], path=[math.inf])  # fmt: skip
+    mapper.update(silent)
+    assert mapper.map().coords.shape == (0, 2)

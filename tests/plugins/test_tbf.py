@@ -410,6 +410,19 @@ def test_tbf_max_baseline_limit_is_inclusive():
         tbf.TBFConfig(max_baseline=100.5)
 
 
+@pytest.mark.parametrize(
+    ("name", "top", "beyond"),
+    [("min_baseline", 100.0, 100.5), ("min_triangulations", 10_000, 10_001)],
+)
+def test_tbf_upper_limits_are_inclusive(name, top, beyond):
+    # the documented ranges: min_baseline [0, 100] m (and at most max_baseline, so that is
+    # raised to its own top here), min_triangulations 1-10000
+    room = {"max_baseline": 100.0} if name == "min_baseline" else {}
+    assert getattr(tbf.TBFConfig(**room, **{name: top}), name) == top
+    with pytest.raises(ConfigError, match=name):
+        tbf.TBFConfig(**room, **{name: beyond})
+
+
 def test_tbf_range_sigma_must_be_positive():
     assert tbf.TBFConfig(range_sigma=1e-6).range_sigma == 1e-6
     for bad in (0.0, -0.001):

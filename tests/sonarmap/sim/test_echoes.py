@@ -98,10 +98,14 @@ def test_cylinder_monostatic_path(cx, cy, rho, aim):
     assert res.kind[0] == EchoKind.CYLINDER
 
 
-def test_cylinder_bistatic_path_is_the_shortest_path_via_the_surface():
+@pytest.mark.parametrize("side", [-1.71, 1.87, 0.3, 3.0])
+def test_cylinder_bistatic_path_is_the_shortest_path_via_the_surface(side):
+    # the pair of sensors 1.6 m from the cylinder's axis, in direction `side`
     c, rho = np.array([0.2, 1.6]), 0.3
     env = Environment.from_wkt([], [(*c, rho)])
-    t, r = np.array([0.05, 0.0]), np.array([-0.1, 0.02])
+    centre = c + 1.6 * np.array([math.cos(side), math.sin(side)])
+    half = np.array([0.075, 0.01])  # half the baseline between T and R
+    t, r = centre - half, centre + half
     h = math.atan2(*(c - (t + r) / 2)[::-1])
     res = first(env, [*t, h], [*r, h])
     g = np.linspace(0, 2 * np.pi, 400_001)
@@ -227,6 +231,14 @@ def test_echo_model_refuses_a_negative_physical_parameter(name):
     EchoModel(**{name: 0.0})  # zero is allowed
     with pytest.raises(ValueError, match=name):
         EchoModel(**{name: -0.1})
+
+
+def test_tvg_steps_are_those_of_a_4_bit_counter():
+    for steps in (1, 16):
+        assert EchoModel(tvg_steps=steps).tvg_steps == steps
+    for bad in (0, 17):
+        with pytest.raises(ValueError, match="tvg_steps"):
+            EchoModel(tvg_steps=bad)
 
 
 def _j1(x: float) -> float:
