@@ -58,6 +58,7 @@ def _holders() -> list[object]:
     holders.append(reference_of(run))
     holders.append(triangulate_arcs(arcs, [[0, 1]]))
     holders.append(fuse_by_reading(np.array([[0, 1]]), np.zeros((1, 2)), np.eye(2)[None], 2))
+    holders.append(tbf.analyse(arcs, tbf.TBFConfig(), readings=None))
     return holders
 
 

@@ -133,3 +133,15 @@ def test_pm_online_map_without_marks_has_no_points():
                                     pose=[(0.0, 0.0, 0.0)], path=[math.inf])  # fmt: skip
     mapper.update(silent)
     assert mapper.map().coords.shape == (0, 2)
+
+
+def test_pm_online_memory_is_the_grid_and_16_bytes_a_mark():
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    spec = GridSpec.from_bounds((-1.0, -1.0, 3.0, 3.0), 0.05)
+    mapper = sm.online("pm", sensors=sensors, grid=spec)
+    empty = mapper.state.nbytes
+    readings = sm.Readings.from_robot(sensors=sensors, t=[0.0, 0.04], tx=[1, 1], rx=[1, 1],
+                                      pose=[(0.0, 0.0, 0.0)] * 2, path=[2.0, 3.0])  # fmt: skip
+    mapper.update(readings)
+    assert len(mapper.map().coords) == 2
+    assert mapper.state.nbytes == empty + 2 * 16  # two (x, y) float64 marks

@@ -160,6 +160,22 @@ def test_smooth_polyline_behaves_like_the_curve():
     assert np.all(np.abs(res.path - 4.0) < 2 * 2 * (1 - math.cos(math.radians(0.5))) + 1e-9)
 
 
+@pytest.mark.parametrize("reverse", [False, True])
+def test_smooth_vertices_echo_whichever_way_the_polyline_runs(reverse):
+    # The 1-degree polyline of radius 2 seen from its centre with a 0.2-degree beam aimed at
+    # its vertices: no segment's foot (at the half degrees) is in the beam, so each echo is a
+    # smooth vertex's, at exactly 2 r, for either order of the points (normals either way).
+    g = np.radians(np.arange(30, 151, 1.0))
+    g = g[::-1] if reverse else g
+    wkt = "LINESTRING (" + ", ".join(f"{2 * math.cos(a)} {2 * math.sin(a)}" for a in g) + ")"
+    arc = Environment.from_wkt([wkt])
+    narrow = dataclasses.replace(POLAROID, half_beamwidth=math.radians(0.2))
+    heads = np.radians(np.arange(40, 141, 5.0))
+    res = first(arc, np.column_stack([np.zeros((heads.size, 2)), heads]), transducer=narrow)
+    assert np.all(res.kind == EchoKind.SMOOTH)
+    np.testing.assert_allclose(res.path, 4.0, rtol=0, atol=1e-9)
+
+
 def test_amplitude_model_widens_the_cone_for_near_echoes():
     model = EchoModel(mode="amplitude", beam="gaussian", detect_range=6.5, absorption=1.6)
 
@@ -270,28 +286,37 @@ def test_echo_kinds_are_distinct():
     assert len({int(k) for k in EchoKind}) == len(EchoKind.__members__)
 
 
-@pytest.mark.parametrize(("aim", "rough_deg"), [(1.1, 4.0), (1.4, 6.0), (2.0, 12.0)])
-def test_rough_echo_comes_from_the_nearest_facet_its_gaussian_gain_lets_be_heard(aim, rough_deg):
-    # A rough wall seen obliquely: each facet scatters back with gain exp(-delta^2 / 2 sigma^2),
-    # delta its normal's angle to the line of sight, sigma the roughness. With a fixed threshold
-    # (the echo of a perfect mirror at 6.5 m) and no rise time, the reading is the path to the
-    # nearest facet whose amplitude, gain x beam^2 x spreading, reaches the threshold; the
-    # reference computes every facet's amplitude from those formulas, written out here.
+@pytest.mark.parametrize(
+    ("surface", "aim", "rough_deg"),
+    [("wall", 1.1, 4.0), ("wall", 1.4, 6.0), ("wall", 2.0, 12.0), ("pole", 1.4, 10.0)],
+)
+def test_rough_echo_comes_from_the_nearest_facet_its_gaussian_gain_lets_be_heard(
+    surface, aim, rough_deg
+):
+    # A rough wall (or pole of radius 0.3 m, 0.7 m away) seen obliquely: each facet facing the
+    # sensor scatters back with gain exp(-delta^2 / 2 sigma^2), delta its normal's angle to the
+    # line of sight, sigma the roughness. With a fixed threshold (the echo of a perfect mirror
+    # at 6.5 m) and no rise time, the reading is the path to the nearest facet whose amplitude,
+    # gain x beam^2 x spreading, reaches the threshold; the reference computes every facet's
+    # amplitude from those formulas, written out here.
     sigma = math.radians(rough_deg)
     model = EchoModel(mode="amplitude", detect_range=6.5, roughness=sigma)
+    env = WALL if surface == "wall" else Environment.from_wkt([], [(0.0, 0.0, 0.3)])
     x, y, heading = 0.0, -1.0, math.pi / 2 + aim * THETA0
-    res = first(WALL, [x, y, heading], model=model)
-    pts, nrm, _ = WALL.facets(model.facet_spacing)
+    res = first(env, [x, y, heading], model=model)
+    pts, nrm, two_sided = env.facets(model.facet_spacing)
     dx, dy = pts[:, 0] - x, pts[:, 1] - y
     r = np.hypot(dx, dy)
     cos_t = (dx * math.cos(heading) + dy * math.sin(heading)) / r
-    delta = np.arccos(np.abs(dx * nrm[:, 0] + dy * nrm[:, 1]) / r)
+    toward = -(dx * nrm[:, 0] + dy * nrm[:, 1])  # (T - P) . n: a pole's facet faces T if > 0
+    facing = two_sided | (toward > 0)
+    delta = np.arccos(np.abs(toward) / r)
 
     def spread(path: np.ndarray | float) -> np.ndarray:
         return np.asarray(10 ** (-1.6 * np.asarray(path) / 20) / np.asarray(path))
 
     amp = np.exp(-0.5 * (delta / sigma) ** 2) * beam_pattern(cos_t, POLAROID) ** 2 * spread(2 * r)
-    heard = amp >= spread(13.0)
+    heard = facing & (amp >= spread(13.0))
     assert 0 < heard.sum() < 0.5 * heard.size
     assert res.kind[0] == EchoKind.ROUGH
     assert res.path[0] == pytest.approx(2 * r[heard].min(), rel=0, abs=1e-9)
