@@ -545,9 +545,10 @@ def save_results(runs: Mapping[str, ModuleRun]) -> None:
     RESULTS.write_text(json.dumps(ordered, indent=1) + "\n")
 
 
-def rerun(names: Sequence[str], workdir: Path) -> None:
+def rerun(names: Sequence[str], workdir: Path, only: Sequence[str] = ()) -> None:
     """Apply each recorded survivor again (same operator and occurrence, cosmic-ray) to a fresh
-    copy of the committed tree and run every test of its module (``MODULES`` today)."""
+    copy of the committed tree and run every test of its module (``MODULES`` today), or only
+    the test files ``only`` (faster; a survivor they do not kill stays open)."""
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_item import MutationSpec
 
@@ -558,6 +559,7 @@ def rerun(names: Sequence[str], workdir: Path) -> None:
         if name not in runs:
             continue
         path, tests = MODULES[name]
+        tests = tuple(only) or tests
         tree = workdir / f"rerun-{name}"
         _copy_tree(tree)
         os.environ.update(_env(tree))
@@ -631,6 +633,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_re = sub.add_parser("rerun", help="re-run recorded survivors against today's tests")
     p_re.add_argument("modules", nargs="*", default=list(MODULES))
     p_re.add_argument("--workdir", type=Path, default=Path("/tmp/sonarmap-mutation"))
+    p_re.add_argument(
+        "--tests", nargs="+", default=[], help="run only these test files (default: the module's)"
+    )
     sub.add_parser("report", help="write docs/testing.md from docs/mutation-results.json")
     p_ex = sub.add_parser("explore", help="run the property tests under the explore profile")
     p_ex.add_argument("--seed", type=int, default=None)
@@ -645,7 +650,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _record(run_module(name, args.workdir, args.sample, args.seed, args.profile, _record))
         return 0
     if args.command == "rerun":
-        rerun(args.modules, args.workdir)
+        rerun(args.modules, args.workdir, args.tests)
         write_report()
         return 0
     if args.command == "report":
