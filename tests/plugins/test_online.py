@@ -155,6 +155,11 @@ def test_online_tbf_slides_its_window_to_the_batch_points(curved, parts):
     assert not mapper.regional
     # the window stays bounded: the used arcs of `columns` scans of at most 5 x 5 readings
     assert len(mapper.state._window) <= 20 * 25 < len(run.readings)
+    # ... and holds only the last `columns` scans of the run (which has many more)
+    state = mapper.state
+    assert state._scan.max() - state._scan.min() < state.config.columns < state._last
+    # and the kept pairs are those with a reading still open (both final: dropped)
+    assert state._open > 0 and np.all(state._pair_scan[:, 1] >= state._open)
 
 
 def test_mp_and_atm_run_regionally_and_say_so(corner):

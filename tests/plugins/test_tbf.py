@@ -427,6 +427,13 @@ def test_tbf_upper_limits_are_inclusive(name, top, beyond):
         tbf.TBFConfig(**room, **{name: beyond})
 
 
+def test_tbf_defaults_gate_at_99_percent_and_allow_equal_baseline_limits():
+    # the tracker's gate is the chi-square 99 % quantile with 2 degrees of freedom,
+    # -2 ln(0.01); min_baseline may equal max_baseline (need min <= max)
+    assert tbf.TBFConfig().track_gate == pytest.approx(-2.0 * math.log(0.01), rel=1e-12)
+    assert tbf.TBFConfig(min_baseline=0.6, max_baseline=0.6).min_baseline == 0.6
+
+
 def test_tbf_range_sigma_must_be_positive():
     assert tbf.TBFConfig(range_sigma=1e-6).range_sigma == 1e-6
     for bad in (0.0, -0.001):

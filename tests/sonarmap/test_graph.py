@@ -689,6 +689,18 @@ def test_a_near_miss_touches_only_within_half_the_tolerance(gap: float, touch: b
     assert len(arc_intersections(moved, [[0, 1]])) == (1 if touch else 0)
 
 
+def test_circles_further_apart_than_a_quarter_tolerance_do_not_touch() -> None:
+    # the closed form's touch rule: a gap of at most tol / 4 (2.5e-5 m at the default tol)
+    for gap, n in [(2.4e-5, 1), (3e-5, 0)]:
+        arcs = ArcSet.from_arrays(
+            tx_xy=[[0.0, 0.0], [2.0 + gap, 0.0]],
+            path=[2.0, 2.0],
+            phi_lo=[-0.3, math.pi - 0.3],
+            phi_hi=[0.3, math.pi + 0.3],
+        )
+        assert len(arc_intersections(arcs, [[0, 1]])) == n
+
+
 @pytest.mark.parametrize("gap", [0.0, 1e-9, 1e-5])
 def test_circles_a_hair_apart_touch_at_the_middle_of_the_gap(gap: float) -> None:
     # radius 1 about (0, 0) and about (2 + gap, 0): within the tolerance (1e-4 m) they touch,

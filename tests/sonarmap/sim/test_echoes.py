@@ -249,6 +249,11 @@ def test_echo_model_refuses_a_negative_physical_parameter(name):
         EchoModel(**{name: -0.1})
 
 
+def test_default_surfaces_are_perfect_mirrors():
+    # reflectivity 1: a default model's second-order echo is as strong as a direct one
+    assert EchoModel().reflectivity == 1.0
+
+
 def test_tvg_steps_are_those_of_a_4_bit_counter():
     for steps in (1, 16):
         assert EchoModel(tvg_steps=steps).tvg_steps == steps
