@@ -125,3 +125,45 @@ def test_value_types_are_built_by_keyword():
         Rays([[0.0, 0.0]], [0.0])  # type: ignore[misc]
     with pytest.raises(TypeError):
         vt.VTConfig(4)  # type: ignore[misc]
+
+
+def _public_dataclasses() -> list[type]:
+    """Every public dataclass defined in sonarmap and sonarmap_plugins."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import sonarmap_plugins
+
+    found = []
+    for pkg in (sm, sonarmap_plugins):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            if info.name.endswith("__main__"):
+                continue
+            mod = importlib.import_module(info.name)
+            for name, obj in vars(mod).items():
+                if (
+                    inspect.isclass(obj)
+                    and dataclasses.is_dataclass(obj)
+                    and obj.__module__ == mod.__name__
+                    and not name.startswith("_")
+                ):
+                    found.append(obj)
+    return found
+
+
+#: Records built by position today (unpacked like tuples); every other one takes keywords only.
+POSITIONAL = {"Arc", "Fit", "Range", "Cost", "PolarContour"}
+
+
+def test_every_public_dataclass_is_slotted_and_built_by_keyword():
+    import inspect
+
+    classes = _public_dataclasses()
+    assert len(classes) > 50  # not vacuous: the library's value objects, configs, results
+    for cls in classes:
+        assert "__slots__" in vars(cls), cls.__qualname__  # design.md: slots=True
+        kinds = {p.kind for p in inspect.signature(cls).parameters.values()}
+        if cls.__name__ not in POSITIONAL:
+            assert kinds <= {inspect.Parameter.KEYWORD_ONLY}, cls.__qualname__
+    assert {c.__name__ for c in classes} >= POSITIONAL
