@@ -573,8 +573,8 @@ def rerun(names: Sequence[str], workdir: Path, only: Sequence[str] = ()) -> None
                 if str(res.test_outcome.value if res.test_outcome else "") == "killed":
                     failed = first_failure(res.output or "") or "the tests"
                     m.rerun = f"killed by `{failed}`"
-                else:
-                    m.rerun = ""
+                elif not only:
+                    m.rerun = ""  # (a partial re-run keeps an earlier verdict)
                 print(f"mutation: {name}:{m.line} {m.operator}: {m.rerun or 'survives'}")
         finally:
             os.chdir(old_cwd)
