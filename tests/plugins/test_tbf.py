@@ -416,11 +416,13 @@ def test_tbf_max_baseline_limit_is_inclusive():
         ("min_baseline", 100.0, 100.5),
         ("min_triangulations", 10_000, 10_001),
         ("max_deviation", 100.0, 100.5),
+        ("max_sigma", 100.0, 100.5),
     ],
 )
 def test_tbf_upper_limits_are_inclusive(name, top, beyond):
     # the documented ranges: min_baseline [0, 100] m (and at most max_baseline, so that is
-    # raised to its own top here), min_triangulations 1-10000, max_deviation (0, 100] m
+    # raised to its own top here), min_triangulations 1-10000,
+    # max_deviation and max_sigma (0, 100] m
     room = {"max_baseline": 100.0} if name == "min_baseline" else {}
     assert getattr(tbf.TBFConfig(**room, **{name: top}), name) == top
     with pytest.raises(ConfigError, match=name):
