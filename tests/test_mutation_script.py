@@ -98,3 +98,15 @@ def test_statement_lines_map_a_line_to_its_statement_or_header():
     spans = mutation.statement_lines(source)
     assert spans[1] == spans[2] == (1, 2)
     assert spans[3] == (3, 3) and spans[4] == (4, 4)
+
+
+def test_every_triage_entry_names_a_known_module_and_gives_a_reason():
+    import tomllib
+
+    entries = tomllib.loads(mutation.TRIAGE.read_text())["equivalent"]
+    keys = [e["key"] for e in entries]
+    assert len(keys) == len(set(keys))  # no survivor judged twice
+    for e in entries:
+        module, operator, line = e["key"].split("|", 2)
+        assert module in mutation.MODULES and operator.startswith("core/") and line.strip()
+        assert len(e["reason"]) > 20, e["key"]
