@@ -436,6 +436,12 @@ def test_tbf_defaults_gate_at_99_percent_and_allow_equal_baseline_limits():
     assert tbf.TBFConfig(min_baseline=0.6, max_baseline=0.6).min_baseline == 0.6
 
 
+def test_tbf_max_sigma_must_be_positive():
+    assert tbf.TBFConfig(max_sigma=1e-6).max_sigma == 1e-6
+    with pytest.raises(ConfigError, match="max_sigma"):
+        tbf.TBFConfig(max_sigma=0.0)
+
+
 def test_tbf_range_sigma_must_be_positive():
     assert tbf.TBFConfig(range_sigma=1e-6).range_sigma == 1e-6
     for bad in (0.0, -0.001):
