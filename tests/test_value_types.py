@@ -58,6 +58,7 @@ def _holders() -> list[object]:
     holders.append(reference_of(run))
     holders.append(triangulate_arcs(arcs, [[0, 1]]))
     holders.append(fuse_by_reading(np.array([[0, 1]]), np.zeros((1, 2)), np.eye(2)[None], 2))
+    holders.append(tbf.analyse(arcs, tbf.TBFConfig(), readings=None))
     return holders
 
 
@@ -78,6 +79,17 @@ def test_no_field_can_be_assigned(value):  # (PMConfig has no field)
     for field in dataclasses.fields(value):
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(value, field.name, getattr(value, field.name))
+
+
+@pytest.mark.parametrize(
+    "value", [*_holders(), _arcs(), _rays(), *_values()], ids=lambda v: type(v).__name__
+)
+def test_value_types_have_slots_and_no_instance_dict(value):
+    # design.md: value objects are @dataclass(frozen=True, slots=True, kw_only=True); without
+    # slots an instance carries a __dict__ and object.__setattr__ can add stray attributes
+    assert not hasattr(value, "__dict__")
+    with pytest.raises((AttributeError, TypeError)):
+        object.__setattr__(value, "stray", 1)
 
 
 @pytest.mark.parametrize("value", _holders(), ids=lambda v: type(v).__name__)
@@ -113,3 +125,45 @@ def test_value_types_are_built_by_keyword():
         Rays([[0.0, 0.0]], [0.0])  # type: ignore[misc]
     with pytest.raises(TypeError):
         vt.VTConfig(4)  # type: ignore[misc]
+
+
+def _public_dataclasses() -> list[type]:
+    """Every public dataclass defined in sonarmap and sonarmap_plugins."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import sonarmap_plugins
+
+    found = []
+    for pkg in (sm, sonarmap_plugins):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            if info.name.endswith("__main__"):
+                continue
+            mod = importlib.import_module(info.name)
+            for name, obj in vars(mod).items():
+                if (
+                    inspect.isclass(obj)
+                    and dataclasses.is_dataclass(obj)
+                    and obj.__module__ == mod.__name__
+                    and not name.startswith("_")
+                ):
+                    found.append(obj)
+    return found
+
+
+#: Records built by position today (unpacked like tuples); every other one takes keywords only.
+POSITIONAL = {"Arc", "Fit", "Range", "Cost", "PolarContour"}
+
+
+def test_every_public_dataclass_is_slotted_and_built_by_keyword():
+    import inspect
+
+    classes = _public_dataclasses()
+    assert len(classes) > 50  # not vacuous: the library's value objects, configs, results
+    for cls in classes:
+        assert "__slots__" in vars(cls), cls.__qualname__  # design.md: slots=True
+        kinds = {p.kind for p in inspect.signature(cls).parameters.values()}
+        if cls.__name__ not in POSITIONAL:
+            assert kinds <= {inspect.Parameter.KEYWORD_ONLY}, cls.__qualname__
+    assert {c.__name__ for c in classes} >= POSITIONAL

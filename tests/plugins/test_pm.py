@@ -135,3 +135,26 @@ def test_the_online_marks_are_point_marks_bit_for_bit(arcs: ArcSet) -> None:
     circles = arcs.take(np.flatnonzero(arcs.kind == int(ArcKind.CIRCLE)))
     x, y = pm._marks_xy(circles)
     np.testing.assert_array_equal(np.column_stack([x, y]), pm.point_marks(circles))
+
+
+def test_pm_online_map_without_marks_has_no_points():
+    # before any reading, and after readings with no echo: an empty (0, 2) array of marks
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    mapper = sm.online("pm", sensors=sensors, resolution=0.05)
+    assert mapper.map().coords.shape == (0, 2)
+    silent = sm.Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1],
+                                    pose=[(0.0, 0.0, 0.0)], path=[math.inf])  # fmt: skip
+    mapper.update(silent)
+    assert mapper.map().coords.shape == (0, 2)
+
+
+def test_pm_online_memory_is_the_grid_and_16_bytes_a_mark():
+    sensors = sm.SensorArray.preset("nomad200-front3")
+    spec = GridSpec.from_bounds((-1.0, -1.0, 3.0, 3.0), 0.05)
+    mapper = sm.online("pm", sensors=sensors, grid=spec)
+    empty = mapper.state.nbytes
+    readings = sm.Readings.from_robot(sensors=sensors, t=[0.0, 0.04], tx=[1, 1], rx=[1, 1],
+                                      pose=[(0.0, 0.0, 0.0)] * 2, path=[2.0, 3.0])  # fmt: skip
+    mapper.update(readings)
+    assert len(mapper.map().coords) == 2
+    assert mapper.state.nbytes == empty + 2 * 16  # two (x, y) float64 marks

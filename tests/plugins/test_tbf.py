@@ -410,6 +410,38 @@ def test_tbf_max_baseline_limit_is_inclusive():
         tbf.TBFConfig(max_baseline=100.5)
 
 
+@pytest.mark.parametrize(
+    ("name", "top", "beyond"),
+    [
+        ("min_baseline", 100.0, 100.5),
+        ("min_triangulations", 10_000, 10_001),
+        ("max_deviation", 100.0, 100.5),
+        ("max_sigma", 100.0, 100.5),
+    ],
+)
+def test_tbf_upper_limits_are_inclusive(name, top, beyond):
+    # the documented ranges: min_baseline [0, 100] m (and at most max_baseline, so that is
+    # raised to its own top here), min_triangulations 1-10000,
+    # max_deviation and max_sigma (0, 100] m
+    room = {"max_baseline": 100.0} if name == "min_baseline" else {}
+    assert getattr(tbf.TBFConfig(**room, **{name: top}), name) == top
+    with pytest.raises(ConfigError, match=name):
+        tbf.TBFConfig(**room, **{name: beyond})
+
+
+def test_tbf_defaults_gate_at_99_percent_and_allow_equal_baseline_limits():
+    # the tracker's gate is the chi-square 99 % quantile with 2 degrees of freedom,
+    # -2 ln(0.01); min_baseline may equal max_baseline (need min <= max)
+    assert tbf.TBFConfig().track_gate == pytest.approx(-2.0 * math.log(0.01), rel=1e-12)
+    assert tbf.TBFConfig(min_baseline=0.6, max_baseline=0.6).min_baseline == 0.6
+
+
+def test_tbf_max_sigma_must_be_positive():
+    assert tbf.TBFConfig(max_sigma=1e-6).max_sigma == 1e-6
+    with pytest.raises(ConfigError, match="max_sigma"):
+        tbf.TBFConfig(max_sigma=0.0)
+
+
 def test_tbf_range_sigma_must_be_positive():
     assert tbf.TBFConfig(range_sigma=1e-6).range_sigma == 1e-6
     for bad in (0.0, -0.001):

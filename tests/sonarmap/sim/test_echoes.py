@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -97,10 +98,14 @@ def test_cylinder_monostatic_path(cx, cy, rho, aim):
     assert res.kind[0] == EchoKind.CYLINDER
 
 
-def test_cylinder_bistatic_path_is_the_shortest_path_via_the_surface():
+@pytest.mark.parametrize("side", [-1.71, 1.87, 0.3, 3.0])
+def test_cylinder_bistatic_path_is_the_shortest_path_via_the_surface(side):
+    # the pair of sensors 1.6 m from the cylinder's axis, in direction `side`
     c, rho = np.array([0.2, 1.6]), 0.3
     env = Environment.from_wkt([], [(*c, rho)])
-    t, r = np.array([0.05, 0.0]), np.array([-0.1, 0.02])
+    centre = c + 1.6 * np.array([math.cos(side), math.sin(side)])
+    half = np.array([0.075, 0.01])  # half the baseline between T and R
+    t, r = centre - half, centre + half
     h = math.atan2(*(c - (t + r) / 2)[::-1])
     res = first(env, [*t, h], [*r, h])
     g = np.linspace(0, 2 * np.pi, 400_001)
@@ -153,6 +158,22 @@ def test_smooth_polyline_behaves_like_the_curve():
     heads = np.radians(np.linspace(45, 135, 37))
     res = first(arc, np.column_stack([np.zeros((37, 2)), heads]))
     assert np.all(np.abs(res.path - 4.0) < 2 * 2 * (1 - math.cos(math.radians(0.5))) + 1e-9)
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_smooth_vertices_echo_whichever_way_the_polyline_runs(reverse):
+    # The 1-degree polyline of radius 2 seen from its centre with a 0.2-degree beam aimed at
+    # its vertices: no segment's foot (at the half degrees) is in the beam, so each echo is a
+    # smooth vertex's, at exactly 2 r, for either order of the points (normals either way).
+    g = np.radians(np.arange(30, 151, 1.0))
+    g = g[::-1] if reverse else g
+    wkt = "LINESTRING (" + ", ".join(f"{2 * math.cos(a)} {2 * math.sin(a)}" for a in g) + ")"
+    arc = Environment.from_wkt([wkt])
+    narrow = dataclasses.replace(POLAROID, half_beamwidth=math.radians(0.2))
+    heads = np.radians(np.arange(40, 141, 5.0))
+    res = first(arc, np.column_stack([np.zeros((heads.size, 2)), heads]), transducer=narrow)
+    assert np.all(res.kind == EchoKind.SMOOTH)
+    np.testing.assert_allclose(res.path, 4.0, rtol=0, atol=1e-9)
 
 
 def test_amplitude_model_widens_the_cone_for_near_echoes():
@@ -228,6 +249,19 @@ def test_echo_model_refuses_a_negative_physical_parameter(name):
         EchoModel(**{name: -0.1})
 
 
+def test_default_surfaces_are_perfect_mirrors():
+    # reflectivity 1: a default model's second-order echo is as strong as a direct one
+    assert EchoModel().reflectivity == 1.0
+
+
+def test_tvg_steps_are_those_of_a_4_bit_counter():
+    for steps in (1, 16):
+        assert EchoModel(tvg_steps=steps).tvg_steps == steps
+    for bad in (0, 17):
+        with pytest.raises(ValueError, match="tvg_steps"):
+            EchoModel(tvg_steps=bad)
+
+
 def _j1(x: float) -> float:
     """Bessel J1 by its power series (exact to ~1e-10 for the x < 20 used here)."""
     return sum(
@@ -255,3 +289,84 @@ def test_echo_kinds_are_distinct():
     names = ["NONE", "PLANE", "MULTIPATH", "SMOOTH", "EDGE", "CYLINDER", "ROUGH", "SPURIOUS"]
     assert [k.name for k in EchoKind][: len(names)] == names
     assert len({int(k) for k in EchoKind}) == len(EchoKind.__members__)
+
+
+@pytest.mark.parametrize(
+    ("surface", "aim", "rough_deg"),
+    [("wall", 1.1, 4.0), ("wall", 1.4, 6.0), ("wall", 2.0, 12.0), ("pole", 1.4, 10.0)],
+)
+def test_rough_echo_comes_from_the_nearest_facet_its_gaussian_gain_lets_be_heard(
+    surface, aim, rough_deg
+):
+    # A rough wall (or pole of radius 0.3 m, 0.7 m away) seen obliquely: each facet facing the
+    # sensor scatters back with gain exp(-delta^2 / 2 sigma^2), delta its normal's angle to the
+    # line of sight, sigma the roughness. With a fixed threshold (the echo of a perfect mirror
+    # at 6.5 m) and no rise time, the reading is the path to the nearest facet whose amplitude,
+    # gain x beam^2 x spreading, reaches the threshold; the reference computes every facet's
+    # amplitude from those formulas, written out here.
+    sigma = math.radians(rough_deg)
+    model = EchoModel(mode="amplitude", detect_range=6.5, roughness=sigma)
+    env = WALL if surface == "wall" else Environment.from_wkt([], [(0.0, 0.0, 0.3)])
+    x, y, heading = 0.0, -1.0, math.pi / 2 + aim * THETA0
+    res = first(env, [x, y, heading], model=model)
+    pts, nrm, two_sided = env.facets(model.facet_spacing)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    r = np.hypot(dx, dy)
+    cos_t = (dx * math.cos(heading) + dy * math.sin(heading)) / r
+    toward = -(dx * nrm[:, 0] + dy * nrm[:, 1])  # (T - P) . n: a pole's facet faces T if > 0
+    facing = two_sided | (toward > 0)
+    delta = np.arccos(np.abs(toward) / r)
+
+    def spread(path: np.ndarray | float) -> np.ndarray:
+        return np.asarray(10 ** (-1.6 * np.asarray(path) / 20) / np.asarray(path))
+
+    amp = np.exp(-0.5 * (delta / sigma) ** 2) * beam_pattern(cos_t, POLAROID) ** 2 * spread(2 * r)
+    heard = facing & (amp >= spread(13.0))
+    assert 0 < heard.sum() < 0.5 * heard.size
+    assert res.kind[0] == EchoKind.ROUGH
+    assert res.path[0] == pytest.approx(2 * r[heard].min(), rel=0, abs=1e-9)
+
+
+def test_second_order_path_between_a_slanted_and_an_upright_wall():
+    # T -> the wall y = x at (1, 1) -> the wall x = 3 at (3, 2) -> R. The upright wall's
+    # midpoint (3, 3) lies on the slanted wall's line, so only the two walls' directions
+    # (45 degrees apart, not collinear) keep this pair among the image method's sequences.
+    env = Environment.from_wkt(["LINESTRING (0 0, 2 2)", "LINESTRING (3 1, 3 5)"])
+    t, q1, q2, r = (
+        np.array([0.5, 0.0]),
+        np.array([1.0, 1.0]),
+        np.array([3.0, 2.0]),
+        np.array([2.5, 2.25]),
+    )
+    tx = [*t, math.atan2(*(q1 - t)[::-1])]
+    rx = [*r, math.atan2(*(q2 - r)[::-1])]
+    assert np.isinf(first(env, tx, rx).path[0])
+    res = first(env, tx, rx, model=EchoModel(multipath_order=2))
+    assert res.kind[0] == EchoKind.MULTIPATH
+    # legs of sqrt(5) / 2, sqrt(5) and sqrt(5) / 4
+    assert res.path[0] == pytest.approx(1.75 * math.sqrt(5.0), abs=1e-9)
+    assert res.point[0] == pytest.approx(q1, abs=1e-9)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_a_double_bounce_at_a_shallow_corner_is_heard_at_every_multipath_order(order):
+    # Two walls from different line strings meet at (0, 0) turning 15 degrees: a sharp corner
+    # (not one polyline), though nearly collinear. Its double bounce is a corner echo: heard
+    # with direct echoes only (order 1) and still heard when multipath is on (order 2). A
+    # narrow (1 degree) beam keeps the single bounces out; the ray rises at 5 degrees off the
+    # first wall and leaves the second at 2 x 15 - 5 = 25 degrees.
+    narrow = dataclasses.replace(POLAROID, half_beamwidth=math.radians(1.0))
+    tu, al = math.radians(15.0), math.radians(5.0)
+    env = Environment.from_wkt(
+        ["LINESTRING (-3 0, 0 0)", f"LINESTRING (0 0, {3 * math.cos(tu)!r} {3 * math.sin(tu)!r})"]
+    )
+    q1 = np.array([-1.0, 0.0])
+    # the second bounce: q1 + a (cos al, sin al) on the line at angle tu through the origin
+    a = math.sin(tu) / math.sin(tu - al)
+    q2 = q1 + a * np.array([math.cos(al), math.sin(al)])
+    t = q1 - np.array([math.cos(al), -math.sin(al)])
+    out = 2 * tu - al
+    r = q2 + np.array([math.cos(out), math.sin(out)])
+    res = first(env, [*t, -al], [*r, out + math.pi], EchoModel(multipath_order=order), narrow)
+    assert res.kind[0] == EchoKind.MULTIPATH
+    assert res.path[0] == pytest.approx(1.0 + a + 1.0, abs=1e-9)
