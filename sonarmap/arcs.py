@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from sonarmap._arrays import frozen
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import MAX_POSITION, Readings, wrap_angle
+from sonarmap.receiver import POLAROID_6500, Receiver, spreading
 
 __all__ = [
     "Arc",
@@ -531,17 +532,20 @@ class ArcSet:
 def effective_half_beamwidth(
     path: ArrayLike,
     half_beamwidth: float | FloatArray,
-    detect_range: float,
+    receiver: Receiver | float = POLAROID_6500,
     absorption: float = 1.6,
 ) -> FloatArray:
     """Amplitude-dependent effective half beamwidth of a two-way echo, in radians.
 
-    With a Gaussian one-way pattern ``exp(-theta**2 / theta0**2)``, spreading
-    and absorption ``s(L) = 10**(-absorption L / 20) / L`` and a detection
-    threshold at ``s(2 detect_range)``, a reflector ``theta`` off both axes
-    is heard while ``exp(-2 theta**2 / theta0**2) s(L) >= s(2 detect_range)``.
-    The result is never below ``half_beamwidth`` (arcs keep at least the
-    nominal beam).
+    With a Gaussian one-way pattern ``exp(-theta**2 / theta0**2)`` and a
+    perpendicular plane's amplitude ``s(L)`` (:func:`sonarmap.receiver.spreading`),
+    a reflector ``theta`` off both axes is heard while
+    ``exp(-2 theta**2 / theta0**2) s(L) >= receiver.required(L)``: the
+    threshold of the receiver's gain step at that path, raised by the part
+    of the envelope's rise the burst leaves (:meth:`Receiver.required
+    <sonarmap.receiver.Receiver.required>`), the same detector that decides
+    which echoes the simulator hears. The result is never below
+    ``half_beamwidth`` (arcs keep at least the nominal beam).
 
     Parameters
     ----------
@@ -549,26 +553,27 @@ def effective_half_beamwidth(
         Acoustic paths, in metres (> 0).
     half_beamwidth : float or numpy.ndarray
         Nominal half beamwidth ``theta0``, in radians (one per path, or one for all).
-    detect_range : float
-        Range of the just-detected on-axis perpendicular plane, in metres.
+    receiver : Receiver or float
+        The detector; a number is the range, in metres, of the just-detected
+        on-axis plane under one fixed threshold (:meth:`Receiver.fixed
+        <sonarmap.receiver.Receiver.fixed>`, with ``absorption``). Default:
+        the Polaroid 6500 (:data:`sonarmap.receiver.POLAROID_6500`).
     absorption : float
-        dB per metre of path.
+        dB per metre of path, for a numeric ``receiver`` only.
 
     Examples
     --------
     >>> import math
+    >>> theta = effective_half_beamwidth([1.0, 2.0, 12.0], math.radians(12.5))
+    >>> [round(math.degrees(v), 1) for v in theta]
+    [18.1, 17.5, 12.5]
     >>> theta = effective_half_beamwidth([1.0, 2.0, 12.0], math.radians(12.5), 6.5)
     >>> [round(math.degrees(v), 1) for v in theta]
     [19.3, 17.5, 12.5]
     """
-    if not detect_range > 0:
-        raise ValueError(f"detect_range must be > 0, got {detect_range!r}")
+    rec = receiver if isinstance(receiver, Receiver) else Receiver.fixed(receiver, absorption)
     p = np.asarray(path, dtype=np.float64)
-
-    def spread(length: FloatArray | float) -> FloatArray:
-        return np.asarray(10.0 ** (-absorption * np.asarray(length) / 20.0) / length)
-
-    ratio = np.maximum(spread(p) / spread(2.0 * detect_range), 1.0)
+    ratio = np.maximum(spreading(p, rec.absorption) / rec.required(p), 1.0)
     theta = half_beamwidth * np.sqrt(np.log(ratio) / 2.0)
     return np.asarray(np.maximum(theta, half_beamwidth))
 
@@ -609,8 +614,7 @@ def arcs_from_readings(
     *,
     half_beamwidth: float | None = None,
     bistatic_span: Literal["both", "transmitter", "effective"] = "effective",
-    detect_range: float = 6.5,
-    absorption: float = 1.6,
+    receiver: Receiver = POLAROID_6500,
 ) -> ArcSet:
     """Turn readings into arcs: the ultrasonic arc map (paper section 2).
 
@@ -641,11 +645,11 @@ def arcs_from_readings(
         ``"transmitter"``: inside the transmitter's nominal beam only. The
         paper does not say which it drew; its curved-surface UAM has more arcs
         (350) than firings (305), so it kept elliptical arcs at about 1 m.
-    detect_range : float
-        ``"effective"`` only: range, in metres, at which an on-axis
-        perpendicular plane is just detected (the Nomad's 6.5 m).
-    absorption : float
-        ``"effective"`` only: atmospheric absorption, in dB per metre of path.
+    receiver : Receiver
+        ``"effective"`` only: the ranging module's detector, the one the
+        effective beam is derived from (default: the Polaroid 6500 with its
+        stepped gain, :data:`sonarmap.receiver.POLAROID_6500`, as simulated
+        by the built-in replicas).
 
     Returns
     -------
@@ -683,7 +687,7 @@ def arcs_from_readings(
         path_bi = readings.path[cand[bi]]
         half: FloatArray = hb_c[bi]  # each transmitter's own nominal half beamwidth
         if bistatic_span == "effective":
-            half = effective_half_beamwidth(path_bi, half, detect_range, absorption)
+            half = effective_half_beamwidth(path_bi, half, receiver)
             lo[bi], hi[bi] = -half, half
         blo, bhi = _bistatic_interval(
             t_xy[cand[bi]], r_xy[cand[bi]], path_bi, psi_t[bi], psi_r[bi], half

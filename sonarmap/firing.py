@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval, effective_half_beamwidth
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import Readings, SensorArray, wrap_angle
+from sonarmap.receiver import POLAROID_6500
 
 __all__ = ["FiringArcs", "stack_arcs", "take_arcs"]
 
@@ -104,9 +105,8 @@ class FiringArcs:
     True
     """
 
-    #: ``arcs_from_readings`` defaults this class reproduces.
-    detect_range = 6.5
-    absorption = 1.6
+    #: ``arcs_from_readings``' default receiver, which this class reproduces.
+    receiver = POLAROID_6500
 
     def __init__(self, sensors: SensorArray) -> None:
         self.sensors = sensors
@@ -169,7 +169,7 @@ class FiringArcs:
         if bi.any():
             rows = cand[bi]
             path_bi = path[rows]
-            half = effective_half_beamwidth(path_bi, hb_c[bi], self.detect_range, self.absorption)
+            half = effective_half_beamwidth(path_bi, hb_c[bi], self.receiver)
             blo, bhi = _bistatic_interval(
                 tx_pose[rows, :2], rx_pose[rows, :2], path_bi, psi_t[bi], psi_r[bi], half
             )

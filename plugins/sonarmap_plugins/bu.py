@@ -275,7 +275,7 @@ def elfes_terms(
         # "effective" the arcs' own amplitude-dependent beam (both beams widened to it)
         hb = np.full(len(arcs), half_beamwidth)
         if bistatic_sector == "effective" and np.any(ell_all):
-            hb[ell_all] = effective_half_beamwidth(arcs.path[ell_all], half_beamwidth, 6.5)
+            hb[ell_all] = effective_half_beamwidth(arcs.path[ell_all], half_beamwidth)
         arc, row, c_lo, n = _sector_pairs_chunked(t_xy[:, 0], t_xy[:, 1], psi, reach, hb, spec)
         # Pairs sorted by their number of cells, the circles' first, then the
         # ellipses': a chunk of consecutive pairs (of one kind) is laid out as a

@@ -66,6 +66,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sonarmap.readings import TransducerModel
+from sonarmap.receiver import Receiver, crossing_delay, spreading, tvg_threshold
 from sonarmap.sim.environment import Environment, occluded
 
 __all__ = [
@@ -205,6 +206,26 @@ class EchoModel:
         """Shortest path heard, in metres: the blanking's or ``2 min_range``."""
         return max(2.0 * transducer.min_range, SPEED_OF_SOUND * self.blanking)
 
+    def receiver_model(self, transducer: TransducerModel) -> Receiver:
+        """The amplitude model's detector (:class:`sonarmap.receiver.Receiver`) on ``transducer``.
+
+        The same object the map builder's effective beam uses
+        (:func:`sonarmap.arcs.effective_half_beamwidth`): the built-in
+        replicas' physics gives :data:`sonarmap.receiver.POLAROID_6500`.
+        """
+        rng = transducer.max_range if self.detect_range is None else self.detect_range
+        full = 2.0 * rng
+        return Receiver(
+            kind=self.receiver,
+            full=full,
+            start=min(self.listen_from(transducer), 0.999 * full),
+            steps=self.tvg_steps,
+            exponent=self.tvg_exponent,
+            absorption=self.absorption,
+            rise_time=self.rise_time,
+            pulse=self.pulse_cycles / transducer.frequency,
+        )
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class EchoResult:
@@ -293,80 +314,6 @@ class _Rays:
         self.m = t.shape[0]
 
 
-def spreading(path: ArrayLike, absorption: float) -> FloatArray:
-    """Spreading and absorption of a path, ``10**(-absorption L / 20) / L`` (L in metres)."""
-    p = np.asarray(path, dtype=np.float64)
-    with np.errstate(divide="ignore"):
-        return np.asarray(10.0 ** (-absorption * p / 20.0) / p)
-
-
-def tvg_threshold(
-    clock: ArrayLike,
-    *,
-    start: float,
-    full: float,
-    steps: int,
-    exponent: float,
-    absorption: float,
-) -> FloatArray:
-    """Detection threshold of a stepped time-varying-gain receiver, as an echo amplitude.
-
-    The gain rises in ``steps`` equal steps of time from the end of the
-    blanking (path ``start``) to the full gain at ``full`` (the path of the
-    module's maximum range) and stays there. Over step ``k``, ending at path
-    ``L_(k+1) = start + (k + 1) (full - start) / steps``, the threshold is
-    ``s(full) (full / L_(k+1))**exponent``, ``s`` the spreading of
-    :func:`spreading`: with exponent 1 the gain of every step brings an on-axis
-    perpendicular plane at the step's end up to its level at full gain less
-    the extra absorption, so the plane is heard out to ``full / 2``, and the
-    margin of near echoes is smaller than under one fixed threshold at
-    ``s(full)``.
-
-    Parameters
-    ----------
-    clock : array_like
-        Path, in metres, that sound has travelled since this receiver's
-        cycle began (``c`` times the time since its transducer fired).
-    start, full : float
-        Paths at which the stepping begins and ends, in metres (``0 < start < full``).
-    steps : int
-    exponent, absorption : float
-
-    Examples
-    --------
-    >>> th = tvg_threshold([1.0, 12.0, 30.0], start=0.8, full=21.4, steps=16,
-    ...                    exponent=1.0, absorption=1.6)
-    >>> [round(float(v / spreading(21.4, 1.6)), 3) for v in th]
-    [10.251, 1.728, 1.0]
-    """
-    c = np.asarray(clock, dtype=np.float64)
-    width = (full - start) / steps
-    k = np.clip(np.floor((c - start) / width), 0, steps - 1)
-    end = np.where(c >= full, full, start + (k + 1.0) * width)
-    return np.asarray(spreading(full, absorption) * (full / end) ** exponent)
-
-
-def crossing_delay(amplitude: ArrayLike, threshold: ArrayLike, rise_time: float) -> FloatArray:
-    """When an echo's rising envelope ``A (1 - exp(-t / rise_time))`` crosses the threshold.
-
-    Returns ``-rise_time * ln(1 - threshold / amplitude)`` in seconds, ``+inf``
-    where the amplitude does not exceed the threshold; 0 with ``rise_time = 0``
-    where it reaches it.
-
-    Examples
-    --------
-    >>> [round(float(t) * 1e6, 1) for t in crossing_delay([2.0, 1.0, 0.5], 0.5, 100e-6)]
-    [28.8, 69.3, inf]
-    """
-    a = np.asarray(amplitude, dtype=np.float64)
-    th = np.asarray(threshold, dtype=np.float64)
-    if rise_time == 0:
-        return np.asarray(np.where(a >= th, 0.0, np.inf))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -rise_time * np.log1p(-th / a)
-    return np.asarray(np.where(a > th, t, np.inf))
-
-
 class _Detector:
     """Turns departure/arrival cosines, path lengths and gains into measured paths."""
 
@@ -379,27 +326,15 @@ class _Detector:
         self.cos0 = math.cos(transducer.half_beamwidth)
         edge = model.edge_half_angle
         self.cos_edge = math.cos(0.6 * transducer.half_beamwidth if edge is None else edge)
-        rng = transducer.max_range if model.detect_range is None else model.detect_range
-        self.full = 2.0 * rng
-        self.threshold = self.spread(np.asarray(self.full))
-        self.start = model.listen_from(transducer)
+        self.receiver = model.receiver_model(transducer)
         self.offset = clock_offset  # the receiver's cycle began this path after the firing
-        self.pulse = model.pulse_cycles / transducer.frequency
+        self.pulse = self.receiver.pulse
 
     def spread(self, path: FloatArray) -> FloatArray:
         return spreading(path, self.model.absorption)
 
-    def threshold_at(self, path: FloatArray) -> FloatArray | float:
-        if self.model.receiver == "fixed":
-            return float(self.threshold)
-        return tvg_threshold(
-            path - self.offset,
-            start=min(self.start, 0.999 * self.full),
-            full=self.full,
-            steps=self.model.tvg_steps,
-            exponent=self.model.tvg_exponent,
-            absorption=self.model.absorption,
-        )
+    def threshold_at(self, path: FloatArray) -> FloatArray:
+        return self.receiver.threshold(path - self.offset)
 
     def measured(
         self,

@@ -36,7 +36,7 @@ def _reference(arcs, spec, *, theta0, r_min, r_eps, bistatic="ellipse", sector="
         ell = arcs.kind[i] == int(ArcKind.ELLIPSE)
         th0 = theta0
         if sector == "effective" and ell:
-            th0 = float(effective_half_beamwidth([arcs.path[i]], theta0, 6.5)[0])
+            th0 = float(effective_half_beamwidth([arcs.path[i]], theta0)[0])
         for row in range(rows):
             y = spec.origin[1] + (row + 0.5) * spec.resolution
             for col in range(cols):
@@ -150,7 +150,7 @@ def test_bu_bistatic_reading_updates_only_the_common_beam():
     # The default, both beams widened to the effective half beamwidth of the 1.2 m path
     # (the arcs' own clipping): a cell within theta_e of both lines of sight but more
     # than theta0 off the receiver's is updated; one beyond theta_e of it is not.
-    theta_e = float(effective_half_beamwidth([path], theta0, 6.5)[0])
+    theta_e = float(effective_half_beamwidth([path], theta0)[0])
     assert theta_e > theta0
     eff = bu.elfes_grids(arcs, SPEC, **kw)
     bearing_t_e = np.abs(bearing_t) < theta_e - 1e-6

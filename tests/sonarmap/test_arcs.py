@@ -236,7 +236,7 @@ def test_effective_span_is_the_common_beam_of_the_widened_beams(readings):
 
     eff = sm.arcs_from_readings(readings)
     nominal = sm.arcs_from_readings(readings, bistatic_span="both")
-    half = np.where(eff.kind == 1, effective_half_beamwidth(eff.path, HB, 6.5), HB)
+    half = np.where(eff.kind == 1, effective_half_beamwidth(eff.path, HB), HB)
     s = eff.sample(0.01)
     h = half[s.arc]
     assert np.all(_in_beam(s.points, eff.tx_xy[s.arc], eff.tx_heading[s.arc], h + 1e-7))

@@ -161,3 +161,55 @@ def test_bad_receiver_keys_name_the_key(tmp_path, line, message):
     )
     with pytest.raises(ScenarioError, match=message):
         load_scenario(f)
+
+
+# ------------------------------------------- one receiver for the simulator and the arcs
+GAUSS_6500 = EchoModel(
+    mode="amplitude", beam="gaussian", receiver="tvg", detect_range=10.7, rise_time=108e-6
+)
+
+
+def test_the_replicas_receiver_is_the_map_builders():
+    """Every built-in replica's detector is the one the arcs' effective beam is derived from."""
+    from sonarmap.receiver import POLAROID_6500
+    from sonarmap.sim.builtin import builtin_path
+
+    for name in ("curved-surface", "room", "room-cylinder", "corner-90"):
+        sc = load_scenario(builtin_path(name))
+        assert sc.physics.receiver_model(sc.sensors.transducer) == POLAROID_6500, name
+    assert GAUSS_6500.receiver_model(POLAROID) == POLAROID_6500
+
+
+@settings(max_examples=60, deadline=None)
+@given(d=st.floats(0.2, 4.5), off_deg=st.floats(0.0, 30.0))
+def test_a_wall_is_heard_exactly_inside_the_effective_beam(d, off_deg):
+    """The simulator (Gaussian pattern) hears a wall off_deg off both axes iff off < theta_e(2d)."""
+    from hypothesis import assume
+
+    from sonarmap.arcs import effective_half_beamwidth
+
+    hb = POLAROID.half_beamwidth
+    theta_e = math.degrees(float(effective_half_beamwidth([2 * d], hb)[0]))
+    assume(theta_e > math.degrees(hb) + 1e-3)  # wider than nominal: the threshold decides
+    assume(abs(off_deg - theta_e) > 0.05)  # the pattern is tabulated in sin(theta)
+    pose = np.array([[0.0, -d, math.pi / 2 + math.radians(off_deg)]])
+    got = trace(WALL, GAUSS_6500, POLAROID, pose, pose)[0].path[0]
+    assert bool(np.isfinite(got)) is (off_deg < theta_e)
+
+
+@settings(max_examples=60, deadline=None)
+@given(path=st.floats(0.31, 21.0))
+def test_effective_beam_meets_the_stepped_threshold(path):
+    """Where wider than nominal, exp(-2 (theta_e/theta0)^2) s(L) is the step's threshold / 0.95."""
+    from sonarmap.arcs import effective_half_beamwidth
+
+    hb = POLAROID.half_beamwidth
+    th_e = float(effective_half_beamwidth([path], hb)[0])
+    # the step by hand: 16 steps from 0.30 m to 21.4 m, spreading compensated; the burst
+    # (324 us) leaves an envelope rising with 108 us at 1 - exp(-3) of its amplitude
+    step = _slow_threshold(path, 0.30, 21.4, 16, 1.0, 1.6)
+    needed = step / (1 - math.exp(-(16 / 49.4e3) / 108e-6))
+    if th_e > hb:
+        assert math.exp(-2 * (th_e / hb) ** 2) * spreading(path, 1.6) == pytest.approx(needed)
+    else:
+        assert math.exp(-2) * spreading(path, 1.6) <= needed * (1 + 1e-12)
