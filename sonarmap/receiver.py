@@ -134,6 +134,10 @@ class Receiver:
     pulse : float
         Duration of the transmitted burst, in seconds: an envelope that has
         not crossed the threshold by its end is not heard (``rise_time > 0``).
+    margin_db : float
+        Sensitivity above the threshold law, in dB: every threshold is
+        ``10**(-margin_db / 20)`` times lower, so at full gain the on-axis
+        plane at ``full / 2`` is heard with this margin (0: just heard).
     """
 
     kind: Literal["fixed", "tvg"] = "tvg"
@@ -144,6 +148,7 @@ class Receiver:
     absorption: float = 1.6
     rise_time: float = 0.0
     pulse: float = 16 / 49.4e3
+    margin_db: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("fixed", "tvg"):
@@ -154,6 +159,8 @@ class Receiver:
             raise ValueError(f"receiver start must be in [0, full), got {self.start!r}")
         if self.steps < 1:
             raise ValueError(f"receiver steps must be >= 1, got {self.steps!r}")
+        if not (math.isfinite(self.margin_db) and abs(self.margin_db) <= 120):
+            raise ValueError(f"receiver margin_db must be in [-120, 120], got {self.margin_db!r}")
         for name in ("exponent", "absorption", "rise_time", "pulse"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"receiver {name} must be >= 0, got {getattr(self, name)!r}")
@@ -169,15 +176,19 @@ class Receiver:
         """Threshold amplitude at ``clock`` metres of path since the cycle began."""
         c = np.asarray(clock, dtype=np.float64)
         if self.kind == "fixed":
-            return np.broadcast_to(spreading(self.full, self.absorption), c.shape).copy()
-        return tvg_threshold(
-            c,
-            start=self.start,
-            full=self.full,
-            steps=self.steps,
-            exponent=self.exponent,
-            absorption=self.absorption,
-        )
+            th = np.broadcast_to(spreading(self.full, self.absorption), c.shape).copy()
+        else:
+            th = tvg_threshold(
+                c,
+                start=self.start,
+                full=self.full,
+                steps=self.steps,
+                exponent=self.exponent,
+                absorption=self.absorption,
+            )
+        if self.margin_db == 0:
+            return th
+        return np.asarray(th * 10.0 ** (-self.margin_db / 20.0))
 
     @property
     def burst_fraction(self) -> float:

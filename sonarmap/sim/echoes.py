@@ -158,6 +158,11 @@ class EchoModel:
         Cycles of the transmitted burst (16 on the 6500): the envelope rises
         only while the burst lasts, so an echo whose envelope has not crossed
         the threshold by then is not heard (with ``rise_time > 0``).
+    margin_db : float
+        Receiver sensitivity above the just-detected plane, in dB (amplitude
+        model): every threshold ``10**(-margin_db / 20)`` times lower, so the
+        on-axis plane at ``detect_range`` is heard with this margin at full
+        gain (:attr:`sonarmap.receiver.Receiver.margin_db`); 0 by default.
     """
 
     mode: Literal["cone", "amplitude"] = "cone"
@@ -177,6 +182,7 @@ class EchoModel:
     blanking: float = 0.0
     rise_time: float = 0.0
     pulse_cycles: int = 16
+    margin_db: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("cone", "amplitude"):
@@ -198,6 +204,8 @@ class EchoModel:
             raise ValueError(f"tvg_steps must be 1-16, got {self.tvg_steps!r}")
         if self.pulse_cycles < 1:
             raise ValueError(f"pulse_cycles must be >= 1, got {self.pulse_cycles!r}")
+        if not (math.isfinite(self.margin_db) and abs(self.margin_db) <= 120):
+            raise ValueError(f"margin_db must be in [-120, 120], got {self.margin_db!r}")
         for name in ("tvg_exponent", "blanking", "rise_time"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -224,6 +232,7 @@ class EchoModel:
             absorption=self.absorption,
             rise_time=self.rise_time,
             pulse=self.pulse_cycles / transducer.frequency,
+            margin_db=self.margin_db,
         )
 
 
