@@ -150,6 +150,7 @@ def test_fixed_receiver_without_delay_is_unchanged():
         ('receiver = "agc"', "physics.receiver"),
         ("tvg_steps = 17", "physics.tvg_steps: must be <= 16"),
         ("rise_time_s = -1.0", "physics.rise_time_s"),
+        ("margin_db = 200.0", "physics.margin_db"),
     ],
 )
 def test_bad_receiver_keys_name_the_key(tmp_path, line, message):
@@ -213,3 +214,26 @@ def test_effective_beam_meets_the_stepped_threshold(path):
         assert math.exp(-2 * (th_e / hb) ** 2) * spreading(path, 1.6) == pytest.approx(needed)
     else:
         assert math.exp(-2) * spreading(path, 1.6) <= needed * (1 + 1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(d=st.floats(0.3, 4.0), off_deg=st.floats(0.0, 40.0), margin=st.floats(0.0, 40.0))
+def test_a_margin_widens_the_heard_beam_as_the_effective_beam_says(d, off_deg, margin):
+    """margin_db lowers every threshold: heard iff off < theta_e of the same receiver."""
+    import dataclasses
+
+    from hypothesis import assume
+
+    from sonarmap.arcs import effective_half_beamwidth
+
+    model = dataclasses.replace(GAUSS_6500, margin_db=margin)
+    receiver = model.receiver_model(POLAROID)
+    assert float(receiver.required(2 * d)) == pytest.approx(
+        float(GAUSS_6500.receiver_model(POLAROID).required(2 * d)) * 10 ** (-margin / 20)
+    )
+    hb = POLAROID.half_beamwidth
+    theta_e = math.degrees(float(effective_half_beamwidth([2 * d], hb, receiver)[0]))
+    assume(theta_e > math.degrees(hb) + 1e-3 and abs(off_deg - theta_e) > 0.05)
+    pose = np.array([[0.0, -d, math.pi / 2 + math.radians(off_deg)]])
+    got = trace(WALL, model, POLAROID, pose, pose)[0].path[0]
+    assert bool(np.isfinite(got)) is (off_deg < theta_e)
