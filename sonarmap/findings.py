@@ -548,17 +548,23 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F3",
         text="PM has the largest MAE of PM, VT, DM (all replicas, Tables 1, 7, 8)",
-        why="PM's error comes from off-axis echoes, which the piston pattern (second null at "
-        "22.8°, beside the Nomad's 22.5° spacing) rarely lets the side sensors hear",
+        why="missing: the 6500's sensitivity to strong near echoes far off axis (flat walls "
+        "to ±42°); the replicas' receiver just hears a plane at 10.7 m, so 90 % of monostatic "
+        "echoes come from within 6–8° of the axis and PM (2.3–2.9 cm, seeds 0–2) beats VT; "
+        "with margin_db = 20 PM is the largest on the curved surface and the cylinder room, "
+        "not the room (seed 1: 4.99 against VT 6.68 cm; docs/simulator.md, What the replicas "
+        "lack)",
         needs=tuple(_table_needs(SCENARIOS, ("pm", "vt", "dm"))),
         predicate=_f3,
     ),
     Finding(
         key="F4",
         text="ATM-mod has the lowest MAE and one of the two lowest CDR_O (all replicas, §4.3)",
-        why="TBF's points are as accurate as ATM-mod's: the replicas' range errors (jitter, "
-        "quantisation, weak echoes timed late by the receiver) move triangulation points less "
-        "than the paper's did (the cardboard's ripples and misaligned sensors are not modelled)",
+        why="TBF's points beat ATM-mod's on the curved surface (TBF 0.85–0.86 cm, seeds 0–2; "
+        "with margin_db = 20 on all three replicas, seed 1): missing are range errors that "
+        "spread triangulation points as the paper's did (its Sensus 200 is ±1 %, §4.1; the "
+        "replicas' jitter 0.2 % + 2 mm; the cardboard's ripples, misaligned sensors; not "
+        "measured)",
         needs=tuple(_table_needs(SCENARIOS, _ALL)),
         predicate=_f4,
     ),
@@ -572,8 +578,9 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F6",
         text="MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
-        why="MP at m ≤ 7 leaves full rays without a cell: the replica's UAM has thin stretches "
-        "along the profile",
+        why="MP at m ≤ 7 leaves full rays without a cell (CDR_F 0.909–0.914, seeds 0–2): "
+        "stretches of the profile that no sensor hears near its axis; the missing off-axis "
+        "sensitivity is part of it (margin_db = 20: 0.975, seed 1; docs/simulator.md)",
         needs=tuple(_series_needs("curved-surface", "mp", "m", _MP_M)),
         predicate=_f6,
     ),
@@ -610,15 +617,21 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F10",
         text="ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
-        why="the replica's arcs have fewer intersections per arc, so ATM-org keeps fewer rays",
+        why="ATM-org keeps fewer rays than PM (PM − ATM-org CDR_O +0.03 to +0.15, seeds 0–2) "
+        "and the receiver's sensitivity does not move it (margin_db = 20: +0.04/+0.09/+0.14, "
+        "seed 1): the missing mechanism is in the arcs' geometry; a candidate is the cross "
+        "echoes' arcs (65 % of the room's), drawn between the beams while their reflectors sit "
+        "near one axis (docs/simulator.md, Elliptical arcs)",
         needs=tuple(_table_needs(SCENARIOS, ("pm", "atm_org"))),
         predicate=_f10,
     ),
     Finding(
         key="F11",
         text="DM or VT has the highest CDR_O (rooms, §4.2)",
-        why="BU or MP covers rays that VT and DM at the paper's thresholds leave below "
-        "threshold (the replicas' arc density is not the paper's, docs/simulator.md)",
+        why="BU (cylinder room, seeds 0 and 2: 0.950 against DM 0.947/0.945) or MP "
+        "(margin_db = 20: 0.942 against 0.940) covers rays VT and DM leave below threshold: "
+        "the replicas' arc density is not the paper's (room 3.7× its arcs; "
+        "docs/simulator.md)",
         needs=tuple(_table_needs(_ROOMS, _ALL)),
         predicate=_f11,
     ),
