@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sonarmap.arcs import ArcSet, ArcStats
+from sonarmap.arcs import ArcSet, ArcStats, effective_half_beamwidth
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import Readings, SensorArray
+from sonarmap.receiver import POLAROID_6500
 
 __all__ = ["FiringArcs", "stack_arcs", "take_arcs"]
 
@@ -104,9 +105,8 @@ class FiringArcs:
     True
     """
 
-    #: ``arcs_from_readings`` defaults this class reproduces.
-    detect_range = 6.5
-    absorption = 1.6
+    #: ``arcs_from_readings``' default receiver, which this class reproduces.
+    receiver = POLAROID_6500
 
     def __init__(self, sensors: SensorArray) -> None:
         self.sensors = sensors
@@ -123,9 +123,6 @@ class FiringArcs:
             self._hbs, self._hb = None, hb
             self._min = sensors.transducer.min_range
             self._max = sensors.transducer.max_range
-        # effective_half_beamwidth's spread(2 * detect_range), computed as it computes it
-        ref = np.asarray(2.0 * self.detect_range)
-        self._spread_ref = np.asarray(10.0 ** (-self.absorption * ref / 20.0) / ref)
 
     def _bistatic(
         self,
@@ -140,11 +137,9 @@ class FiringArcs:
 
         The two beam edges are stacked as rows of (2, n) arrays, so each step
         is one numpy call for both; element for element the operations are
-        those of the two functions.
+        those of ``_bistatic_interval``.
         """
-        # effective_half_beamwidth(path, hb, detect_range, absorption)
-        ratio = np.maximum(10.0 ** (-self.absorption * path / 20.0) / path / self._spread_ref, 1.0)
-        half = np.maximum(hb * np.sqrt(np.log(ratio) / 2.0), hb)
+        half = effective_half_beamwidth(path, hb, self.receiver)
         # _bistatic_interval(t_xy, r_xy, path, psi_t, psi_r, half)
         n = path.shape[0]
         a = path / 2.0
