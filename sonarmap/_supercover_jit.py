@@ -26,7 +26,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["accumulate_votes", "available", "supercover_keys", "supercover_votes", "wanted"]
+__all__ = [
+    "accumulate_votes",
+    "available",
+    "ray_cells",
+    "supercover_keys",
+    "supercover_votes",
+    "wanted",
+]
 
 _KERNELS: dict[str, Any] = {}
 
@@ -58,6 +65,7 @@ def _compile() -> None:
 
     _KERNELS["supercover"] = k.supercover
     _KERNELS["accumulate"] = k.accumulate
+    _KERNELS["ray_cells"] = k.ray_cells
 
 
 def supercover_keys(
@@ -124,3 +132,31 @@ def accumulate_votes(
 ) -> None:
     """Add one vote per distinct ``(arc, cell)`` key to ``counts`` (keys grouped by arc)."""
     _KERNELS["accumulate"](keys, size, stamp, counts)
+
+
+def ray_cells(
+    arrays: tuple[np.ndarray[Any, Any], ...],
+    shape: tuple[int, int],
+    vertex_tol: float,
+    lo: int,
+    row: np.ndarray[Any, np.dtype[np.int64]],
+    col: np.ndarray[Any, np.dtype[np.int64]],
+    at: int,
+    count: np.ndarray[Any, np.dtype[np.int64]],
+) -> tuple[int, int]:
+    """Cells of the rays from ``lo`` on, as ``grid._ray_cells_chunk`` gives them.
+
+    ``arrays`` are ``(u0, v0, du, dv, t0, t1, xf, sx, nx, yf, sy, ny)`` of the
+    rays that cross the padded grid box. The cells go into ``row`` and ``col``
+    from index ``at``, and each ray's number of cells into ``count``. Returns
+    ``(next ray, next at)``: the next ray is ``len(u0)`` when all are done, or
+    the first ray with a NaN or an infinity on the way (the numpy code decides
+    that ray; the caller resumes after it).
+    """
+    rows, cols = shape
+    n = int(arrays[0].shape[0])
+    got = int(_KERNELS["ray_cells"](*arrays, rows, cols, vertex_tol, lo, row, col, at, count))
+    if got >= 0:
+        return n, got
+    stop = -got - 1
+    return stop, at + int(count[lo:stop].sum())

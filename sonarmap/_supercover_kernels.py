@@ -12,7 +12,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["accumulate", "supercover"]
+__all__ = ["accumulate", "ray_cells", "supercover"]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
@@ -289,3 +289,139 @@ def accumulate(keys: Any, size: int, stamp: Any, counts: Any) -> None:
         if stamp[cell] != arc + 1:
             stamp[cell] = arc + 1
             counts[cell] += 1
+
+
+@_jit
+def ray_cells(
+    u0: Any, v0: Any, du: Any, dv: Any, t0: Any, t1: Any,
+    xf: Any, sx: Any, nx: Any, yf: Any, sy: Any, ny: Any,
+    rows: int, cols: int, vertex_tol: float, lo: int,
+    row: Any, col: Any, at: int, count: Any,
+) -> int:  # fmt: skip
+    # ``grid._ray_cells_chunk`` ray by ray from ray ``lo``, its expressions in
+    # numpy's order, the cells written into row/col from ``at`` and their number
+    # into count. Returns ``-(ray + 1)`` at the first ray whose values are not
+    # all finite (numpy decides that ray: its cells follow from its own values
+    # only), else the new ``at``.
+    n = u0.shape[0]
+    cap = 1
+    for k in range(lo, n):
+        cap = max(cap, nx[k] + ny[k] + 1)
+    rbuf = np.empty(cap, dtype=np.int64)
+    cbuf = np.empty(cap, dtype=np.int64)
+    isx = np.empty(cap, dtype=np.bool_)
+    ins_at = np.empty(cap, dtype=np.int64)
+    ins_r = np.empty(cap, dtype=np.int64)
+    ins_c = np.empty(cap, dtype=np.int64)
+    inf = np.inf
+    for k in range(lo, n):
+        u, v, dk, ek = u0[k], v0[k], du[k], dv[k]
+        nxk, nyk, sxk, syk, xfk, yfk = nx[k], ny[k], sx[k], sy[k], xf[k], yf[k]
+        ne = nxk + nyk
+        txf = (xfk - u) / dk if nxk > 0 else 0.0
+        tyf = (yfk - v) / ek if nyk > 0 else 0.0
+        dtx = 1.0 / abs(dk) if nxk > 0 else 0.0
+        dty = 1.0 / abs(ek) if nyk > 0 else 0.0
+        rate_y = abs(ek) if nyk > 0 else 0.0
+        if not (np.isfinite(txf) and np.isfinite(tyf) and np.isfinite(t0[k])):
+            return -(k + 1)
+        # Start cell (as numpy: the cell before the first line crossed, or the midpoint's).
+        first = min(txf if nxk > 0 else inf, tyf if nyk > 0 else inf)
+        t1k = t1[k]
+        if np.isnan(t1k):
+            return -(k + 1)
+        tm = 0.5 * (t0[k] + min(first, t1k))
+        if sxk > 0:
+            c0 = xfk - 1
+        elif sxk < 0:
+            c0 = xfk
+        else:
+            cm = np.floor(u + tm * dk)
+            if not abs(cm) < 2.0**62:
+                return -(k + 1)
+            c0 = np.int64(cm)
+        if syk > 0:
+            r0 = yfk - 1
+        elif syk < 0:
+            r0 = yfk
+        else:
+            rm = np.floor(v + tm * ek)
+            if not abs(rm) < 2.0**62:
+                return -(k + 1)
+            r0 = np.int64(rm)
+        # Merged crossings: x-crossing a goes to slot a + (y-crossings before it).
+        for s in range(ne):
+            isx[s] = False
+        nins = 0
+        for a in range(nxk):
+            tx = txf + a * dtx
+            q = (tx - tyf) * rate_y
+            if np.isnan(q):
+                return -(k + 1)
+            cq = np.ceil(q)
+            before = np.int64(0 if cq < 0.0 else (nyk if cq > nyk else cq))
+            isx[a + before] = True
+            b = np.rint(q)
+            if (
+                b >= 0.0 and b < nyk
+                and abs(tyf + b * dty - tx) <= vertex_tol * (1.0 + abs(tx))
+                and (before == b or before == b + 1.0)
+            ):  # fmt: skip
+                # Row of this x-crossing within the ray (row 0 the start cell).
+                xr = a + before + 1
+                if before == np.int64(b):
+                    ins_at[nins] = xr + 1
+                    ins_r[nins] = xr  # the reference row, resolved below
+                    ins_c[nins] = 1
+                else:
+                    ins_at[nins] = xr - 1
+                    ins_r[nins] = xr - 1
+                    ins_c[nins] = -1
+                nins += 1
+        rbuf[0] = r0
+        cbuf[0] = c0
+        r, c = r0, c0
+        for s in range(ne):
+            if isx[s]:
+                c += sxk
+            else:
+                r += syk
+            rbuf[s + 1] = r
+            cbuf[s + 1] = c
+        # Resolve the inserted side cells (from the rows before insertion), then
+        # order them stably by position, as np.insert does.
+        for i in range(nins):
+            ref = ins_r[i]
+            if ins_c[i] > 0:  # x first: the y-side, after the x-side row
+                ins_r[i] = rbuf[ref] + syk
+                ins_c[i] = cbuf[ref] - sxk
+            else:  # y first: the x-side, before the y-side row
+                ins_r[i] = rbuf[ref] - syk
+                ins_c[i] = cbuf[ref] + sxk
+        for i in range(1, nins):
+            pa, pr, pc = ins_at[i], ins_r[i], ins_c[i]
+            j = i - 1
+            while j >= 0 and ins_at[j] > pa:
+                ins_at[j + 1], ins_r[j + 1], ins_c[j + 1] = ins_at[j], ins_r[j], ins_c[j]
+                j -= 1
+            ins_at[j + 1], ins_r[j + 1], ins_c[j + 1] = pa, pr, pc
+        kept = 0
+        i = 0
+        for s in range(ne + 2):
+            while i < nins and ins_at[i] == s:
+                rr, cc = ins_r[i], ins_c[i]
+                if 0 <= rr < rows and 0 <= cc < cols:
+                    row[at] = rr
+                    col[at] = cc
+                    at += 1
+                    kept += 1
+                i += 1
+            if s <= ne:
+                rr, cc = rbuf[s], cbuf[s]
+                if 0 <= rr < rows and 0 <= cc < cols:
+                    row[at] = rr
+                    col[at] = cc
+                    at += 1
+                    kept += 1
+        count[k] = kept
+    return at

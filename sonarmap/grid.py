@@ -982,6 +982,55 @@ def _ray_cells_chunk(
     return owner.take(keep), row.take(keep), col.take(keep)
 
 
+def _ray_cells_numpy(
+    spec: GridSpec,
+    parts: tuple[NDArray[Any], ...],
+    hit: IntArray,
+    lo: int,
+    hi: int,
+    row: IntArray,
+    col: IntArray,
+    per_ray: IntArray,
+    at: int,
+) -> int:
+    """Cells of the hitting rays ``lo:hi`` by :func:`_ray_cells_chunk`, written from ``at``."""
+    k, r, c = _ray_cells_chunk(spec, *(p[lo:hi] for p in parts))
+    per_ray[hit[lo:hi]] += np.bincount(k, minlength=hi - lo)
+    row[at : at + r.shape[0]] = r
+    col[at : at + c.shape[0]] = c
+    return at + int(r.shape[0])
+
+
+#: Fewest grid-line crossings (summed over rays) for which :func:`ray_cells` uses the
+#: compiled kernel by default (see :data:`_JIT_MIN_WORK`). The ``room`` replica's DOI
+#: rays have about 2e5.
+_RAY_JIT_MIN_WORK = 2_000_000
+
+
+def _ray_cells_jit(
+    spec: GridSpec,
+    parts: tuple[NDArray[Any], ...],
+    hit: IntArray,
+    row: IntArray,
+    col: IntArray,
+    per_ray: IntArray,
+) -> int:
+    """:func:`ray_cells`' cells by the compiled kernel; the rays it cannot decide (a NaN
+    or an infinity on the way) by :func:`_ray_cells_chunk`, one at a time."""
+    arrays = tuple(np.ascontiguousarray(p) for p in parts)
+    count = np.zeros(hit.shape[0], dtype=np.int64)
+    lo, at = 0, 0
+    while lo < hit.shape[0]:
+        lo, at = _supercover_jit.ray_cells(
+            arrays, spec.shape, _VERTEX_TOL, lo, row, col, at, count
+        )
+        if lo < hit.shape[0]:
+            at = _ray_cells_numpy(spec, parts, hit, lo, lo + 1, row, col, per_ray, at)
+            lo += 1
+    per_ray[hit] += count
+    return at
+
+
 def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     """The grid cells each ray passes through: a supercover line per ray.
 
@@ -1053,17 +1102,13 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     row = np.empty(bound, dtype=np.int64)
     col = np.empty(bound, dtype=np.int64)
     per_ray = np.zeros(n, dtype=np.int64)
-    at = 0
-    for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
-        sl = slice(lo, hi)
-        k, r, c = _ray_cells_chunk(
-            spec, u0[sl], v0[sl], du[sl], dv[sl], t0[sl], t1[sl],
-            xf[sl], sx[sl], nx[sl], yf[sl], sy[sl], ny[sl],
-        )  # fmt: skip
-        per_ray[hit[lo:hi]] += np.bincount(k, minlength=hi - lo)
-        row[at : at + r.shape[0]] = r
-        col[at : at + c.shape[0]] = c
-        at += r.shape[0]
+    parts = (u0, v0, du, dv, t0, t1, xf, sx, nx, yf, sy, ny)
+    if _supercover_jit.wanted(total, _RAY_JIT_MIN_WORK):
+        at = _ray_cells_jit(spec, parts, hit, row, col, per_ray)
+    else:
+        at = 0
+        for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
+            at = _ray_cells_numpy(spec, parts, hit, lo, hi, row, col, per_ray, at)
     row.resize(at, refcheck=False)
     col.resize(at, refcheck=False)
     offsets = np.zeros(n + 1, dtype=np.int64)
