@@ -388,8 +388,10 @@ def ray_cells(
                 r += syk
             rbuf[s + 1] = r
             cbuf[s + 1] = c
-        # Resolve the inserted side cells (from the rows before insertion), then
-        # order them stably by position, as np.insert does.
+        # The inserted side cells, from the rows before insertion. np.insert puts them
+        # in stable order of position; they already are in it: positions only fall
+        # from a to a + 1 if x-crossing a is x first and a + 1 y first at adjacent
+        # rows, which needs rint(q) to fall, and q rises with a.
         for i in range(nins):
             ref = ins_r[i]
             if ins_c[i] > 0:  # x first: the y-side, after the x-side row
@@ -398,13 +400,6 @@ def ray_cells(
             else:  # y first: the x-side, before the y-side row
                 ins_r[i] = rbuf[ref] - syk
                 ins_c[i] = cbuf[ref] + sxk
-        for i in range(1, nins):
-            pa, pr, pc = ins_at[i], ins_r[i], ins_c[i]
-            j = i - 1
-            while j >= 0 and ins_at[j] > pa:
-                ins_at[j + 1], ins_r[j + 1], ins_c[j + 1] = ins_at[j], ins_r[j], ins_c[j]
-                j -= 1
-            ins_at[j + 1], ins_r[j + 1], ins_c[j + 1] = pa, pr, pc
         kept = 0
         i = 0
         for s in range(ne + 2):
