@@ -1,11 +1,12 @@
-"""Compiled kernels for the arc supercover and the vote grid (optional, numba).
+"""Compiled kernels for the arc supercover, the vote grid and the ray cells (optional, numba).
 
-:func:`sonarmap.grid.arc_cells` and :func:`sonarmap.grid.vote_grid` run these
-kernels when numba is installed (the ``fast`` extra) and fall back to their numpy
-code otherwise. The kernels give **the same keys bit for bit** as the numpy code
-of ``grid._supercover_chunk``: they evaluate the same expressions in the same
+:func:`sonarmap.grid.arc_cells`, :func:`sonarmap.grid.vote_grid` and
+:func:`sonarmap.grid.ray_cells` run these kernels when numba is installed (the
+``fast`` extra) and fall back to their numpy code otherwise. The kernels give **the
+same keys bit for bit** as the numpy code of ``grid._supercover_chunk`` (and the
+same cells as ``grid._ray_cells_chunk``): they evaluate the same expressions in the same
 order with only IEEE-754 operations that are correctly rounded (``+ - * /``,
-``sqrt``, ``floor``, ``rint``) and no fast-math, so no rounding differs; every
+``sqrt``, ``floor``, ``ceil``, ``rint``) and no fast-math, so no rounding differs; every
 trigonometric value is computed by numpy before the kernel runs (the libm
 ``sin``/``atan2`` of a compiled kernel may differ from numpy's in the last bit,
 which is why the other kernels of the library stay numpy). Where the numpy code

@@ -1002,9 +1002,11 @@ def _ray_cells_numpy(
 
 
 #: Fewest grid-line crossings (summed over rays) for which :func:`ray_cells` uses the
-#: compiled kernel by default (see :data:`_JIT_MIN_WORK`). The ``room`` replica's DOI
-#: rays have about 2e5.
-_RAY_JIT_MIN_WORK = 2_000_000
+#: compiled kernel by default, as :data:`_JIT_MIN_WORK` for the supercover: the kernel
+#: saves about 60 ns a crossing over the numpy code (measured on ``room`` tiled x1-x36),
+#: so numba's 0.5 CPU s a process pays from about 8e6. The ``room`` replica's DOI rays
+#: have about 2.2e5.
+_RAY_JIT_MIN_WORK = 8_000_000
 
 
 def _ray_cells_jit(
@@ -1021,9 +1023,7 @@ def _ray_cells_jit(
     count = np.zeros(hit.shape[0], dtype=np.int64)
     lo, at = 0, 0
     while lo < hit.shape[0]:
-        lo, at = _supercover_jit.ray_cells(
-            arrays, spec.shape, _VERTEX_TOL, lo, row, col, at, count
-        )
+        lo, at = _supercover_jit.ray_cells(arrays, spec.shape, _VERTEX_TOL, lo, row, col, at, count)
         if lo < hit.shape[0]:
             at = _ray_cells_numpy(spec, parts, hit, lo, lo + 1, row, col, per_ray, at)
             lo += 1
@@ -1060,7 +1060,10 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     The computation is vectorised over rays: the crossings of each ray with
     the grid's x- and y-lines are generated as ragged arrays, merged per ray
     by counting (no sort), and turned into cells by a segmented cumulative sum
-    of unit steps.
+    of unit steps. With numba installed (the ``fast`` extra) and at least
+    8e6 crossings (or ``SONARMAP_NUMBA=1``), a compiled kernel walks the same
+    crossings ray by ray with the same arithmetic and gives the same cells bit
+    for bit (:mod:`sonarmap._supercover_jit`).
 
     Parameters
     ----------
