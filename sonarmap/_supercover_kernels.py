@@ -382,10 +382,9 @@ def ray_cells(
         cbuf[0] = c0
         r, c = r0, c0
         for s in range(ne):
-            if isx[s]:
-                c += sxk
-            else:
-                r += syk
+            x = np.int64(isx[s])
+            c += sxk * x
+            r += syk * (1 - x)
             rbuf[s + 1] = r
             cbuf[s + 1] = c
         # The inserted side cells, from the rows before insertion. np.insert puts them
