@@ -7,10 +7,11 @@ is what ``compare``'s ``cpu_s`` and its table show. *Warm*: the run's shared str
 (:mod:`sonarmap.shared`, :meth:`ArcGraph.of`) already made by an earlier build. The ratio is
 ours (cold) over the paper's Table 7 time (C on a 3 GHz Pentium 4); goal 1 asks <= 0.1.
 
-Rows marked *numba* run the vote grid's compiled kernels (the ``fast`` extra,
-``SONARMAP_NUMBA=1``; bit-identical), which by default only start at about 20 times the room's
-arcs. Their one-off import and cache load (about 0.5 CPU s a process) falls in the first
-build and is left out by the median; the other rows are the numpy code.
+Rows marked *numba* run the compiled kernels of the vote grid and the ray cells (the ``fast``
+extra, ``SONARMAP_NUMBA=1``; bit-identical), which by default only start at about 20 times the
+room's arcs and 36 times its DOI rays' grid-line crossings. Their one-off import and cache
+load (about 0.5 CPU s a process) falls in the first build and is left out by the median; the
+other rows are the numpy code.
 """
 
 from __future__ import annotations
