@@ -1,11 +1,12 @@
-"""Compiled kernels for the arc supercover and the vote grid (optional, numba).
+"""Compiled kernels for the arc supercover, the vote grid and the ray cells (optional, numba).
 
-:func:`sonarmap.grid.arc_cells` and :func:`sonarmap.grid.vote_grid` run these
-kernels when numba is installed (the ``fast`` extra) and fall back to their numpy
-code otherwise. The kernels give **the same keys bit for bit** as the numpy code
-of ``grid._supercover_chunk``: they evaluate the same expressions in the same
+:func:`sonarmap.grid.arc_cells`, :func:`sonarmap.grid.vote_grid` and
+:func:`sonarmap.grid.ray_cells` run these kernels when numba is installed (the
+``fast`` extra) and fall back to their numpy code otherwise. The kernels give **the
+same keys bit for bit** as the numpy code of ``grid._supercover_chunk`` (and the
+same cells as ``grid._ray_cells_chunk``): they evaluate the same expressions in the same
 order with only IEEE-754 operations that are correctly rounded (``+ - * /``,
-``sqrt``, ``floor``, ``rint``) and no fast-math, so no rounding differs; every
+``sqrt``, ``floor``, ``ceil``, ``rint``) and no fast-math, so no rounding differs; every
 trigonometric value is computed by numpy before the kernel runs (the libm
 ``sin``/``atan2`` of a compiled kernel may differ from numpy's in the last bit,
 which is why the other kernels of the library stay numpy). Where the numpy code
@@ -26,7 +27,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["accumulate_votes", "available", "supercover_keys", "supercover_votes", "wanted"]
+__all__ = [
+    "accumulate_votes",
+    "available",
+    "ray_cells",
+    "supercover_keys",
+    "supercover_votes",
+    "wanted",
+]
 
 _KERNELS: dict[str, Any] = {}
 
@@ -58,6 +66,7 @@ def _compile() -> None:
 
     _KERNELS["supercover"] = k.supercover
     _KERNELS["accumulate"] = k.accumulate
+    _KERNELS["ray_cells"] = k.ray_cells
 
 
 def supercover_keys(
@@ -124,3 +133,31 @@ def accumulate_votes(
 ) -> None:
     """Add one vote per distinct ``(arc, cell)`` key to ``counts`` (keys grouped by arc)."""
     _KERNELS["accumulate"](keys, size, stamp, counts)
+
+
+def ray_cells(
+    arrays: tuple[np.ndarray[Any, Any], ...],
+    shape: tuple[int, int],
+    vertex_tol: float,
+    lo: int,
+    row: np.ndarray[Any, np.dtype[np.int64]],
+    col: np.ndarray[Any, np.dtype[np.int64]],
+    at: int,
+    count: np.ndarray[Any, np.dtype[np.int64]],
+) -> tuple[int, int]:
+    """Cells of the rays from ``lo`` on, as ``grid._ray_cells_chunk`` gives them.
+
+    ``arrays`` are ``(u0, v0, du, dv, t0, t1, xf, sx, nx, yf, sy, ny)`` of the
+    rays that cross the padded grid box. The cells go into ``row`` and ``col``
+    from index ``at``, and each ray's number of cells into ``count``. Returns
+    ``(next ray, next at)``: the next ray is ``len(u0)`` when all are done, or
+    the first ray with a NaN or an infinity on the way (the numpy code decides
+    that ray; the caller resumes after it).
+    """
+    rows, cols = shape
+    n = int(arrays[0].shape[0])
+    got = int(_KERNELS["ray_cells"](*arrays, rows, cols, vertex_tol, lo, row, col, at, count))
+    if got >= 0:
+        return n, got
+    stop = -got - 1
+    return stop, at + int(count[lo:stop].sum())
