@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -166,7 +167,9 @@ def main() -> int:
         "on the built-in *simulated* replicas (`sonarmap compare SCENARIO` gives the same rows).",
         f"Python {platform.python_version()}, numpy {np.__version__}, sonarmap {sm.__version__},",
         f"{platform.machine()} ({platform.processor() or 'unknown cpu'}). CPU times are process",
-        "times of `build` (median of 3); the paper's are C on a 3 GHz Pentium 4.",
+        "times of `build` (median of 3); the paper's are C on a 3 GHz Pentium 4. Load average",
+        f"when the script started: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (other work",
+        "on the machine inflates CPU times; ratios within one table are the comparable numbers).",
         "",
         "## The runs",
         "",
