@@ -823,10 +823,18 @@ class ArcGraph:
 
         An edge of :meth:`graph` at ``min_angle`` (the paper's theta_t) is kept
         when one of its crossing points has at least ``min_size - 2`` other
-        crossing points within ``agree`` metres: the arcs then agree on one
-        reflector rather than merely crossing. The groups are the connected
+        crossing points within ``agree`` metres: each further arc through the
+        reflector adds at least one crossing there, so the arcs then agree on
+        one reflector rather than merely crossing. The groups are the connected
         components of the kept edges with at least ``min_size`` arcs, largest
         first; each is an array of arc indices.
+
+        With ``min_size`` 2 (or 1) no other point is needed: every edge is kept
+        and the groups are the connected components of :meth:`graph` with an
+        edge, as the paper takes one crossing of two arcs as a reflector (ATM's
+        arc with a single intersection, section 3.6; TBF's single
+        triangulation, ``n_t >= 1``, section 3.7). A group always has at least
+        two arcs.
         """
         g = self.graph(min_angle)
         t = self.table()
@@ -836,7 +844,7 @@ class ArcGraph:
         pts = t.points[sel]
         tree = shapely.STRtree(shapely.points(pts))
         q, _ = tree.query(shapely.points(pts), predicate="dwithin", distance=agree)
-        dense = np.bincount(q, minlength=sel.size) - 1 >= max(min_size - 2, 1)
+        dense = np.bincount(q, minlength=sel.size) - 1 >= max(min_size - 2, 0)
         keep = nx.Graph()
         keep.add_edges_from(
             (a, b)

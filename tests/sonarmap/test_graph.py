@@ -16,6 +16,8 @@ from sonarmap.graph import (
     ArcGraph,
     IntersectionTable,
     _intersect,
+    _Pairs,
+    _refine_roots,
     arc_intersections,
     candidate_pairs,
     intersection_graph,
@@ -714,3 +716,123 @@ def test_circles_a_hair_apart_touch_at_the_middle_of_the_gap(gap: float) -> None
     table = arc_intersections(arcs, [[0, 1]])
     np.testing.assert_allclose(table.points, [[1.0 + gap / 2, 0.0]], atol=1e-9)
     assert table.angles[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def _fan_and_a_lone_pair() -> ArcSet:
+    """:func:`_fan` (arcs 0-4 meet at (0, 1), arc 5 alone at (5, 5)) and arc 6, which crosses
+    arc 5 once, at (5.25, 5 + sqrt(3) / 4) at 60 degrees, and nothing else."""
+    fan = _fan()
+    return ArcSet.from_arrays(
+        tx_xy=np.vstack([fan.tx_xy[:5], [[5.0, 5.0], [5.5, 5.0]]]),
+        path=np.append(fan.path[:5], [1.0, 1.0]),
+        phi_lo=np.append(fan.phi_lo[:5], [0.8, 1.8]),
+        phi_hi=np.append(fan.phi_hi[:5], [1.3, 2.4]),
+    )
+
+
+@pytest.mark.parametrize("min_size", [1, 2])
+def test_reflector_groups_of_two_arcs_need_no_other_crossing(min_size: int) -> None:
+    # min_size 2 asks for min_size - 2 = 0 other points: a lone crossing of two arcs is a
+    # group (the paper's ATM and TBF take one crossing as a reflector); min_size 1 is the same,
+    # as a group is made of edges. From min_size 3 on, the lone pair needs a third point.
+    arcs = _fan_and_a_lone_pair()
+    table = arc_intersections(arcs)
+    lone = (table.i == 5) & (table.j == 6)
+    np.testing.assert_allclose(table.points[lone], [[5.25, 5.0 + math.sqrt(3) / 4]], atol=1e-9)
+    assert np.count_nonzero(lone) == 1 and np.count_nonzero((table.i >= 5) | (table.j >= 5)) == 1
+    g = ArcGraph.of(arcs)
+    groups = g.reflector_groups(min_angle=0.0, agree=0.01, min_size=min_size)
+    assert [x.tolist() for x in groups] == [[0, 1, 2, 3, 4], [5, 6]]
+    steep = g.reflector_groups(min_angle=math.radians(61.0), agree=0.01, min_size=min_size)
+    assert [5, 6] not in [x.tolist() for x in steep]  # the lone crossing is at 60 degrees
+    assert [x.tolist() for x in g.reflector_groups(min_angle=0.0, agree=0.01, min_size=3)] == [
+        [0, 1, 2, 3, 4]
+    ]
+
+
+@pytest.mark.parametrize("big_first", [True, False])
+@pytest.mark.parametrize("gap", [0.0, 1e-9, 1e-5])
+def test_a_circle_a_hair_inside_another_touches_at_the_middle_of_the_gap(
+    big_first: bool, gap: float
+) -> None:
+    # radius 1 about (0, 0) and radius 0.5 about (0.5 - gap, 0), inside it: the nearest points
+    # are (1, 0) and (1 - gap, 0), on the side away from the small circle's centre, so the
+    # touch is at (1 - gap / 2, 0), whichever circle is arc i
+    rows = [((0.0, 0.0), 2.0), ((0.5 - gap, 0.0), 1.0)]
+    if not big_first:
+        rows.reverse()
+    arcs = ArcSet.from_arrays(
+        tx_xy=[c for c, _ in rows], path=[p for _, p in rows], phi_lo=[-0.3] * 2, phi_hi=[0.3] * 2
+    )
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, [[1.0 - gap / 2, 0.0]], atol=1e-9)
+    assert table.angles[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_roots_are_refined_by_newton_steps_not_by_halving_the_bracket() -> None:
+    # An ellipse crossing a circle at about 59 degrees, bracketed by a whole 0.1 rad sample
+    # interval of the circle: Newton's method from the secant point reaches |g| < 1e-12 in a
+    # handful of steps (quadratic convergence); halving the bracket would need about 35.
+    arcs = _arcs([(0, 0, 0, 0, 2.0, 0.0, 1.5), (0.6, -0.2, 1.1, 0.1, 1.6, 1.2, 3.0)])
+    phi = np.linspace(0.0, 1.5, 16)  # 0.1 rad apart
+    pts = arcs.points_at(phi, np.zeros(16, dtype=np.int64))
+    g = arcs.path_residual(pts, np.ones(16, dtype=np.int64))
+    (k,) = np.flatnonzero(np.sign(g[1:]) != np.sign(g[:-1]))
+    geom = _Pairs(arcs, np.array([0]), np.array([1]))
+    calls = []
+
+    class Counting:
+        def g(self, x: np.ndarray, kk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            calls.append(x.shape[0])
+            return geom.g(x, kk)
+
+    root = _refine_roots(
+        Counting(),  # type: ignore[arg-type]
+        phi[k : k + 1],
+        phi[k + 1 : k + 2],
+        g[k : k + 1],
+        g[k + 1 : k + 2],
+        np.array([0]),
+    )
+    assert phi[k] < root[0] < phi[k + 1]
+    residual = arcs.path_residual(arcs.points_at(root, [0]), [1])
+    assert abs(residual[0]) < 1e-11
+    assert len(calls) <= 6, calls
+
+
+def _pushed_tangent_circle(base: ArcSet, side: float, depth: float) -> tuple[float, ...]:
+    """A 0.4 m circle tangent to ``base``'s arc 0 at 0.55 rad, outside (side 1) or inside
+    (side -1) it, its centre moved ``depth`` towards the tangent point: it crosses twice. Its
+    interval is shifted by 0.0123 rad, so the near-tangency lies inside a sample interval of the
+    numeric method (5.75 of its ten 0.05 rad intervals from the start), not on a sample."""
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, side)
+    q = base.points_at([0.55], [0])[0]
+    c = arcs.tx_xy[1] + depth * (q - arcs.tx_xy[1]) / 0.4
+    lo, hi = arcs.phi_lo[1] + 0.0123, arcs.phi_hi[1] + 0.0123
+    return (c[0], c[1], c[0], c[1], arcs.path[1], lo, hi)
+
+
+@pytest.mark.parametrize("order", [(1.0, -1.0), (-1.0, 1.0)])
+@pytest.mark.parametrize("depth", [1e-3, 1e-5, 1e-6])
+def test_near_tangent_crossings_from_inside_and_outside_in_one_call(
+    order: tuple[float, float], depth: float
+) -> None:
+    # Along a 0.4 m circle outside the ellipse the other's focal residual g has a minimum at the
+    # near-tangency, along one inside it a maximum (|g'| < 1 m/rad everywhere on so small a
+    # circle); either way, alone or after the other pair in one call, both crossings are found
+    # where the reference (each circle walked in 20 001 steps, 10 um) sees the residual change sign.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    rows = [row0, *(_pushed_tangent_circle(base, side, depth) for side in order)]
+    arcs = _arcs(rows)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]])
+    _check_on_both(arcs, table)
+    for k in (1, 2):
+        want = _dense_crossings(arcs, k, 0, n=20_001)
+        assert want.shape == (2, 2)
+        got = table.points[table.j == k]
+        assert got.shape == (2, 2)
+        order = np.argsort(got[:, 0]), np.argsort(want[:, 0])
+        np.testing.assert_allclose(got[order[0]], want[order[1]], atol=2e-5)
+        alone = arc_intersections(_arcs([row0, rows[k]]), [[0, 1]])
+        np.testing.assert_array_equal(alone.points, got)
