@@ -836,3 +836,33 @@ def test_near_tangent_crossings_from_inside_and_outside_in_one_call(
         np.testing.assert_allclose(got[order[0]], want[order[1]], atol=2e-5)
         alone = arc_intersections(_arcs([row0, rows[k]]), [[0, 1]])
         np.testing.assert_array_equal(alone.points, got)
+
+
+@pytest.mark.parametrize(("side", "depth"), [(1.0, 8e-4), (-1.0, 4e-4)])
+@pytest.mark.parametrize("keep", ["after", "before"])
+def test_a_shallow_crossing_cut_before_its_extremum_is_one_root_not_a_touch(
+    side: float, depth: float, keep: str
+) -> None:
+    # At tol = 4 mm a 0.4 m circle pushed 0.8 mm across the ellipse's arc from outside (0.4 mm
+    # from inside, where the curvatures differ less) has an extremum of g within tol / 2 (1.6
+    # and 0.8 mm) and its two crossings about 2.2 and 2.1 cm (0.056 and 0.052 rad) either side,
+    # further apart than the 3 tol merge. The circle's
+    # interval keeps one crossing (0.07 rad past the near-tangency, 0.03 rad before it, or
+    # the mirror image): the numeric method's four sample intervals then hold the extremum in
+    # the second and the crossing in the last (first). That is one point, at the crossing the
+    # reference (the circle walked in 20 001 steps) finds; the extremum is no touch, as g
+    # changes sign between it and the arc's end.
+    tol = 4e-3
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, depth)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    lo, hi = (toward - 0.03, toward + 0.07) if keep == "after" else (toward - 0.07, toward + 0.03)
+    arcs = _arcs([row0, (*c[:5], lo, hi)])
+    want = _dense_crossings(arcs, 1, 0, n=20_001)
+    assert want.shape == (1, 2)
+    table = arc_intersections(arcs, [[0, 1]], tol=tol)
+    assert len(table) == 1
+    np.testing.assert_allclose(table.points, want, atol=2e-5)
+    assert abs(arcs.path_residual(table.points, [0])[0]) < 1e-9
