@@ -838,10 +838,11 @@ def test_near_tangent_crossings_from_inside_and_outside_in_one_call(
         np.testing.assert_array_equal(alone.points, got)
 
 
+@pytest.mark.parametrize("company", [False, True])
 @pytest.mark.parametrize(("side", "depth"), [(1.0, 8e-4), (-1.0, 4e-4)])
 @pytest.mark.parametrize("keep", ["after", "before"])
 def test_a_shallow_crossing_cut_before_its_extremum_is_one_root_not_a_touch(
-    side: float, depth: float, keep: str
+    side: float, depth: float, keep: str, company: bool
 ) -> None:
     # At tol = 4 mm a 0.4 m circle pushed 0.8 mm across the ellipse's arc from outside (0.4 mm
     # from inside, where the curvatures differ less) has an extremum of g within tol / 2 (1.6
@@ -851,7 +852,9 @@ def test_a_shallow_crossing_cut_before_its_extremum_is_one_root_not_a_touch(
     # the mirror image): the numeric method's four sample intervals then hold the extremum in
     # the second and the crossing in the last (first). That is one point, at the crossing the
     # reference (the circle walked in 20 001 steps) finds; the extremum is no touch, as g
-    # changes sign between it and the arc's end.
+    # changes sign between it and the arc's end. With ``company`` a second pair (a circle
+    # about the ellipse's transmitter, crossing it once at 0.8 rad, ending outside it) follows
+    # in the same call, so the pair's end is not the last break point of the batch.
     tol = 4e-3
     row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
     base = _arcs([row0])
@@ -859,10 +862,27 @@ def test_a_shallow_crossing_cut_before_its_extremum_is_one_root_not_a_touch(
     q = base.points_at([0.55], [0])[0]
     toward = math.atan2(q[1] - c[1], q[0] - c[0])
     lo, hi = (toward - 0.03, toward + 0.07) if keep == "after" else (toward - 0.07, toward + 0.03)
-    arcs = _arcs([row0, (*c[:5], lo, hi)])
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, (*c[:5], lo, hi), *other])
     want = _dense_crossings(arcs, 1, 0, n=20_001)
     assert want.shape == (1, 2)
-    table = arc_intersections(arcs, [[0, 1]], tol=tol)
-    assert len(table) == 1
-    np.testing.assert_allclose(table.points, want, atol=2e-5)
-    assert abs(arcs.path_residual(table.points, [0])[0]) < 1e-9
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]], tol=tol)
+    first = table.j == 1
+    assert np.count_nonzero(first) == 1
+    np.testing.assert_allclose(table.points[first], want, atol=2e-5)
+    assert abs(arcs.path_residual(table.points[first], [0])[0]) < 1e-9
+    if company:
+        np.testing.assert_allclose(table.points[~first], base.points_at([0.8], [0]), atol=1e-9)
+
+
+def test_a_touch_at_exactly_zero_degrees_is_an_edge_of_the_default_graph() -> None:
+    # radius 1 about (0, 0) and 0.5 about (0.5, 0) touch at (1, 0), at the polar angle 0 of
+    # both, with the tangent (0, 1): the transversal angle is exactly 0, and min_angle = 0
+    # keeps every intersection
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0], [0.5, 0.0]], path=[2.0, 1.0], phi_lo=[-0.3, -0.3], phi_hi=[0.3, 0.3]
+    )
+    table = arc_intersections(arcs, [[0, 1]])
+    assert table.angles.tolist() == [0.0]
+    assert list(intersection_graph(arcs, table=table).edges) == [(0, 1)]
