@@ -886,3 +886,29 @@ def test_a_touch_at_exactly_zero_degrees_is_an_edge_of_the_default_graph() -> No
     table = arc_intersections(arcs, [[0, 1]])
     assert table.angles.tolist() == [0.0]
     assert list(intersection_graph(arcs, table=table).edges) == [(0, 1)]
+
+
+@pytest.mark.parametrize("company", [False, True])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_touch_in_the_last_sample_interval_of_a_pair_is_found(side: float, company: bool) -> None:
+    # A 0.4 m circle 10 um clear of the ellipse's arc (outside or inside it), g within tol / 2
+    # at its nearest approach and no crossing, its interval ending 0.01 rad past that point:
+    # the extremum lies in the last of the numeric method's seven sample intervals. It is one
+    # touch, at the tangent point to within the gap, alone or with a second pair (a circle
+    # crossing the ellipse once at 0.8 rad) after it in the same call.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, -1e-5)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, (*c[:5], toward - 0.3, toward + 0.01), *other])
+    assert _dense_crossings(arcs, 1, 0, n=20_001).shape == (0, 2)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]])
+    first = table.j == 1
+    assert np.count_nonzero(first) == 1
+    np.testing.assert_allclose(table.points[first], [q], atol=2e-5)
+    assert table.angles[first][0] < 1e-3
+    if company:
+        np.testing.assert_allclose(table.points[~first], base.points_at([0.8], [0]), atol=1e-9)
