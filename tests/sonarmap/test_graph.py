@@ -718,36 +718,44 @@ def test_circles_a_hair_apart_touch_at_the_middle_of_the_gap(gap: float) -> None
     assert table.angles[0] == pytest.approx(0.0, abs=1e-9)
 
 
-def _fan_and_a_lone_pair() -> ArcSet:
-    """:func:`_fan` (arcs 0-4 meet at (0, 1), arc 5 alone at (5, 5)) and arc 6, which crosses
-    arc 5 once, at (5.25, 5 + sqrt(3) / 4) at 60 degrees, and nothing else."""
+def _fan_and_a_loose_triangle() -> ArcSet:
+    """:func:`_fan` (arcs 0-4 meet at (0, 1)) and three unit-path circles 5-7 near (5, 5) that
+    cross pairwise at three points 5-10 cm apart, at 60, 55 and 42 degrees: (5, 6) at
+    (5.25, 5 + sqrt(3) / 4), (5, 7) and (6, 7) at arc 6's polar angle 2.3."""
     fan = _fan()
+    p = np.array([5.5 + 0.5 * math.cos(2.3), 5.0 + 0.5 * math.sin(2.3)])
     return ArcSet.from_arrays(
-        tx_xy=np.vstack([fan.tx_xy[:5], [[5.0, 5.0], [5.5, 5.0]]]),
-        path=np.append(fan.path[:5], [1.0, 1.0]),
-        phi_lo=np.append(fan.phi_lo[:5], [0.8, 1.8]),
-        phi_hi=np.append(fan.phi_hi[:5], [1.3, 2.4]),
+        tx_xy=np.vstack([fan.tx_xy[:5], [[5.0, 5.0], [5.5, 5.0]], p + np.array([0.0, 0.5])]),
+        path=np.append(fan.path[:5], [1.0, 1.0, 1.0]),
+        phi_lo=np.append(fan.phi_lo[:5], [0.8, 1.8, -1.9]),
+        phi_hi=np.append(fan.phi_hi[:5], [1.3, 2.4, -1.2]),
     )
 
 
 @pytest.mark.parametrize("min_size", [1, 2])
 def test_reflector_groups_of_two_arcs_need_no_other_crossing(min_size: int) -> None:
-    # min_size 2 asks for min_size - 2 = 0 other points: a lone crossing of two arcs is a
-    # group (the paper's ATM and TBF take one crossing as a reflector); min_size 1 is the same,
-    # as a group is made of edges. From min_size 3 on, the lone pair needs a third point.
-    arcs = _fan_and_a_lone_pair()
+    # min_size 2 asks for min_size - 2 = 0 other points: every crossing of two arcs counts (the
+    # paper's ATM and TBF take one crossing as a reflector), so the three circles that cross
+    # pairwise at three separate points are a group; min_size 1 is the same, as a group is made
+    # of edges. From min_size 3 on, each of their crossings needs another point within agree.
+    arcs = _fan_and_a_loose_triangle()
     table = arc_intersections(arcs)
-    lone = (table.i == 5) & (table.j == 6)
-    np.testing.assert_allclose(table.points[lone], [[5.25, 5.0 + math.sqrt(3) / 4]], atol=1e-9)
-    assert np.count_nonzero(lone) == 1 and np.count_nonzero((table.i >= 5) | (table.j >= 5)) == 1
+    loose = table.i >= 5
+    assert [(int(a), int(b)) for a, b in zip(table.i[loose], table.j[loose])] == [
+        (5, 6), (5, 7), (6, 7)
+    ]  # fmt: skip
+    np.testing.assert_allclose(table.points[loose][0], [5.25, 5.0 + math.sqrt(3) / 4], atol=1e-9)
+    gaps = np.linalg.norm(table.points[loose][:, None] - table.points[loose][None], axis=2)
+    assert np.all(gaps[np.triu_indices(3, 1)] > 0.05)
     g = ArcGraph.of(arcs)
     groups = g.reflector_groups(min_angle=0.0, agree=0.01, min_size=min_size)
-    assert [x.tolist() for x in groups] == [[0, 1, 2, 3, 4], [5, 6]]
+    assert [x.tolist() for x in groups] == [[0, 1, 2, 3, 4], [5, 6, 7]]
     steep = g.reflector_groups(min_angle=math.radians(61.0), agree=0.01, min_size=min_size)
-    assert [5, 6] not in [x.tolist() for x in steep]  # the lone crossing is at 60 degrees
-    assert [x.tolist() for x in g.reflector_groups(min_angle=0.0, agree=0.01, min_size=3)] == [
-        [0, 1, 2, 3, 4]
-    ]
+    assert [5, 6, 7] not in [x.tolist() for x in steep]  # their crossings are at 42-60 degrees
+    for n in (3, 4, 5):
+        assert [x.tolist() for x in g.reflector_groups(min_angle=0.0, agree=0.01, min_size=n)] == [
+            [0, 1, 2, 3, 4]
+        ]
 
 
 @pytest.mark.parametrize("big_first", [True, False])
