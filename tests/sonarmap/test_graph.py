@@ -935,3 +935,46 @@ def test_two_needle_ellipses_one_ulp_over_their_focal_distance_do_not_exhaust_me
     path = np.linalg.norm(rx - tx, axis=1) * (1 + 4e-16)  # ArcSet accepts them
     arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, 1.0], phi_hi=[0.5, 2.0])
     arc_intersections(arcs, [[0, 1]])  # the segments cross at (-0.4, 0)
+
+
+def _circle_through(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius of the circle through the three points ``p`` (3, 2)."""
+    (x1, y1), (x2, y2), (x3, y3) = p
+    d = 2 * (x1 * (y2 - y3) + x2 * (y3 - y1) + x3 * (y1 - y2))
+    s1, s2, s3 = x1 * x1 + y1 * y1, x2 * x2 + y2 * y2, x3 * x3 + y3 * y3
+    c = np.array(
+        [
+            s1 * (y2 - y3) + s2 * (y3 - y1) + s3 * (y1 - y2),
+            s1 * (x3 - x2) + s2 * (x1 - x3) + s3 * (x2 - x1),
+        ]
+    )
+    return c / d, float(np.linalg.norm(p[0] - c / d))
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.02, 0.03, 0.07])
+def test_a_circle_through_three_close_points_of_an_ellipse_crosses_it_three_times(
+    shift: float,
+) -> None:
+    # The circle through three points 4.5 cm apart of an ellipse (foci (+-2, 0), a = 2.5),
+    # where the ellipse's radius of curvature is 3 m, crosses it at exactly those points, with
+    # two extrema of g between them, 10 cm of the circle in all: the circle's samples (2 cm
+    # apart by its speed bound, 3 m/rad) must separate them wherever its interval starts;
+    # at 0.1 rad (30 cm) they would share one interval.
+    a, f = 2.5, 2.0
+    b = math.sqrt(a * a - f * f)
+    ts = np.linspace(0.05, 1.5, 2000)
+    radius = (a * a * np.sin(ts) ** 2 + b * b * np.cos(ts) ** 2) ** 1.5 / (a * b)
+    t0 = ts[np.argmin(np.abs(radius - 3.0))]
+    t = np.array([t0 - 0.02, t0, t0 + 0.02])
+    p = np.column_stack([a * np.cos(t), b * np.sin(t)])
+    c, r = _circle_through(p)
+    mid = math.atan2(p[1, 1] - c[1], p[1, 0] - c[0])
+    lo = mid - 0.05 - shift
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[-f, 0.0], c], rx_xy=[[f, 0.0], c], path=[2 * a, 2 * r],
+        phi_lo=[0.05, lo], phi_hi=[0.65, lo + 0.2],
+    )  # fmt: skip
+    # (an even count of steps: no sample falls on the middle point)
+    np.testing.assert_allclose(_dense_crossings(arcs, 1, 0, n=20_000), p, atol=2e-5)
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, p, atol=1e-9)
