@@ -974,7 +974,8 @@ def test_a_circle_through_three_close_points_of_an_ellipse_crosses_it_three_time
         tx_xy=[[-f, 0.0], c], rx_xy=[[f, 0.0], c], path=[2 * a, 2 * r],
         phi_lo=[0.05, lo], phi_hi=[0.65, lo + 0.2],
     )  # fmt: skip
-    # (an even count of steps: no sample falls on the middle point)
+    # (20 000 steps: at some shifts one of 20 001 lands on the middle point, where g is 0 and
+    # the reference's sign test would count it twice)
     np.testing.assert_allclose(_dense_crossings(arcs, 1, 0, n=20_000), p, atol=2e-5)
     table = arc_intersections(arcs, [[0, 1]])
     np.testing.assert_allclose(table.points, p, atol=1e-9)
