@@ -979,3 +979,23 @@ def test_a_circle_through_three_close_points_of_an_ellipse_crosses_it_three_time
     np.testing.assert_allclose(_dense_crossings(arcs, 1, 0, n=20_000), p, atol=2e-5)
     table = arc_intersections(arcs, [[0, 1]])
     np.testing.assert_allclose(table.points, p, atol=1e-9)
+
+
+def test_edges_of_the_empty_and_the_smallest_cases() -> None:
+    # no arcs and an explicit empty pair list: an empty table
+    none = arc_intersections(_arcs([]), np.zeros((0, 2), dtype=np.int64))
+    assert len(none) == 0 and none.points.shape == (0, 2)
+    # two arcs crossing once: one table row, and with min_size 2 one group of both
+    two = ArcSet.from_arrays(
+        tx_xy=[[0, 0], [1, 0]], path=[2, 2], phi_lo=[0, np.pi / 2], phi_hi=[np.pi / 2, np.pi]
+    )
+    assert len(arc_intersections(two)) == 1
+    groups = ArcGraph(two).reflector_groups(min_angle=0.0, agree=0.01, min_size=2)
+    assert [x.tolist() for x in groups] == [[0, 1]]
+    # the default graphs record min_angle 0 (every intersection), as the docstrings say
+    assert intersection_graph(two).graph["min_angle"] == 0.0
+    assert ArcGraph(two).graph().graph["min_angle"] == 0.0
+    # a table naming arc m (one past the last) is foreign too
+    table = IntersectionTable(i=[0], j=[2], points=[[0, 0]], angles=[0], phi_i=[0], phi_j=[0])
+    with pytest.raises(ValueError, match="only 2 arcs"):
+        intersection_graph(two, table=table)
