@@ -999,3 +999,29 @@ def test_edges_of_the_empty_and_the_smallest_cases() -> None:
     table = IntersectionTable(i=[0], j=[2], points=[[0, 0]], angles=[0], phi_i=[0], phi_j=[0])
     with pytest.raises(ValueError, match="only 2 arcs"):
         intersection_graph(two, table=table)
+
+
+@pytest.mark.parametrize("company", [False, True])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_touch_in_the_first_sample_interval_of_a_pair_is_found(
+    side: float, company: bool
+) -> None:
+    # The mirror image of the last-interval touch: the circle's interval starts 0.01 rad before
+    # its nearest approach, which lies in the first of seven sample intervals; with company, a
+    # pair (a circle crossing the ellipse once at 0.8 rad) comes before it in the same call.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, -1e-5)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, *other, (*c[:5], toward - 0.01, toward + 0.3)])
+    k = len(arcs) - 1
+    assert _dense_crossings(arcs, k, 0, n=20_001).shape == (0, 2)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]])
+    touch = table.j == k
+    assert np.count_nonzero(touch) == 1
+    np.testing.assert_allclose(table.points[touch], [q], atol=2e-5)
+    if company:
+        np.testing.assert_allclose(table.points[~touch], base.points_at([0.8], [0]), atol=1e-9)
