@@ -894,6 +894,8 @@ def test_a_touch_at_exactly_zero_degrees_is_an_edge_of_the_default_graph() -> No
     table = arc_intersections(arcs, [[0, 1]])
     assert table.angles.tolist() == [0.0]
     assert list(intersection_graph(arcs, table=table).edges) == [(0, 1)]
+    groups = ArcGraph(arcs).reflector_groups(min_angle=0.0, agree=0.01, min_size=2)
+    assert [x.tolist() for x in groups] == [[0, 1]]
 
 
 @pytest.mark.parametrize("company", [False, True])
@@ -1025,3 +1027,19 @@ def test_a_touch_in_the_first_sample_interval_of_a_pair_is_found(
     np.testing.assert_allclose(table.points[touch], [q], atol=2e-5)
     if company:
         np.testing.assert_allclose(table.points[~touch], base.points_at([0.8], [0]), atol=1e-9)
+
+
+def test_an_arc_starting_at_the_other_arcs_receiver_is_intersected_cleanly() -> None:
+    # The circle's first sample is exactly the ellipse's receiver (1, 0), where the unit vector
+    # from that focus is 0 / 0: it must not turn into NaN (a RuntimeWarning is an error here),
+    # and the crossing at the circle's polar angle 0.25 is found.
+    p = np.array([math.cos(0.25), math.sin(0.25)])
+    t, r = np.array([1.5, 0.6]), np.array([1.0, 0.0])
+    path = float(np.linalg.norm(p - t) + np.linalg.norm(p - r))
+    mid = math.atan2(p[1] - t[1], p[0] - t[0])
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0], t], rx_xy=[[0.0, 0.0], r], path=[2.0, path],
+        phi_lo=[0.0, mid - 0.6], phi_hi=[0.5, mid + 0.6],
+    )  # fmt: skip
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, [p], atol=1e-9)
