@@ -16,6 +16,8 @@ from sonarmap.graph import (
     ArcGraph,
     IntersectionTable,
     _intersect,
+    _Pairs,
+    _refine_roots,
     arc_intersections,
     candidate_pairs,
     intersection_graph,
@@ -714,3 +716,330 @@ def test_circles_a_hair_apart_touch_at_the_middle_of_the_gap(gap: float) -> None
     table = arc_intersections(arcs, [[0, 1]])
     np.testing.assert_allclose(table.points, [[1.0 + gap / 2, 0.0]], atol=1e-9)
     assert table.angles[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def _fan_and_a_loose_triangle() -> ArcSet:
+    """:func:`_fan` (arcs 0-4 meet at (0, 1)) and three unit-path circles 5-7 near (5, 5) that
+    cross pairwise at three points 5-10 cm apart, at 60, 55 and 42 degrees: (5, 6) at
+    (5.25, 5 + sqrt(3) / 4), (5, 7) and (6, 7) at arc 6's polar angle 2.3."""
+    fan = _fan()
+    p = np.array([5.5 + 0.5 * math.cos(2.3), 5.0 + 0.5 * math.sin(2.3)])
+    return ArcSet.from_arrays(
+        tx_xy=np.vstack([fan.tx_xy[:5], [[5.0, 5.0], [5.5, 5.0]], p + np.array([0.0, 0.5])]),
+        path=np.append(fan.path[:5], [1.0, 1.0, 1.0]),
+        phi_lo=np.append(fan.phi_lo[:5], [0.8, 1.8, -1.9]),
+        phi_hi=np.append(fan.phi_hi[:5], [1.3, 2.4, -1.2]),
+    )
+
+
+@pytest.mark.parametrize("min_size", [1, 2])
+def test_reflector_groups_of_two_arcs_need_no_other_crossing(min_size: int) -> None:
+    # min_size 2 asks for min_size - 2 = 0 other points: every crossing of two arcs counts (the
+    # paper's ATM and TBF take one crossing as a reflector), so the three circles that cross
+    # pairwise at three separate points are a group; min_size 1 is the same, as a group is made
+    # of edges. From min_size 3 on, each of their crossings needs another point within agree.
+    arcs = _fan_and_a_loose_triangle()
+    table = arc_intersections(arcs)
+    loose = table.i >= 5
+    assert [(int(a), int(b)) for a, b in zip(table.i[loose], table.j[loose])] == [
+        (5, 6), (5, 7), (6, 7)
+    ]  # fmt: skip
+    np.testing.assert_allclose(table.points[loose][0], [5.25, 5.0 + math.sqrt(3) / 4], atol=1e-9)
+    gaps = np.linalg.norm(table.points[loose][:, None] - table.points[loose][None], axis=2)
+    assert np.all(gaps[np.triu_indices(3, 1)] > 0.05)
+    g = ArcGraph.of(arcs)
+    groups = g.reflector_groups(min_angle=0.0, agree=0.01, min_size=min_size)
+    assert [x.tolist() for x in groups] == [[0, 1, 2, 3, 4], [5, 6, 7]]
+    steep = g.reflector_groups(min_angle=math.radians(61.0), agree=0.01, min_size=min_size)
+    assert [5, 6, 7] not in [x.tolist() for x in steep]  # their crossings are at 42-60 degrees
+    for n in (3, 4, 5):
+        assert [x.tolist() for x in g.reflector_groups(min_angle=0.0, agree=0.01, min_size=n)] == [
+            [0, 1, 2, 3, 4]
+        ]
+
+
+@pytest.mark.parametrize("big_first", [True, False])
+@pytest.mark.parametrize("gap", [0.0, 1e-9, 1e-5])
+def test_a_circle_a_hair_inside_another_touches_at_the_middle_of_the_gap(
+    big_first: bool, gap: float
+) -> None:
+    # radius 1 about (0, 0) and radius 0.5 about (0.5 - gap, 0), inside it: the nearest points
+    # are (1, 0) and (1 - gap, 0), on the side away from the small circle's centre, so the
+    # touch is at (1 - gap / 2, 0), whichever circle is arc i
+    rows = [((0.0, 0.0), 2.0), ((0.5 - gap, 0.0), 1.0)]
+    if not big_first:
+        rows.reverse()
+    arcs = ArcSet.from_arrays(
+        tx_xy=[c for c, _ in rows], path=[p for _, p in rows], phi_lo=[-0.3] * 2, phi_hi=[0.3] * 2
+    )
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, [[1.0 - gap / 2, 0.0]], atol=1e-9)
+    assert table.angles[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_roots_are_refined_by_newton_steps_not_by_halving_the_bracket() -> None:
+    # An ellipse crossing a circle at about 59 degrees, bracketed by a whole 0.1 rad sample
+    # interval of the circle: Newton's method from the secant point reaches |g| < 1e-12 in a
+    # handful of steps (quadratic convergence); halving the bracket would need about 35.
+    arcs = _arcs([(0, 0, 0, 0, 2.0, 0.0, 1.5), (0.6, -0.2, 1.1, 0.1, 1.6, 1.2, 3.0)])
+    phi = np.linspace(0.0, 1.5, 16)  # 0.1 rad apart
+    pts = arcs.points_at(phi, np.zeros(16, dtype=np.int64))
+    g = arcs.path_residual(pts, np.ones(16, dtype=np.int64))
+    (k,) = np.flatnonzero(np.sign(g[1:]) != np.sign(g[:-1]))
+    geom = _Pairs(arcs, np.array([0]), np.array([1]))
+    calls = []
+
+    class Counting:
+        def g(self, x: np.ndarray, kk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            calls.append(x.shape[0])
+            return geom.g(x, kk)
+
+    root = _refine_roots(
+        Counting(),  # type: ignore[arg-type]
+        phi[k : k + 1],
+        phi[k + 1 : k + 2],
+        g[k : k + 1],
+        g[k + 1 : k + 2],
+        np.array([0]),
+    )
+    assert phi[k] < root[0] < phi[k + 1]
+    residual = arcs.path_residual(arcs.points_at(root, [0]), [1])
+    assert abs(residual[0]) < 1e-11
+    assert len(calls) <= 6, calls
+
+
+def _pushed_tangent_circle(base: ArcSet, side: float, depth: float) -> tuple[float, ...]:
+    """A 0.4 m circle tangent to ``base``'s arc 0 at 0.55 rad, outside (side 1) or inside
+    (side -1) it, its centre moved ``depth`` towards the tangent point: it crosses twice. Its
+    interval is shifted by 0.0123 rad, so the near-tangency lies inside a sample interval of the
+    numeric method (5.75 of its ten 0.05 rad intervals from the start), not on a sample."""
+    arcs = _tangent_circle(base, 0, 0.55, 0.4, side)
+    q = base.points_at([0.55], [0])[0]
+    c = arcs.tx_xy[1] + depth * (q - arcs.tx_xy[1]) / 0.4
+    lo, hi = arcs.phi_lo[1] + 0.0123, arcs.phi_hi[1] + 0.0123
+    return (c[0], c[1], c[0], c[1], arcs.path[1], lo, hi)
+
+
+@pytest.mark.parametrize("order", [(1.0, -1.0), (-1.0, 1.0)])
+@pytest.mark.parametrize("depth", [1e-3, 1e-5, 1e-6])
+def test_near_tangent_crossings_from_inside_and_outside_in_one_call(
+    order: tuple[float, float], depth: float
+) -> None:
+    # Along a 0.4 m circle outside the ellipse the other's focal residual g has a minimum at the
+    # near-tangency, along one inside it a maximum (|g'| < 1 m/rad everywhere on so small a
+    # circle); either way, alone or after the other pair in one call, both crossings are found
+    # where the reference (each circle walked in 20 001 steps, 10 um) sees the residual change sign.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    rows = [row0, *(_pushed_tangent_circle(base, side, depth) for side in order)]
+    arcs = _arcs(rows)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]])
+    _check_on_both(arcs, table)
+    for k in (1, 2):
+        want = _dense_crossings(arcs, k, 0, n=20_001)
+        assert want.shape == (2, 2)
+        got = table.points[table.j == k]
+        assert got.shape == (2, 2)
+        order = np.argsort(got[:, 0]), np.argsort(want[:, 0])
+        np.testing.assert_allclose(got[order[0]], want[order[1]], atol=2e-5)
+        alone = arc_intersections(_arcs([row0, rows[k]]), [[0, 1]])
+        np.testing.assert_array_equal(alone.points, got)
+
+
+@pytest.mark.parametrize("company", [False, True])
+@pytest.mark.parametrize(("side", "depth"), [(1.0, 8e-4), (-1.0, 4e-4)])
+@pytest.mark.parametrize("keep", ["after", "before"])
+def test_a_shallow_crossing_cut_before_its_extremum_is_one_root_not_a_touch(
+    side: float, depth: float, keep: str, company: bool
+) -> None:
+    # At tol = 4 mm a 0.4 m circle pushed 0.8 mm across the ellipse's arc from outside (0.4 mm
+    # from inside, where the curvatures differ less) has an extremum of g within tol / 2 (1.6
+    # and 0.8 mm) and its two crossings about 2.2 and 2.1 cm (0.056 and 0.052 rad) either side,
+    # further apart than the 3 tol merge. The circle's
+    # interval keeps one crossing (0.07 rad past the near-tangency, 0.03 rad before it, or
+    # the mirror image): the numeric method's four sample intervals then hold the extremum in
+    # the second and the crossing in the last (first). That is one point, at the crossing the
+    # reference (the circle walked in 20 001 steps) finds; the extremum is no touch, as g
+    # changes sign between it and the arc's end. With ``company`` a second pair (a circle
+    # about the ellipse's transmitter, crossing it once at 0.8 rad, ending outside it) follows
+    # in the same call, so the pair's end is not the last break point of the batch.
+    tol = 4e-3
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, depth)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    lo, hi = (toward - 0.03, toward + 0.07) if keep == "after" else (toward - 0.07, toward + 0.03)
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, (*c[:5], lo, hi), *other])
+    want = _dense_crossings(arcs, 1, 0, n=20_001)
+    assert want.shape == (1, 2)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]], tol=tol)
+    first = table.j == 1
+    assert np.count_nonzero(first) == 1
+    np.testing.assert_allclose(table.points[first], want, atol=2e-5)
+    assert abs(arcs.path_residual(table.points[first], [0])[0]) < 1e-9
+    if company:
+        np.testing.assert_allclose(table.points[~first], base.points_at([0.8], [0]), atol=1e-9)
+
+
+def test_a_touch_at_exactly_zero_degrees_is_an_edge_of_the_default_graph() -> None:
+    # radius 1 about (0, 0) and 0.5 about (0.5, 0) touch at (1, 0), at the polar angle 0 of
+    # both, with the tangent (0, 1): the transversal angle is exactly 0, and min_angle = 0
+    # keeps every intersection
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0], [0.5, 0.0]], path=[2.0, 1.0], phi_lo=[-0.3, -0.3], phi_hi=[0.3, 0.3]
+    )
+    table = arc_intersections(arcs, [[0, 1]])
+    assert table.angles.tolist() == [0.0]
+    assert list(intersection_graph(arcs, table=table).edges) == [(0, 1)]
+    groups = ArcGraph(arcs).reflector_groups(min_angle=0.0, agree=0.01, min_size=2)
+    assert [x.tolist() for x in groups] == [[0, 1]]
+
+
+@pytest.mark.parametrize("company", [False, True])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_touch_in_the_last_sample_interval_of_a_pair_is_found(side: float, company: bool) -> None:
+    # A 0.4 m circle 10 um clear of the ellipse's arc (outside or inside it), g within tol / 2
+    # at its nearest approach and no crossing, its interval ending 0.01 rad past that point:
+    # the extremum lies in the last of the numeric method's seven sample intervals. It is one
+    # touch, at the tangent point to within the gap, alone or with a second pair (a circle
+    # crossing the ellipse once at 0.8 rad) after it in the same call.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, -1e-5)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, (*c[:5], toward - 0.3, toward + 0.01), *other])
+    assert _dense_crossings(arcs, 1, 0, n=20_001).shape == (0, 2)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]])
+    first = table.j == 1
+    assert np.count_nonzero(first) == 1
+    np.testing.assert_allclose(table.points[first], [q], atol=2e-5)
+    assert table.angles[first][0] < 1e-3
+    if company:
+        np.testing.assert_allclose(table.points[~first], base.points_at([0.8], [0]), atol=1e-9)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=MemoryError,
+    reason="known bug (found by test_candidate_pairs_finds_every_truly_intersecting_pair "
+    "outside CI): two needle ellipses whose path exceeds the focal distance by one ulp have a "
+    "speed bound of ~1e15 m/rad, and the numeric method asks for ~4e16 samples of one pair",
+)
+def test_two_needle_ellipses_one_ulp_over_their_focal_distance_do_not_exhaust_memory() -> None:
+    tx = np.array([[-0.55, 0.0], [-0.4, -0.15]])
+    rx = np.array([[-0.25, 0.0], [-0.4, 0.15]])
+    path = np.linalg.norm(rx - tx, axis=1) * (1 + 4e-16)  # ArcSet accepts them
+    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, 1.0], phi_hi=[0.5, 2.0])
+    arc_intersections(arcs, [[0, 1]])  # the segments cross at (-0.4, 0)
+
+
+def _circle_through(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius of the circle through the three points ``p`` (3, 2)."""
+    (x1, y1), (x2, y2), (x3, y3) = p
+    d = 2 * (x1 * (y2 - y3) + x2 * (y3 - y1) + x3 * (y1 - y2))
+    s1, s2, s3 = x1 * x1 + y1 * y1, x2 * x2 + y2 * y2, x3 * x3 + y3 * y3
+    c = np.array(
+        [
+            s1 * (y2 - y3) + s2 * (y3 - y1) + s3 * (y1 - y2),
+            s1 * (x3 - x2) + s2 * (x1 - x3) + s3 * (x2 - x1),
+        ]
+    )
+    return c / d, float(np.linalg.norm(p[0] - c / d))
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.02, 0.03, 0.07])
+def test_a_circle_through_three_close_points_of_an_ellipse_crosses_it_three_times(
+    shift: float,
+) -> None:
+    # The circle through three points 4.5 cm apart of an ellipse (foci (+-2, 0), a = 2.5),
+    # where the ellipse's radius of curvature is 3 m, crosses it at exactly those points, with
+    # two extrema of g between them, 10 cm of the circle in all: the circle's samples (2 cm
+    # apart by its speed bound, 3 m/rad) must separate them wherever its interval starts;
+    # at 0.1 rad (30 cm) they would share one interval.
+    a, f = 2.5, 2.0
+    b = math.sqrt(a * a - f * f)
+    ts = np.linspace(0.05, 1.5, 2000)
+    radius = (a * a * np.sin(ts) ** 2 + b * b * np.cos(ts) ** 2) ** 1.5 / (a * b)
+    t0 = ts[np.argmin(np.abs(radius - 3.0))]
+    t = np.array([t0 - 0.02, t0, t0 + 0.02])
+    p = np.column_stack([a * np.cos(t), b * np.sin(t)])
+    c, r = _circle_through(p)
+    mid = math.atan2(p[1, 1] - c[1], p[1, 0] - c[0])
+    lo = mid - 0.05 - shift
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[-f, 0.0], c], rx_xy=[[f, 0.0], c], path=[2 * a, 2 * r],
+        phi_lo=[0.05, lo], phi_hi=[0.65, lo + 0.2],
+    )  # fmt: skip
+    # (20 000 steps: at some shifts one of 20 001 lands on the middle point, where g is 0 and
+    # the reference's sign test would count it twice)
+    np.testing.assert_allclose(_dense_crossings(arcs, 1, 0, n=20_000), p, atol=2e-5)
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, p, atol=1e-9)
+
+
+def test_edges_of_the_empty_and_the_smallest_cases() -> None:
+    # no arcs and an explicit empty pair list: an empty table
+    none = arc_intersections(_arcs([]), np.zeros((0, 2), dtype=np.int64))
+    assert len(none) == 0 and none.points.shape == (0, 2)
+    # two arcs crossing once: one table row, and with min_size 2 one group of both
+    two = ArcSet.from_arrays(
+        tx_xy=[[0, 0], [1, 0]], path=[2, 2], phi_lo=[0, np.pi / 2], phi_hi=[np.pi / 2, np.pi]
+    )
+    assert len(arc_intersections(two)) == 1
+    groups = ArcGraph(two).reflector_groups(min_angle=0.0, agree=0.01, min_size=2)
+    assert [x.tolist() for x in groups] == [[0, 1]]
+    # the default graphs record min_angle 0 (every intersection), as the docstrings say
+    assert intersection_graph(two).graph["min_angle"] == 0.0
+    assert ArcGraph(two).graph().graph["min_angle"] == 0.0
+    # a table naming arc m (one past the last) is foreign too
+    table = IntersectionTable(i=[0], j=[2], points=[[0, 0]], angles=[0], phi_i=[0], phi_j=[0])
+    with pytest.raises(ValueError, match="only 2 arcs"):
+        intersection_graph(two, table=table)
+
+
+@pytest.mark.parametrize("company", [False, True])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_touch_in_the_first_sample_interval_of_a_pair_is_found(
+    side: float, company: bool
+) -> None:
+    # The mirror image of the last-interval touch: the circle's interval starts 0.01 rad before
+    # its nearest approach, which lies in the first of seven sample intervals; with company, a
+    # pair (a circle crossing the ellipse once at 0.8 rad) comes before it in the same call.
+    row0 = (0.0, 0.0, 0.2, 0.05, 3.0, 0.2, 1.0)
+    base = _arcs([row0])
+    c = _pushed_tangent_circle(base, side, -1e-5)
+    q = base.points_at([0.55], [0])[0]
+    toward = math.atan2(q[1] - c[1], q[0] - c[0])
+    r = float(np.hypot(*base.points_at([0.8], [0])[0]))
+    other = [(0.0, 0.0, 0.0, 0.0, 2.0 * r, 0.7, 0.9)] if company else []
+    arcs = _arcs([row0, *other, (*c[:5], toward - 0.01, toward + 0.3)])
+    k = len(arcs) - 1
+    assert _dense_crossings(arcs, k, 0, n=20_001).shape == (0, 2)
+    table = arc_intersections(arcs, [[0, 1], [0, 2]] if company else [[0, 1]])
+    touch = table.j == k
+    assert np.count_nonzero(touch) == 1
+    np.testing.assert_allclose(table.points[touch], [q], atol=2e-5)
+    if company:
+        np.testing.assert_allclose(table.points[~touch], base.points_at([0.8], [0]), atol=1e-9)
+
+
+def test_an_arc_starting_at_the_other_arcs_receiver_is_intersected_cleanly() -> None:
+    # The circle's first sample is exactly the ellipse's receiver (1, 0), where the unit vector
+    # from that focus is 0 / 0: it must not turn into NaN (a RuntimeWarning is an error here),
+    # and the crossing at the circle's polar angle 0.25 is found.
+    p = np.array([math.cos(0.25), math.sin(0.25)])
+    t, r = np.array([1.5, 0.6]), np.array([1.0, 0.0])
+    path = float(np.linalg.norm(p - t) + np.linalg.norm(p - r))
+    mid = math.atan2(p[1] - t[1], p[0] - t[0])
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0], t], rx_xy=[[0.0, 0.0], r], path=[2.0, path],
+        phi_lo=[0.0, mid - 0.6], phi_hi=[0.5, mid + 0.6],
+    )  # fmt: skip
+    table = arc_intersections(arcs, [[0, 1]])
+    np.testing.assert_allclose(table.points, [p], atol=1e-9)
