@@ -81,6 +81,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
 from sonarmap.arcs import DEFAULT_GEOMETRY_RESOLUTION, ArcSet
+from sonarmap.budget import check_memory
 from sonarmap.readings import wrap_angle
 
 __all__ = [
@@ -107,6 +108,8 @@ _ROOT_TOL = 1e-12
 _NEWTON_ITERATIONS = 60
 #: Samples per chunk of the numeric method (bounds its temporaries to ~100 MiB).
 _CHUNK_SAMPLES = 1 << 18
+#: Bytes of temporaries per sample (``_CHUNK_SAMPLES`` of them take ~100 MiB).
+_BYTES_PER_SAMPLE = 400
 _EXTREMUM_BISECTIONS = 40
 _TWO_PI = 2.0 * math.pi
 
@@ -495,6 +498,15 @@ def _numeric(
     v = np.where(swap, i, j)
     length = np.minimum(length_i, length_j)
     steps = np.maximum(length / _SAMPLE_SPACING, span[u] / _SAMPLE_ANGLE)
+    if steps.size:
+        w = int(np.argmax(steps))  # NaN included: argmax finds the first NaN
+        if not steps[w] <= _CHUNK_SAMPLES:  # a pair is never split: its samples are one chunk
+            check_memory(
+                (float(steps[w]) + 1.0) * _BYTES_PER_SAMPLE,
+                f"the intersections of arcs {int(u[w])} and {int(v[w])} "
+                f"({float(steps[w]):.3g} samples along arc {int(u[w])}: an ellipse almost flat "
+                "on its focal segment)",
+            )
     n_int = np.maximum(np.ceil(steps).astype(np.int64), _MIN_INTERVALS)
     chunk = np.cumsum(n_int + 1) // _CHUNK_SAMPLES
     cuts = (np.flatnonzero(np.diff(chunk)) + 1).tolist()

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from sonarmap.arcs import ArcSet
+from sonarmap.budget import BudgetError
 from sonarmap.graph import (
     ArcGraph,
     IntersectionTable,
@@ -924,19 +925,20 @@ def test_a_touch_in_the_last_sample_interval_of_a_pair_is_found(side: float, com
         np.testing.assert_allclose(table.points[~first], base.points_at([0.8], [0]), atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=MemoryError,
-    reason="known bug (found by test_candidate_pairs_finds_every_truly_intersecting_pair "
-    "outside CI): two needle ellipses whose path exceeds the focal distance by one ulp have a "
-    "speed bound of ~1e15 m/rad, and the numeric method asks for ~4e16 samples of one pair",
-)
 def test_two_needle_ellipses_one_ulp_over_their_focal_distance_do_not_exhaust_memory() -> None:
+    # found by test_candidate_pairs_finds_every_truly_intersecting_pair outside CI: a speed
+    # bound of ~1e15 m/rad asked for ~4e16 samples of one pair (MemoryError); now refused with
+    # one line naming the arcs before anything is allocated
     tx = np.array([[-0.55, 0.0], [-0.4, -0.15]])
     rx = np.array([[-0.25, 0.0], [-0.4, 0.15]])
     path = np.linalg.norm(rx - tx, axis=1) * (1 + 4e-16)  # ArcSet accepts them
     arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, 1.0], phi_hi=[0.5, 2.0])
-    arc_intersections(arcs, [[0, 1]])  # the segments cross at (-0.4, 0)
+    with pytest.raises(BudgetError, match=r"intersections of arcs [01] and [01] \(.* samples"):
+        arc_intersections(arcs, [[0, 1]])  # the segments cross at (-0.4, 0)
+    # a thin but physical ellipse (path 1 mm over the 30 cm baseline) is still computed
+    path = np.linalg.norm(rx - tx, axis=1) + 1e-3
+    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, 1.0], phi_hi=[0.5, 2.0])
+    assert len(arc_intersections(arcs, [[0, 1]]).points) >= 1
 
 
 def _circle_through(p: np.ndarray) -> tuple[np.ndarray, float]:
