@@ -578,6 +578,36 @@ def effective_half_beamwidth(
     return np.asarray(np.maximum(theta, half_beamwidth))
 
 
+def _receiver_edges(
+    t_xy: FloatArray,
+    r_xy: FloatArray,
+    path: FloatArray,
+    psi_t: FloatArray,
+    psi_r: FloatArray,
+    half_beam: float | FloatArray,
+) -> FloatArray:
+    """Where R's beam edges ``psi_r -/+ half_beam`` meet the ellipse, as bearings from T.
+
+    R's two beam-edge rays are intersected with the ellipse (polar form about R,
+    whose axis points from R to T) and converted to bearings from T relative to
+    ``psi_t``, wrapped to (-pi, pi]: a (2, n) array, row 0 the ``-half_beam``
+    edge. The two edges are stacked, so each step is one numpy call for both.
+    """
+    n = path.shape[0]
+    a = path / 2.0
+    tx, ty, rx, ry = t_xy[:, 0], t_xy[:, 1], r_xy[:, 0], r_xy[:, 1]
+    dx, dy = rx - tx, ry - ty
+    f = np.sqrt(dx * dx + dy * dy) / 2.0
+    b2 = (a - f) * (a + f)
+    alpha_r = np.arctan2(-dy, -dx)  # axis direction seen from R: towards T
+    half = np.broadcast_to(half_beam, (n,))
+    chi = psi_r + np.concatenate((-half, half)).reshape(2, n)
+    rho = b2 / (a - f * np.cos(chi - alpha_r))
+    qx = rx + rho * np.cos(chi)
+    qy = ry + rho * np.sin(chi)
+    return wrap_angle(np.arctan2(qy - ty, qx - tx) - psi_t)
+
+
 def _bistatic_interval(
     t_xy: FloatArray,
     r_xy: FloatArray,
@@ -588,25 +618,11 @@ def _bistatic_interval(
 ) -> tuple[FloatArray, FloatArray]:
     """Transmitter-angle interval of the ellipse part inside both beams.
 
-    Returns ``(lo, hi)`` relative to ``psi_t`` (radians); empty where ``lo > hi``.
-    R's two beam-edge rays are intersected with the ellipse (polar form about R,
-    whose axis points from R to T) and converted to bearings from T.
+    Returns ``(lo, hi)`` relative to ``psi_t`` (radians); empty where ``lo > hi``:
+    the receiver's beam (:func:`_receiver_edges`) clipped to the transmitter's.
     """
-    a = path / 2.0
-    d = r_xy - t_xy
-    f = np.linalg.norm(d, axis=1) / 2.0
-    b2 = (a - f) * (a + f)
-    alpha_r = np.arctan2(-d[:, 1], -d[:, 0])  # axis direction seen from R: towards T
-    bounds = []
-    for edge in (-half_beam, half_beam):
-        chi = psi_r + edge
-        rho = b2 / (a - f * np.cos(chi - alpha_r))
-        q = r_xy + rho[:, None] * np.column_stack([np.cos(chi), np.sin(chi)])
-        dq = q - t_xy
-        bounds.append(wrap_angle(np.arctan2(dq[:, 1], dq[:, 0]) - psi_t))
-    lo = np.maximum(-half_beam, bounds[0])
-    hi = np.minimum(half_beam, bounds[1])
-    return np.asarray(lo), np.asarray(hi)
+    bounds = _receiver_edges(t_xy, r_xy, path, psi_t, psi_r, half_beam)
+    return np.maximum(-half_beam, bounds[0]), np.minimum(half_beam, bounds[1])
 
 
 def arcs_from_readings(

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sonarmap.arcs import ArcSet, ArcStats, effective_half_beamwidth
+from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval, effective_half_beamwidth
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import Readings, SensorArray
 from sonarmap.receiver import POLAROID_6500
@@ -133,28 +133,10 @@ class FiringArcs:
         psi_r: FloatArray,
         hb: FloatArray,
     ) -> tuple[FloatArray, FloatArray]:
-        """``_bistatic_interval`` of ``effective_half_beamwidth`` (arcs.py), the same arithmetic.
-
-        The two beam edges are stacked as rows of (2, n) arrays, so each step
-        is one numpy call for both; element for element the operations are
-        those of ``_bistatic_interval``.
-        """
+        """``_bistatic_interval`` of ``effective_half_beamwidth`` (arcs.py), as
+        ``arcs_from_readings`` computes them."""
         half = effective_half_beamwidth(path, hb, self.receiver)
-        # _bistatic_interval(t_xy, r_xy, path, psi_t, psi_r, half)
-        n = path.shape[0]
-        a = path / 2.0
-        tx, ty, rx, ry = tx_pose[:, 0], tx_pose[:, 1], rx_pose[:, 0], rx_pose[:, 1]
-        dx, dy = rx - tx, ry - ty
-        f = np.sqrt(dx * dx + dy * dy) / 2.0
-        b2 = (a - f) * (a + f)
-        alpha_r = np.arctan2(-dy, -dx)
-        chi = psi_r + np.concatenate((-half, half)).reshape(2, n)
-        rho = b2 / (a - f * np.cos(chi - alpha_r))
-        qx = rx + rho * np.cos(chi)
-        qy = ry + rho * np.sin(chi)
-        bearing = np.arctan2(qy - ty, qx - tx) - psi_t
-        bounds = np.pi - np.mod(np.pi - bearing, 2.0 * np.pi)  # wrap_angle
-        return np.maximum(-half, bounds[0]), np.minimum(half, bounds[1])
+        return _bistatic_interval(tx_pose, rx_pose, path, psi_t, psi_r, half)
 
     def valid(self, readings: Readings) -> NDArray[np.bool_]:
         """``readings.valid`` (finite range within the receiver's limits)."""

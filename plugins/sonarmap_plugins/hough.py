@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
-from sonarmap.arcs import ArcSet
+from sonarmap.arcs import ArcSet, _receiver_edges
 from sonarmap.extractors import ExtractorContext
 from sonarmap.features import (
     POINT_SUBTYPES,
@@ -242,18 +242,7 @@ def _either_beam(arcs: ArcSet, half_beams: FloatArray) -> ArcSet:
     hb_t, hb_r = half_beams[arcs.tx[b]], half_beams[arcs.rx[b]]
     psi_t = arcs.tx_heading[b]
     t, r = arcs.tx_xy[b], arcs.rx_xy[b]
-    a = arcs.path[b] / 2.0
-    d = r - t
-    f = np.hypot(d[:, 0], d[:, 1]) / 2.0
-    b2 = (a - f) * (a + f)
-    axis = np.arctan2(-d[:, 1], -d[:, 0])  # seen from the receiver: towards the transmitter
-    edges = []
-    for sign in (-1.0, 1.0):
-        chi = arcs.rx_heading[b] + sign * hb_r
-        q = r + (b2 / (a - f * np.cos(chi - axis)))[:, None] * np.column_stack(
-            [np.cos(chi), np.sin(chi)]
-        )
-        edges.append(wrap_angle(np.arctan2(q[:, 1] - t[:, 1], q[:, 0] - t[:, 0]) - psi_t))
+    edges = _receiver_edges(t, r, arcs.path[b], psi_t, arcs.rx_heading[b], hb_r)
     own_lo = wrap_angle(arcs.phi_lo[b] - psi_t)  # the arc's own interval, about psi_t
     own_hi = own_lo + (arcs.phi_hi[b] - arcs.phi_lo[b])
     lo = np.minimum(np.minimum(-hb_t, edges[0]), own_lo)
