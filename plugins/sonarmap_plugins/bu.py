@@ -78,8 +78,8 @@ FloatArray = NDArray[np.float64]
 #: Speed of sound at room temperature (293 K), in metres per second (paper footnote 1).
 SPEED_OF_SOUND = 343.3
 
-#: (reading, cell) pairs evaluated at once; bounds the memory of one chunk (~40 MB).
-_CHUNK = 1 << 19
+#: (reading, cell) pairs evaluated at once: a chunk's arrays (256 kB each) stay in cache.
+_CHUNK = 1 << 15
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -164,48 +164,134 @@ def near_field_limit(transducer: sm.TransducerModel, *, speed: float = SPEED_OF_
     return transducer.aperture_radius**2 * transducer.frequency / speed
 
 
-def _sector_pairs(
-    sx: FloatArray,
-    sy: FloatArray,
-    psi: FloatArray,
-    radius: FloatArray,
-    half_beam: float | FloatArray,
-    spec: sm.GridSpec,
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """Per (arc, grid row): the column interval of cell centres inside the arc's sector.
+def _wedge_clip(
+    lo: FloatArray,
+    hi: FloatArray,
+    dy: FloatArray,
+    edges: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    arc: NDArray[np.int64],
+) -> tuple[FloatArray, FloatArray]:
+    """Clip ``[lo, hi]`` (``dx`` offsets from the apex, on rows ``dy`` off it) to a wedge.
 
-    The sector is the disk of ``radius`` about ``(sx, sy)`` cut by the wedge
-    ``psi +/- half_beam`` (convex, since ``half_beam < pi / 2``). Returns
-    ``(arc, row, col_lo, n)`` for the non-empty rows.
+    ``edges = (sin, cos) of psi - half_beam, (sin, cos) of psi + half_beam`` per arc, gathered
+    by ``arc``: ``cross(e1, d) >= 0`` and ``cross(d, e2) >= 0``, each of the form ``a dx >= b``.
     """
-    res = spec.resolution
-    ox, oy = spec.origin
-    n_rows, n_cols = spec.shape
-    tol = 1e-9 * max(1.0, res)
-    j_lo = np.clip(np.ceil((sy - radius - oy) / res - 0.5), 0, n_rows).astype(np.int64)
-    j_hi = np.clip(np.floor((sy + radius - oy) / res - 0.5), -1, n_rows - 1).astype(np.int64)
-    cnt = np.maximum(j_hi - j_lo + 1, 0)
-    arc = np.repeat(np.arange(sx.shape[0]), cnt)
-    row = j_lo[arc] + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    dy = oy + (row + 0.5) * res - sy[arc]
-    hw = np.sqrt(np.maximum(radius[arc] ** 2 - dy**2, 0.0))
-    lo, hi = -hw, hw
-    # Wedge: cross(e1, d) >= 0 and cross(d, e2) >= 0, each of the form a * dx >= b.
+    s1, c1, s2, c2 = edges
     for a_coef, b_coef in (
-        (-np.sin(psi - half_beam)[arc], -np.cos(psi - half_beam)[arc] * dy),
-        (np.sin(psi + half_beam)[arc], np.cos(psi + half_beam)[arc] * dy),
+        (-s1[arc], -c1[arc] * dy),
+        (s2[arc], c2[arc] * dy),
     ):
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = b_coef / a_coef
         lo = np.where(a_coef > 0, np.maximum(lo, bound), lo)
         hi = np.where(a_coef < 0, np.minimum(hi, bound), hi)
         hi = np.where((a_coef == 0) & (b_coef > 0), -np.inf, hi)
-    x0 = sx[arc] - ox
+    return lo, hi
+
+
+def _edges(
+    psi: FloatArray, half_beam: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(sin, cos)`` of ``psi - half_beam`` and of ``psi + half_beam``, per arc."""
+    return (
+        np.sin(psi - half_beam),
+        np.cos(psi - half_beam),
+        np.sin(psi + half_beam),
+        np.cos(psi + half_beam),
+    )
+
+
+def _sector_rows(
+    sy: FloatArray, psi: FloatArray, radius: FloatArray, half_beam: FloatArray, spec: sm.GridSpec
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """First and last grid row whose centre can lie in each arc's sector (its bounding box).
+
+    The sector's lowest and highest points are among its apex, the two ends of its edges and
+    the disk's bottom or top when the wedge contains the downward or upward direction; the
+    range is widened by 1 um, so rows outside it have no cell centre in the sector (the
+    column intervals of :func:`_sector_pairs` would be empty there).
+    """
+    res = spec.resolution
+    oy = spec.origin[1]
+    n_rows = spec.shape[0]
+    ends = np.stack([np.sin(psi - half_beam), np.sin(psi + half_beam)]) * radius
+    y_lo = sy + np.minimum(0.0, ends.min(axis=0))
+    y_hi = sy + np.maximum(0.0, ends.max(axis=0))
+    for direction, bound in ((-0.5 * math.pi, "lo"), (0.5 * math.pi, "hi")):
+        off = np.abs(np.mod(direction - psi + math.pi, 2.0 * math.pi) - math.pi)
+        inside = off <= half_beam + 1e-9
+        if bound == "lo":
+            y_lo = np.where(inside, sy - radius, y_lo)
+        else:
+            y_hi = np.where(inside, sy + radius, y_hi)
+    margin = 1e-6 * max(1.0, res)
+    y_lo = np.maximum(y_lo - margin, sy - radius)
+    y_hi = np.minimum(y_hi + margin, sy + radius)
+    j_lo = np.clip(np.ceil((y_lo - oy) / res - 0.5), 0, n_rows).astype(np.int64)
+    j_hi = np.clip(np.floor((y_hi - oy) / res - 0.5), -1, n_rows - 1).astype(np.int64)
+    return j_lo, j_hi
+
+
+def _sector_pairs(
+    sx: FloatArray,
+    sy: FloatArray,
+    psi: FloatArray,
+    radius: FloatArray,
+    half_beam: FloatArray,
+    spec: sm.GridSpec,
+    receiver: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
+) -> tuple[
+    NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]
+]:
+    """Per (arc, grid row): the column interval of cell centres inside the arc's sector.
+
+    The sector is the disk of ``radius`` about ``(sx, sy)`` cut by the wedge
+    ``psi +/- half_beam`` (convex, since ``half_beam < pi / 2``); its interval
+    on a row starts at column ``c_lo``. With ``receiver = (rx, ry, rpsi,
+    mask)``, the arcs in ``mask`` are further cut by the wedge ``rpsi +/-
+    half_beam`` about ``(rx, ry)`` (widened by 1e-9 rad and 1e-9 m, so no cell
+    inside it is lost): the cells kept are columns ``c_lo + j0`` to ``c_lo + j0
+    + n - 1``, ``c_lo`` staying the sector's own start (cell coordinates are
+    reckoned from it, bit for bit as without the cut). Returns ``(arc, row,
+    c_lo, j0, n)`` for the non-empty rows.
+    """
+    res = spec.resolution
+    ox, oy = spec.origin
+    n_cols = spec.shape[1]
+    tol = 1e-9 * max(1.0, res)
+    j_lo, j_hi = _sector_rows(sy, psi, radius, half_beam, spec)
+    cnt = np.maximum(j_hi - j_lo + 1, 0)
+    arc = np.repeat(np.arange(sx.shape[0]), cnt)
+    row = j_lo.take(arc) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    y_row = oy + (row + 0.5) * res
+    dy = y_row - sy.take(arc)
+    rad = radius.take(arc)
+    hw = np.sqrt(np.maximum(rad**2 - dy**2, 0.0))
+    lo, hi = _wedge_clip(-hw, hw, dy, _edges(psi, half_beam), arc)
+    x0 = sx.take(arc) - ox
     c_lo = np.clip(np.ceil((x0 + lo - tol) / res - 0.5), 0, n_cols)
     c_hi = np.clip(np.floor((x0 + hi + tol) / res - 0.5), -1, n_cols - 1)
-    n = np.maximum(c_hi - c_lo + 1, 0).astype(np.int64)
-    ok = n > 0
-    return arc[ok], row[ok], c_lo[ok].astype(np.int64), n[ok]
+    ok = c_hi >= c_lo
+    arc, row, c_lo, c_hi, y_row = arc[ok], row[ok], c_lo[ok], c_hi[ok], y_row[ok]
+    k_lo = c_lo
+    if receiver is not None:
+        rx, ry, rpsi, mask = receiver
+        cut = np.flatnonzero(mask.take(arc))
+        a_cut = arc.take(cut)
+        r_dy = y_row.take(cut) - ry.take(a_cut)
+        full = np.full(cut.shape[0], np.inf)
+        r_lo, r_hi = _wedge_clip(-full, full, r_dy, _edges(rpsi, half_beam + 1e-9), a_cut)
+        r_x0 = rx.take(a_cut) - ox
+        with np.errstate(invalid="ignore"):
+            k_lo = k_lo.copy()
+            k_lo[cut] = np.maximum(c_lo.take(cut), np.ceil((r_x0 + r_lo - tol) / res - 0.5))
+            c_hi = c_hi.copy()
+            c_hi[cut] = np.minimum(c_hi.take(cut), np.floor((r_x0 + r_hi + tol) / res - 0.5))
+        ok = c_hi >= k_lo
+        arc, row, c_lo, k_lo, c_hi = arc[ok], row[ok], c_lo[ok], k_lo[ok], c_hi[ok]
+    n = (c_hi - k_lo + 1).astype(np.int64)
+    c0 = c_lo.astype(np.int64)
+    return arc, row, c0, k_lo.astype(np.int64) - c0, n
 
 
 #: Arcs whose sector rows are computed at a time by :func:`_sector_pairs_chunked`.
@@ -219,19 +305,31 @@ def _sector_pairs_chunked(
     radius: FloatArray,
     half_beam: float | FloatArray,
     spec: sm.GridSpec,
-) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    receiver: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
+) -> tuple[
+    NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]
+]:
     """:func:`_sector_pairs` over chunks of arcs (same output, bounded intermediates)."""
     half_beam = np.broadcast_to(np.asarray(half_beam, dtype=np.float64), sx.shape)
     parts = []
     for lo in range(0, sx.shape[0], _CHUNK_SECTOR_ARCS):
         sl = slice(lo, lo + _CHUNK_SECTOR_ARCS)
-        arc, row, c_lo, n = _sector_pairs(sx[sl], sy[sl], psi[sl], radius[sl], half_beam[sl], spec)
-        parts.append((arc + lo, row, c_lo, n))
+        cut = None if receiver is None else tuple(x[sl] for x in receiver)
+        arc, *rest = _sector_pairs(
+            sx[sl],
+            sy[sl],
+            psi[sl],
+            radius[sl],
+            half_beam[sl],
+            spec,
+            cut,  # type: ignore[arg-type]
+        )
+        parts.append((arc + lo, *rest))
     if not parts:
         empty = np.zeros(0, dtype=np.int64)
-        return empty, empty, empty, empty
-    arc, row, c_lo, n = (np.concatenate([p[i] for p in parts]) for i in range(4))
-    return arc, row, c_lo, n
+        return empty, empty, empty, empty, empty
+    arc, row, c_lo, j0, n = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    return arc, row, c_lo, j0, n
 
 
 #: Fixed-point step of the per-cell sums of ``log(1 - q)``: integer sums are exact in any
@@ -241,8 +339,134 @@ LOG_QUANTUM = 2.0**-32
 _LOG_FLOOR = -40.0
 
 
-def _fixed(log_terms: FloatArray) -> NDArray[np.int64]:
-    return np.rint(np.maximum(log_terms, _LOG_FLOOR) / LOG_QUANTUM).astype(np.int64)
+def _fixed(q: FloatArray) -> NDArray[np.int64]:
+    """``round(max(log(1 - q), -40) / LOG_QUANTUM)``, in int64 (``q`` is overwritten)."""
+    with np.errstate(divide="ignore"):
+        x = np.log1p(np.negative(q, out=q), out=q)
+    np.maximum(x, _LOG_FLOOR, out=x)
+    x *= 1.0 / LOG_QUANTUM  # a power of two: the same as dividing by LOG_QUANTUM
+    return np.rint(x, out=x).astype(np.int64)
+
+
+#: Per-cell term arrays of one chunk of :func:`_elfes_chunks`: ``(flat, log_e, flat_o, log_o)``.
+_Terms = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
+
+
+def _elfes_chunks(
+    arcs: sm.ArcSet,
+    spec: sm.GridSpec,
+    *,
+    half_beamwidth: float,
+    r_min: float,
+    r_eps: float,
+    bistatic_sector: Literal["effective", "common", "transmitter"],
+) -> Iterator[_Terms]:
+    """The terms of :func:`elfes_terms`, chunk by chunk, with padding.
+
+    A chunk of (arc, row) pairs is laid out as a (pairs, width) array; the
+    cells past a row's interval are padding, and their flat index is the
+    sentinel ``spec.size`` (their terms are whatever the arithmetic gives:
+    accumulate into ``spec.size + 1`` cells and drop the last). ``flat_o``
+    and ``log_o`` are the occupied band's cells only (sentinels included).
+    """
+    if not 0.0 < half_beamwidth < math.pi / 2:
+        raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
+    if not len(arcs):
+        return
+    r = arcs.path / 2.0
+    reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
+    t_xy, r_xy, psi = arcs.tx_xy, arcs.rx_xy, arcs.tx_heading
+    ell_all = arcs.kind == int(sm.ArcKind.ELLIPSE)
+    # one half beamwidth per arc: the nominal one, or for an elliptical arc under
+    # "effective" the arcs' own amplitude-dependent beam (both beams widened to it)
+    hb = np.full(len(arcs), half_beamwidth)
+    if bistatic_sector == "effective" and np.any(ell_all):
+        hb[ell_all] = effective_half_beamwidth(arcs.path[ell_all], half_beamwidth)
+    # Columns: gathering ``t_x.take(k)`` is many times faster than ``t_xy[k, 0]``.
+    t_x, t_y = np.ascontiguousarray(t_xy[:, 0]), np.ascontiguousarray(t_xy[:, 1])
+    r_x, r_y = np.ascontiguousarray(r_xy[:, 0]), np.ascontiguousarray(r_xy[:, 1])
+    common = bistatic_sector != "transmitter"
+    # an elliptical arc's cells outside the receiver's beam get no update (``common``):
+    # the sector's rows are cut to that beam too, so they are not evaluated at all
+    cut = (r_x, r_y, arcs.rx_heading, ell_all & (hb < 0.5 * math.pi - 1e-6)) if common else None
+    arc, row, c_lo, j0, n = _sector_pairs_chunked(t_x, t_y, psi, reach, hb, spec, cut)
+    # Pairs sorted by their number of cells, the circles' first, then the
+    # ellipses': a chunk of consecutive pairs (of one kind) is laid out as a
+    # (pairs, width) array, per-pair values broadcast along rows. Only (arc,
+    # row, c_lo, j0, n) are kept for all pairs; the rest is per chunk.
+    ell_pair = ell_all.take(arc)
+    key = n + ell_pair * (int(n.max(initial=0)) + 1)
+    if key.shape[0] and int(key.max()) < 2**15:
+        key = key.astype(np.int16)  # numpy's stable sort of 16-bit keys is a radix sort
+    order = np.argsort(key, kind="stable")
+    arc, row, c_lo, j0, n = (x.take(order) for x in (arc, row, c_lo, j0, n))
+    n_circle = int(np.count_nonzero(~ell_pair))
+    ox, oy = spec.origin
+    res = spec.resolution
+    n_cols = spec.shape[1]
+    ux_all, uy_all = np.cos(psi), np.sin(psi)
+    vx_all, vy_all = np.cos(arcs.rx_heading), np.sin(arcs.rx_heading)
+    size = spec.size
+    a, n_pairs = 0, arc.shape[0]
+    while a < n_pairs:
+        # (b - a) * width <= _CHUNK, since n is sorted within each kind.
+        end = n_circle if a < n_circle else n_pairs
+        guess = int(n[min(end - 1, a + _CHUNK // int(n[a]) - 1)])
+        b = min(end, a + max(1, _CHUNK // guess))
+        k = arc[a:b]
+        x_first = ox + (c_lo[a:b] + 0.5) * res
+        y_row = oy + (row[a:b] + 0.5) * res
+        rp = r.take(k)
+        span = rp - r_eps - r_min
+        has_e = span > 0
+        inv_span = np.where(has_e, 1.0 / np.where(has_e, span, 1.0), 0.0)[:, None]
+        top_e = np.where(has_e, rp - r_eps, -np.inf)[:, None]
+        width = int(n[b - 1])
+        lane = np.arange(width)
+        ellipses = a >= n_circle
+        # a circle's row starts at its sector's start (j0 = 0): one row of offsets for all
+        j = j0[a:b, None] + lane if ellipses else lane
+        jr = j * res
+        dx = (x_first - t_x.take(k))[:, None] + jr
+        dy = (y_row - t_y.take(k))[:, None]
+        sigma = dx * dx
+        sigma += dy * dy
+        np.sqrt(sigma, out=sigma)
+        cx, cy = ux_all.take(k)[:, None], uy_all.take(k)[:, None]
+        across = cy * dx
+        np.subtract(cx * dy, across, out=across)
+        along = cx * dx
+        along += cy * dy
+        theta = np.arctan2(across, along, out=across)  # off the line of sight
+        hb_k = hb.take(k)[:, None]
+        theta /= hb_k
+        theta *= theta
+        ang = np.subtract(1.0, theta, out=theta)
+        np.maximum(ang, 0.0, out=ang)  # rounding past the edge: no update
+        if ellipses:  # a chunk of elliptical arcs
+            ex = (x_first - r_x.take(k))[:, None] + jr
+            ey = (y_row - r_y.take(k))[:, None]
+            sigma = 0.5 * (sigma + np.sqrt(ex * ex + ey * ey))
+            if common:  # outside the receiver's beam: no update
+                wx, wy = vx_all.take(k)[:, None], vy_all.take(k)[:, None]
+                theta_r = np.arctan2(wx * ey - wy * ex, wx * ex + wy * ey)
+                ang = np.where(np.abs(theta_r) <= hb_k, ang, 0.0)
+        u = sigma - r_min
+        u *= inv_span
+        u *= u
+        q_e = np.subtract(1.0, u, out=u)
+        in_e = sigma >= r_min
+        in_e &= sigma <= top_e
+        q_e = np.where(in_e, q_e, 0.0)
+        q_e *= ang
+        flat = (row[a:b] * n_cols + c_lo[a:b])[:, None] + j
+        flat = np.where(lane < n[a:b, None], flat, size).ravel()
+        d = np.abs(np.subtract(sigma, rp[:, None], out=sigma)).ravel()
+        band = np.flatnonzero(d <= r_eps)
+        v = d.take(band) / r_eps
+        q_o = (1.0 - v * v) * ang.ravel().take(band)
+        yield flat, _fixed(q_e.ravel()), flat.take(band), _fixed(q_o)
+        a = b
 
 
 def elfes_terms(
@@ -253,95 +477,26 @@ def elfes_terms(
     r_min: float,
     r_eps: float = 0.02,
     bistatic_sector: Literal["effective", "common", "transmitter"] = "effective",
-) -> Iterator[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]]:
+) -> Iterator[_Terms]:
     """Every (reading, cell) update of Elfes' model, in chunks, as fixed-point log terms.
 
     Yields ``(flat_e, log_e, flat_o, log_o)``: flat cell indices on ``spec``
     (``row * cols + col``) and ``round(log(1 - q) / LOG_QUANTUM)`` of the
     empty (``q = p_E``) and occupied (``q = p_O``) updates of those cells, for
-    the cells of each reading's sector (see the module docstring). The sum of
-    a cell's terms, times :data:`LOG_QUANTUM`, is ``log(1 - p)``; integers add
-    exactly in any order, which is what makes the on-line form equal batch.
-    Parameters as :func:`elfes_grids`.
+    the cells of each reading's sector (see the module docstring; an
+    elliptical arc's sector is cut to the receiver's beam unless
+    ``bistatic_sector="transmitter"``). The sum of a cell's terms, times
+    :data:`LOG_QUANTUM`, is ``log(1 - p)``; integers add exactly in any order,
+    which is what makes the on-line form equal batch. Parameters as
+    :func:`elfes_grids`.
     """
-    if not 0.0 < half_beamwidth < math.pi / 2:
-        raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
-    if len(arcs):
-        r = arcs.path / 2.0
-        reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
-        t_xy, r_xy, psi = arcs.tx_xy, arcs.rx_xy, arcs.tx_heading
-        ell_all = arcs.kind == int(sm.ArcKind.ELLIPSE)
-        # one half beamwidth per arc: the nominal one, or for an elliptical arc under
-        # "effective" the arcs' own amplitude-dependent beam (both beams widened to it)
-        hb = np.full(len(arcs), half_beamwidth)
-        if bistatic_sector == "effective" and np.any(ell_all):
-            hb[ell_all] = effective_half_beamwidth(arcs.path[ell_all], half_beamwidth)
-        arc, row, c_lo, n = _sector_pairs_chunked(t_xy[:, 0], t_xy[:, 1], psi, reach, hb, spec)
-        # Pairs sorted by their number of cells, the circles' first, then the
-        # ellipses': a chunk of consecutive pairs (of one kind) is laid out as a
-        # (pairs, width) array, per-pair values broadcast along rows. Only (arc,
-        # row, c_lo, n) are kept for all pairs; the rest is per chunk.
-        ell_pair = ell_all.take(arc)
-        order = np.argsort(n + ell_pair * (int(n.max(initial=0)) + 1), kind="stable")
-        arc, row, c_lo, n = arc.take(order), row.take(order), c_lo.take(order), n.take(order)
-        n_circle = int(np.count_nonzero(~ell_pair))
-        ox, oy = spec.origin
-        res = spec.resolution
-        ux_all, uy_all = np.cos(psi), np.sin(psi)
-        vx_all, vy_all = np.cos(arcs.rx_heading), np.sin(arcs.rx_heading)
-        # Columns: gathering ``t_x.take(k)`` is many times faster than ``t_xy[k, 0]``.
-        t_x, t_y = np.ascontiguousarray(t_xy[:, 0]), np.ascontiguousarray(t_xy[:, 1])
-        r_x, r_y = np.ascontiguousarray(r_xy[:, 0]), np.ascontiguousarray(r_xy[:, 1])
-        common = bistatic_sector != "transmitter"
-        size = spec.size
-        a, n_pairs = 0, arc.shape[0]
-        while a < n_pairs:
-            # (b - a) * width <= _CHUNK, since n is sorted within each kind.
-            end = n_circle if a < n_circle else n_pairs
-            guess = int(n[min(end - 1, a + _CHUNK // int(n[a]) - 1)])
-            b = min(end, a + max(1, _CHUNK // guess))
-            k = arc[a:b]
-            x_first = ox + (c_lo[a:b] + 0.5) * res
-            y_row = oy + (row[a:b] + 0.5) * res
-            rp = r.take(k)
-            span = rp - r_eps - r_min
-            has_e = span > 0
-            inv_span = np.where(has_e, 1.0 / np.where(has_e, span, 1.0), 0.0)
-            top_e = np.where(has_e, rp - r_eps, -np.inf)
-            j = np.arange(int(n[b - 1]))
-            jr = j * res
-            valid = j < n[a:b, None]
-            dx = (x_first - t_x.take(k))[:, None] + jr
-            dy = (y_row - t_y.take(k))[:, None]
-            sigma = np.sqrt(dx * dx + dy * dy)
-            cx, cy = ux_all.take(k)[:, None], uy_all.take(k)[:, None]
-            theta = np.arctan2(cx * dy - cy * dx, cx * dx + cy * dy)  # off the line of sight
-            hb_k = hb.take(k)[:, None]
-            theta /= hb_k
-            ang = 1.0 - theta * theta
-            ang = np.where(valid & (ang > 0.0), ang, 0.0)  # padding and rounding: no update
-            if a >= n_circle:  # a chunk of elliptical arcs
-                ex = (x_first - r_x.take(k))[:, None] + jr
-                ey = (y_row - r_y.take(k))[:, None]
-                sigma = 0.5 * (sigma + np.sqrt(ex * ex + ey * ey))
-                if common:  # outside the receiver's beam: no update
-                    wx, wy = vx_all.take(k)[:, None], vy_all.take(k)[:, None]
-                    theta_r = np.arctan2(wx * ey - wy * ex, wx * ex + wy * ey)
-                    ang = np.where(np.abs(theta_r) <= hb_k, ang, 0.0)
-            u = (sigma - r_min) * inv_span[:, None]
-            in_e = (sigma >= r_min) & (sigma <= top_e[:, None])
-            q_e = np.where(in_e, 1.0 - u * u, 0.0) * ang
-            flat = np.minimum((row[a:b] * spec.shape[1] + c_lo[a:b])[:, None] + j, size - 1).ravel()
-            d = np.abs(sigma - rp[:, None]).ravel()
-            band = np.flatnonzero((d <= r_eps) & valid.ravel())
-            v = d.take(band) / r_eps
-            q_o = (1.0 - v * v) * ang.ravel().take(band)
-            touched = np.flatnonzero(valid.ravel())
-            with np.errstate(divide="ignore"):
-                log_e = _fixed(np.log1p(-q_e.ravel().take(touched)))
-                log_o = _fixed(np.log1p(-q_o))
-            yield flat.take(touched), log_e, flat.take(band), log_o
-            a = b
+    size = spec.size
+    for flat, log_e, flat_o, log_o in _elfes_chunks(
+        arcs, spec, half_beamwidth=half_beamwidth, r_min=r_min, r_eps=r_eps,
+        bistatic_sector=bistatic_sector,
+    ):  # fmt: skip
+        keep, keep_o = np.flatnonzero(flat != size), np.flatnonzero(flat_o != size)
+        yield flat.take(keep), log_e.take(keep), flat_o.take(keep_o), log_o.take(keep_o)
 
 
 def elfes_grids(
@@ -383,9 +538,9 @@ def elfes_grids(
         ``log(1 - q)`` are kept in fixed point (:data:`LOG_QUANTUM`, about
         2e-10), so the result does not depend on the order of the readings.
     """
-    log_e = np.zeros(spec.size, dtype=np.int64)
-    log_o = np.zeros(spec.size, dtype=np.int64)
-    for flat_e, te, flat_o, to in elfes_terms(
+    log_e = np.zeros(spec.size + 1, dtype=np.int64)  # the last cell takes the padding
+    log_o = np.zeros(spec.size + 1, dtype=np.int64)
+    for flat_e, te, flat_o, to in _elfes_chunks(
         arcs,
         spec,
         half_beamwidth=half_beamwidth,
@@ -395,7 +550,7 @@ def elfes_grids(
     ):
         np.add.at(log_e, flat_e, te)
         np.add.at(log_o, flat_o, to)
-    return probabilities(log_e, log_o, spec.shape)
+    return probabilities(log_e[:-1], log_o[:-1], spec.shape)
 
 
 def probabilities(
