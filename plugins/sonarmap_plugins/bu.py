@@ -59,6 +59,7 @@ from sonarmap.firing import FiringArcs
 from sonarmap.mapper import Changes, OnlineContext, layer_spec
 from sonarmap.methods import ConfigError, check_ranges, ranged
 from sonarmap.tiles import DenseLayer, Layer, TileLayer
+from sonarmap_plugins import _bu_jit
 
 __all__ = [
     "BU",
@@ -174,18 +175,20 @@ def _wedge_clip(
     """Clip ``[lo, hi]`` (``dx`` offsets from the apex, on rows ``dy`` off it) to a wedge.
 
     ``edges = (sin, cos) of psi - half_beam, (sin, cos) of psi + half_beam`` per arc, gathered
-    by ``arc``: ``cross(e1, d) >= 0`` and ``cross(d, e2) >= 0``, each of the form ``a dx >= b``.
+    by ``arc``: ``cross(e1, d) >= 0`` and ``cross(d, e2) >= 0``, each of the form ``a dx >= b``,
+    so ``dx >= b / a`` where ``a > 0``, ``dx <= b / a`` where ``a < 0`` and nothing where
+    ``a = 0 < b``. ``lo`` and ``hi`` are overwritten.
     """
     s1, c1, s2, c2 = edges
-    for a_coef, b_coef in (
-        (-s1[arc], -c1[arc] * dy),
-        (s2[arc], c2[arc] * dy),
-    ):
+    for a_arc, c_arc in ((-s1, -c1), (s2, c2)):
+        a_coef = a_arc[arc]
+        b_coef = c_arc[arc] * dy
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = b_coef / a_coef
-        lo = np.where(a_coef > 0, np.maximum(lo, bound), lo)
-        hi = np.where(a_coef < 0, np.minimum(hi, bound), hi)
-        hi = np.where((a_coef == 0) & (b_coef > 0), -np.inf, hi)
+        np.maximum(lo, bound, out=lo, where=(a_arc > 0)[arc])
+        np.minimum(hi, bound, out=hi, where=(a_arc < 0)[arc])
+        if np.any(a_arc == 0):
+            hi[(a_coef == 0) & (b_coef > 0)] = -np.inf
     return lo, hi
 
 
@@ -294,8 +297,9 @@ def _sector_pairs(
     return arc, row, c0, k_lo.astype(np.int64) - c0, n
 
 
-#: Arcs whose sector rows are computed at a time by :func:`_sector_pairs_chunked`.
-_CHUNK_SECTOR_ARCS = 4096
+#: Arcs whose sector rows are computed at a time by :func:`_sector_pairs_chunked` (their
+#: per-row arrays, about 20 k rows, stay in cache).
+_CHUNK_SECTOR_ARCS = 256
 
 
 def _sector_pairs_chunked(
@@ -352,27 +356,40 @@ def _fixed(q: FloatArray) -> NDArray[np.int64]:
 _Terms = tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
 
 
-def _elfes_chunks(
+@dataclass(frozen=True, slots=True)
+class _Sectors:
+    """The per-arc values and the (arc, row) pairs of every sector (:func:`_sectors`)."""
+
+    r: FloatArray  # range, path / 2 (m)
+    hb: FloatArray  # half beamwidth (rad)
+    ell: NDArray[np.bool_]  # elliptical arc
+    common: bool  # an ellipse's cells outside the receiver's beam get no update
+    t_x: FloatArray
+    t_y: FloatArray
+    r_x: FloatArray
+    r_y: FloatArray
+    ux: FloatArray  # cos, sin of the transmitter's and of the receiver's heading
+    uy: FloatArray
+    vx: FloatArray
+    vy: FloatArray
+    arc: NDArray[np.int64]  # the pairs, as :func:`_sector_pairs`
+    row: NDArray[np.int64]
+    c_lo: NDArray[np.int64]
+    j0: NDArray[np.int64]
+    n: NDArray[np.int64]
+
+
+def _sectors(
     arcs: sm.ArcSet,
     spec: sm.GridSpec,
     *,
     half_beamwidth: float,
-    r_min: float,
     r_eps: float,
     bistatic_sector: Literal["effective", "common", "transmitter"],
-) -> Iterator[_Terms]:
-    """The terms of :func:`elfes_terms`, chunk by chunk, with padding.
-
-    A chunk of (arc, row) pairs is laid out as a (pairs, width) array; the
-    cells past a row's interval are padding, and their flat index is the
-    sentinel ``spec.size`` (their terms are whatever the arithmetic gives:
-    accumulate into ``spec.size + 1`` cells and drop the last). ``flat_o``
-    and ``log_o`` are the occupied band's cells only (sentinels included).
-    """
+) -> _Sectors:
+    """Every arc's sector on ``spec``, row by row, and the per-arc values of its terms."""
     if not 0.0 < half_beamwidth < math.pi / 2:
         raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
-    if not len(arcs):
-        return
     r = arcs.path / 2.0
     reach = r + r_eps + arcs.focal_half  # |P - T| bound of the band (f = 0 for circles)
     t_xy, r_xy, psi = arcs.tx_xy, arcs.rx_xy, arcs.tx_heading
@@ -390,6 +407,28 @@ def _elfes_chunks(
     # the sector's rows are cut to that beam too, so they are not evaluated at all
     cut = (r_x, r_y, arcs.rx_heading, ell_all & (hb < 0.5 * math.pi - 1e-6)) if common else None
     arc, row, c_lo, j0, n = _sector_pairs_chunked(t_x, t_y, psi, reach, hb, spec, cut)
+    return _Sectors(
+        r=r, hb=hb, ell=ell_all, common=common, t_x=t_x, t_y=t_y, r_x=r_x, r_y=r_y,
+        ux=np.cos(psi), uy=np.sin(psi), vx=np.cos(arcs.rx_heading), vy=np.sin(arcs.rx_heading),
+        arc=arc, row=row, c_lo=c_lo, j0=j0, n=n,
+    )  # fmt: skip
+
+
+def _elfes_chunks(
+    sectors: _Sectors, spec: sm.GridSpec, *, r_min: float, r_eps: float
+) -> Iterator[_Terms]:
+    """The terms of :func:`elfes_terms`, chunk by chunk, with padding.
+
+    A chunk of (arc, row) pairs is laid out as a (pairs, width) array; the
+    cells past a row's interval are padding, and their flat index is the
+    sentinel ``spec.size`` (their terms are whatever the arithmetic gives:
+    accumulate into ``spec.size + 1`` cells and drop the last). ``flat_o``
+    and ``log_o`` are the occupied band's cells only (sentinels included).
+    """
+    z = sectors
+    r, hb, ell_all, common = z.r, z.hb, z.ell, z.common
+    t_x, t_y, r_x, r_y = z.t_x, z.t_y, z.r_x, z.r_y
+    arc, row, c_lo, j0, n = z.arc, z.row, z.c_lo, z.j0, z.n
     # Pairs sorted by their number of cells, the circles' first, then the
     # ellipses': a chunk of consecutive pairs (of one kind) is laid out as a
     # (pairs, width) array, per-pair values broadcast along rows. Only (arc,
@@ -404,8 +443,7 @@ def _elfes_chunks(
     ox, oy = spec.origin
     res = spec.resolution
     n_cols = spec.shape[1]
-    ux_all, uy_all = np.cos(psi), np.sin(psi)
-    vx_all, vy_all = np.cos(arcs.rx_heading), np.sin(arcs.rx_heading)
+    ux_all, uy_all, vx_all, vy_all = z.ux, z.uy, z.vx, z.vy
     size = spec.size
     a, n_pairs = 0, arc.shape[0]
     while a < n_pairs:
@@ -491,10 +529,10 @@ def elfes_terms(
     :func:`elfes_grids`.
     """
     size = spec.size
-    for flat, log_e, flat_o, log_o in _elfes_chunks(
-        arcs, spec, half_beamwidth=half_beamwidth, r_min=r_min, r_eps=r_eps,
-        bistatic_sector=bistatic_sector,
-    ):  # fmt: skip
+    sectors = _sectors(
+        arcs, spec, half_beamwidth=half_beamwidth, r_eps=r_eps, bistatic_sector=bistatic_sector
+    )
+    for flat, log_e, flat_o, log_o in _elfes_chunks(sectors, spec, r_min=r_min, r_eps=r_eps):
         keep, keep_o = np.flatnonzero(flat != size), np.flatnonzero(flat_o != size)
         yield flat.take(keep), log_e.take(keep), flat_o.take(keep_o), log_o.take(keep_o)
 
@@ -540,16 +578,13 @@ def elfes_grids(
     """
     log_e = np.zeros(spec.size + 1, dtype=np.int64)  # the last cell takes the padding
     log_o = np.zeros(spec.size + 1, dtype=np.int64)
-    for flat_e, te, flat_o, to in _elfes_chunks(
-        arcs,
-        spec,
-        half_beamwidth=half_beamwidth,
-        r_min=r_min,
-        r_eps=r_eps,
-        bistatic_sector=bistatic_sector,
-    ):
-        np.add.at(log_e, flat_e, te)
-        np.add.at(log_o, flat_o, to)
+    sectors = _sectors(
+        arcs, spec, half_beamwidth=half_beamwidth, r_eps=r_eps, bistatic_sector=bistatic_sector
+    )
+    if not _bu_jit.sums(sectors, spec, r_min, r_eps, log_e, log_o):
+        for flat_e, te, flat_o, to in _elfes_chunks(sectors, spec, r_min=r_min, r_eps=r_eps):
+            np.add.at(log_e, flat_e, te)
+            np.add.at(log_o, flat_o, to)
     return probabilities(log_e[:-1], log_o[:-1], spec.shape)
 
 

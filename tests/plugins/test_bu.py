@@ -290,3 +290,55 @@ def test_bu_readings_whose_sectors_miss_the_grid_change_nothing():
     np.testing.assert_array_equal(
         bu.BU().build(both, config, context=ctx).layers["occupancy"], alone
     )
+
+
+def _sums_by_engine(monkeypatch, engine, arcs, spec, **kw):
+    monkeypatch.setenv("SONARMAP_NUMBA", engine)
+    return bu.elfes_grids(arcs, spec, **kw)
+
+
+@pytest.mark.parametrize("sector", ["effective", "common", "transmitter"])
+def test_bu_numba_kernels_give_the_numpy_maps_bit_for_bit(small, gm, monkeypatch, sector):
+    """The optional compiled loop (``_bu_jit``) adds the very fixed-point terms numpy does."""
+    pytest.importorskip("numba")
+    readings, arcs = small
+    wide = gm.random_arcs(7, n=40, spec=SPEC, ellipses=0.5)  # any heading, sectors off the grid
+    kw = {"half_beamwidth": readings.sensors.half_beamwidth, "r_min": 0.05, "r_eps": 0.03}
+    for case in (arcs, wide):
+        numpy_maps = _sums_by_engine(monkeypatch, "0", case, SPEC, **kw, bistatic_sector=sector)
+        jit_maps = _sums_by_engine(monkeypatch, "1", case, SPEC, **kw, bistatic_sector=sector)
+        assert np.any(numpy_maps[0] > 0) and np.any(numpy_maps[1] > 0)
+        for a, b in zip(numpy_maps, jit_maps):
+            assert np.array_equal(a, b)
+
+
+def test_bu_numba_kernels_wait_for_enough_cells_by_default(monkeypatch):
+    """Unset (``auto``), the kernels start at ``MIN_CELLS``; ``0`` never runs them."""
+    from sonarmap_plugins import _bu_jit
+
+    monkeypatch.delenv("SONARMAP_NUMBA", raising=False)
+    assert not _bu_jit.wanted(_bu_jit.MIN_CELLS - 1)
+    monkeypatch.setenv("SONARMAP_NUMBA", "0")
+    assert not _bu_jit.wanted(10**12)
+
+
+def test_bu_elliptical_sector_is_cut_to_the_receivers_beam():
+    """Under ``common`` an ellipse's terms cover no cell outside the receiver's beam (they
+    would be zero), and every cell inside both beams and the band is still there."""
+    theta0 = math.radians(12.5)
+    tx, rx = np.array([0.0, 0.0]), np.array([0.2, 0.0])
+    psi_t, psi_r = math.pi / 2, math.pi / 2 + math.radians(15.0)
+    arcs = ArcSet.from_arrays(
+        tx_xy=[tx], rx_xy=[rx], path=[1.2], phi_lo=[psi_t - theta0], phi_hi=[psi_t + theta0],
+        tx_heading=[psi_t], rx_heading=[psi_r],
+    )  # fmt: skip
+    kw = {"half_beamwidth": theta0, "r_min": 0.05}
+    (flat, _, _, _), *more = bu.elfes_terms(arcs, SPEC, **kw, bistatic_sector="common")
+    assert not more
+    (flat_t, _, _, _), *_ = bu.elfes_terms(arcs, SPEC, **kw, bistatic_sector="transmitter")
+    x, y = (a.ravel() for a in np.moveaxis(SPEC.cell_centers(), -1, 0))
+    off_r = np.abs(np.arctan2(y - rx[1], x - rx[0]) - psi_r)
+    assert np.all(off_r[flat] <= theta0 + 1e-6)
+    inside = np.intersect1d(flat_t, np.flatnonzero(off_r < theta0 - 1e-6))
+    assert inside.size > 100 and np.all(np.isin(inside, flat))
+    assert flat.size < 0.8 * flat_t.size
