@@ -1,17 +1,19 @@
-"""Compiled kernels of bu's batch update (optional, numba): the per-cell loop, fused.
+"""Compiled kernels of bu's batch update (optional, numba): the sectors' rows and the
+per-cell loop, fused.
 
-:func:`sonarmap_plugins.bu.elfes_grids` runs :func:`sums` when numba is installed (the
-``fast`` extra) and the work is large enough, and its numpy code otherwise. The kernels
-(:mod:`._bu_kernels`) give **the same fixed-point sums bit for bit**: they evaluate the
-numpy code's expressions in the same order with only correctly rounded operations and
-no fast-math, and the transcendental functions stay numpy's (``arctan2`` and ``log1p``
-run on the kernels' outputs, numpy's ``sin``/``cos`` per arc before them), since a
+:func:`sonarmap_plugins.bu.elfes_grids` runs :func:`sector_pairs` and :func:`sums` when numba
+is installed (the ``fast`` extra) and the work is large enough, and its numpy code otherwise.
+The kernels (:mod:`._bu_kernels`) give **the same pairs and fixed-point sums bit for bit**:
+they evaluate the numpy code's expressions in the same order with only correctly rounded
+operations and no fast-math, and the transcendental functions stay numpy's (``arctan2`` and
+``log1p`` run on the kernels' outputs, numpy's ``sin``/``cos`` per arc before them), since a
 compiled kernel's libm may differ from numpy's in the last bit. A cell whose update is
-exactly zero is skipped (it adds a zero term). They save the numpy code's temporaries
-and its padding, about two thirds of its time; numba's import and cache load costs about
-0.5 CPU s once per process (as :mod:`sonarmap._supercover_jit`'s). ``SONARMAP_NUMBA``
-decides as there: ``1`` always, ``0`` never, unset or ``auto`` from :data:`MIN_CELLS`
-(sector cells) on, where the time saved passes the import.
+exactly zero is skipped (it adds a zero term). They save the numpy code's temporaries and
+its padding, about 60 % of its time on the ``room`` replica; numba's import and cache load
+costs about 0.5 CPU s once per process (as :mod:`sonarmap._supercover_jit`'s).
+``SONARMAP_NUMBA`` decides as there: ``1`` always, ``0`` never, unset or ``auto`` from
+:data:`MIN_CELLS` (sector cells, estimated from the sectors' areas) on, where the time saved
+passes the import.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ if TYPE_CHECKING:
     from sonarmap.grid import GridSpec
     from sonarmap_plugins.bu import _Sectors
 
-__all__ = ["MIN_CELLS", "sums", "wanted"]
+__all__ = ["MIN_CELLS", "sector_pairs", "sums", "wanted"]
 
 #: Sector cells from which ``auto`` runs the kernels: at about 40 ns a cell saved, the
 #: 0.5 CPU s of numba's import pays from about 1.2e7 (the ``room`` replica has 2.2e6).
@@ -47,7 +49,9 @@ def wanted(cells: int) -> bool:
             from sonarmap_plugins import _bu_kernels as k
         except ImportError:
             return False
-        _KERNELS.update(geometry=k.geometry, terms=k.terms, accumulate=k.accumulate)
+        _KERNELS.update(
+            geometry=k.geometry, terms=k.terms, accumulate=k.accumulate, pairs=k.sector_pairs
+        )
     return True
 
 
@@ -58,17 +62,15 @@ def sums(
     r_eps: float,
     log_e: np.ndarray[Any, np.dtype[np.int64]],
     log_o: np.ndarray[Any, np.dtype[np.int64]],
-) -> bool:
-    """Add every sector cell's fixed-point terms to ``log_e`` and ``log_o``, or return False.
+) -> None:
+    """Add every sector cell's fixed-point terms to ``log_e`` and ``log_o``.
 
-    False (nothing added) when the kernels are not wanted; the caller runs the numpy code.
+    Call only when :func:`wanted` (``sectors.fast``).
     """
     from sonarmap_plugins.bu import _LOG_FLOOR, LOG_QUANTUM
 
     z = sectors
     total = int(z.n.sum())
-    if not wanted(total):
-        return False
     # the circles' pairs first: a chunk of circles needs no receiver's arctan2
     order = np.argsort(z.ell.take(z.arc), kind="stable")
     arc, row, c_lo, j0, n = (x.take(order) for x in (z.arc, z.row, z.c_lo, z.j0, z.n))
@@ -103,4 +105,34 @@ def sums(
             with np.errstate(divide="ignore"):
                 log_q = np.log1p(np.negative(q[:count]))
             accumulate(flat[:count], log_q, _LOG_FLOOR, scale, acc)
-    return True
+
+
+def sector_pairs(
+    sx: np.ndarray[Any, np.dtype[np.float64]],
+    sy: np.ndarray[Any, np.dtype[np.float64]],
+    psi: np.ndarray[Any, np.dtype[np.float64]],
+    radius: np.ndarray[Any, np.dtype[np.float64]],
+    half_beam: np.ndarray[Any, np.dtype[np.float64]],
+    spec: GridSpec,
+    receiver: tuple[np.ndarray[Any, Any], ...] | None = None,
+) -> tuple[np.ndarray[Any, np.dtype[np.int64]], ...]:
+    """``bu._sector_pairs_chunked``'s pairs, bit for bit, by a kernel (see its docstring)."""
+    from sonarmap_plugins.bu import _edges, _sector_rows
+
+    res = float(spec.resolution)
+    ox, oy = (float(v) for v in spec.origin)
+    j_lo, j_hi = _sector_rows(sy, psi, radius, half_beam, spec)
+    cap = int(np.maximum(j_hi - j_lo + 1, 0).sum())
+    if receiver is None:
+        rx = ry = np.zeros_like(sx)
+        mask = np.zeros(sx.shape[0], dtype=np.bool_)
+        redges = _edges(psi, half_beam)
+    else:
+        rx, ry, rpsi, mask = receiver
+        redges = _edges(rpsi, half_beam + 1e-9)
+    out = tuple(np.empty(cap, dtype=np.int64) for _ in range(5))
+    m = _KERNELS["pairs"](
+        sx, sy, radius, j_lo, j_hi, *_edges(psi, half_beam), rx, ry, mask, *redges,
+        ox, oy, res, int(spec.shape[1]), 1e-9 * max(1.0, res), *out,
+    )  # fmt: skip
+    return tuple(a[:m].copy() for a in out)

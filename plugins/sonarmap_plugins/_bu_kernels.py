@@ -15,7 +15,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["accumulate", "geometry", "terms"]
+__all__ = ["accumulate", "geometry", "sector_pairs", "terms"]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
@@ -48,21 +48,25 @@ def geometry(
         ey2 = ey * ey
         wx, wy = vx[k], vy[k]
         wxey, wyey = wx * ey, wy * ey
-        i = at[p] - base
+        i0 = at[p] - base
+        if not e:  # a circle: the loop without branches (it vectorises)
+            for lane in range(n[p]):
+                dx = dx0 + (j0[p] + lane) * res
+                sigma[i0 + lane] = np.sqrt(dx * dx + dy2)
+                across[i0 + lane] = cxdy - cy * dx
+                along[i0 + lane] = cx * dx + cydy
+            continue
         for lane in range(n[p]):
+            i = i0 + lane
             jr = (j0[p] + lane) * res
             dx = dx0 + jr
-            s = np.sqrt(dx * dx + dy2)
             across[i] = cxdy - cy * dx
             along[i] = cx * dx + cydy
-            if e:
-                ex = ex0 + jr
-                s = 0.5 * (s + np.sqrt(ex * ex + ey2))
-                if common:
-                    across_r[i] = wxey - wy * ex
-                    along_r[i] = wx * ex + wyey
-            sigma[i] = s
-            i += 1
+            ex = ex0 + jr
+            sigma[i] = 0.5 * (np.sqrt(dx * dx + dy2) + np.sqrt(ex * ex + ey2))
+            if common:
+                across_r[i] = wxey - wy * ex
+                along_r[i] = wx * ex + wyey
 
 
 @_jit
@@ -124,3 +128,60 @@ def accumulate(flat: Any, log_q: Any, floor: float, scale: float, acc: Any) -> N
         if x < floor:
             x = floor
         acc[flat[i]] += np.int64(np.rint(x * scale))
+
+
+@_jit
+def _clip_row(lo: float, hi: float, dy: float, s1: float, c1: float, s2: float, c2: float) -> Any:
+    # bu._wedge_clip for one row: a dx >= b for (a, b) = (-s1, -c1 dy) and (s2, c2 dy).
+    for a, c in ((-s1, -c1), (s2, c2)):
+        b = c * dy
+        if a > 0.0:
+            bound = b / a
+            lo = max(lo, bound)
+        elif a < 0.0:
+            bound = b / a
+            hi = min(hi, bound)
+        elif b > 0.0:
+            hi = -np.inf
+    return lo, hi
+
+
+@_jit
+def sector_pairs(
+    sx: Any, sy: Any, radius: Any, j_lo: Any, j_hi: Any,
+    s1: Any, c1: Any, s2: Any, c2: Any,
+    rx: Any, ry: Any, mask: Any, rs1: Any, rc1: Any, rs2: Any, rc2: Any,
+    ox: float, oy: float, res: float, n_cols: int, tol: float,
+    arc_out: Any, row_out: Any, c_lo_out: Any, j0_out: Any, n_out: Any,
+) -> int:  # fmt: skip
+    # bu._sector_pairs, arc by arc and row by row, with the same expressions.
+    m = 0
+    for k in range(sx.shape[0]):
+        rad2 = radius[k] * radius[k]
+        x0 = sx[k] - ox
+        r_x0 = rx[k] - ox
+        for row in range(j_lo[k], j_hi[k] + 1):
+            y_row = oy + (row + 0.5) * res
+            dy = y_row - sy[k]
+            hw = np.sqrt(max(rad2 - dy * dy, 0.0))
+            lo, hi = _clip_row(-hw, hw, dy, s1[k], c1[k], s2[k], c2[k])
+            c_lo = min(max(np.ceil((x0 + lo - tol) / res - 0.5), 0.0), float(n_cols))
+            c_hi = min(max(np.floor((x0 + hi + tol) / res - 0.5), -1.0), float(n_cols - 1))
+            if not c_hi >= c_lo:
+                continue
+            k_lo = c_lo
+            if mask[k]:
+                r_lo, r_hi = _clip_row(
+                    -np.inf, np.inf, y_row - ry[k], rs1[k], rc1[k], rs2[k], rc2[k]
+                )
+                k_lo = max(c_lo, np.ceil((r_x0 + r_lo - tol) / res - 0.5))
+                c_hi = min(c_hi, np.floor((r_x0 + r_hi + tol) / res - 0.5))
+                if not c_hi >= k_lo:
+                    continue
+            arc_out[m] = k
+            row_out[m] = row
+            c_lo_out[m] = np.int64(c_lo)
+            j0_out[m] = np.int64(k_lo) - np.int64(c_lo)
+            n_out[m] = np.int64(c_hi) - np.int64(k_lo) + 1
+            m += 1
+    return m

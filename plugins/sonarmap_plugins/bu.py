@@ -377,6 +377,7 @@ class _Sectors:
     c_lo: NDArray[np.int64]
     j0: NDArray[np.int64]
     n: NDArray[np.int64]
+    fast: bool  # the pairs came from, and the terms go to, the compiled kernels (_bu_jit)
 
 
 def _sectors(
@@ -386,8 +387,13 @@ def _sectors(
     half_beamwidth: float,
     r_eps: float,
     bistatic_sector: Literal["effective", "common", "transmitter"],
+    compiled: bool = False,
 ) -> _Sectors:
-    """Every arc's sector on ``spec``, row by row, and the per-arc values of its terms."""
+    """Every arc's sector on ``spec``, row by row, and the per-arc values of its terms.
+
+    With ``compiled``, the compiled kernels (:mod:`._bu_jit`) make the pairs when they are
+    wanted for the sectors' cells (about ``hb reach**2 / res**2`` an arc); ``fast`` says so.
+    """
     if not 0.0 < half_beamwidth < math.pi / 2:
         raise ValueError(f"half_beamwidth must be in (0, pi/2), got {half_beamwidth!r}")
     r = arcs.path / 2.0
@@ -406,11 +412,14 @@ def _sectors(
     # an elliptical arc's cells outside the receiver's beam get no update (``common``):
     # the sector's rows are cut to that beam too, so they are not evaluated at all
     cut = (r_x, r_y, arcs.rx_heading, ell_all & (hb < 0.5 * math.pi - 1e-6)) if common else None
-    arc, row, c_lo, j0, n = _sector_pairs_chunked(t_x, t_y, psi, reach, hb, spec, cut)
+    cells = float(np.sum(hb * reach * reach)) / spec.resolution**2
+    fast = compiled and _bu_jit.wanted(int(min(cells, 2**62)))
+    pairs = _bu_jit.sector_pairs if fast else _sector_pairs_chunked
+    arc, row, c_lo, j0, n = pairs(t_x, t_y, psi, reach, hb, spec, cut)
     return _Sectors(
         r=r, hb=hb, ell=ell_all, common=common, t_x=t_x, t_y=t_y, r_x=r_x, r_y=r_y,
         ux=np.cos(psi), uy=np.sin(psi), vx=np.cos(arcs.rx_heading), vy=np.sin(arcs.rx_heading),
-        arc=arc, row=row, c_lo=c_lo, j0=j0, n=n,
+        arc=arc, row=row, c_lo=c_lo, j0=j0, n=n, fast=fast,
     )  # fmt: skip
 
 
@@ -579,9 +588,12 @@ def elfes_grids(
     log_e = np.zeros(spec.size + 1, dtype=np.int64)  # the last cell takes the padding
     log_o = np.zeros(spec.size + 1, dtype=np.int64)
     sectors = _sectors(
-        arcs, spec, half_beamwidth=half_beamwidth, r_eps=r_eps, bistatic_sector=bistatic_sector
-    )
-    if not _bu_jit.sums(sectors, spec, r_min, r_eps, log_e, log_o):
+        arcs, spec, half_beamwidth=half_beamwidth, r_eps=r_eps, bistatic_sector=bistatic_sector,
+        compiled=True,
+    )  # fmt: skip
+    if sectors.fast:
+        _bu_jit.sums(sectors, spec, r_min, r_eps, log_e, log_o)
+    else:
         for flat_e, te, flat_o, to in _elfes_chunks(sectors, spec, r_min=r_min, r_eps=r_eps):
             np.add.at(log_e, flat_e, te)
             np.add.at(log_o, flat_o, to)

@@ -342,3 +342,26 @@ def test_bu_elliptical_sector_is_cut_to_the_receivers_beam():
     inside = np.intersect1d(flat_t, np.flatnonzero(off_r < theta0 - 1e-6))
     assert inside.size > 100 and np.all(np.isin(inside, flat))
     assert flat.size < 0.8 * flat_t.size
+
+
+@pytest.mark.parametrize("sector", ["effective", "transmitter"])
+def test_bu_compiled_sector_pairs_are_numpys(small, gm, monkeypatch, sector):
+    """The kernel's (arc, row, interval) pairs equal numpy's, edges along the axes included."""
+    pytest.importorskip("numba")
+    monkeypatch.setenv("SONARMAP_NUMBA", "1")
+    readings, arcs = small
+    theta0 = readings.sensors.half_beamwidth
+    wide = gm.random_arcs(11, n=40, spec=SPEC, ellipses=0.5)
+    # an edge exactly along +x (sin(psi - theta0) == 0) and one along -x
+    heading = np.array([theta0, -theta0, math.pi - theta0, math.pi / 2])
+    edge = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.3]] * 4, path=[0.8] * 4, phi_lo=heading - theta0, phi_hi=heading + theta0,
+        tx_heading=heading,
+    )  # fmt: skip
+    kw = {"half_beamwidth": theta0, "r_eps": 0.02, "bistatic_sector": sector}
+    for case in (arcs, wide, edge):
+        want = bu._sectors(case, SPEC, **kw)
+        got = bu._sectors(case, SPEC, **kw, compiled=True)
+        assert got.fast and not want.fast and want.n.size > 0
+        for name in ("arc", "row", "c_lo", "j0", "n"):
+            assert np.array_equal(getattr(want, name), getattr(got, name)), name
