@@ -123,13 +123,13 @@ class PM:
             ``coords`` (K, 2) in metres and ``grid`` on ``context.spec``.
         """
         spec = context.spec
-        marks = point_marks(arcs)
-        rows, cols = spec.rowcol(marks[:, 0], marks[:, 1])
-        inside = spec.inside(rows, cols)
+        x, y = _marks_xy(arcs)  # point_marks(arcs), bit for bit, in fewer numpy calls
+        rows, cols = spec.rowcol(x, y)
+        inside = np.flatnonzero(spec.inside(rows, cols))
         grid = np.zeros(spec.shape, dtype=bool)
-        grid[rows[inside], cols[inside]] = True
+        grid[rows.take(inside), cols.take(inside)] = True
         return sm.Map(
-            coords=marks[inside],
+            coords=np.column_stack([x.take(inside), y.take(inside)]),
             grid=grid,
             spec=spec,
             provenance=sm.Provenance.of(self.name, config),

@@ -159,3 +159,15 @@ def test_pm_online_memory_is_the_grid_and_16_bytes_a_mark():
     mapper.update(readings)
     assert len(mapper.map().coords) == 2
     assert mapper.state.nbytes == empty + 2 * 16  # two (x, y) float64 marks
+
+
+def test_batch_marks_are_point_marks_bit_for_bit(gm):
+    """``build`` takes its marks from the on-line path's ``_marks_xy``: the same numbers."""
+    arcs = gm.random_arcs(5, n=60, ellipses=0.5)
+    x, y = pm._marks_xy(arcs)
+    marks = pm.point_marks(arcs)
+    assert np.array_equal(marks[:, 0], x) and np.array_equal(marks[:, 1], y)
+    spec = sm.GridSpec.from_bounds((-5.0, -5.0, 5.0, 5.0), 0.05)
+    built = pm.PM().build(arcs, pm.PMConfig(), context=sm.MethodContext(spec=spec))
+    inside = spec.inside(*spec.rowcol(marks[:, 0], marks[:, 1]))
+    assert np.array_equal(built.coords, marks[inside])
