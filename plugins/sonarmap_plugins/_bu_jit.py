@@ -1,0 +1,138 @@
+"""Compiled kernels of bu's batch update (optional, numba): the sectors' rows and the
+per-cell loop, fused.
+
+:func:`sonarmap_plugins.bu.elfes_grids` runs :func:`sector_pairs` and :func:`sums` when numba
+is installed (the ``fast`` extra) and the work is large enough, and its numpy code otherwise.
+The kernels (:mod:`._bu_kernels`) give **the same pairs and fixed-point sums bit for bit**:
+they evaluate the numpy code's expressions in the same order with only correctly rounded
+operations and no fast-math, and the transcendental functions stay numpy's (``arctan2`` and
+``log1p`` run on the kernels' outputs, numpy's ``sin``/``cos`` per arc before them), since a
+compiled kernel's libm may differ from numpy's in the last bit. A cell whose update is
+exactly zero is skipped (it adds a zero term). They save the numpy code's temporaries and
+its padding, about 60 % of its time on the ``room`` replica; numba's import and cache load
+costs about 0.5 CPU s once per process (as :mod:`sonarmap._supercover_jit`'s).
+``SONARMAP_NUMBA`` decides as there: ``1`` always, ``0`` never, unset or ``auto`` from
+:data:`MIN_CELLS` (sector cells, estimated from the sectors' areas) on, where the time saved
+passes the import.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from sonarmap.grid import GridSpec
+    from sonarmap_plugins.bu import _Sectors
+
+__all__ = ["MIN_CELLS", "sector_pairs", "sums", "wanted"]
+
+#: Sector cells from which ``auto`` runs the kernels: at about 40 ns a cell saved, the
+#: 0.5 CPU s of numba's import pays from about 1.2e7 (the ``room`` replica has 2.2e6).
+MIN_CELLS = 12_000_000
+
+#: Cells evaluated at a time (their arrays stay in cache).
+_CHUNK_CELLS = 1 << 16
+
+_KERNELS: dict[str, Any] = {}
+
+
+def wanted(cells: int) -> bool:
+    """Whether to run the kernels on ``cells`` sector cells (see the module notes)."""
+    mode = os.environ.get("SONARMAP_NUMBA", "auto")
+    if mode == "0" or (mode != "1" and cells < MIN_CELLS):
+        return False
+    if not _KERNELS:
+        try:
+            from sonarmap_plugins import _bu_kernels as k
+        except ImportError:
+            return False
+        _KERNELS.update(
+            geometry=k.geometry, terms=k.terms, accumulate=k.accumulate, pairs=k.sector_pairs
+        )
+    return True
+
+
+def sums(
+    sectors: _Sectors,
+    spec: GridSpec,
+    r_min: float,
+    r_eps: float,
+    log_e: np.ndarray[Any, np.dtype[np.int64]],
+    log_o: np.ndarray[Any, np.dtype[np.int64]],
+) -> None:
+    """Add every sector cell's fixed-point terms to ``log_e`` and ``log_o``.
+
+    Call only when :func:`wanted` (``sectors.fast``).
+    """
+    from sonarmap_plugins.bu import _LOG_FLOOR, LOG_QUANTUM
+
+    z = sectors
+    total = int(z.n.sum())
+    # the circles' pairs first: a chunk of circles needs no receiver's arctan2
+    order = np.argsort(z.ell.take(z.arc), kind="stable")
+    arc, row, c_lo, j0, n = (x.take(order) for x in (z.arc, z.row, z.c_lo, z.j0, z.n))
+    n_circle = int(np.count_nonzero(~z.ell.take(z.arc)))
+    at = np.zeros(n.shape[0] + 1, dtype=np.int64)
+    np.cumsum(n, out=at[1:])
+    geometry, terms, accumulate = (_KERNELS[k] for k in ("geometry", "terms", "accumulate"))
+    ox, oy = spec.origin
+    res, n_cols = float(spec.resolution), int(spec.shape[1])
+    width = min(total, _CHUNK_CELLS + int(n.max(initial=0)))
+    sigma, across, along, across_r, along_r = (np.zeros(width) for _ in range(5))
+    flat_e, flat_o = np.empty(width, dtype=np.int64), np.empty(width, dtype=np.int64)
+    q_e, q_o = np.empty(width), np.empty(width)
+    ends = np.searchsorted(at, np.arange(_CHUNK_CELLS, total, _CHUNK_CELLS), side="right") - 1
+    bounds = np.unique(np.concatenate([[0, n_circle], ends, [n.shape[0]]]))
+    scale = 1.0 / LOG_QUANTUM
+    for p0, p1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        m = int(at[p1] - at[p0])
+        geometry(
+            p0, p1, at, arc, row, c_lo, j0, n, float(ox), float(oy), res,
+            z.t_x, z.t_y, z.ux, z.uy, z.r_x, z.r_y, z.vx, z.vy, z.ell, z.common,
+            sigma, across, along, across_r, along_r,
+        )  # fmt: skip
+        theta = np.arctan2(across[:m], along[:m])
+        ellipses = z.common and p0 >= n_circle
+        theta_r = np.arctan2(across_r[:m], along_r[:m]) if ellipses else theta
+        ne, no = terms(
+            p0, p1, at, arc, row, c_lo, j0, n, n_cols, z.r, z.hb, z.ell, z.common,
+            float(r_min), float(r_eps), theta, theta_r, sigma, flat_e, q_e, flat_o, q_o,
+        )  # fmt: skip
+        for flat, q, count, acc in ((flat_e, q_e, ne, log_e), (flat_o, q_o, no, log_o)):
+            with np.errstate(divide="ignore"):
+                log_q = np.log1p(np.negative(q[:count]))
+            accumulate(flat[:count], log_q, _LOG_FLOOR, scale, acc)
+
+
+def sector_pairs(
+    sx: np.ndarray[Any, np.dtype[np.float64]],
+    sy: np.ndarray[Any, np.dtype[np.float64]],
+    psi: np.ndarray[Any, np.dtype[np.float64]],
+    radius: np.ndarray[Any, np.dtype[np.float64]],
+    half_beam: np.ndarray[Any, np.dtype[np.float64]],
+    spec: GridSpec,
+    receiver: tuple[np.ndarray[Any, Any], ...] | None = None,
+) -> tuple[np.ndarray[Any, np.dtype[np.int64]], ...]:
+    """``bu._sector_pairs_chunked``'s pairs, bit for bit, by a kernel (see its docstring)."""
+    from sonarmap_plugins.bu import _edges, _sector_rows
+
+    res = float(spec.resolution)
+    ox, oy = (float(v) for v in spec.origin)
+    j_lo, j_hi = _sector_rows(sy, psi, radius, half_beam, spec)
+    cap = int(np.maximum(j_hi - j_lo + 1, 0).sum())
+    if receiver is None:
+        rx = ry = np.zeros_like(sx)
+        mask = np.zeros(sx.shape[0], dtype=np.bool_)
+        redges = _edges(psi, half_beam)
+    else:
+        rx, ry, rpsi, mask = receiver
+        redges = _edges(rpsi, half_beam + 1e-9)
+    out = tuple(np.empty(cap, dtype=np.int64) for _ in range(5))
+    m = _KERNELS["pairs"](
+        sx, sy, radius, j_lo, j_hi, *_edges(psi, half_beam), rx, ry, mask, *redges,
+        ox, oy, res, int(spec.shape[1]), 1e-9 * max(1.0, res), *out,
+    )  # fmt: skip
+    return tuple(a[:m].copy() for a in out)
