@@ -560,11 +560,11 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F4",
         text="ATM-mod has the lowest MAE and one of the two lowest CDR_O (all replicas, §4.3)",
-        why="TBF's points beat ATM-mod's on the curved surface (TBF 0.85–0.86 cm, seeds 0–2; "
-        "with margin_db = 20 on all three replicas, seed 1): missing are range errors that "
-        "spread triangulation points as the paper's did (its Sensus 200 is ±1 %, §4.1; the "
-        "replicas' jitter 0.2 % + 2 mm; the cardboard's ripples, misaligned sensors; not "
-        "measured)",
+        why="TBF's points beat ATM-mod's on the curved surface (TBF 0.84 cm on seed 1 with the "
+        "Sensus 200's ±1 % as one range scale per run, which moves all points alike; read as "
+        "0.5 % jitter instead, 0.95–0.97 cm on seeds 0–2, still the lowest; with margin_db = 20 "
+        "on all three replicas, seed 1): missing is scatter between the sensors whose readings "
+        "TBF triangulates (the cardboard's ripples, misaligned sensors; not modelled)",
         needs=tuple(_table_needs(SCENARIOS, _ALL)),
         predicate=_f4,
     ),

@@ -242,10 +242,10 @@ def test_dm_registers_through_its_hook(gm):
 #: reach: DM keeps a cell in every column where the surface was heard, and those beyond the
 #: reference's ends are charged their distance to it.
 SPAN_DEVIATION = (
-    "measured on curved-surface (effective common beam from the 6500 receiver), MAE to "
-    "run.truth: VT/DM 7.00/6.67, 5.62/6.27, 3.81/5.24, 3.19/4.15 cm at thresholds 1-4 (DM "
-    "charged for cells beyond the reference's ends); to the environment DM 2.20 / VT 2.51 cm "
-    "at threshold 4"
+    "measured on curved-surface (effective common beam from the 6500 receiver, the Sensus "
+    "200's range scale), MAE to run.truth: VT/DM 8.58/18.10, 5.59/5.95, 4.13/4.67, 3.04/3.50 cm "
+    "at thresholds 1-4 (DM charged for cells beyond the reference's ends); to the environment "
+    "DM 1.89 / VT 2.48 cm at threshold 4"
 )
 
 

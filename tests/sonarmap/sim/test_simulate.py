@@ -146,6 +146,34 @@ def test_noise_rates_quantisation_and_drop_outs():
     assert 0.002 < np.std(err[small]) < 0.0045
 
 
+@pytest.mark.parametrize(
+    "name", ["curved-surface", "room", "room-cylinder", "corner-90", "corner-60", "corner-30"]
+)
+def test_paper_replicas_range_scale_is_the_sensus_200s_one_percent(name):
+    """Paper section 4.1: the Sensus 200 ranges "with +/-1 % accuracy"; the replicas take it as
+    the bound of one systematic scale per run (the speed of sound the ranger assumes), not as
+    reading-to-reading jitter, which stays 0.2 % (2 mm at the least)."""
+    from sonarmap.sim.echoes import EchoKind
+    from sonarmap.sim.noise import apply_noise
+
+    sc = load_scenario(builtin_path(name))
+    noise = dataclasses.replace(sc.noise, spurious_rate=0.0, dropout_rate=0.0, quantum=0.0)
+    r = np.linspace(1.0, 3.0, 2000)
+    kind = np.full(r.shape, EchoKind.PLANE, dtype=np.int8)
+    kappas, jitter = [], []
+    for seed in range(100):
+        path, _ = apply_noise(
+            2.0 * r, kind, noise, sc.sensors.transducer, np.random.default_rng(seed)
+        )
+        rel = path / (2.0 * r) - 1.0
+        kappas.append(np.median(rel))
+        jitter.append(np.std(rel))
+    kappas = np.asarray(kappas)
+    assert np.all(np.abs(kappas) <= 0.0101)
+    assert kappas.min() < -0.008 and kappas.max() > 0.008  # the whole +/-1 % is used
+    assert 0.0015 < np.median(jitter) < 0.0025  # repeatability: 0.2 % of the range
+
+
 def test_simulate_accepts_name_path_or_scenario():
     by_path = sonarmap.simulate(builtin_path("corner-60"))
     by_obj = sonarmap.simulate(load_scenario(builtin_path("corner-60")))
