@@ -22,10 +22,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from sonarmap import _online_jit
 from sonarmap.arcs import ArcSet, ArcStats, _bistatic_interval, effective_half_beamwidth
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import Readings, SensorArray
-from sonarmap.receiver import POLAROID_6500
+from sonarmap.receiver import POLAROID_6500, spreading
 
 __all__ = ["FiringArcs", "stack_arcs", "take_arcs"]
 
@@ -123,6 +124,18 @@ class FiringArcs:
             self._hbs, self._hb = None, hb
             self._min = sensors.transducer.min_range
             self._max = sensors.transducer.max_range
+        # With numba (sonarmap._online_jit): the same arithmetic in compiled calls, the
+        # transcendental functions still numpy's; the receiver's constants as
+        # effective_half_beamwidth computes them.
+        self._fast = _online_jit.enabled()
+        rec = self.receiver
+        self._hbs_or_none = np.zeros(0) if self._hbs is None else self._hbs
+        self._rec = (
+            float(rec.absorption), rec.kind == "tvg", float(rec.start), float(rec.full),
+            (rec.full - rec.start) / rec.steps, int(rec.steps),
+        )  # fmt: skip
+        self._spread_full = float(spreading(rec.full, rec.absorption))
+        self._margin = (10.0 ** (-rec.margin_db / 20.0), rec.margin_db != 0, rec.burst_fraction)
 
     def _bistatic(
         self,
@@ -158,6 +171,8 @@ class FiringArcs:
         ok = self.valid(readings) if valid is None else valid
         path = readings.path
         no_echo, too_close, invalid, out = _status_counts(path, ok)
+        if self._fast:
+            return self._compiled(readings, ok, (no_echo, too_close, invalid, out))
         tx_pose, rx_pose = readings.tx_pose, readings.rx_pose
         bistatic = readings.tx != readings.rx
         cand_mask = ok
@@ -221,5 +236,71 @@ class FiringArcs:
                 "tx": readings.tx[sel],
                 "rx": readings.rx[sel],
                 "source": sel,
+            },
+        )
+
+    def _compiled(
+        self, readings: Readings, ok: NDArray[np.bool_], counts: tuple[int, int, int, int]
+    ) -> ArcSet:
+        """:meth:`__call__` by the kernels of :mod:`sonarmap._online_jit` (the same arcs)."""
+        k = _online_jit.KERNELS
+        path, tx, rx = readings.path, readings.tx, readings.rx
+        tp, rp = readings.tx_pose, readings.rx_pose
+        n = path.shape[0]
+        absorption, tvg, start, full, width, steps = self._rec
+        idx = np.empty((2, n), dtype=np.int64)
+        v = np.empty((3, n))
+        degenerate, nc, nb = k["candidates"](
+            path, tx, rx, tp, rp, ok, self._hbs_or_none, self._hb, absorption, tvg, start,
+            full, width, steps, idx, v,
+        )  # fmt: skip
+        cand, bi = idx[0, :nc], idx[1, :nb]
+        s = np.empty((13, nb))
+        if nb:  # effective_half_beamwidth and _receiver_edges, numpy's transcendentals
+            e10 = 10.0 ** v[1, :nb]
+            pw = (full / v[2, :nb]) ** self.receiver.exponent if tvg else e10
+            margin, has_margin, burst = self._margin
+            k["ratio"](e10, pw, path, cand, bi, self._spread_full, margin, has_margin, burst,
+                       tvg, s)  # fmt: skip
+            k["edges"](np.log(s[8]), v, path, tp, rp, cand, bi, s)
+            alpha_r = np.arctan2(s[4], s[5])
+            chi = s[6:8]
+            cos4 = np.cos(np.concatenate((chi - alpha_r, chi)))
+            k["arc_ends"](cos4, np.sin(chi), tp, rp, cand, bi, s)
+            ang = np.arctan2(s[9:11], s[11:13]) - tp[cand[bi], 2]
+            bounds = np.pi - np.mod(np.pi - ang, 2.0 * np.pi)  # wrap_angle
+        else:
+            bounds = s[:2]
+        fout = np.empty((5, nc))
+        iout = np.empty((3, nc), dtype=np.int64)
+        xy = np.empty((2, nc, 2))
+        kind = np.empty(nc, dtype=np.int8)
+        m = k["select"](bounds, s, v, cand, bi, tx, rx, path, tp, rp, fout, iout, xy, kind)
+        phi_lo = np.pi - np.mod(fout[1, :m], 2.0 * np.pi)
+        no_echo, too_close, invalid, out = counts
+        stats = ArcStats(
+            readings=int(n),
+            arcs=int(m),
+            no_echo=no_echo,
+            too_close=too_close,
+            invalid=invalid,
+            out_of_limits=out,
+            degenerate=int(degenerate),
+            no_common_beam=int(nc - m),
+        )
+        return _trusted(
+            stats,
+            {
+                "kind": kind[:m],
+                "tx_xy": xy[0, :m],
+                "rx_xy": xy[1, :m],
+                "path": fout[0, :m],
+                "phi_lo": phi_lo,
+                "phi_hi": phi_lo + fout[2, :m],
+                "tx_heading": fout[3, :m],
+                "rx_heading": fout[4, :m],
+                "tx": iout[1, :m],
+                "rx": iout[2, :m],
+                "source": iout[0, :m],
             },
         )

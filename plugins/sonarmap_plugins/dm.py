@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
+from sonarmap import _online_jit
 from sonarmap.doi import los_rays, make_rays
 from sonarmap.firing import FiringArcs
 from sonarmap.grid import ray_cells
@@ -288,6 +289,10 @@ class DMOnline:
         self._cell_offsets = np.zeros(spec.size + 1, dtype=np.int64)
         self._tail = z
         self._arcs = FiringArcs(context.sensors)
+        # With numba: a firing's cells, votes and running maxima in compiled calls.
+        self._fast = _online_jit.FiringCells(spec) if _online_jit.enabled() else None
+        self._touched = np.zeros(spec.size if self._fast is not None else 0, dtype=bool)
+        self._seen = np.zeros(0, dtype=bool)  # scratch over the rays
         if rays is not None:
             self._add_rays(rays)
 
@@ -326,6 +331,8 @@ class DMOnline:
         if added.size:
             np.maximum.at(ray_max, self.owner[added] - n_old, self.votes.values[self.entry[added]])
         self.ray_max = np.concatenate([self.ray_max, ray_max])
+        if self._fast is not None:
+            self._seen = np.zeros(self.ray_max.shape[0], dtype=bool)
         return self._rerank(new)
 
     def _new_los_rays(self, readings: sm.Readings) -> sm.Rays | None:
@@ -351,17 +358,26 @@ class DMOnline:
         valid = self._arcs.valid(readings)
         if not valid.any():  # no echo: nothing to draw
             return Changes()
-        _, rows, cols = arc_canvas_cells(self._arcs(readings, valid), self.canvas)
+        arcs = self._arcs(readings, valid)
         moved = [np.zeros(0, dtype=np.int64)]
         flat = np.zeros(0, dtype=np.int64)
-        if rows.size:
-            self.votes.add(rows, cols, 1)
-            flat = _sorted_unique(rows * self.spec.shape[1] + cols)
-            entries = self._entries_of(flat)
-            ray = self.owner[entries]
-            v = self.votes.values[self.entry[entries]]
-            np.maximum.at(self.ray_max, ray, v)
-            moved.append(self._rerank(_sorted_unique(ray[v >= self.ray_max[ray]])))
+        got = None if self._fast is None else self._fast(arcs)
+        if got is not None:  # (else the numpy code decides this firing)
+            flat, rays = _online_jit.KERNELS["dm"](
+                got[1], self.votes.values, self._cell_offsets, self._by_cell, self._tail,
+                self.entry, self.owner, self.ray_max, self._touched, self._seen,
+            )  # fmt: skip
+            moved.append(self._rerank(rays))
+        else:
+            _, rows, cols = arc_canvas_cells(arcs, self.canvas)
+            if rows.size:
+                self.votes.add(rows, cols, 1)
+                flat = _sorted_unique(rows * self.spec.shape[1] + cols)
+                entries = self._entries_of(flat)
+                ray = self.owner[entries]
+                v = self.votes.values[self.entry[entries]]
+                np.maximum.at(self.ray_max, ray, v)
+                moved.append(self._rerank(_sorted_unique(ray[v >= self.ray_max[ray]])))
         if self.per_reading:
             rays = self._new_los_rays(readings)
             if rays is not None and len(rays):
@@ -373,6 +389,13 @@ class DMOnline:
         """Recompute the ties and kept cell of ``rays``; return the flat cells that moved."""
         if rays.size == 0:
             return np.zeros(0, dtype=np.int64)
+        if self._fast is not None:  # the same, compiled
+            fast: NDArray[np.int64] = _online_jit.KERNELS["dm_rerank"](
+                rays, self.offsets, self.entry, self.votes.values, self.ray_max,
+                max(self.config.threshold, 1), self.n_ties, self.coin, self.kept, self.keepers,
+                self._grid,
+            )  # fmt: skip
+            return fast
         start, end = self.offsets[rays], self.offsets[rays + 1]
         idx = _ragged(start, end - start)
         which = np.repeat(np.arange(rays.size), end - start)
@@ -412,8 +435,9 @@ class DMOnline:
         """Memory of the votes, the rays' cells and their state, in bytes."""
         arrays = (self.entry, self.owner, self.offsets, self._by_cell, self._cell_offsets,
                   self._tail, self.keepers, self.ray_max, self.n_ties, self.kept,
-                  self.coin)  # fmt: skip
-        return self.votes.nbytes + sum(a.nbytes for a in arrays)
+                  self.coin, self._touched, self._seen)  # fmt: skip
+        fast = 0 if self._fast is None else self._fast.nbytes
+        return self.votes.nbytes + fast + sum(a.nbytes for a in arrays)
 
 
 class DM:

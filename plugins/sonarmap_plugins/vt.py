@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 
 import sonarmap as sm
+from sonarmap import _online_jit
 from sonarmap.firing import FiringArcs
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells, layer_spec
 from sonarmap.methods import ConfigError, check_ranges, ranged
@@ -108,13 +109,27 @@ class VTOnline:
         # On a grid the thresholded map is kept up to date cell by cell (map() copies it).
         spec = self.canvas.spec
         self._grid = None if spec is None else np.zeros(spec.shape, dtype=bool)
+        # On a grid, with numba: the cells and votes of a firing in compiled calls.
+        self._fast = None
+        if spec is not None and _online_jit.enabled():
+            self._fast = _online_jit.FiringCells(spec)
 
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings``."""
         valid = self._arcs.valid(readings)
         if not valid.any():  # no echo: nothing to draw
             return Changes()
-        _, rows, cols = arc_canvas_cells(self._arcs(readings, valid), self.canvas)
+        arcs = self._arcs(readings, valid)
+        if self._fast is not None and self._grid is not None:
+            got = self._fast(arcs)
+            if got is not None:  # (else the numpy code decides this firing)
+                assert isinstance(self.votes, DenseLayer)
+                cell = got[1]
+                _online_jit.KERNELS["vt"](cell, self.votes.values, self._grid.reshape(-1),
+                                          max(self.config.threshold, 1))  # fmt: skip
+                rows, cols = np.divmod(cell, self._grid.shape[1])
+                return Changes(rows=rows, cols=cols)
+        _, rows, cols = arc_canvas_cells(arcs, self.canvas)
         self.votes.add(rows, cols, 1)
         if self._grid is not None and isinstance(self.votes, DenseLayer):
             flat = rows * self._grid.shape[1] + cols
@@ -134,8 +149,8 @@ class VTOnline:
 
     @property
     def nbytes(self) -> int:
-        """Memory of the vote layer, in bytes."""
-        return self.votes.nbytes
+        """Memory of the vote layer (and the compiled path's cell stamps), in bytes."""
+        return self.votes.nbytes + (0 if self._fast is None else self._fast.nbytes)
 
 
 @sm.hookimpl
