@@ -62,8 +62,8 @@ def enabled() -> bool:
 
     KERNELS.update(
         ends=k.ends_and_amplitudes, extremes=k.extremes, cells=k.firing_cells,
-        vt=k.vt_votes, dm=k.dm_votes, dm_rerank=k.dm_rerank, candidates=k.arcs_candidates, ratio=k.arcs_ratio,
-        edges=k.arcs_edges, arc_ends=k.arcs_ends, select=k.arcs_select,
+        vt=k.vt_votes, dm=k.dm_votes, dm_rerank=k.dm_rerank, candidates=k.arcs_candidates,
+        ratio=k.arcs_ratio, edges=k.arcs_edges, arc_ends=k.arcs_ends, select=k.arcs_select,
     )  # fmt: skip
     return True
 

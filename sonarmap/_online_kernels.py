@@ -17,7 +17,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from sonarmap._online_jit import A, B2, DX, DY, F, HX, HY, PX, PY, RHO_END, U_END, V_END
+from sonarmap._online_jit import B2, DX, DY, HX, HY, PX, PY, RHO_END, U_END, V_END, A, F
 from sonarmap._supercover_kernels import supercover
 
 __all__ = [
@@ -172,8 +172,8 @@ def firing_cells(
                 return empty
             lo = min(min(w0, w1), min(w2, w3))
             hi = max(max(w0, w1), max(w2, w3))
-            first = max(np.int64(math.floor(lo)) + 1, 0)
-            last = min(np.int64(math.ceil(hi)) - 1, limit)
+            first = max(math.floor(lo) + 1, 0)
+            last = min(math.ceil(hi) - 1, limit)
             count = max(last - first + 1, 0)
             total += count
             if axis == 0:

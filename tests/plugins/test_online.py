@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from numba_mode import numba_mode
 
 import sonarmap as sm
 from sonarmap.doi import fixed_rays, los_rays
@@ -61,15 +62,21 @@ def _same(a: sm.Map, b: sm.Map) -> None:
 PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
+#: SONARMAP_NUMBA for the on-line mapper: the compiled per-firing kernels, or numpy.
+MODES = st.sampled_from(["0", "1"])
+
+
 @PROPERTY
-@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3))
-def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold):
+@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3), MODES)
+def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold, mode):
     readings, spec, cuts = case
     params = {} if name == "pm" else {"threshold": threshold if name == "vt" else 0.6}
     method = METHODS[name]
     ctx = MethodContext(spec=spec, readings=readings)
-    batch = sm.build_map(method, sm.arcs_from_readings(readings), context=ctx, **params)
-    mapper = sm.online(name, sensors=SENSORS, grid=spec, **params)
+    with numba_mode("0"):
+        batch = sm.build_map(method, sm.arcs_from_readings(readings), context=ctx, **params)
+    with numba_mode(mode):
+        mapper = sm.online(name, sensors=SENSORS, grid=spec, **params)
     _same(_feed(mapper, readings, cuts), batch)
 
 
@@ -80,8 +87,11 @@ def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold):
     st.sampled_from(["fixed", "given", "los"]),
     st.integers(1, 3),
     st.integers(0, 9),
+    MODES,
 )
-def test_online_dm_equals_batch_once_every_reading_is_in(case, angle, rays_from, threshold, seed):
+def test_online_dm_equals_batch_once_every_reading_is_in(
+    case, angle, rays_from, threshold, seed, mode
+):
     readings, spec, cuts = case
     # rays known in advance (a fixed family, or the run's los rays), or the los rule per reading
     rays = {"fixed": fixed_rays(spec, angle), "given": los_rays(readings, spec=spec)}.get(rays_from)
@@ -89,8 +99,9 @@ def test_online_dm_equals_batch_once_every_reading_is_in(case, angle, rays_from,
     ctx = MethodContext(spec=spec, rays=rays, readings=readings, seed=seed)
     arcs = sm.arcs_from_readings(readings)
     batch = sm.build_map(METHODS["dm"], arcs, context=ctx, threshold=threshold, doi=doi)
-    mapper = sm.online("dm", sensors=SENSORS, grid=spec, rays=rays, seed=seed,
-                       threshold=threshold, doi=doi)  # fmt: skip
+    with numba_mode(mode):
+        mapper = sm.online("dm", sensors=SENSORS, grid=spec, rays=rays, seed=seed,
+                           threshold=threshold, doi=doi)  # fmt: skip
     _same(_feed(mapper, readings, cuts), batch)
 
 

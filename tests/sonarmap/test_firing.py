@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba_mode import numba_mode
 
 import sonarmap as sm
 from sonarmap.firing import FiringArcs
@@ -43,16 +44,20 @@ def readings(draw):
 
 
 @settings(max_examples=60, deadline=None)
-@given(readings())
-def test_firing_arcs_are_arcs_from_readings_bit_for_bit(r):
-    _same(FiringArcs(r.sensors)(r), sm.arcs_from_readings(r))
-    assert np.array_equal(FiringArcs(r.sensors).valid(r), r.valid)
+@given(readings(), st.sampled_from(["0", "1"]))
+def test_firing_arcs_are_arcs_from_readings_bit_for_bit(r, mode):
+    with numba_mode(mode):  # numpy, or the compiled kernels (sonarmap._online_jit)
+        firing = FiringArcs(r.sensors)
+    _same(firing(r), sm.arcs_from_readings(r))
+    assert np.array_equal(firing.valid(r), r.valid)
 
 
+@pytest.mark.parametrize("mode", ["0", "1"])
 @pytest.mark.parametrize("size", [1, 3, 17, 75])
-def test_firing_arcs_equal_batch_on_every_firing_of_a_run(size):
+def test_firing_arcs_equal_batch_on_every_firing_of_a_run(size, mode):
     r = sm.simulate("corner-90").readings
-    firing = FiringArcs(r.sensors)
+    with numba_mode(mode):
+        firing = FiringArcs(r.sensors)
     for lo in range(0, min(len(r), 600), size):
         part = r.take(np.arange(lo, min(lo + size, len(r))))
         _same(firing(part), sm.arcs_from_readings(part))

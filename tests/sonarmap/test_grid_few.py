@@ -1,4 +1,5 @@
-"""arc_cells_few: the few-arcs path of the supercover, bit-identical to arc_cells."""
+"""arc_cells_few: the few-arcs path of the supercover, bit-identical to arc_cells (and so
+is its compiled form for the on-line mappers, _online_jit.FiringCells)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
+from numba_mode import numba_mode
 
+from sonarmap import _online_jit
 from sonarmap.arcs import ArcSet
 from sonarmap.grid import GridSpec, arc_cells, arc_cells_few
 
@@ -19,6 +22,12 @@ def assert_same(arcs: ArcSet, spec: GridSpec) -> None:
     for name, arr in zip(("arc", "row", "col"), got, strict=True):
         assert arr.dtype == np.int64
         np.testing.assert_array_equal(arr, getattr(want, name), err_msg=name)
+    # the on-line mappers' compiled form of the same (sonarmap._online_jit), when numba is in
+    with numba_mode("1"):
+        fast = _online_jit.FiringCells(spec)(arcs) if _online_jit.enabled() else None
+    if fast is not None:  # (None: the numpy code decides this input)
+        np.testing.assert_array_equal(fast[0], want.arc)
+        np.testing.assert_array_equal(fast[1], want.row * spec.shape[1] + want.col)
 
 
 @st.composite

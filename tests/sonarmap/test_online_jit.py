@@ -1,0 +1,61 @@
+"""The on-line mappers' compiled per-firing kernels give the numpy code's results bit for bit.
+
+(Random arcs: tests/sonarmap/test_grid_few.py; random readings: test_firing.py; whole
+mappers against batch: tests/plugins/test_online.py, each with SONARMAP_NUMBA 0 and 1.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numba_mode import numba_mode
+
+import sonarmap as sm
+from sonarmap import _online_jit
+from sonarmap.arcs import ArcSet
+from sonarmap.firing import FiringArcs
+from sonarmap.grid import GridSpec, arc_cells_few
+
+pytest.importorskip("numba")
+
+
+def test_firing_cells_on_every_firing_of_the_room_replica():
+    run = sm.simulate("room")
+    spec = run.grid
+    with numba_mode("1"):
+        firing = FiringArcs(run.readings.sensors)
+    cells = _online_jit.FiringCells(spec)
+    decided = 0
+    for lo in range(0, len(run.readings), 3):
+        arcs = firing(run.readings.take(np.arange(lo, min(lo + 3, len(run.readings)))))
+        if len(arcs) == 0:
+            continue
+        arc, row, col = arc_cells_few(arcs, spec)
+        got = cells(arcs)
+        assert got is not None
+        decided += 1
+        np.testing.assert_array_equal(got[0], arc)
+        np.testing.assert_array_equal(got[1], row * spec.shape[1] + col)
+    assert decided > 1000
+
+
+def test_a_stamp_marks_each_cell_once_per_arc_across_calls():
+    # the same arc twice, in two calls: both calls give all its cells (fresh stamps)
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(40, 40))
+    arcs = ArcSet.from_arrays(tx_xy=[[2.0, 2.0]], path=[2.0], phi_lo=[0.1], phi_hi=[1.2])
+    cells = _online_jit.FiringCells(spec)
+    with numba_mode("1"):
+        assert _online_jit.enabled()
+    first = cells(arcs)
+    assert first is not None
+    first_cells = first[1].copy()
+    second = cells(arcs)
+    assert second is not None
+    np.testing.assert_array_equal(second[1], first_cells)
+    assert first_cells.size > 5
+
+
+def test_numba_off_means_numpy():
+    with numba_mode("0"):
+        assert not _online_jit.enabled()
+        assert not FiringArcs(sm.SensorArray.preset("nomad200-front3"))._fast
