@@ -31,6 +31,8 @@ __all__ = [
     "ends_and_amplitudes",
     "extremes",
     "firing_cells",
+    "pm_angles",
+    "pm_marks",
     "vt_votes",
 ]
 
@@ -485,3 +487,56 @@ def dm_rerank(
     for i in range(no + nn):
         grid[moved[i]] = keepers[moved[i]] > 0
     return moved
+
+
+@_jit
+def pm_angles(
+    kind: Any, txy: Any, rxy: Any, phi_lo: Any, phi_hi: Any, heading: Any, w: Any
+) -> None:
+    # plugins' pm._marks_xy: the angle of each mark (w[0]: the line of sight of a
+    # circle, phi_mid of an ellipse) and the focal offsets dy, dx (w[1], w[2]; the
+    # arguments of the axis angle's arctan2).
+    for j in range(kind.shape[0]):
+        w[0, j] = heading[j] if kind[j] == 0 else (phi_lo[j] + phi_hi[j]) / 2.0
+        w[1, j] = rxy[j, 1] - txy[j, 1]
+        w[2, j] = rxy[j, 0] - txy[j, 0]
+
+
+@_jit
+def pm_marks(
+    kind: Any, txy: Any, path: Any, w: Any, cos2: Any, sin1: Any, ox: float, oy: float,
+    res: float, rows: int, cols: int, grid: Any, marks: Any, rc: Any,
+) -> int:  # fmt: skip
+    # pm._marks_xy and PMOnline.update on a grid: the marks T + rho (cos, sin)(angle)
+    # (rho = a for a circle, b**2 / (a - f cos(phi - alpha)) for an ellipse) that
+    # fall on the grid into marks[:k] and their cells into rc[:, :k], set in grid.
+    # cos2 = cos(angle, phi - alpha), sin1 = sin(angle). Returns k; -1 where a mark
+    # is not finite or too far for int64 cells (the numpy code decides).
+    m = kind.shape[0]
+    k = 0
+    for j in range(m):
+        a = path[j] / 2.0
+        if kind[j] == 0:
+            rho = a
+        else:
+            dy, dx = w[1, j], w[2, j]
+            f = np.sqrt(dx * dx + dy * dy) / 2.0
+            b2 = (a - f) * (a + f)
+            rho = b2 / (a - f * cos2[m + j])
+        x = txy[j, 0] + rho * cos2[j]
+        y = txy[j, 1] + rho * sin1[j]
+        u = np.floor((x - ox) / res)
+        v = np.floor((y - oy) / res)
+        if not (np.abs(u) < 2.0**62 and np.abs(v) < 2.0**62):
+            return -1
+        col = np.int64(u)
+        row = np.int64(v)
+        if row >= 0 and row < rows and col >= 0 and col < cols:
+            marks[k, 0] = x
+            marks[k, 1] = y
+            rc[0, k] = row
+            rc[1, k] = col
+            k += 1
+    for i in range(k):
+        grid[rc[0, i] * cols + rc[1, i]] = True
+    return k

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import sonarmap as sm
 from sonarmap import _online_jit
-from sonarmap.doi import los_rays, make_rays
+from sonarmap.doi import make_rays
 from sonarmap.firing import FiringArcs
 from sonarmap.grid import ray_cells
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
@@ -350,7 +350,10 @@ class DMOnline:
         if rows.size == 0:
             return None
         self._los_keys = np.unique(np.concatenate([self._los_keys, pose]), axis=0)
-        return los_rays(readings.take(rows), spec=self.spec)
+        # the batch rule (make_rays: the reach of a sensor's rays, REFERENCE_RANGE by default)
+        return make_rays(
+            "los", spec=self.spec, readings=readings.take(rows), reach=self.config.reach
+        )
 
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings``, re-rank the rays whose maximum they reached,

@@ -19,8 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
+from sonarmap import _online_jit
 from sonarmap.firing import FiringArcs
 from sonarmap.mapper import Changes, OnlineContext, layer_spec, point_cells
+from sonarmap.tiles import DenseLayer
 
 __all__ = ["PM", "PMConfig", "PMOnline", "point_marks"]
 
@@ -150,13 +152,41 @@ class PMOnline:
         self._grid = self.canvas.layer(np.bool_)
         self._marks: list[NDArray[np.float64]] = []
         self._arcs = FiringArcs(context.sensors)
+        # On a grid, with numba: the marks and their cells in compiled calls.
+        self._fast = self.canvas.spec is not None and _online_jit.enabled()
+
+    def _compiled(self, arcs: sm.ArcSet) -> Changes | None:
+        """:meth:`update`'s marks and cells on a grid by the kernels (numpy's cos, sin and
+        arctan2); None where the numpy code decides."""
+        spec = self.canvas.spec
+        assert spec is not None and isinstance(self._grid, DenseLayer)
+        k = _online_jit.KERNELS
+        m = len(arcs)
+        txy = arcs.tx_xy
+        w = np.empty((3, m))
+        k["pm_angles"](arcs.kind, txy, arcs.rx_xy, arcs.phi_lo, arcs.phi_hi, arcs.tx_heading, w)
+        ang = w[0]
+        cos2 = np.cos(np.concatenate((ang, ang - np.arctan2(w[1], w[2]))))
+        marks = np.empty((m, 2))
+        rc = np.empty((2, m), dtype=np.int64)
+        n = k["pm_marks"](arcs.kind, txy, arcs.path, w, cos2, np.sin(ang), *spec.origin,
+                          spec.resolution, *spec.shape, self._grid.values, marks, rc)  # fmt: skip
+        if n < 0:
+            return None
+        self._marks.append(marks[:n])
+        return Changes(rows=rc[0, :n], cols=rc[1, :n])
 
     def update(self, readings: sm.Readings) -> Changes:
         """Mark the arcs of ``readings``."""
         valid = self._arcs.valid(readings)
         if not valid.any():  # no echo: nothing to draw
             return Changes()
-        x, y = _marks_xy(self._arcs(readings, valid))
+        arcs = self._arcs(readings, valid)
+        if self._fast and len(arcs):
+            done = self._compiled(arcs)
+            if done is not None:
+                return done
+        x, y = _marks_xy(arcs)
         spec = self.canvas.spec
         if spec is None:
             marks = np.column_stack([x, y])

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from numba_mode import numba_mode
 
 import sonarmap as sm
-from sonarmap.doi import fixed_rays, los_rays
-from sonarmap.grid import GridSpec
+from sonarmap.doi import fixed_rays, los_rays, make_rays
+from sonarmap.grid import GridSpec, ray_cells
 from sonarmap.methods import ConfigError, MethodContext
 from sonarmap.readings import Readings, SensorArray
 
@@ -298,3 +298,24 @@ def test_online_tbf_equals_batch_for_any_split_window_and_selection(
     assert batch.coords.shape[0] > 0  # not vacuous: every setting gives TBF points here
     assert got.coords.shape == batch.coords.shape
     assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["0", "1"])
+def test_online_dm_los_rays_reach_as_far_as_the_batch_rays(mode):
+    # The los rays of the on-line DM are scored to the batch's reach (make_rays: the
+    # reference sensor's 3.05 m by default), not to the grid edge: a far cell on a
+    # ray (here 4 m down the first one) must not become its maximum on-line only.
+    pose = [[0.5, 0.0, 0.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 2.0, -0.25]] + [[0.0] * 3] * 2
+    readings = Readings.from_robot(sensors=SENSORS, t=np.arange(6) * 0.04, tx=[0, 1, 2] * 2,
+                                   rx=[0, 1, 2] * 2, pose=pose,
+                                   path=[4.0, 1, 1, 1, 1, 1])  # fmt: skip
+    spec = GridSpec(origin=(-1.0, -1.0), resolution=0.01, shape=(420, 420))
+    ctx = MethodContext(spec=spec, readings=readings)
+    batch = sm.build_map(METHODS["dm"], sm.arcs_from_readings(readings), context=ctx,
+                         threshold=1, doi="los")  # fmt: skip
+    with numba_mode(mode):
+        mapper = sm.online("dm", sensors=SENSORS, grid=spec, threshold=1, doi="los")
+    mapper.update(readings)
+    assert np.array_equal(mapper.map().grid, batch.grid)
+    rays = make_rays("los", spec=spec, readings=readings)  # the batch's rays
+    assert mapper.state.offsets[-1] == len(ray_cells(spec, rays).row)
