@@ -5,12 +5,13 @@ Three measurements (issue 14's goals; numbers, not timed tests):
 1. **Throughput** of ``Mapper.update`` per firing of the Nomad's front three
    sensors (an update of 3 readings) for PM, VT, DM, BU and TBF, on the
    simulated ``room`` readings mapped on a 10 m x 10 m grid of 1 cm cells
-   (10^6 cells). Reported as updates per second and as a multiple of the
-   Nomad's firing rate (25 firings/s; goal >= 1000x, TBF >= 100x), plus, as
-   the baseline of the same run, the batch ``build`` of the whole run
-   (readings per second either way). Updates of 75 readings (one second of
-   firings) are timed too, and updates of one firing into a mapper with
-   ``buffer=75`` whose map is read once a second (25 firings).
+   (10^6 cells). Reported as microseconds per firing (mean and median) and as a
+   multiple of the Nomad's firing rate (25 firings/s; goal >= 1000x, TBF >= 100x),
+   for the numpy code (``SONARMAP_NUMBA=0``) and the compiled per-firing kernels
+   (``=1``, sonarmap._online_jit), alternated twice in the same run; plus updates of
+   one firing into a mapper with ``buffer=75`` whose map is read once a second (25
+   firings; numba on), and as the baseline of the same run the batch ``build`` of the
+   whole run (readings per second).
 2. **Latency** of ``map()`` right after an update on that grid (median).
 3. **Memory** of a 1 km path along straight corridor walls at 1 cm on growing
    tiles: the built-in ``corridor`` (100 m) is simulated once and its readings
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import time
 import tracemalloc
@@ -64,6 +66,24 @@ def call_floor() -> float:
     return best
 
 
+def _per_firing(name: str, run: sm.Run, spec: sm.GridSpec, parts: list[Readings],
+                params: dict[str, object], mode: str) -> tuple[float, float]:  # fmt: skip
+    """Mean and median seconds of ``update`` of one firing, ``SONARMAP_NUMBA=mode``.
+
+    The mapper is made and fed one firing before the clock starts (numba's import and
+    cache load, about 0.5-2 CPU s once per process, are not an update's cost).
+    """
+    os.environ["SONARMAP_NUMBA"] = mode
+    mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
+    mapper.update(parts[0])
+    each = []
+    for part in parts[1:]:
+        t = time.perf_counter()
+        mapper.update(part)
+        each.append(time.perf_counter() - t)
+    return statistics.fmean(each), statistics.median(each)
+
+
 def throughput(run: sm.Run, *, max_updates: int) -> None:
     print(
         f"one numpy call on 3 floats: {call_floor() * 1e6:.2f} us (the per-step floor; "
@@ -74,52 +94,51 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
     arcs = sm.arcs_from_readings(run.readings)
     reg = sm.load_registries().methods
     print(f"1. update throughput: {len(run.readings)} readings of {run.name!r} on a "
-          f"{spec.shape[0]} x {spec.shape[1]} grid of 1 cm (10 m x 10 m)")  # fmt: skip
-    print(f"{'method':<6} {'updates/s (3 r.)':>17} {'x 25/s':>8} {'buffered':>9} {'x 25/s':>7} "
-          f"{'goal':>5} {'readings/s (75 r.)':>19} {'batch readings/s':>17} "
+          f"{spec.shape[0]} x {spec.shape[1]} grid of 1 cm (10 m x 10 m); per firing "
+          f"(3 readings, one per update): mean and median us, numpy (SONARMAP_NUMBA=0) "
+          f"and compiled (=1), and the mean as a multiple of 25 firings/s")  # fmt: skip
+    print(f"{'method':<6} {'numpy us':>9} {'med':>6} {'x 25/s':>7} {'numba us':>9} {'med':>6} "
+          f"{'x 25/s':>7} {'gain':>5} {'buffered x':>11} {'goal':>5} {'batch r/s':>10} "
           f"{'map() ms':>9}")  # fmt: skip
     for name, goal in (("pm", 1000), ("vt", 1000), ("dm", 1000), ("bu", 1000), ("tbf", 100)):
         params = run.methods.get(name, {})
+        os.environ["SONARMAP_NUMBA"] = "0"
         t = time.perf_counter()
         sm.build_map(reg[name], arcs, context=context_for(run10), **params)
         batch_rate = len(run.readings) / (time.perf_counter() - t)
-        rates = []
-        for size in (3, 75):
-            parts = _parts(run.readings, size)
-            if size == 3:
-                parts = parts[:max_updates]
-            mapper = sm.online(
-                name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params
-            )
-            t = time.perf_counter()
-            for part in parts:
-                mapper.update(part)
-            elapsed = time.perf_counter() - t
-            rates.append((len(parts) / elapsed, sum(len(p) for p in parts) / elapsed))
+        firings = _parts(run.readings, 3)[: max_updates + 1]
+        # numpy and compiled alternated twice, the best mean of each (load swings)
+        numpy_t, numba_t = (1e9, 1e9), (1e9, 1e9)
+        for _ in range(2):
+            numpy_t = min(numpy_t, _per_firing(name, run, spec, firings, params, "0"))
+            numba_t = min(numba_t, _per_firing(name, run, spec, firings, params, "1"))
         # updates of one firing held in a buffer of 75 readings, map() read once a second
-        parts = _parts(run.readings, 3)[:max_updates]
         mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi,
                            buffer=75, **params)  # fmt: skip
+        mapper.update(firings[0])
+        mapper.map()
         t = time.perf_counter()
-        for k, part in enumerate(parts):
+        for k, part in enumerate(firings[1:]):
             mapper.update(part)
             if k % 25 == 24:
                 mapper.map()
         mapper.map()
-        buffered = len(parts) / (time.perf_counter() - t)
+        buffered = (len(firings) - 1) / (time.perf_counter() - t)
         # map() right after an update
         mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
         lat = []
-        for part in _parts(run.readings, 3)[: min(max_updates, 300)]:
+        for part in firings[: min(max_updates, 300)]:
             mapper.update(part)
             t = time.perf_counter()
             mapper.map()
             lat.append(time.perf_counter() - t)
-        per_firing = rates[0][0]
-        print(f"{name:<6} {per_firing:>17.0f} {per_firing / NOMAD_FIRINGS_PER_S:>8.0f} "
-              f"{buffered:>9.0f} {buffered / NOMAD_FIRINGS_PER_S:>7.0f} "
-              f"{goal:>5} {rates[1][1]:>19.0f} {batch_rate:>17.0f} "
+        rate = 1.0 / NOMAD_FIRINGS_PER_S
+        print(f"{name:<6} {numpy_t[0] * 1e6:>9.0f} {numpy_t[1] * 1e6:>6.0f} "
+              f"{rate / numpy_t[0]:>7.0f} {numba_t[0] * 1e6:>9.0f} {numba_t[1] * 1e6:>6.0f} "
+              f"{rate / numba_t[0]:>7.0f} {numpy_t[0] / numba_t[0]:>5.1f} "
+              f"{buffered / NOMAD_FIRINGS_PER_S:>11.0f} {goal:>5} {batch_rate:>10.0f} "
               f"{statistics.median(lat) * 1e3:>9.2f}")  # fmt: skip
+    os.environ.pop("SONARMAP_NUMBA", None)
 
 
 def _shifted(readings: Readings, dx: float, dt: float) -> Readings:

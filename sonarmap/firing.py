@@ -36,17 +36,21 @@ _FIELDS = ("kind", "tx_xy", "rx_xy", "path", "phi_lo", "phi_hi", "tx_heading", "
            "tx", "rx", "source")  # fmt: skip
 
 
-def _trusted(stats: ArcStats, arrays: dict[str, NDArray[Any]]) -> ArcSet:
+def _trusted(
+    stats: ArcStats, arrays: dict[str, NDArray[Any]], *, read_only: bool = False
+) -> ArcSet:
     """An :class:`ArcSet` of arrays already of the right types, shapes and ranges.
 
     The caller guarantees what ``ArcSet.__post_init__`` would check (finite,
     within limits, ``phi_lo <= phi_hi < phi_lo + pi``, path beyond the focal
-    distance); the arrays are made read-only, as ArcSet's own are.
+    distance); the arrays are made read-only, as ArcSet's own are (``read_only``:
+    they are already, views of read-only arrays).
     """
     arcs = object.__new__(ArcSet)
     for name in _FIELDS:
         a = arrays[name]
-        a.flags.writeable = False
+        if not read_only:
+            a.flags.writeable = False
         object.__setattr__(arcs, name, a)
     object.__setattr__(arcs, "stats", stats)
     object.__setattr__(arcs, "_cache", {})
@@ -277,6 +281,9 @@ class FiringArcs:
         kind = np.empty(nc, dtype=np.int8)
         m = k["select"](bounds, s, v, cand, bi, tx, rx, path, tp, rp, fout, iout, xy, kind)
         phi_lo = np.pi - np.mod(fout[1, :m], 2.0 * np.pi)
+        phi_hi = phi_lo + fout[2, :m]
+        for base in (fout, iout, xy, kind, phi_lo, phi_hi):  # the arcs' views: read-only
+            base.flags.writeable = False
         no_echo, too_close, invalid, out = counts
         stats = ArcStats(
             readings=int(n),
@@ -296,11 +303,12 @@ class FiringArcs:
                 "rx_xy": xy[1, :m],
                 "path": fout[0, :m],
                 "phi_lo": phi_lo,
-                "phi_hi": phi_lo + fout[2, :m],
+                "phi_hi": phi_hi,
                 "tx_heading": fout[3, :m],
                 "rx_heading": fout[4, :m],
                 "tx": iout[1, :m],
                 "rx": iout[2, :m],
                 "source": iout[0, :m],
             },
+            read_only=True,
         )

@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
+from sonarmap import _online_jit
 from sonarmap.arcs import effective_half_beamwidth
 from sonarmap.firing import FiringArcs
 from sonarmap.mapper import Changes, OnlineContext, layer_spec
@@ -476,6 +477,7 @@ class BUOnline:
         self._p = None if spec is None else np.full(spec.size, 0.5)
         self._occupied = None if spec is None else np.zeros(spec.size, dtype=bool)
         self._stale = None if spec is None else np.zeros(spec.size, dtype=bool)
+        self._fast = spec is not None and _online_jit.enabled()  # compiled sums on a grid
 
     def update(self, readings: sm.Readings) -> Changes:
         """Update the cells of the new readings' sectors."""
@@ -504,8 +506,12 @@ class BUOnline:
             r_eps=float(self.config.r_eps), bistatic_sector=self.config.bistatic_sector,
         ):  # fmt: skip
             if isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer):
-                np.add.at(self.log_e.values, flat_e, te)
-                np.add.at(self.log_o.values, flat_o, to)
+                if self._fast and self._stale is not None:  # the same sums, compiled
+                    _online_jit.KERNELS["bu_add"](flat_e, te, flat_o, to, self.log_e.values,
+                                                  self.log_o.values, self._stale)  # fmt: skip
+                else:
+                    np.add.at(self.log_e.values, flat_e, te)
+                    np.add.at(self.log_o.values, flat_o, to)
                 touched.append(flat_e)
             else:  # only the terms that change a sum: no tile is allocated for zeros
                 flat_e, te = flat_e[te != 0], te[te != 0]
@@ -516,7 +522,7 @@ class BUOnline:
                 self.log_o.add(ro + row0, co + col0, to)
                 touched += [flat_e, flat_o]
         flat = np.concatenate(touched) if touched else np.zeros(0, dtype=np.int64)
-        if self._stale is not None:
+        if self._stale is not None and not self._fast:
             self._stale[flat] = True
         rows, cols = np.divmod(flat, spec.shape[1])
         return Changes(rows=rows + row0, cols=cols + col0)
