@@ -19,9 +19,10 @@ Three measurements (issue 14's goals; numbers, not timed tests):
    walls continue). Reported: allocated tiles, the layers' bytes
    (``Mapper.nbytes``) and the peak traced allocation (tracemalloc).
 
-Run: ``python benchmarks/bench_online.py [--quick]`` (``--quick``: a 20 m corridor x 10,
-fewer updates). ``--bu-tiles``: only what BU's two tile layers hold on a 20 m corridor path
-(non-zero cells per tile, the bits the sums span within a tile, the bytes of a sparse form),
+Run: ``python benchmarks/bench_online.py [--quick] [--only throughput|memory]``
+(``--quick``: a 20 m corridor x 10, fewer updates). ``--bu-tiles``: only what BU's two
+tile layers hold on a 20 m corridor path (non-zero cells per tile, the bits the sums span
+within a tile, the bytes of a sparse form),
 the figures behind docs/embedding.md's sizing of a compact store.
 """
 
@@ -227,14 +228,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller corridor, fewer updates")
     parser.add_argument("--bu-tiles", action="store_true", help="only BU's tile contents")
+    parser.add_argument("--only", choices=["throughput", "memory"], help="one part only")
     args = parser.parse_args()
     if args.bu_tiles:
         bu_tiles(length=5.0, copies=4)
         return
-    run = sm.simulate("room")
-    throughput(run, max_updates=300 if args.quick else 1500)
-    print("\n2. map() latency: the last column above (median, ms, after an update of 3 readings)")
-    corridor_memory(length=20.0 if args.quick else 100.0, copies=10)
+    if args.only != "memory":
+        run = sm.simulate("room")
+        throughput(run, max_updates=300 if args.quick else 1500)
+        print("\n2. map() latency: the last column above (median, ms, after an update of 3 "
+              "readings)")  # fmt: skip
+    if args.only != "throughput":
+        corridor_memory(length=20.0 if args.quick else 100.0, copies=10)
 
 
 if __name__ == "__main__":
