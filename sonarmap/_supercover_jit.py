@@ -140,15 +140,14 @@ def ray_cells(
     shape: tuple[int, int],
     vertex_tol: float,
     lo: int,
-    row: np.ndarray[Any, np.dtype[np.int64]],
-    col: np.ndarray[Any, np.dtype[np.int64]],
+    flat: np.ndarray[Any, np.dtype[np.signedinteger[Any]]],
     at: int,
     count: np.ndarray[Any, np.dtype[np.int64]],
 ) -> tuple[int, int]:
     """Cells of the rays from ``lo`` on, as ``grid._ray_cells_chunk`` gives them.
 
     ``arrays`` are ``(u0, v0, du, dv, t0, t1, xf, sx, nx, yf, sy, ny)`` of the
-    rays that cross the padded grid box. The cells go into ``row`` and ``col``
+    rays that cross the padded grid box. The cells go into ``flat`` (``row * cols + col``)
     from index ``at``, and each ray's number of cells into ``count``. Returns
     ``(next ray, next at)``: the next ray is ``len(u0)`` when all are done, or
     the first ray with a NaN or an infinity on the way (the numpy code decides
@@ -156,7 +155,7 @@ def ray_cells(
     """
     rows, cols = shape
     n = int(arrays[0].shape[0])
-    got = int(_KERNELS["ray_cells"](*arrays, rows, cols, vertex_tol, lo, row, col, at, count))
+    got = int(_KERNELS["ray_cells"](*arrays, rows, cols, vertex_tol, lo, flat, at, count))
     if got >= 0:
         return n, got
     stop = -got - 1

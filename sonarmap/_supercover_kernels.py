@@ -296,10 +296,10 @@ def ray_cells(
     u0: Any, v0: Any, du: Any, dv: Any, t0: Any, t1: Any,
     xf: Any, sx: Any, nx: Any, yf: Any, sy: Any, ny: Any,
     rows: int, cols: int, vertex_tol: float, lo: int,
-    row: Any, col: Any, at: int, count: Any,
+    flat: Any, at: int, count: Any,
 ) -> int:  # fmt: skip
     # ``grid._ray_cells_chunk`` ray by ray from ray ``lo``, its expressions in
-    # numpy's order, the cells written into row/col from ``at`` and their number
+    # numpy's order, the cells written into flat (row * cols + col) from ``at`` and their number
     # into count. Returns ``-(ray + 1)`` at the first ray whose values are not
     # all finite (numpy decides that ray: its cells follow from its own values
     # only), else the new ``at``.
@@ -405,16 +405,14 @@ def ray_cells(
             while i < nins and ins_at[i] == s:
                 rr, cc = ins_r[i], ins_c[i]
                 if 0 <= rr < rows and 0 <= cc < cols:
-                    row[at] = rr
-                    col[at] = cc
+                    flat[at] = rr * cols + cc
                     at += 1
                     kept += 1
                 i += 1
             if s <= ne:
                 rr, cc = rbuf[s], cbuf[s]
                 if 0 <= rr < rows and 0 <= cc < cols:
-                    row[at] = rr
-                    col[at] = cc
+                    flat[at] = rr * cols + cc
                     at += 1
                     kept += 1
         count[k] = kept

@@ -771,9 +771,14 @@ def vote_grid(
 # ---------------------------------------------------------------------------- rays -> cells
 
 
-def _copy_of(a: object) -> bool | None:
-    """``None`` (no copy) for a read-only int64 array that owns its data, else ``True``."""
-    if isinstance(a, np.ndarray) and a.base is None and a.dtype == np.int64:
+def _flat_dtype(size: int) -> type[np.signedinteger[Any]]:
+    """The integer type of flat cell indices on a grid of ``size`` cells: int32 when they fit."""
+    return np.int32 if size <= np.iinfo(np.int32).max else np.int64
+
+
+def _kept(a: object, dtype: type[np.signedinteger[Any]]) -> bool | None:
+    """``None`` (no copy) for a read-only ``dtype`` array that owns its data, else ``True``."""
+    if isinstance(a, np.ndarray) and a.base is None and a.dtype == dtype:
         return None if not a.flags.writeable else True
     return True
 
@@ -784,47 +789,72 @@ class RayCells:
 
     Attributes
     ----------
-    row, col : numpy.ndarray of int64, shape (K,)
-        The cells of all rays, concatenated; all inside the grid.
+    flat : numpy.ndarray of int32 (int64 on grids of 2**31 cells or more), shape (K,)
+        The cells of all rays, concatenated, as flat indices into the grid
+        (``row * shape[1] + col``, C order); all inside the grid. 4 bytes a
+        cell, where a row and a column of int64 took 16.
     offsets : numpy.ndarray of int64, shape (n_rays + 1,)
-        The cells of ray ``k`` are ``row[offsets[k]:offsets[k + 1]]`` (and
-        ``col`` likewise), ordered by distance from the ray's origin.
+        The cells of ray ``k`` are ``flat[offsets[k]:offsets[k + 1]]``,
+        ordered by distance from the ray's origin.
+    shape : tuple of int
+        The grid's ``(rows, cols)``.
 
-    Arrays are copied unless they are already read-only int64 arrays that own
-    their data (as :func:`ray_cells` makes them): those are kept without a copy.
+    Arrays are copied unless they are already read-only arrays of their type that
+    own their data (as :func:`ray_cells` makes them): those are kept without a copy.
     """
 
-    row: IntArray
-    col: IntArray
+    flat: NDArray[np.signedinteger[Any]]
     offsets: IntArray
+    shape: tuple[int, int]
 
     def __post_init__(self) -> None:
-        row = frozen(self.row, dtype=np.int64, reshape=-1, copy=_copy_of(self.row))
-        col = frozen(self.col, dtype=np.int64, reshape=-1, copy=_copy_of(self.col))
-        off = frozen(self.offsets, dtype=np.int64, reshape=-1, copy=_copy_of(self.offsets))
-        if row.shape != col.shape:
-            raise ValueError(f"RayCells.row has {row.shape[0]} cells but col {col.shape[0]}")
-        if off.shape[0] < 1 or off[0] != 0 or off[-1] != row.shape[0] or np.any(np.diff(off) < 0):
+        rows, cols = (int(n) for n in self.shape)
+        if rows < 0 or cols < 0:
+            raise ValueError(f"RayCells.shape must not be negative, got {self.shape}")
+        kind = _flat_dtype(rows * cols)
+        flat = frozen(self.flat, dtype=kind, reshape=-1, copy=_kept(self.flat, kind))
+        off = frozen(self.offsets, dtype=np.int64, reshape=-1, copy=_kept(self.offsets, np.int64))
+        if off.shape[0] < 1 or off[0] != 0 or off[-1] != flat.shape[0] or np.any(np.diff(off) < 0):
             raise ValueError("RayCells.offsets must rise from 0 to the number of cells")
-        object.__setattr__(self, "row", row)
-        object.__setattr__(self, "col", col)
+        if flat.shape[0] and (int(flat.min()) < 0 or int(flat.max()) >= rows * cols):
+            raise ValueError(f"RayCells.flat has a cell outside the {rows} x {cols} grid")
+        object.__setattr__(self, "flat", flat)
         object.__setattr__(self, "offsets", off)
+        object.__setattr__(self, "shape", (rows, cols))
+
+    @property
+    def row(self) -> IntArray:
+        """The row of every cell, shape (K,), int64 (computed: a new array each call)."""
+        out = np.floor_divide(self.flat, self.shape[1], dtype=np.int64)
+        out.flags.writeable = False
+        return out
+
+    @property
+    def col(self) -> IntArray:
+        """The column of every cell, shape (K,), int64 (computed: a new array each call)."""
+        out = np.remainder(self.flat, self.shape[1], dtype=np.int64)
+        out.flags.writeable = False
+        return out
 
     def values(self, grid: NDArray[Any]) -> NDArray[Any]:
         """``grid[row, col]`` for every cell, shape (K,), in CSR order.
 
-        Gathered by flat index in chunks (``take``), without the full-length
-        index temporaries of ``grid[self.row, self.col]``.
+        Gathered by flat index in chunks (``take``), so that the index is widened
+        to ``intp`` one chunk at a time.
+
+        Raises
+        ------
+        ValueError
+            If ``grid`` does not have the cells' grid shape.
         """
+        if tuple(np.shape(grid)) != self.shape:
+            raise ValueError(f"a grid of shape {np.shape(grid)} for cells of a {self.shape} grid")
         flat = np.ascontiguousarray(grid).reshape(-1)
-        cols = int(grid.shape[1])
-        out = np.empty(self.row.shape[0], dtype=grid.dtype)
+        out = np.empty(self.flat.shape[0], dtype=flat.dtype)
         step = 1 << 20
         for lo in range(0, out.shape[0], step):
             hi = min(lo + step, out.shape[0])
-            idx = self.row[lo:hi] * cols
-            idx += self.col[lo:hi]
-            np.take(flat, idx, out=out[lo:hi])
+            np.take(flat, self.flat[lo:hi], out=out[lo:hi])
         return out
 
     def ray_index(self) -> IntArray:
@@ -988,16 +1018,16 @@ def _ray_cells_numpy(
     hit: IntArray,
     lo: int,
     hi: int,
-    row: IntArray,
-    col: IntArray,
+    flat: NDArray[np.signedinteger[Any]],
     per_ray: IntArray,
     at: int,
 ) -> int:
-    """Cells of the hitting rays ``lo:hi`` by :func:`_ray_cells_chunk`, written from ``at``."""
+    """Flat cells of the hitting rays ``lo:hi`` by :func:`_ray_cells_chunk`, written from ``at``."""
     k, r, c = _ray_cells_chunk(spec, *(p[lo:hi] for p in parts))
     per_ray[hit[lo:hi]] += np.bincount(k, minlength=hi - lo)
-    row[at : at + r.shape[0]] = r
-    col[at : at + c.shape[0]] = c
+    r *= spec.shape[1]
+    r += c
+    flat[at : at + r.shape[0]] = r
     return at + int(r.shape[0])
 
 
@@ -1013,8 +1043,7 @@ def _ray_cells_jit(
     spec: GridSpec,
     parts: tuple[NDArray[Any], ...],
     hit: IntArray,
-    row: IntArray,
-    col: IntArray,
+    flat: NDArray[np.signedinteger[Any]],
     per_ray: IntArray,
 ) -> int:
     """:func:`ray_cells`' cells by the compiled kernel; the rays it cannot decide (a NaN
@@ -1023,9 +1052,9 @@ def _ray_cells_jit(
     count = np.zeros(hit.shape[0], dtype=np.int64)
     lo, at = 0, 0
     while lo < hit.shape[0]:
-        lo, at = _supercover_jit.ray_cells(arrays, spec.shape, _VERTEX_TOL, lo, row, col, at, count)
+        lo, at = _supercover_jit.ray_cells(arrays, spec.shape, _VERTEX_TOL, lo, flat, at, count)
         if lo < hit.shape[0]:
-            at = _ray_cells_numpy(spec, parts, hit, lo, lo + 1, row, col, per_ray, at)
+            at = _ray_cells_numpy(spec, parts, hit, lo, lo + 1, flat, per_ray, at)
             lo += 1
     per_ray[hit] += count
     return at
@@ -1102,23 +1131,21 @@ def ray_cells(spec: GridSpec, rays: Rays) -> RayCells:
     # one per crossing, one more per vertex): np.empty commits memory only where it is
     # written, and the arrays are cut to length in place at the end (no copy).
     bound = total + int(hit.shape[0]) + int(nx.sum())
-    row = np.empty(bound, dtype=np.int64)
-    col = np.empty(bound, dtype=np.int64)
+    flat = np.empty(bound, dtype=_flat_dtype(spec.size))
     per_ray = np.zeros(n, dtype=np.int64)
     parts = (u0, v0, du, dv, t0, t1, xf, sx, nx, yf, sy, ny)
     if _supercover_jit.wanted(total, _RAY_JIT_MIN_WORK):
-        at = _ray_cells_jit(spec, parts, hit, row, col, per_ray)
+        at = _ray_cells_jit(spec, parts, hit, flat, per_ray)
     else:
         at = 0
         for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
-            at = _ray_cells_numpy(spec, parts, hit, lo, hi, row, col, per_ray, at)
-    row.resize(at, refcheck=False)
-    col.resize(at, refcheck=False)
+            at = _ray_cells_numpy(spec, parts, hit, lo, hi, flat, per_ray, at)
+    flat.resize(at, refcheck=False)
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(per_ray, out=offsets[1:])
-    for arr in (row, col, offsets):  # this function's own arrays: RayCells keeps them as they are
+    for arr in (flat, offsets):  # this function's own arrays: RayCells keeps them as they are
         arr.flags.writeable = False
-    return RayCells(row=row, col=col, offsets=offsets)
+    return RayCells(flat=flat, offsets=offsets, shape=spec.shape)
 
 
 # ---------------------------------------------------------------------------- few arcs -> cells

@@ -310,7 +310,7 @@ class DMOnline:
         cells = ray_cells(self.spec, rays)
         n_old, e_old = self.ray_max.shape[0], self.entry.shape[0]
         n = len(cells)
-        self.entry = np.concatenate([self.entry, cells.row * self.spec.shape[1] + cells.col])
+        self.entry = np.concatenate([self.entry, cells.flat.astype(np.int64)])
         self.owner = np.concatenate([self.owner, cells.ray_index() + n_old])
         self.offsets = np.concatenate([self.offsets, cells.offsets[1:] + e_old])
         self.coin = np.concatenate([self.coin, self._gen.integers(0, 2, size=n)])
@@ -466,8 +466,8 @@ class DM:
             rng=np.random.default_rng(context.seed),
         )
         grid = np.zeros(spec.shape, dtype=bool)
-        kept = np.flatnonzero(keep)  # an index gather: faster than two boolean masks
-        grid[cells.row.take(kept), cells.col.take(kept)] = True
+        kept = np.flatnonzero(keep)  # an index gather: faster than a boolean mask
+        grid.reshape(-1)[cells.flat.take(kept)] = True
         return sm.Map(
             grid=grid,
             spec=spec,

@@ -559,8 +559,21 @@ def test_ray_cells_empty_and_validation() -> None:
     rc = ray_cells(spec, Rays(origins=np.zeros((0, 2)), angles=[]))
     assert len(rc) == 0 and rc.offsets.tolist() == [0]
     with pytest.raises(ValueError, match="offsets"):
-        RayCells(row=[0], col=[0], offsets=[0, 2])
-    assert not rc.row.flags.writeable
+        RayCells(flat=[0], offsets=[0, 2], shape=(3, 3))
+    with pytest.raises(ValueError, match="outside"):
+        RayCells(flat=[9], offsets=[0, 1], shape=(3, 3))
+    assert not rc.flat.flags.writeable and not rc.row.flags.writeable
+    assert rc.flat.dtype == np.int32
+
+
+def test_ray_cells_row_and_col_are_the_flat_index_split() -> None:
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 5))
+    rc = ray_cells(spec, Rays(origins=[[0.5, 0.5], [4.5, 0.5]], angles=[0.6, 2.0]))
+    assert rc.flat.dtype == np.int32 and rc.row.dtype == np.int64
+    np.testing.assert_array_equal(rc.row * 5 + rc.col, rc.flat)
+    assert np.all((rc.col >= 0) & (rc.col < 5) & (rc.row >= 0) & (rc.row < 4))
+    with pytest.raises(ValueError, match="shape"):
+        rc.values(np.zeros((5, 4)))
 
 
 def test_ray_cells_chunking_does_not_change_the_answer(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -186,8 +186,7 @@ def test_kernel_stops_at_a_nan() -> None:
     z, one = np.zeros(3), np.ones(3)
     ints = np.array([1, 1, 1], dtype=np.int64)
     arrays = (f, f, one * 0.6, one * 0.8, z, one * 5.0, ints, ints, ints * 3, ints, ints, ints * 4)
-    row = np.empty(100, dtype=np.int64)
-    col = np.empty(100, dtype=np.int64)
+    flat = np.empty(100, dtype=np.int32)
     count = np.zeros(3, dtype=np.int64)
-    stop, at = _supercover_jit.ray_cells(arrays, (10, 10), 1e-9, 0, row, col, 0, count)
+    stop, at = _supercover_jit.ray_cells(arrays, (10, 10), 1e-9, 0, flat, 0, count)
     assert stop == 1 and at == count[0] > 0
