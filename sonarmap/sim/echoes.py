@@ -306,10 +306,15 @@ def beam_pattern(
 # ---------------------------------------------------------------------- blocks
 @dataclass(slots=True)
 class _Block:
-    """Candidates of one kind for a chunk of rays."""
+    """Candidates of one kind for a chunk of rays, as heard by each of the detectors.
+
+    The geometry (candidates, legs) is computed once; only the detection differs between
+    the detectors (receiver cycles of different clock offsets), so ``paths[i]`` is what
+    detector ``i`` measures.
+    """
 
     kind: EchoKind
-    path: FloatArray  # (m, C); +inf where geometrically impossible or not heard
+    paths: list[FloatArray]  # each (m, C); +inf where geometrically impossible or not heard
     legs: Callable[[NDArray[np.int64], NDArray[np.int64]], list[FloatArray]]
 
 
@@ -402,7 +407,7 @@ def _point_block(rays: _Rays, pts: FloatArray) -> tuple[FloatArray, ...]:
 
 def _facet_block(
     rays: _Rays,
-    det: _Detector,
+    dets: Sequence[_Detector],
     pts: FloatArray,
     nrm: FloatArray,
     two_sided: BoolArray,
@@ -416,15 +421,17 @@ def _facet_block(
     bnorm = np.maximum(np.hypot(bx, by), 1e-12)
     cos_d = sign * (bx * nrm[None, :, 0] + by * nrm[None, :, 1]) / bnorm
     delta = np.arccos(np.clip(cos_d, -1.0, 1.0))
-    if det.cone:
+    if dets[0].cone:
         gain = np.where(facing & (delta <= sigma), 1.0, 0.0)
     else:
         gain = np.where(facing, np.exp(-0.5 * (delta / sigma) ** 2), 0.0)
-    measured = det.measured(cos_t, cos_r, path, gain)
+    measured = [det.measured(cos_t, cos_r, path, gain) for det in dets]
     return _Block(EchoKind.ROUGH, measured, _legs_fixed(rays, pts))
 
 
-def _vertex_block(rays: _Rays, det: _Detector, env: Environment, model: EchoModel) -> list[_Block]:
+def _vertex_block(
+    rays: _Rays, dets: Sequence[_Detector], env: Environment, model: EchoModel
+) -> list[_Block]:
     blocks = []
     pts = env.vert_xy
     path, cos_t, cos_r, bx, by = _point_block(rays, pts)[:5]
@@ -439,18 +446,26 @@ def _vertex_block(rays: _Rays, det: _Detector, env: Environment, model: EchoMode
             lo = np.minimum(0.0, turn)[None]
             hi = np.maximum(0.0, turn)[None]
             in_fan |= (ang >= lo) & (ang <= hi)
-        measured = np.where(in_fan & smooth[None], det.measured(cos_t, cos_r, path, 1.0), np.inf)
+        fan = in_fan & smooth[None]
+        measured = [np.where(fan, d.measured(cos_t, cos_r, path, 1.0), np.inf) for d in dets]
         blocks.append(_Block(EchoKind.SMOOTH, measured, _legs_fixed(rays, pts)))
     sharp = ~smooth
     if np.any(sharp):
-        measured = det.measured(cos_t, cos_r, path, model.edge_gain, edge=True)
-        measured = np.where(sharp[None], measured, np.inf)
+        gain = model.edge_gain
+        measured = [
+            np.where(sharp[None], d.measured(cos_t, cos_r, path, gain, edge=True), np.inf)
+            for d in dets
+        ]
         blocks.append(_Block(EchoKind.EDGE, measured, _legs_fixed(rays, pts)))
     return blocks
 
 
 def _image_block(
-    rays: _Rays, det: _Detector, env: Environment, seq: NDArray[np.int64], kind: EchoKind
+    rays: _Rays,
+    dets: Sequence[_Detector],
+    env: Environment,
+    seq: NDArray[np.int64],
+    kind: EchoKind,
 ) -> _Block:
     """Specular paths through the segment sequences ``seq`` (shape (Q, n)), image method.
 
@@ -529,19 +544,22 @@ def _image_block(
     la = np.maximum(np.hypot(arr[..., 0], arr[..., 1]), 1e-12)
     cos_t = (dep[..., 0] * rays.ct[rows] + dep[..., 1] * rays.st[rows]) / ld
     cos_r = (arr[..., 0] * rays.cr[rows] + arr[..., 1] * rays.sr[rows]) / la
-    gain = det.model.reflectivity ** (n - 1)
-    full = np.full((m, q), np.inf)
-    full[rows, cols] = det.measured(cos_t, cos_r, path, gain)
+    gain = dets[0].model.reflectivity ** (n - 1)
+    measured = []
+    for det in dets:
+        full = np.full((m, q), np.inf)
+        full[rows, cols] = det.measured(cos_t, cos_r, path, gain)
+        measured.append(full)
     flat = rows * q + cols  # increasing: np.nonzero's order, kept by every compaction
 
     def legs(sel_rows: NDArray[np.int64], sel_cols: NDArray[np.int64]) -> list[FloatArray]:
         at = np.searchsorted(flat, sel_rows * q + sel_cols)
         return [rays.t[sel_rows], *(b[at] for b in bounce), rays.r[sel_rows]]
 
-    return _Block(kind, full, legs)
+    return _Block(kind, measured, legs)
 
 
-def _cylinder_block(rays: _Rays, det: _Detector, env: Environment) -> _Block:
+def _cylinder_block(rays: _Rays, dets: Sequence[_Detector], env: Environment) -> _Block:
     c = env.cylinders[:, :2]
     rho = env.cylinders[:, 2]
     t, r = rays.t[:, None, :], rays.r[:, None, :]
@@ -581,7 +599,8 @@ def _cylinder_block(rays: _Rays, det: _Detector, env: Environment) -> _Block:
     cos_t = (dt[..., 0] * rays.ct[:, None] + dt[..., 1] * rays.st[:, None]) / np.maximum(lt, 1e-12)
     cos_r = (dr[..., 0] * rays.cr[:, None] + dr[..., 1] * rays.sr[:, None]) / np.maximum(lr, 1e-12)
     gain = np.sqrt(rho[None] / (rho[None] + 0.5 * path))
-    measured = np.where(outside & facing, det.measured(cos_t, cos_r, path, gain), np.inf)
+    seen = outside & facing
+    measured = [np.where(seen, d.measured(cos_t, cos_r, path, gain), np.inf) for d in dets]
 
     def legs(rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[FloatArray]:
         return [rays.t[rows], q[rows, cols], rays.r[rows]]
@@ -624,7 +643,7 @@ def _sequences(env: Environment, order: int) -> list[tuple[int, NDArray[np.int64
 
 def _blocks(
     rays: _Rays,
-    det: _Detector,
+    dets: Sequence[_Detector],
     env: Environment,
     model: EchoModel,
     facets: tuple[FloatArray, FloatArray, BoolArray],
@@ -632,24 +651,26 @@ def _blocks(
     blocks: list[_Block] = []
     for n, seq in _sequences(env, model.multipath_order):
         kind = EchoKind.PLANE if n == 1 else EchoKind.MULTIPATH
-        blocks.append(_image_block(rays, det, env, seq, kind))
+        blocks.append(_image_block(rays, dets, env, seq, kind))
     if len(env.vert_xy):
-        blocks.extend(_vertex_block(rays, det, env, model))
+        blocks.extend(_vertex_block(rays, dets, env, model))
     if env.n_cylinders:
-        blocks.append(_cylinder_block(rays, det, env))
+        blocks.append(_cylinder_block(rays, dets, env))
     if model.roughness > 0 and len(facets[0]):
         pts, nrm, two = facets
-        blocks.append(_facet_block(rays, det, pts, nrm, two.astype(bool), model.roughness))
+        blocks.append(_facet_block(rays, dets, pts, nrm, two.astype(bool), model.roughness))
     return blocks
 
 
 def _select(
-    env: Environment, blocks: list[_Block], lo: FloatArray, hi: FloatArray, m: int
+    env: Environment, blocks: list[_Block], det: int, lo: FloatArray, hi: FloatArray, m: int
 ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
-    """Shortest unoccluded candidate per ray with ``lo <= path <= hi``."""
-    widths = [b.path.shape[1] for b in blocks]
+    """Shortest unoccluded candidate per ray with ``lo <= path <= hi``, as detector ``det``
+    hears it."""
+    paths = [b.paths[det] for b in blocks]
+    widths = [p.shape[1] for p in paths]
     offsets = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
-    full = np.concatenate([b.path for b in blocks], axis=1) if blocks else np.full((m, 0), np.inf)
+    full = np.concatenate(paths, axis=1) if blocks else np.full((m, 0), np.inf)
     full = np.where((full >= lo[:, None]) & (full <= hi[:, None]), full, np.inf)
     path = np.full(m, np.inf)
     kind = np.zeros(m, dtype=np.int8)
@@ -763,7 +784,9 @@ def trace(
         )
         for lo, hi in windows
     ]
+    # one detector per distinct clock offset; the geometry is shared by all of them
     detectors = {o: _Detector(model, transducer, o) for o in offsets}
+    which = {o: i for i, o in enumerate(detectors)}
     facets = (
         env.facets(model.facet_spacing)
         if model.roughness > 0
@@ -779,8 +802,8 @@ def trace(
     for start in range(0, m_all, chunk):
         sl = slice(start, min(m_all, start + chunk))
         rays = _Rays(tp[sl, :2], tp[sl, 2], rp[sl, :2], rp[sl, 2])
-        blocks = {o: _blocks(rays, d, env, model, facets) for o, d in detectors.items()}
+        blocks = _blocks(rays, list(detectors.values()), env, model, facets)
         for w, (lo, hi) in enumerate(wins):
-            p, k, q = _select(env, blocks[offsets[w]], lo[sl], hi[sl], rays.m)
+            p, k, q = _select(env, blocks, which[offsets[w]], lo[sl], hi[sl], rays.m)
             out_path[w][sl], out_kind[w][sl], out_point[w][sl] = p, k, q
     return [EchoResult(path=p, kind=k, point=q) for p, k, q in zip(out_path, out_kind, out_point)]
