@@ -417,15 +417,29 @@ def _facet_block(
     side_t = -(dxt * nrm[None, :, 0] + dyt * nrm[None, :, 1])  # (T - P) . n
     side_r = -(dxr * nrm[None, :, 0] + dyr * nrm[None, :, 1])
     facing = np.where(two_sided[None], side_t * side_r > 0, (side_t > 0) & (side_r > 0))
-    sign = np.where(side_t >= 0, 1.0, -1.0)
-    bnorm = np.maximum(np.hypot(bx, by), 1e-12)
-    cos_d = sign * (bx * nrm[None, :, 0] + by * nrm[None, :, 1]) / bnorm
+    # Only a facing facet in front of both transducers can be heard: elsewhere the gain or
+    # the beam pattern (zero from 90 degrees off the boresight; the cone's edge is nearer)
+    # is 0, so is the amplitude, and every detector (its threshold is positive) measures
+    # +inf. The rest runs on those pairs alone, the same elementwise arithmetic as on the
+    # full (m, C) arrays.
+    live = np.flatnonzero(facing & (cos_t > 0.0) & (cos_r > 0.0))
+    col = live % pts.shape[0]
+    nx, ny = nrm[col, 0], nrm[col, 1]
+    bxl, byl = bx.reshape(-1)[live], by.reshape(-1)[live]
+    sign = np.where(side_t.reshape(-1)[live] >= 0, 1.0, -1.0)
+    bnorm = np.maximum(np.hypot(bxl, byl), 1e-12)
+    cos_d = sign * (bxl * nx + byl * ny) / bnorm
     delta = np.arccos(np.clip(cos_d, -1.0, 1.0))
     if dets[0].cone:
-        gain = np.where(facing & (delta <= sigma), 1.0, 0.0)
+        gain = np.where(delta <= sigma, 1.0, 0.0)
     else:
-        gain = np.where(facing, np.exp(-0.5 * (delta / sigma) ** 2), 0.0)
-    measured = [det.measured(cos_t, cos_r, path, gain) for det in dets]
+        gain = np.exp(-0.5 * (delta / sigma) ** 2)
+    ct, cr, pl = cos_t.reshape(-1)[live], cos_r.reshape(-1)[live], path.reshape(-1)[live]
+    measured = []
+    for det in dets:
+        full = np.full(path.shape, np.inf)
+        full.reshape(-1)[live] = det.measured(ct, cr, pl, gain)
+        measured.append(full)
     return _Block(EchoKind.ROUGH, measured, _legs_fixed(rays, pts))
 
 
@@ -476,39 +490,49 @@ def _image_block(
     """
     m, (q, n) = rays.m, seq.shape
     a, nn = env.seg_a[seq], env.seg_n[seq]  # (Q, n, 2)
+    # The full (m, Q) arrays are held as x and y components: a dot product of two
+    # 2-vectors is x0 * y0 + x1 * y1 either way (numpy's einsum over 2 components
+    # rounds the same products and the same sum).
+    tx, ty = rays.t[:, 0, None], rays.t[:, 1, None]
+    rx, ry = rays.r[:, 0, None], rays.r[:, 1, None]
     # T's image in each segment, once per segment, then in the rest of each sequence
-    t = rays.t[:, None, :]
-    h1 = np.einsum("msc,sc->ms", t - env.seg_a[None], env.seg_n)
-    first = t - 2.0 * h1[..., None] * env.seg_n[None]
-    images = [first[:, seq[:, 0]]]
+    sax, say = env.seg_a[None, :, 0], env.seg_a[None, :, 1]
+    snx, sny = env.seg_n[None, :, 0], env.seg_n[None, :, 1]
+    h1 = (tx - sax) * snx + (ty - say) * sny
+    f2 = 2.0 * h1
+    fx, fy = tx - f2 * snx, ty - f2 * sny  # (m, S)
+    images = [(fx[:, seq[:, 0]], fy[:, seq[:, 0]])]
     for k in range(1, n):
-        img = images[-1]
-        h = np.einsum("mqc,qc->mq", img - a[None, :, k], nn[:, k])
-        images.append(img - 2.0 * h[..., None] * nn[None, :, k])
-    # The last bounce point, back from R, for every pair; the earlier ones only for the
-    # pairs still possible
+        ix, iy = images[-1]
+        ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
+        h2 = 2.0 * ((ix - ax) * nx + (iy - ay) * ny)
+        images.append((ix - h2 * nx, iy - h2 * ny))
+    # The last bounce point, back from R, for every pair: where the line from R to the
+    # last image meets the last segment's line, on the segment; the earlier ones only
+    # for the pairs still possible
     k = n - 1
-    r = rays.r[:, None, :]
-    d_all = images[k] - r
-    den_all = np.einsum("mqc,qc->mq", d_all, nn[:, k])
+    ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
+    seg = seq[:, k]
+    dx, dy = images[k][0] - rx, images[k][1] - ry
+    den_all = dx * nx + dy * ny
     with np.errstate(divide="ignore", invalid="ignore"):
-        u_all = np.einsum("mqc,qc->mq", a[None, :, k] - r, nn[:, k]) / den_all
-    rows, cols = np.nonzero((u_all >= -1e-9) & (u_all < 1.0 - 1e-12))
-    prev = rays.r[rows]
+        u_all = ((ax - rx) * nx + (ay - ry) * ny) / den_all
+        px, py = rx + u_all * dx, ry + u_all * dy  # used only where u_all is in range
+        s_all = (px - ax) * env.seg_u[None, seg, 0] + (py - ay) * env.seg_u[None, seg, 1]
+    ok_all = (u_all >= -1e-9) & (u_all < 1.0 - 1e-12)
+    ok_all &= (s_all >= -1e-9) & (s_all <= env.seg_len[None, seg] + 1e-9)
+    rows, cols = np.nonzero(ok_all)
+    prev = np.stack([px[rows, cols], py[rows, cols]], axis=-1)
     bounce: list[FloatArray] = [prev] * n  # bounce point k of each surviving pair
-    for k in range(n - 1, -1, -1):
+    for k in range(n - 2, -1, -1):
         ak, nk = a[cols, k], nn[cols, k]
-        if k == n - 1:
-            d, u = d_all[rows, cols], u_all[rows, cols]
-            ok = np.ones(rows.size, dtype=bool)
-        else:
-            d = images[k][rows, cols] - prev
-            den = np.einsum("kc,kc->k", d, nk)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = np.einsum("kc,kc->k", ak - prev, nk) / den
-            # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
-            # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
-            ok = (u >= -1e-9) & (u < 1.0 - 1e-12)
+        d = np.stack([images[k][0][rows, cols], images[k][1][rows, cols]], axis=-1) - prev
+        den = np.einsum("kc,kc->k", d, nk)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.einsum("kc,kc->k", ak - prev, nk) / den
+        # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
+        # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
+        ok = (u >= -1e-9) & (u < 1.0 - 1e-12)
         p = prev + np.nan_to_num(u)[..., None] * d
         s = np.einsum("kc,kc->k", p - ak, env.seg_u[seq[cols, k]])
         ok &= (s >= -1e-9) & (s <= env.seg_len[seq[cols, k]] + 1e-9)
@@ -537,7 +561,9 @@ def _image_block(
     keep = np.flatnonzero(valid)
     rows, cols = rows[keep], cols[keep]
     bounce = [b[keep] for b in bounce]
-    path = np.hypot(*np.moveaxis(images[-1][rows, cols] - rays.r[rows], -1, 0))
+    path = np.hypot(
+        images[-1][0][rows, cols] - rx[rows, 0], images[-1][1][rows, cols] - ry[rows, 0]
+    )
     dep = bounce[0] - rays.t[rows]
     arr = bounce[-1] - rays.r[rows]
     ld = np.maximum(np.hypot(dep[..., 0], dep[..., 1]), 1e-12)
@@ -647,9 +673,10 @@ def _blocks(
     env: Environment,
     model: EchoModel,
     facets: tuple[FloatArray, FloatArray, BoolArray],
+    sequences: list[tuple[int, NDArray[np.int64]]],
 ) -> list[_Block]:
     blocks: list[_Block] = []
-    for n, seq in _sequences(env, model.multipath_order):
+    for n, seq in sequences:
         kind = EchoKind.PLANE if n == 1 else EchoKind.MULTIPATH
         blocks.append(_image_block(rays, dets, env, seq, kind))
     if len(env.vert_xy):
@@ -792,9 +819,8 @@ def trace(
         if model.roughness > 0
         else (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
     )
-    n_cand = max(
-        1, len(facets[0]) + sum(len(q) * n for n, q in _sequences(env, model.multipath_order))
-    )
+    sequences = _sequences(env, model.multipath_order)
+    n_cand = max(1, len(facets[0]) + sum(len(q) * n for n, q in sequences))
     chunk = max(1, _CHUNK_ELEMENTS // n_cand)
     out_path = [np.full(m_all, np.inf) for _ in wins]
     out_kind = [np.zeros(m_all, dtype=np.int8) for _ in wins]
@@ -802,7 +828,7 @@ def trace(
     for start in range(0, m_all, chunk):
         sl = slice(start, min(m_all, start + chunk))
         rays = _Rays(tp[sl, :2], tp[sl, 2], rp[sl, :2], rp[sl, 2])
-        blocks = _blocks(rays, list(detectors.values()), env, model, facets)
+        blocks = _blocks(rays, list(detectors.values()), env, model, facets, sequences)
         for w, (lo, hi) in enumerate(wins):
             p, k, q = _select(env, blocks, which[offsets[w]], lo[sl], hi[sl], rays.m)
             out_path[w][sl], out_kind[w][sl], out_point[w][sl] = p, k, q
