@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -51,6 +52,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: Truth pieces made at a time by :func:`truth_full_rays`.
+_PIECES_CHUNK = 1 << 15
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -83,9 +87,9 @@ def _clip_truth(truth: BaseGeometry, spec: GridSpec) -> BaseGeometry:
     return shapely.clip_by_rect(truth, *spec.bounds)
 
 
-def _pieces(geom: BaseGeometry) -> NDArray[np.object_]:
-    """``geom`` as small pieces whose union it is: every line as its two-point segments,
-    other parts (points, polygons) whole; empty parts dropped.
+def _piece_chunks(geom: BaseGeometry, size: int) -> Iterator[NDArray[np.object_]]:
+    """``geom`` as small pieces whose union it is, at most ``size`` at a time: every line
+    as its two-point segments, other parts (points, polygons) whole; empty parts dropped.
 
     A distance to ``geom`` is the least distance to a piece, and a geometry meets
     ``geom`` when it meets a piece: GEOS computes both segment by segment, so the
@@ -96,9 +100,19 @@ def _pieces(geom: BaseGeometry) -> NDArray[np.object_]:
     parts = parts[~shapely.is_empty(parts)]
     linear = np.isin(shapely.get_type_id(parts), (1, 2))  # LineString, LinearRing
     coords, owner = shapely.get_coordinates(parts[linear], return_index=True)
-    same = owner[1:] == owner[:-1]
-    segs = shapely.linestrings(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
-    return np.asarray(np.concatenate([segs, parts[~linear]]))
+    start = np.flatnonzero(owner[1:] == owner[:-1])  # segment i: coords[start[i]], its next
+    for lo in range(0, start.shape[0], size):
+        at = start[lo : lo + size]
+        yield np.asarray(shapely.linestrings(np.stack([coords[at], coords[at + 1]], axis=1)))
+    rest = parts[~linear]
+    for lo in range(0, rest.shape[0], size):
+        yield np.asarray(rest[lo : lo + size])
+
+
+def _pieces(geom: BaseGeometry) -> NDArray[np.object_]:
+    """All of ``geom``'s pieces (:func:`_piece_chunks`) in one array."""
+    chunks = list(_piece_chunks(geom, 1 << 62))
+    return np.concatenate(chunks) if chunks else np.zeros(0, dtype=object)
 
 
 def mae(points: ArrayLike, truth: BaseGeometry, spec: GridSpec | None = None) -> float:
@@ -164,11 +178,13 @@ def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> N
     """True for each ray the truth crosses inside the grid."""
     if truth is None or truth.is_empty or len(rays) == 0:
         return np.zeros(len(rays), dtype=bool)
-    segs = ray_segments(spec, rays)
-    # A ray meets the truth where it meets one of its pieces (_pieces), found with an index.
+    # A ray meets the truth where it meets one of its pieces (_piece_chunks), found with an
+    # index of the rays; the pieces are made and dropped a chunk at a time, so the memory
+    # (GEOS objects, which the allocator keeps once used) stays that of one chunk.
+    tree = shapely.STRtree(ray_segments(spec, rays))
     full = np.zeros(len(rays), dtype=bool)
-    hit = shapely.STRtree(_pieces(_clip_truth(truth, spec))).query(segs, predicate="intersects")
-    full[hit[0]] = True
+    for pieces in _piece_chunks(_clip_truth(truth, spec), _PIECES_CHUNK):
+        full[tree.query(pieces, predicate="intersects")[1]] = True
     return full
 
 
