@@ -514,13 +514,24 @@ def _image_block(
     ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
     seg = seq[:, k]
     dx, dy = images[k][0] - rx, images[k][1] - ry
-    den_all = dx * nx + dy * ny
+    den_all = dx * nx
+    den_all += dy * ny
+    # (A - R) . n depends on the ray and the last segment only: once per segment
+    num = ((sax - rx) * snx + (say - ry) * sny)[:, seg]
     with np.errstate(divide="ignore", invalid="ignore"):
-        u_all = ((ax - rx) * nx + (ay - ry) * ny) / den_all
-        px, py = rx + u_all * dx, ry + u_all * dy  # used only where u_all is in range
-        s_all = (px - ax) * env.seg_u[None, seg, 0] + (py - ay) * env.seg_u[None, seg, 1]
-    ok_all = (u_all >= -1e-9) & (u_all < 1.0 - 1e-12)
-    ok_all &= (s_all >= -1e-9) & (s_all <= env.seg_len[None, seg] + 1e-9)
+        u_all = np.divide(num, den_all, out=num)
+        px, py = u_all * dx, u_all * dy  # R + u d, used only where u_all is in range
+        px += rx
+        py += ry
+        s_all = px - ax
+        s_all *= env.seg_u[None, seg, 0]
+        sy = py - ay
+        sy *= env.seg_u[None, seg, 1]
+        s_all += sy
+    ok_all = u_all >= -1e-9
+    ok_all &= u_all < 1.0 - 1e-12
+    ok_all &= s_all >= -1e-9
+    ok_all &= s_all <= env.seg_len[None, seg] + 1e-9
     rows, cols = np.nonzero(ok_all)
     prev = np.stack([px[rows, cols], py[rows, cols]], axis=-1)
     bounce: list[FloatArray] = [prev] * n  # bounce point k of each surviving pair

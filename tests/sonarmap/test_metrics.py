@@ -194,3 +194,28 @@ def test_rays_along_the_grid_edges_and_rays_without_cells():
     # short ray (meets neither line within 0.25 m); not scored: right, top, missing
     assert (s.n_full, s.n_empty) == (2, 1)
     assert (s.cdr_f, s.cdr_e) == (0.0, 1.0)
+
+
+def test_full_rays_do_not_depend_on_how_the_truth_is_cut_into_chunks(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # truth_full_rays makes the truth's pieces a chunk at a time: one piece at a time (and a
+    # point and a polygon among them) must give the same rays as all at once
+    import sonarmap.metrics as metrics
+
+    rng = np.random.default_rng(3)
+    spec = GridSpec(origin=(-1.0, -1.0), resolution=0.05, shape=(40, 40))
+    rays = Rays(origins=rng.uniform(-1.0, 1.0, (200, 2)), angles=rng.uniform(-4.0, 4.0, 200))
+    truth = shapely.GeometryCollection(
+        [
+            shapely.LineString(rng.uniform(-1.0, 1.0, (30, 2))),
+            shapely.Point(0.2, 0.3).buffer(0.1),
+            shapely.Point(-0.5, 0.5),
+        ]
+    )
+    whole = truth_full_rays(truth, spec, rays)
+    assert 0 < whole.sum() < len(rays)
+    monkeypatch.setattr(metrics, "_PIECES_CHUNK", 1)
+    np.testing.assert_array_equal(truth_full_rays(truth, spec, rays), whole)
+    chunks = list(metrics._piece_chunks(truth, 4))
+    assert all(len(c) <= 4 for c in chunks) and sum(len(c) for c in chunks) == 29 + 2
