@@ -32,6 +32,7 @@ cpu = time.process_time() - t
 r = run.readings
 np.savez(sys.argv[2], **{k: getattr(r, k) for k in dir(r)
                          if isinstance(getattr(r, k, None), np.ndarray)})
+print(sonarmap.__file__)
 print(cpu)
 """
 
@@ -42,14 +43,20 @@ def _path_of(tree: Path) -> str:
 
 def _simulate(tree: Path, scenario: str, out: Path) -> float:
     """CPU seconds of one simulation with ``tree``'s code, in a fresh process."""
+    # cwd=tree: ``python -c`` puts the working directory first on sys.path, ahead of
+    # PYTHONPATH, so run from the repository root both children would import this tree
     proc = subprocess.run(
         [sys.executable, "-c", _CHILD, scenario, str(out)],
+        cwd=tree,
         env={"PYTHONPATH": _path_of(tree), "PATH": "/usr/bin:/bin"},
         capture_output=True,
         text=True,
         check=True,
     )
-    return float(proc.stdout.strip().splitlines()[-1])
+    where, cpu = proc.stdout.strip().splitlines()[-2:]
+    if not Path(where).resolve().is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the child for {tree} imported sonarmap from {where}")
+    return float(cpu)
 
 
 def _same(a: Path, b: Path) -> bool:

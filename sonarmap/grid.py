@@ -825,14 +825,14 @@ class RayCells:
     @property
     def row(self) -> IntArray:
         """The row of every cell, shape (K,), int64 (computed: a new array each call)."""
-        out = np.floor_divide(self.flat, self.shape[1], dtype=np.int64)
+        out: IntArray = np.floor_divide(self.flat, self.shape[1], dtype=np.int64)
         out.flags.writeable = False
         return out
 
     @property
     def col(self) -> IntArray:
         """The column of every cell, shape (K,), int64 (computed: a new array each call)."""
-        out = np.remainder(self.flat, self.shape[1], dtype=np.int64)
+        out: IntArray = np.remainder(self.flat, self.shape[1], dtype=np.int64)
         out.flags.writeable = False
         return out
 
