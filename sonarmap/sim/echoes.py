@@ -306,10 +306,15 @@ def beam_pattern(
 # ---------------------------------------------------------------------- blocks
 @dataclass(slots=True)
 class _Block:
-    """Candidates of one kind for a chunk of rays."""
+    """Candidates of one kind for a chunk of rays, as heard by each of the detectors.
+
+    The geometry (candidates, legs) is computed once; only the detection differs between
+    the detectors (receiver cycles of different clock offsets), so ``paths[i]`` is what
+    detector ``i`` measures.
+    """
 
     kind: EchoKind
-    path: FloatArray  # (m, C); +inf where geometrically impossible or not heard
+    paths: list[FloatArray]  # each (m, C); +inf where geometrically impossible or not heard
     legs: Callable[[NDArray[np.int64], NDArray[np.int64]], list[FloatArray]]
 
 
@@ -402,7 +407,7 @@ def _point_block(rays: _Rays, pts: FloatArray) -> tuple[FloatArray, ...]:
 
 def _facet_block(
     rays: _Rays,
-    det: _Detector,
+    dets: Sequence[_Detector],
     pts: FloatArray,
     nrm: FloatArray,
     two_sided: BoolArray,
@@ -412,19 +417,35 @@ def _facet_block(
     side_t = -(dxt * nrm[None, :, 0] + dyt * nrm[None, :, 1])  # (T - P) . n
     side_r = -(dxr * nrm[None, :, 0] + dyr * nrm[None, :, 1])
     facing = np.where(two_sided[None], side_t * side_r > 0, (side_t > 0) & (side_r > 0))
-    sign = np.where(side_t >= 0, 1.0, -1.0)
-    bnorm = np.maximum(np.hypot(bx, by), 1e-12)
-    cos_d = sign * (bx * nrm[None, :, 0] + by * nrm[None, :, 1]) / bnorm
+    # Only a facing facet in front of both transducers can be heard: elsewhere the gain or
+    # the beam pattern (zero from 90 degrees off the boresight; the cone's edge is nearer)
+    # is 0, so is the amplitude, and every detector (its threshold is positive) measures
+    # +inf. The rest runs on those pairs alone, the same elementwise arithmetic as on the
+    # full (m, C) arrays.
+    live = np.flatnonzero(facing & (cos_t > 0.0) & (cos_r > 0.0))
+    col = live % pts.shape[0]
+    nx, ny = nrm[col, 0], nrm[col, 1]
+    bxl, byl = bx.reshape(-1)[live], by.reshape(-1)[live]
+    sign = np.where(side_t.reshape(-1)[live] >= 0, 1.0, -1.0)
+    bnorm = np.maximum(np.hypot(bxl, byl), 1e-12)
+    cos_d = sign * (bxl * nx + byl * ny) / bnorm
     delta = np.arccos(np.clip(cos_d, -1.0, 1.0))
-    if det.cone:
-        gain = np.where(facing & (delta <= sigma), 1.0, 0.0)
+    if dets[0].cone:
+        gain = np.where(delta <= sigma, 1.0, 0.0)
     else:
-        gain = np.where(facing, np.exp(-0.5 * (delta / sigma) ** 2), 0.0)
-    measured = det.measured(cos_t, cos_r, path, gain)
+        gain = np.exp(-0.5 * (delta / sigma) ** 2)
+    ct, cr, pl = cos_t.reshape(-1)[live], cos_r.reshape(-1)[live], path.reshape(-1)[live]
+    measured = []
+    for det in dets:
+        full = np.full(path.shape, np.inf)
+        full.reshape(-1)[live] = det.measured(ct, cr, pl, gain)
+        measured.append(full)
     return _Block(EchoKind.ROUGH, measured, _legs_fixed(rays, pts))
 
 
-def _vertex_block(rays: _Rays, det: _Detector, env: Environment, model: EchoModel) -> list[_Block]:
+def _vertex_block(
+    rays: _Rays, dets: Sequence[_Detector], env: Environment, model: EchoModel
+) -> list[_Block]:
     blocks = []
     pts = env.vert_xy
     path, cos_t, cos_r, bx, by = _point_block(rays, pts)[:5]
@@ -439,18 +460,26 @@ def _vertex_block(rays: _Rays, det: _Detector, env: Environment, model: EchoMode
             lo = np.minimum(0.0, turn)[None]
             hi = np.maximum(0.0, turn)[None]
             in_fan |= (ang >= lo) & (ang <= hi)
-        measured = np.where(in_fan & smooth[None], det.measured(cos_t, cos_r, path, 1.0), np.inf)
+        fan = in_fan & smooth[None]
+        measured = [np.where(fan, d.measured(cos_t, cos_r, path, 1.0), np.inf) for d in dets]
         blocks.append(_Block(EchoKind.SMOOTH, measured, _legs_fixed(rays, pts)))
     sharp = ~smooth
     if np.any(sharp):
-        measured = det.measured(cos_t, cos_r, path, model.edge_gain, edge=True)
-        measured = np.where(sharp[None], measured, np.inf)
+        gain = model.edge_gain
+        measured = [
+            np.where(sharp[None], d.measured(cos_t, cos_r, path, gain, edge=True), np.inf)
+            for d in dets
+        ]
         blocks.append(_Block(EchoKind.EDGE, measured, _legs_fixed(rays, pts)))
     return blocks
 
 
 def _image_block(
-    rays: _Rays, det: _Detector, env: Environment, seq: NDArray[np.int64], kind: EchoKind
+    rays: _Rays,
+    dets: Sequence[_Detector],
+    env: Environment,
+    seq: NDArray[np.int64],
+    kind: EchoKind,
 ) -> _Block:
     """Specular paths through the segment sequences ``seq`` (shape (Q, n)), image method.
 
@@ -461,39 +490,60 @@ def _image_block(
     """
     m, (q, n) = rays.m, seq.shape
     a, nn = env.seg_a[seq], env.seg_n[seq]  # (Q, n, 2)
+    # The full (m, Q) arrays are held as x and y components: a dot product of two
+    # 2-vectors is x0 * y0 + x1 * y1 either way (numpy's einsum over 2 components
+    # rounds the same products and the same sum).
+    tx, ty = rays.t[:, 0, None], rays.t[:, 1, None]
+    rx, ry = rays.r[:, 0, None], rays.r[:, 1, None]
     # T's image in each segment, once per segment, then in the rest of each sequence
-    t = rays.t[:, None, :]
-    h1 = np.einsum("msc,sc->ms", t - env.seg_a[None], env.seg_n)
-    first = t - 2.0 * h1[..., None] * env.seg_n[None]
-    images = [first[:, seq[:, 0]]]
+    sax, say = env.seg_a[None, :, 0], env.seg_a[None, :, 1]
+    snx, sny = env.seg_n[None, :, 0], env.seg_n[None, :, 1]
+    h1 = (tx - sax) * snx + (ty - say) * sny
+    f2 = 2.0 * h1
+    fx, fy = tx - f2 * snx, ty - f2 * sny  # (m, S)
+    images = [(fx[:, seq[:, 0]], fy[:, seq[:, 0]])]
     for k in range(1, n):
-        img = images[-1]
-        h = np.einsum("mqc,qc->mq", img - a[None, :, k], nn[:, k])
-        images.append(img - 2.0 * h[..., None] * nn[None, :, k])
-    # The last bounce point, back from R, for every pair; the earlier ones only for the
-    # pairs still possible
+        ix, iy = images[-1]
+        ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
+        h2 = 2.0 * ((ix - ax) * nx + (iy - ay) * ny)
+        images.append((ix - h2 * nx, iy - h2 * ny))
+    # The last bounce point, back from R, for every pair: where the line from R to the
+    # last image meets the last segment's line, on the segment; the earlier ones only
+    # for the pairs still possible
     k = n - 1
-    r = rays.r[:, None, :]
-    d_all = images[k] - r
-    den_all = np.einsum("mqc,qc->mq", d_all, nn[:, k])
+    ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
+    seg = seq[:, k]
+    dx, dy = images[k][0] - rx, images[k][1] - ry
+    den_all = dx * nx
+    den_all += dy * ny
+    # (A - R) . n depends on the ray and the last segment only: once per segment
+    num = ((sax - rx) * snx + (say - ry) * sny)[:, seg]
     with np.errstate(divide="ignore", invalid="ignore"):
-        u_all = np.einsum("mqc,qc->mq", a[None, :, k] - r, nn[:, k]) / den_all
-    rows, cols = np.nonzero((u_all >= -1e-9) & (u_all < 1.0 - 1e-12))
-    prev = rays.r[rows]
+        u_all = np.divide(num, den_all, out=num)
+        px, py = u_all * dx, u_all * dy  # R + u d, used only where u_all is in range
+        px += rx
+        py += ry
+        s_all = px - ax
+        s_all *= env.seg_u[None, seg, 0]
+        sy = py - ay
+        sy *= env.seg_u[None, seg, 1]
+        s_all += sy
+    ok_all = u_all >= -1e-9
+    ok_all &= u_all < 1.0 - 1e-12
+    ok_all &= s_all >= -1e-9
+    ok_all &= s_all <= env.seg_len[None, seg] + 1e-9
+    rows, cols = np.nonzero(ok_all)
+    prev = np.stack([px[rows, cols], py[rows, cols]], axis=-1)
     bounce: list[FloatArray] = [prev] * n  # bounce point k of each surviving pair
-    for k in range(n - 1, -1, -1):
+    for k in range(n - 2, -1, -1):
         ak, nk = a[cols, k], nn[cols, k]
-        if k == n - 1:
-            d, u = d_all[rows, cols], u_all[rows, cols]
-            ok = np.ones(rows.size, dtype=bool)
-        else:
-            d = images[k][rows, cols] - prev
-            den = np.einsum("kc,kc->k", d, nk)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = np.einsum("kc,kc->k", ak - prev, nk) / den
-            # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
-            # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
-            ok = (u >= -1e-9) & (u < 1.0 - 1e-12)
+        d = np.stack([images[k][0][rows, cols], images[k][1][rows, cols]], axis=-1) - prev
+        den = np.einsum("kc,kc->k", d, nk)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.einsum("kc,kc->k", ak - prev, nk) / den
+        # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
+        # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
+        ok = (u >= -1e-9) & (u < 1.0 - 1e-12)
         p = prev + np.nan_to_num(u)[..., None] * d
         s = np.einsum("kc,kc->k", p - ak, env.seg_u[seq[cols, k]])
         ok &= (s >= -1e-9) & (s <= env.seg_len[seq[cols, k]] + 1e-9)
@@ -522,26 +572,31 @@ def _image_block(
     keep = np.flatnonzero(valid)
     rows, cols = rows[keep], cols[keep]
     bounce = [b[keep] for b in bounce]
-    path = np.hypot(*np.moveaxis(images[-1][rows, cols] - rays.r[rows], -1, 0))
+    path = np.hypot(
+        images[-1][0][rows, cols] - rx[rows, 0], images[-1][1][rows, cols] - ry[rows, 0]
+    )
     dep = bounce[0] - rays.t[rows]
     arr = bounce[-1] - rays.r[rows]
     ld = np.maximum(np.hypot(dep[..., 0], dep[..., 1]), 1e-12)
     la = np.maximum(np.hypot(arr[..., 0], arr[..., 1]), 1e-12)
     cos_t = (dep[..., 0] * rays.ct[rows] + dep[..., 1] * rays.st[rows]) / ld
     cos_r = (arr[..., 0] * rays.cr[rows] + arr[..., 1] * rays.sr[rows]) / la
-    gain = det.model.reflectivity ** (n - 1)
-    full = np.full((m, q), np.inf)
-    full[rows, cols] = det.measured(cos_t, cos_r, path, gain)
+    gain = dets[0].model.reflectivity ** (n - 1)
+    measured = []
+    for det in dets:
+        full = np.full((m, q), np.inf)
+        full[rows, cols] = det.measured(cos_t, cos_r, path, gain)
+        measured.append(full)
     flat = rows * q + cols  # increasing: np.nonzero's order, kept by every compaction
 
     def legs(sel_rows: NDArray[np.int64], sel_cols: NDArray[np.int64]) -> list[FloatArray]:
         at = np.searchsorted(flat, sel_rows * q + sel_cols)
         return [rays.t[sel_rows], *(b[at] for b in bounce), rays.r[sel_rows]]
 
-    return _Block(kind, full, legs)
+    return _Block(kind, measured, legs)
 
 
-def _cylinder_block(rays: _Rays, det: _Detector, env: Environment) -> _Block:
+def _cylinder_block(rays: _Rays, dets: Sequence[_Detector], env: Environment) -> _Block:
     c = env.cylinders[:, :2]
     rho = env.cylinders[:, 2]
     t, r = rays.t[:, None, :], rays.r[:, None, :]
@@ -581,7 +636,8 @@ def _cylinder_block(rays: _Rays, det: _Detector, env: Environment) -> _Block:
     cos_t = (dt[..., 0] * rays.ct[:, None] + dt[..., 1] * rays.st[:, None]) / np.maximum(lt, 1e-12)
     cos_r = (dr[..., 0] * rays.cr[:, None] + dr[..., 1] * rays.sr[:, None]) / np.maximum(lr, 1e-12)
     gain = np.sqrt(rho[None] / (rho[None] + 0.5 * path))
-    measured = np.where(outside & facing, det.measured(cos_t, cos_r, path, gain), np.inf)
+    seen = outside & facing
+    measured = [np.where(seen, d.measured(cos_t, cos_r, path, gain), np.inf) for d in dets]
 
     def legs(rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[FloatArray]:
         return [rays.t[rows], q[rows, cols], rays.r[rows]]
@@ -624,32 +680,35 @@ def _sequences(env: Environment, order: int) -> list[tuple[int, NDArray[np.int64
 
 def _blocks(
     rays: _Rays,
-    det: _Detector,
+    dets: Sequence[_Detector],
     env: Environment,
     model: EchoModel,
     facets: tuple[FloatArray, FloatArray, BoolArray],
+    sequences: list[tuple[int, NDArray[np.int64]]],
 ) -> list[_Block]:
     blocks: list[_Block] = []
-    for n, seq in _sequences(env, model.multipath_order):
+    for n, seq in sequences:
         kind = EchoKind.PLANE if n == 1 else EchoKind.MULTIPATH
-        blocks.append(_image_block(rays, det, env, seq, kind))
+        blocks.append(_image_block(rays, dets, env, seq, kind))
     if len(env.vert_xy):
-        blocks.extend(_vertex_block(rays, det, env, model))
+        blocks.extend(_vertex_block(rays, dets, env, model))
     if env.n_cylinders:
-        blocks.append(_cylinder_block(rays, det, env))
+        blocks.append(_cylinder_block(rays, dets, env))
     if model.roughness > 0 and len(facets[0]):
         pts, nrm, two = facets
-        blocks.append(_facet_block(rays, det, pts, nrm, two.astype(bool), model.roughness))
+        blocks.append(_facet_block(rays, dets, pts, nrm, two.astype(bool), model.roughness))
     return blocks
 
 
 def _select(
-    env: Environment, blocks: list[_Block], lo: FloatArray, hi: FloatArray, m: int
+    env: Environment, blocks: list[_Block], det: int, lo: FloatArray, hi: FloatArray, m: int
 ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
-    """Shortest unoccluded candidate per ray with ``lo <= path <= hi``."""
-    widths = [b.path.shape[1] for b in blocks]
+    """Shortest unoccluded candidate per ray with ``lo <= path <= hi``, as detector ``det``
+    hears it."""
+    paths = [b.paths[det] for b in blocks]
+    widths = [p.shape[1] for p in paths]
     offsets = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
-    full = np.concatenate([b.path for b in blocks], axis=1) if blocks else np.full((m, 0), np.inf)
+    full = np.concatenate(paths, axis=1) if blocks else np.full((m, 0), np.inf)
     full = np.where((full >= lo[:, None]) & (full <= hi[:, None]), full, np.inf)
     path = np.full(m, np.inf)
     kind = np.zeros(m, dtype=np.int8)
@@ -763,15 +822,16 @@ def trace(
         )
         for lo, hi in windows
     ]
+    # one detector per distinct clock offset; the geometry is shared by all of them
     detectors = {o: _Detector(model, transducer, o) for o in offsets}
+    which = {o: i for i, o in enumerate(detectors)}
     facets = (
         env.facets(model.facet_spacing)
         if model.roughness > 0
         else (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
     )
-    n_cand = max(
-        1, len(facets[0]) + sum(len(q) * n for n, q in _sequences(env, model.multipath_order))
-    )
+    sequences = _sequences(env, model.multipath_order)
+    n_cand = max(1, len(facets[0]) + sum(len(q) * n for n, q in sequences))
     chunk = max(1, _CHUNK_ELEMENTS // n_cand)
     out_path = [np.full(m_all, np.inf) for _ in wins]
     out_kind = [np.zeros(m_all, dtype=np.int8) for _ in wins]
@@ -779,8 +839,8 @@ def trace(
     for start in range(0, m_all, chunk):
         sl = slice(start, min(m_all, start + chunk))
         rays = _Rays(tp[sl, :2], tp[sl, 2], rp[sl, :2], rp[sl, 2])
-        blocks = {o: _blocks(rays, d, env, model, facets) for o, d in detectors.items()}
+        blocks = _blocks(rays, list(detectors.values()), env, model, facets, sequences)
         for w, (lo, hi) in enumerate(wins):
-            p, k, q = _select(env, blocks[offsets[w]], lo[sl], hi[sl], rays.m)
+            p, k, q = _select(env, blocks, which[offsets[w]], lo[sl], hi[sl], rays.m)
             out_path[w][sl], out_kind[w][sl], out_point[w][sl] = p, k, q
     return [EchoResult(path=p, kind=k, point=q) for p, k, q in zip(out_path, out_kind, out_point)]
