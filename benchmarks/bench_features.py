@@ -1,6 +1,7 @@
 """Feature extraction against the issue's goals: accuracy, corner/plane decisions, CPU time.
 
-Run with ``python benchmarks/bench_features.py [--json] [--repeats N]``.
+Run with ``python benchmarks/bench_features.py [--json] [--repeats N] [--seeds S ...]
+[--extractors NAME ...] [--no-corners]``.
 
 * ``room`` and ``room-cylinder``: every extractor (``hough`` and ``rcd`` on the
   arcs, ``fit`` on the DM map, ``contour`` on the DM map when installed) scored by
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -42,10 +44,15 @@ def _median_cpu(fn: Any, repeats: int) -> tuple[Any, float]:
     return out, float(np.median(times))
 
 
-def rooms(reg: sm.Registries, repeats: int) -> list[dict[str, Any]]:
+def rooms(
+    reg: sm.Registries,
+    repeats: int,
+    seeds: list[int | None] | None = None,
+    extractors: list[str] | None = None,
+) -> list[dict[str, Any]]:
     rows = []
-    for name in ("room", "room-cylinder"):
-        run = sm.simulate(name)
+    for name, seed in ((n, s) for n in ("room", "room-cylinder") for s in seeds or [None]):
+        run = sm.simulate(name, seed=seed)
         arcs = sm.arcs_from_readings(run.readings)
         dm = reg.methods["dm"]
         config = sm.configure(dm, run.methods.get("dm", {}))
@@ -57,7 +64,7 @@ def rooms(reg: sm.Registries, repeats: int) -> list[dict[str, Any]]:
             return dm.build(arcs, config, context=mctx.cold())
 
         dm_map, dm_cpu = _median_cpu(build_dm, repeats)
-        for ex_name in reg.extractors.names():
+        for ex_name in extractors or reg.extractors.names():
             ex = reg.extractors[ex_name]
             if ex.input == "arcs":
                 data, source = arcs, "arcs"
@@ -79,6 +86,7 @@ def rooms(reg: sm.Registries, repeats: int) -> list[dict[str, Any]]:
             rows.append(
                 {
                     "run": name,
+                    "seed": seed,
                     "extractor": ex_name,
                     "source": source,
                     "counts": fs.counts(),
@@ -123,20 +131,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--seeds", type=int, nargs="*", help="simulate the rooms with these seeds (default: theirs)"
+    )
+    parser.add_argument("--extractors", nargs="*", help="only these extractors (default: all)")
+    parser.add_argument("--no-corners", action="store_true", help="skip the corner replicas")
     args = parser.parse_args()
     reg = sm.load_registries()
-    room_rows = rooms(reg, args.repeats)
-    corner_rows = corners(reg)
+    load = os.getloadavg()
+    room_rows = rooms(reg, args.repeats, args.seeds, args.extractors)
+    corner_rows = [] if args.no_corners else corners(reg)
     if args.json:
-        print(json.dumps({"rooms": room_rows, "corners": corner_rows}, indent=1))
+        out = {"load_start": load, "load_end": os.getloadavg(), "rooms": room_rows}
+        print(json.dumps(out | {"corners": corner_rows}, indent=1))
         return
+    print(f"load average (1, 5, 15 min): start {load}, end {os.getloadavg()}")
     print(
-        "| run | extractor | source | walls found | orient. max (°) | offset max (cm) "
+        "| run | seed | extractor | source | walls found | orient. max (°) | offset max (cm) "
         "| endpoint (cm) | seg. P "
         "| corner P/R | edge P/R | point P/R | circle centre/radius (cm) | NEES seg/pt/circ "
         "| CPU (s) | ×DM |"
     )
-    print("|" + "---|" * 15)
+    print("|" + "---|" * 16)
     for r in room_rows:
         s = r["scores"]
         seg, cor, edg, pt, cir = (s[k] for k in ("segment", "corner", "edge", "point", "circle"))
@@ -147,7 +163,8 @@ def main() -> None:
             else "-"
         )
         print(
-            f"| {r['run']} | {r['extractor']} | {r['source']} | {found}/{seg['n_true']} "
+            f"| {r['run']} | {r['seed'] or '-'} | {r['extractor']} | {r['source']} "
+            f"| {found}/{seg['n_true']} "
             f"| {_f(seg['orientation_deg_max'], '.2f')} | {_f(seg['offset_cm_max'], '.2f')} "
             f"| {_f(seg['endpoint_cm'], '.1f')} "
             f"| {_f(seg['precision'], '.2f')} "
@@ -157,6 +174,8 @@ def main() -> None:
             f"| {_f(seg['nees'], '.1f')}/{_f(pt['nees'], '.1f')}/{_f(cir['nees'], '.2f')} "
             f"| {r['cpu_s']:.3f} | {r['ratio_to_dm']:.1f} |"
         )
+    if not corner_rows:
+        return
     print()
     print("| scenario | rcd points within 10 cm of the vertex | error (cm) | plane segment ahead |")
     print("|---|---|---|---|")

@@ -29,6 +29,15 @@ widest RCD decides instead: ``plane_width`` or more is a plane. A point is a
 otherwise: corners retro-reflect and are heard over a wide RCD, edges diffract
 weakly and give narrow RCDs (Leonard & Durrant-Whyte 1992, section 2.6). Natural for rotating data
 such as the paper's corner replicas (section 3.7).
+
+With ``groups = "graph"`` the run's arc intersection graph (the context's
+:class:`sonarmap.graph.ArcGraph`, shared with the methods and the other
+extractors) also joins RCDs: two RCDs whose arcs lie in one reflector group
+(arcs crossing at transversal angles of at least ``min_angle`` that agree on
+one point within ``agree``, :meth:`sonarmap.graph.ArcGraph.reflector_groups`)
+are one reflector, however far apart their central-heading observations are
+(an RCD's observation is on its central heading, up to a half beamwidth off
+the reflector's bearing).
 Registered as ``rcd = "sonarmap_plugins.rcd"``.
 """
 
@@ -36,7 +45,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
+import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
@@ -108,6 +119,16 @@ class RCDConfig:
         its reflector at ``path / 2`` along the transmitter's heading, which is
         exact only for monostatic readings, so cross echoes (many once the
         effective common beam keeps them) would add biased duplicates.
+    groups : {'distance', 'graph'}, default 'distance'
+        How RCDs are joined into one reflector: their observations within
+        ``group_radius`` (``'distance'``), or that *or* their arcs in one
+        reflector group of the run's arc intersection graph (``'graph'``).
+    min_angle : float, default 10 degrees
+        Smallest transversal angle of the graph's crossings (the paper's
+        theta_t), in radians (``groups = 'graph'``).
+    agree : float, default 0.03
+        Crossings within this of each other are one reflector, in metres
+        (``groups = 'graph'``).
     """
 
     depth_tol: float = 0.01
@@ -122,9 +143,16 @@ class RCDConfig:
     min_radius: float = 0.04
     range_sigma: float = 0.005
     bistatic: bool = False
+    groups: Literal["distance", "graph"] = "distance"
+    min_angle: float = math.radians(10.0)
+    agree: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ("depth_tol", "group_radius", "pose_spacing", "range_sigma"):
+        if self.groups not in ("distance", "graph"):
+            raise ConfigError(f"rcd: groups must be 'distance' or 'graph', got {self.groups!r}")
+        if not (math.isfinite(self.min_angle) and 0 <= self.min_angle < math.pi / 2):
+            raise ConfigError(f"rcd: min_angle must be in [0, pi/2), got {self.min_angle!r}")
+        for name in ("depth_tol", "group_radius", "pose_spacing", "range_sigma", "agree"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"rcd: {name} must be a positive number, got {v!r}")
@@ -185,17 +213,56 @@ def regions_of_constant_depth(arcs: ArcSet, config: RCDConfig) -> RCDs:
     return RCDs(arcs=tuple(idx), xy=xy, width=width[keep], position=pos)
 
 
-def _groups(rcds: RCDs, radius: float) -> list[IntArray]:
-    """Connected groups of RCD observations within ``radius`` of each other."""
+def _groups(rcds: RCDs, radius: float, arc_group: IntArray | None = None) -> list[IntArray]:
+    """Connected groups of RCD observations within ``radius`` of each other, and (when
+    ``arc_group`` labels each arc with its reflector group, -1 for none) of RCDs with
+    arcs in one reflector group; in order of each group's first RCD."""
     n = len(rcds.arcs)
     d = np.linalg.norm(rcds.xy[:, None] - rcds.xy[None], axis=2)  # RCDs number in the tens
-    label = np.arange(n)
-    for _ in range(n):
-        nxt = np.min(np.where(d <= radius, label[None, :], n), axis=1)
-        if np.array_equal(nxt, label):
-            break
-        label = nxt
-    return [np.flatnonzero(label == g) for g in np.unique(label)]
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    i, j = np.nonzero(np.triu(d <= radius, 1))
+    g.add_edges_from(zip(i.tolist(), j.tolist()))
+    if arc_group is not None:
+        rcd_of = np.repeat(np.arange(n), [len(a) for a in rcds.arcs])
+        lab = arc_group[np.concatenate(rcds.arcs)] if n else np.zeros(0, dtype=np.int64)
+        has = lab >= 0
+        # an RCD joins the reflector-group nodes ("r", label) its arcs belong to
+        g.add_edges_from((int(k), ("r", int(v))) for k, v in zip(rcd_of[has], lab[has]))
+    comps = [sorted(c for c in comp if isinstance(c, int)) for comp in nx.connected_components(g)]
+    return sorted((np.array(c, dtype=np.int64) for c in comps if c), key=lambda c: int(c[0]))
+
+
+def _arc_groups(arcs: ArcSet, context: ExtractorContext, config: RCDConfig) -> IntArray:
+    """The reflector group of each of ``arcs`` in their intersection graph (-1: none).
+
+    The graph is the context's when it is of these arcs (the run's one graph), else
+    theirs (:meth:`sonarmap.graph.ArcGraph.of`, cached on the arcs). A group counts only
+    when its transversal crossings lie within ``group_radius`` of their median: a
+    reflector is one place, while connected components chain the arcs of a wall, whose
+    neighbours cross each other all along it, into groups metres long.
+    """
+    from sonarmap.graph import ArcGraph
+
+    graph = context.graph
+    if graph is None or graph.arcs is not arcs:
+        graph = ArcGraph.of(arcs)
+    label = np.full(len(arcs), -1, dtype=np.int64)
+    groups = graph.reflector_groups(
+        min_angle=config.min_angle, agree=config.agree, min_size=config.min_readings
+    )
+    for k, grp in enumerate(groups):
+        label[grp] = k
+    table = graph.table()
+    row = (label[table.i] >= 0) & (label[table.i] == label[table.j])
+    row &= table.angles >= config.min_angle
+    lab, pts = label[table.i[row]], table.points[row]
+    compact = np.zeros(len(groups) + 1, dtype=bool)  # [-1]: no group
+    for k in np.unique(lab).tolist():  # groups number in the tens
+        p = pts[lab == k]
+        spread = np.linalg.norm(p - np.median(p, axis=0), axis=1)
+        compact[k] = float(spread.max()) <= config.group_radius
+    return np.where(compact[label], label, -1)
 
 
 class RCD:
@@ -213,12 +280,14 @@ class RCD:
     ) -> FeatureSet:
         """Features of ``arcs`` from their RCDs."""
         index = np.arange(len(arcs))  # of the arcs given, for the support
+        given = arcs
         if not config.bistatic:
             index = np.flatnonzero(arcs.kind == int(sm.ArcKind.CIRCLE))
             arcs = arcs.take(index)
         rcds = regions_of_constant_depth(arcs, config)
+        arc_group = _arc_groups(given, context, config)[index] if config.groups == "graph" else None
         segs, pts, circ = [], [], []
-        for g in _groups(rcds, config.group_radius):
+        for g in _groups(rcds, config.group_radius, arc_group):
             pos = rcds.position[g]
             distinct = np.unique(np.floor(pos / config.pose_spacing).astype(np.int64), axis=0)
             if distinct.shape[0] < config.min_poses:

@@ -552,6 +552,39 @@ def test_rcd_tells_a_corner_from_a_plane(registries, scenario):
     assert ahead.sum() == 1 and abs(plane.segments.rho[ahead][0] - 1.25) < 0.01
 
 
+def _two_sweeps(target: np.ndarray, positions: np.ndarray, offset: float) -> ArcSet:
+    """A sensor sweeping +- 7 degrees about a heading ``offset`` off the target's bearing,
+    at each position in turn: one RCD per position, its central heading off the target."""
+    tx, lo, hi = [], [], []
+    for pos in positions:
+        d = target - pos
+        bearing = math.atan2(d[1], d[0])
+        for h in bearing + offset + np.radians(np.linspace(-7, 7, 15)):
+            tx.append(pos)
+            lo.append(h - HALF_BEAM)
+            hi.append(h + HALF_BEAM)
+    tx_xy = np.array(tx)
+    ranges = np.linalg.norm(target - tx_xy, axis=1)
+    return ArcSet.from_arrays(
+        tx_xy=tx_xy, path=2 * ranges, phi_lo=lo, phi_hi=hi, source=np.arange(len(tx_xy))
+    )
+
+
+def test_rcd_graph_groups_join_the_rcds_of_one_reflector(registries):
+    # two sweeps of one point from 1.2 m apart, each RCD's central heading 8 degrees off
+    # it: their observations are 0.28 m off the target, on either side, so distance
+    # grouping (0.10 m) keeps them apart; their arcs cross at the target (28 degrees)
+    target = np.array([0.0, 2.0])
+    arcs = _two_sweeps(target, np.array([[-0.5, 0.0], [0.7, 0.1]]), math.radians(8))
+    apart = sm.extract(arcs, "rcd", registries=registries)
+    assert len(apart.points) == 2
+    assert np.all(np.linalg.norm(apart.points.xy - target, axis=1) > 0.1)
+    joined = sm.extract(arcs, "rcd", registries=registries, groups="graph")
+    assert len(joined.points) == 1 and len(joined.segments) == 0
+    assert np.linalg.norm(joined.points.xy[0] - target) < 0.01
+    assert sorted(joined.points.support[0].tolist()) == list(range(len(arcs)))
+
+
 # --------------------------------------------------------------------------- contour, ray error
 def test_contour_follows_a_curved_surface(registries):
     rng = np.random.default_rng(6)
