@@ -159,6 +159,15 @@ class HoughConfig:
     snap_ends : bool, default True
         Move a segment's end to the vertex it meets, when that vertex has a point peak
         or was accepted (:func:`sonarmap.fitting.snap_ends`).
+    cluster_depth : float, default 0.01
+        A segment's covariance treats the errors of the readings in one region of
+        constant depth (consecutive readings of one transmitter-receiver pair whose
+        ranges differ by at most this, in metres; Leonard & Durrant-Whyte 1992) as
+        correlated, and those of different regions as independent: the cluster-robust
+        ("sandwich") covariance of the least-squares line (:func:`_clustered_cov`).
+        Within a region the echo geometry, and with it the receiver's lateness, hardly
+        changes, so its readings' errors do not average out. 0 keeps the covariance of
+        independent readings.
     """
 
     alpha_step: float = math.radians(1.0)
@@ -184,6 +193,7 @@ class HoughConfig:
     bistatic: Literal["either", "arc"] = "either"
     vertices: bool = True
     snap_ends: bool = True
+    cluster_depth: float = 0.01
 
     def __post_init__(self) -> None:
         for name in (
@@ -198,7 +208,14 @@ class HoughConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"hough: {name} must be a positive number, got {v!r}")
-        for name in ("radii", "min_radius", "beam_slack", "min_baseline", "min_length"):
+        for name in (
+            "radii",
+            "min_radius",
+            "beam_slack",
+            "min_baseline",
+            "min_length",
+            "cluster_depth",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"hough: {name} must be a number >= 0, got {v!r}")
@@ -736,15 +753,70 @@ def _screen_points(
     return np.asarray(found & grouped), touched
 
 
-def _with_cross_echo_lag(arcs: ArcSet, support: IntArray, fit: Fit, floor: float) -> Fit:
+def _depth_regions(arcs: ArcSet, depth: float) -> IntArray:
+    """Region of constant depth of each arc: runs of consecutive readings (in firing order)
+    of one transmitter-receiver pair whose half paths differ by at most ``depth`` metres
+    (-1 for every arc when ``depth`` is 0)."""
+    m = len(arcs)
+    if depth <= 0 or m == 0:
+        return np.full(m, -1, dtype=np.int64)
+    order = np.lexsort((arcs.source, arcs.rx, arcs.tx))
+    new = np.ones(m, dtype=bool)
+    pair_o = arcs.tx[order] * (int(arcs.rx.max()) + 2) + arcs.rx[order]
+    new[1:] = (pair_o[1:] != pair_o[:-1]) | (np.abs(np.diff(arcs.semi_major[order])) > depth)
+    label = np.empty(m, dtype=np.int64)
+    label[order] = np.cumsum(new) - 1
+    return label
+
+
+def _clustered_cov(jac: FloatArray, res: FloatArray, cluster: IntArray) -> FloatArray | None:
+    """The cluster-robust covariance of a least-squares estimate (Liang & Zeger 1986; the
+    CR1 form, with its small-sample factor G/(G-1) (n-1)/(n-p)):
+    ``(J^T J)^-1 (sum_g J_g^T r_g r_g^T J_g) (J^T J)^-1``, errors correlated within a
+    cluster and independent between clusters. None with fewer than p + 1 clusters (too
+    few to estimate it) or a singular ``J^T J``."""
+    n, p = jac.shape
+    _, g = np.unique(cluster, return_inverse=True)
+    k = int(g.max()) + 1 if n else 0
+    if k <= p or n <= p:
+        return None
+    score = np.zeros((k, p))
+    np.add.at(score, g.reshape(-1), jac * res[:, None])
+    try:
+        bread = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return None
+    meat = score.T @ score * (k / (k - 1)) * ((n - 1) / (n - p))
+    cov = bread @ meat @ bread
+    return np.asarray(cov) if np.all(np.isfinite(cov)) else None
+
+
+def _line_jacobian(
+    arcs: ArcSet, support: IntArray, x: FloatArray, lag: float | None
+) -> tuple[FloatArray, FloatArray]:
+    """Jacobian and residuals of the tangency constraints at line ``x`` (with the cross
+    echoes' common lateness ``lag`` as a third unknown when not None)."""
+    res, tan, sign = line_tangency(arcs, support, float(x[0]), float(x[1]))
+    dn = np.array([-math.sin(x[0]), math.cos(x[0])])
+    cols = [sign * (tan @ dn), -sign]
+    if lag is not None:
+        bi = (arcs.kind[support] == 1).astype(np.float64)
+        res = res - lag * bi
+        cols.append(-bi)
+    return np.column_stack(cols), res
+
+
+def _with_cross_echo_lag(
+    arcs: ArcSet, support: IntArray, fit: Fit, floor: float
+) -> tuple[Fit, float | None]:
     """The line refitted with one more unknown, a common lateness of the bistatic readings
     (a cross echo off a wall is weaker than the monostatic one and the receiver detects it
     late: on ``room``'s left wall by 9 mm, median), when the support has readings of both
     kinds; the returned (alpha, rho) and their covariance are the line's, the lateness
-    marginalised. Otherwise ``fit`` unchanged."""
+    marginalised, and the lateness (metres). Otherwise ``fit`` unchanged and None."""
     bi = (arcs.kind[support] == 1).astype(np.float64)
     if not (2 <= bi.sum() <= len(support) - 2):
-        return fit
+        return fit, None
     x = np.array([fit.x[0], fit.x[1], 0.0])
     for _ in range(8):
         res, tan, sign = line_tangency(arcs, support, float(x[0]), float(x[1]))
@@ -764,12 +836,13 @@ def _with_cross_echo_lag(arcs: ArcSet, support: IntArray, fit: Fit, floor: float
     try:
         cov = np.linalg.inv(jac.T @ jac) * sigma**2
     except np.linalg.LinAlgError:
-        return fit
+        return fit, None
     if x[1] < 0 or not np.all(np.isfinite(cov)):
-        return fit
-    return Fit(
+        return fit, None
+    out = Fit(
         x=np.array([float(wrap_angle(x[0])), x[1]]), cov=cov[:2, :2], residuals=res, sigma=sigma
     )
+    return out, float(x[2])
 
 
 class Hough:
@@ -998,7 +1071,13 @@ class Hough:
         lo, hi = float(t.min()), float(t.max())
         if hi - lo < config.min_length:
             return None
-        fit = _with_cross_echo_lag(arcs, support, fit, config.range_sigma)
+        fit, lag = _with_cross_echo_lag(arcs, support, fit, config.range_sigma)
+        if config.cluster_depth > 0:
+            jac, res = _line_jacobian(arcs, support, fit.x, lag)
+            region = _depth_regions(arcs, config.cluster_depth)[support]
+            cov = _clustered_cov(jac, res, region)
+            if cov is not None:
+                fit = Fit(x=fit.x, cov=cov[:2, :2], residuals=fit.residuals, sigma=fit.sigma)
         foot = nrm * fit.x[1]
         used[support] = True
         gone = np.zeros(len(arcs), dtype=bool)

@@ -532,6 +532,33 @@ def test_features_cli_errors_are_one_line(tmp_path):
     assert res.returncode == 2 and "gate" in res.stderr and "Traceback" not in res.stderr
 
 
+def test_clustered_covariance_is_consistent_when_errors_share_a_cluster():
+    # a line y = a + b t fitted to 12 clusters of 40 readings; each cluster shares one
+    # error (sd 5 mm) on top of its readings' own noise (sd 1 mm): the readings' own
+    # covariance is far too small, the cluster-robust one about right (NEES ~ 2)
+    from sonarmap_plugins.hough import _clustered_cov
+
+    rng = np.random.default_rng(11)
+    t = np.linspace(-2.0, 2.0, 480)
+    cluster = np.repeat(np.arange(12), 40)
+    jac = np.column_stack([np.ones_like(t), t])
+    nees_iid, nees_cl = [], []
+    for _ in range(300):
+        err = rng.normal(0, 0.005, 12)[cluster] + rng.normal(0, 0.001, t.size)
+        x, *_ = np.linalg.lstsq(jac, err, rcond=None)
+        res = err - jac @ x
+        iid = np.linalg.inv(jac.T @ jac) * (res @ res) / (t.size - 2)
+        cl = _clustered_cov(jac, res, cluster)
+        nees_iid.append(x @ np.linalg.solve(iid, x))
+        nees_cl.append(x @ np.linalg.solve(cl, x))
+    assert np.mean(nees_iid) > 20
+    # chi-square with 2 degrees of freedom: mean 2, median 1.39 (12 clusters estimate
+    # the covariance loosely and somewhat low, which fattens the tail: 1.8 and 3.8 here,
+    # against 118 for the readings' own covariance)
+    assert 1.0 < np.median(nees_cl) < 2.2 and np.mean(nees_cl) < 5.0
+    assert _clustered_cov(jac, res, np.zeros(t.size, dtype=np.int64)) is None  # one cluster
+
+
 # --------------------------------------------------------------------------- rcd
 REPO = Path(__file__).resolve().parents[2]
 
