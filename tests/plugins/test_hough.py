@@ -251,7 +251,10 @@ def test_the_cross_echoes_lateness_is_fitted_not_taken_as_the_walls_offset(alpha
     )
     support = np.arange(len(arcs))
     plain = fit_line_to_arcs(arcs, support, alpha, rho, sigma=0.005)
-    fit = hg._with_cross_echo_lag(arcs, support, plain, 0.005)
+    fit, fitted_lag = hg._with_cross_echo_lag(arcs, support, plain, 0.005)
+    # the lateness is a shift of the tangency residual; a longer path moves an ellipse's
+    # tangent line by about (not exactly) the range added, so the lag comes back within 5 %
+    assert fitted_lag is not None and abs(fitted_lag - lag) <= 0.05 * lag + 1e-9
     assert abs(wrap_angle(fit.x[0] - alpha)) < 1e-6
     assert abs(fit.x[1] - rho) < 1e-6  # the plain fit is pulled out by part of the lag
     if lag > 0.005:
