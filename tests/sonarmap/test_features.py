@@ -532,6 +532,33 @@ def test_features_cli_errors_are_one_line(tmp_path):
     assert res.returncode == 2 and "gate" in res.stderr and "Traceback" not in res.stderr
 
 
+def test_clustered_covariance_is_consistent_when_errors_share_a_cluster():
+    # a line y = a + b t fitted to 12 clusters of 40 readings; each cluster shares one
+    # error (sd 5 mm) on top of its readings' own noise (sd 1 mm): the readings' own
+    # covariance is far too small, the cluster-robust one about right (NEES ~ 2)
+    from sonarmap_plugins.hough import _clustered_cov
+
+    rng = np.random.default_rng(11)
+    t = np.linspace(-2.0, 2.0, 480)
+    cluster = np.repeat(np.arange(12), 40)
+    jac = np.column_stack([np.ones_like(t), t])
+    nees_iid, nees_cl = [], []
+    for _ in range(300):
+        err = rng.normal(0, 0.005, 12)[cluster] + rng.normal(0, 0.001, t.size)
+        x, *_ = np.linalg.lstsq(jac, err, rcond=None)
+        res = err - jac @ x
+        iid = np.linalg.inv(jac.T @ jac) * (res @ res) / (t.size - 2)
+        cl = _clustered_cov(jac, res, cluster)
+        nees_iid.append(x @ np.linalg.solve(iid, x))
+        nees_cl.append(x @ np.linalg.solve(cl, x))
+    assert np.mean(nees_iid) > 20
+    # chi-square with 2 degrees of freedom: mean 2, median 1.39 (12 clusters estimate
+    # the covariance loosely and somewhat low, which fattens the tail: 1.8 and 3.8 here,
+    # against 118 for the readings' own covariance)
+    assert 1.0 < np.median(nees_cl) < 2.2 and np.mean(nees_cl) < 5.0
+    assert _clustered_cov(jac, res, np.zeros(t.size, dtype=np.int64)) is None  # one cluster
+
+
 # --------------------------------------------------------------------------- rcd
 REPO = Path(__file__).resolve().parents[2]
 
@@ -550,6 +577,39 @@ def test_rcd_tells_a_corner_from_a_plane(registries, scenario):
     assert np.all(np.linalg.norm(plane.points.xy - vertex, axis=1) > 0.10)
     ahead = np.abs(np.abs(plane.segments.alpha) - math.pi / 2) < math.radians(3)
     assert ahead.sum() == 1 and abs(plane.segments.rho[ahead][0] - 1.25) < 0.01
+
+
+def _two_sweeps(target: np.ndarray, positions: np.ndarray, offset: float) -> ArcSet:
+    """A sensor sweeping +- 7 degrees about a heading ``offset`` off the target's bearing,
+    at each position in turn: one RCD per position, its central heading off the target."""
+    tx, lo, hi = [], [], []
+    for pos in positions:
+        d = target - pos
+        bearing = math.atan2(d[1], d[0])
+        for h in bearing + offset + np.radians(np.linspace(-7, 7, 15)):
+            tx.append(pos)
+            lo.append(h - HALF_BEAM)
+            hi.append(h + HALF_BEAM)
+    tx_xy = np.array(tx)
+    ranges = np.linalg.norm(target - tx_xy, axis=1)
+    return ArcSet.from_arrays(
+        tx_xy=tx_xy, path=2 * ranges, phi_lo=lo, phi_hi=hi, source=np.arange(len(tx_xy))
+    )
+
+
+def test_rcd_graph_groups_join_the_rcds_of_one_reflector(registries):
+    # two sweeps of one point from 1.2 m apart, each RCD's central heading 8 degrees off
+    # it: their observations are 0.28 m off the target, on either side, so distance
+    # grouping (0.10 m) keeps them apart; their arcs cross at the target (28 degrees)
+    target = np.array([0.0, 2.0])
+    arcs = _two_sweeps(target, np.array([[-0.5, 0.0], [0.7, 0.1]]), math.radians(8))
+    apart = sm.extract(arcs, "rcd", registries=registries)
+    assert len(apart.points) == 2
+    assert np.all(np.linalg.norm(apart.points.xy - target, axis=1) > 0.1)
+    joined = sm.extract(arcs, "rcd", registries=registries, groups="graph")
+    assert len(joined.points) == 1 and len(joined.segments) == 0
+    assert np.linalg.norm(joined.points.xy[0] - target) < 0.01
+    assert sorted(joined.points.support[0].tolist()) == list(range(len(arcs)))
 
 
 # --------------------------------------------------------------------------- contour, ray error
