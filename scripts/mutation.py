@@ -179,6 +179,7 @@ class Mutant:
     diff: str = ""
     killed_by: str = ""  # the test that failed first ("" when it survived)
     rerun: str = ""  # "" or "killed by a later test" details
+    seconds: float = 0.0  # wall time of its test run (0 when none ran or not recorded)
 
 
 @dataclass
@@ -197,6 +198,7 @@ class ModuleRun:
     commit: str
     mutants: list[Mutant] = field(default_factory=list)
     planned: int = 0  # mutants the run was to execute (more than len(mutants): stopped early)
+    blob: str = ""  # git blob hash of the module's source measured ("" in older records)
 
 
 # -- pure parts (tested in tests/test_mutation_script.py) ------------------------------------------
@@ -290,13 +292,20 @@ def format_report(runs: Sequence[ModuleRun], triage: Mapping[str, str]) -> str:
         now_k = killed + len(later)
         now = now_k / base if base else 1.0
         lo, hi = wilson(now_k, base)
-        how = f"sample, seed {run.seed}" if run.sample is not None else "all"
+        whole = run.sample is None and ran == run.generated
+        interval = "exact: every mutant ran" if whole else f"{lo:.1%} - {hi:.1%}"
+        if run.sample is not None:
+            how = f"sample, seed {run.seed}"
+        elif whole or run.planned >= run.generated:
+            how = "all"
+        else:
+            how = f"first {run.planned} of the seed-{run.seed} order"
         ran_txt = f"{ran} ({how}, at {run.commit})" if run.commit else f"{ran} ({how})"
         if run.planned > ran:
             ran_txt += f", stopped at {ran} of {run.planned}"
         lines.append(
             f"| `{run.path}` | {run.generated} | {ran_txt} | {killed} | {len(surv)} | "
-            f"{len(equivalent)} | {at_run:.1%} | {now:.1%} | {lo:.1%} - {hi:.1%} |"
+            f"{len(equivalent)} | {at_run:.1%} | {now:.1%} | {interval} |"
         )
         if surv:
             details.append(f"\n### `{run.path}` ({len(surv)} survivors)\n")
@@ -353,6 +362,12 @@ def _test_command(tests: Iterable[str], profile: str) -> str:
     return f"{sys.executable} -m pytest -x -q -p no:cacheprovider -m 'not slow'{extra} {quoted}"
 
 
+def _blob(path: str) -> str:
+    """The git blob hash of ``path`` as committed at HEAD (what the run mutates)."""
+    out = subprocess.run(["git", "rev-parse", f"HEAD:{path}"], cwd=ROOT, capture_output=True)
+    return out.stdout.decode().strip()
+
+
 def _line_of(tree: Path, path: str, line: int) -> str:
     return (tree / path).read_text().splitlines()[line - 1]
 
@@ -403,12 +418,16 @@ def covering_tests(
 
 
 def _coverage(tree: Path, path: str, tests: Sequence[str], env: Mapping[str, str]) -> dict:
-    """Line -> the tests that ran it, from one pytest-cov run of the module's tests."""
+    """Line -> the tests that ran it, from one coverage run of the module's tests, each line
+    labelled with the tests that ran it (``mutation_contexts.py``, pytest-cov's contexts)."""
     data_file = tree / ".mutation-coverage"
-    run_env = {**env, "COVERAGE_FILE": str(data_file)}
+    plugin_dir = str(Path(__file__).resolve().parent)  # mutation_contexts.py: the test labels
+    run_env = {**env, "COVERAGE_FILE": str(data_file),
+               "PYTHONPATH": os.pathsep.join([env["PYTHONPATH"], plugin_dir])}  # fmt: skip
     package = (tree / path).parent
-    cmd = [*shlex.split(_test_command(tests, "mutation")), f"--cov={package}", "--cov-context=test",
-           "--cov-report="]  # fmt: skip
+    pytest_args = shlex.split(_test_command(tests, "mutation"))[1:]  # "-m pytest ..."
+    cmd = [sys.executable, "-m", "coverage", "run", f"--data-file={data_file}",
+           f"--source={package}", *pytest_args, "-p", "mutation_contexts"]  # fmt: skip
     res = subprocess.run(cmd, cwd=tree, env=run_env, capture_output=True, text=True)
     if res.returncode != 0:
         raise SystemExit(f"mutation: the tests of {path} fail unmutated:\n{res.stdout[-2000:]}")
@@ -427,8 +446,16 @@ def run_module(
     seed: int | None,
     profile: str,
     record: Callable[[ModuleRun], None] | None = None,
+    limit: int | None = None,
+    previous: ModuleRun | None = None,
 ) -> ModuleRun:
-    """Run one module's mutants (or a sample of them), each against the tests that cover it."""
+    """Run one module's mutants (or a sample of them), each against the tests that cover it.
+
+    Without ``sample`` the whole set runs in a seeded random order; ``limit`` stops after its
+    first ``limit`` mutants (a uniform sample that a larger ``limit`` extends). ``previous`` is
+    the module's recorded run: when it ran the same source (blob hash) in the same order, its
+    mutants are kept and only the rest of the order runs.
+    """
     from cosmic_ray.commands.init import init
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import WorkDB, use_db
@@ -437,6 +464,7 @@ def run_module(
     tree = workdir / f"tree-{name}"
     _copy_tree(tree)
     commit = _commit()
+    blob = _blob(path)
     env = _env(tree)
     start = time.monotonic()
     contexts = _coverage(tree, path, tests, env)
@@ -459,16 +487,34 @@ def run_module(
         todo = [w for w in keep if w.job_id in chosen]
         todo.sort(key=lambda w: tuple(w.mutations[0].start_pos))
         random.Random(seed).shuffle(todo)  # a run stopped early is still a uniform sample
-        print(f"mutation: {name}: {len(keep)} mutants, running {len(todo)} "
-              f"(coverage run {baseline:.1f} s)", flush=True)  # fmt: skip
+        if sample is None and limit is not None:
+            todo = todo[:limit]
         mutants: list[Mutant] = []
+        done: set[tuple[str, int]] = set()
+        before = 0.0
+        if (
+            previous is not None
+            and previous.blob == blob
+            and previous.seed == seed
+            and previous.sample is None
+            and previous.profile == profile
+        ):
+            mutants = list(previous.mutants)
+            done = {(m.operator, m.occurrence) for m in mutants}
+            before = previous.seconds
+            if previous.commit != commit and not previous.commit.endswith(f"+{commit}"):
+                commit = f"{previous.commit.split('+')[0]}+{commit}"
+        print(f"mutation: {name}: {len(keep)} mutants, running {len(todo)}, {len(done)} kept "
+              f"(coverage run {baseline:.1f} s)", flush=True)  # fmt: skip
 
         def progress() -> ModuleRun:
-            took = time.monotonic() - start
+            took = before + time.monotonic() - start
             return ModuleRun(name, path, list(tests), len(keep), n_inert, sample, seed, profile,
-                             took, commit, mutants, planned=len(todo))  # fmt: skip
+                             took, commit, mutants, planned=len(todo), blob=blob)  # fmt: skip
 
         for i, work in enumerate(todo):
+            if (work.mutations[0].operator_name, work.mutations[0].occurrence) in done:
+                continue
             if record is not None and mutants:
                 record(progress())
             spec = work.mutations[0]
@@ -481,7 +527,9 @@ def run_module(
                 continue
             chosen_tests = tests if at_import else sorted(names)
             command = _test_command(chosen_tests, "explore" if profile == "explore" else "mutation")
+            t0 = time.monotonic()
             result = mutate_and_test([spec], command, max(60.0, 3 * baseline))
+            took = time.monotonic() - t0
             worker = str(result.worker_outcome.value)
             outcome = str(result.test_outcome.value) if result.test_outcome else ""
             if worker == "no-test":
@@ -495,10 +543,11 @@ def run_module(
             mutants.append(
                 Mutant(name, row, spec.operator_name, spec.occurrence, line, kind,
                        diff=(result.diff or "") if kind == "survived" else "",
-                       killed_by=first_failure(result.output or "") if kind == "killed" else "")
+                       killed_by=first_failure(result.output or "") if kind == "killed" else "",
+                       seconds=round(took, 2))
             )  # fmt: skip
-            print(f"mutation: {name} {i + 1}/{len(todo)} line {row} {spec.operator_name}: {kind}",
-                  flush=True)  # fmt: skip
+            print(f"mutation: {name} {i + 1}/{len(todo)} line {row} {spec.operator_name}: {kind} "
+                  f"({took:.1f} s)", flush=True)  # fmt: skip
     finally:
         os.chdir(old_cwd)
     shutil.rmtree(tree)
@@ -623,6 +672,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_run.add_argument("--sample", type=int, default=None, help="mutants per module (default: all)")
     p_run.add_argument("--seed", type=int, default=16)
     p_run.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        help="without --sample: run only the first N of the seeded order (a uniform sample)",
+    )
+    p_run.add_argument(
+        "--extend",
+        action="store_true",
+        help="keep the module's recorded mutants when it ran the same source in the same "
+        "order, and run the rest (up to --limit)",
+    )
+    p_run.add_argument(
         "--profile",
         choices=["mutation", "explore"],
         default="mutation",
@@ -647,7 +708,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "run":
         args.workdir.mkdir(parents=True, exist_ok=True)
         for name in args.modules:
-            _record(run_module(name, args.workdir, args.sample, args.seed, args.profile, _record))
+            previous = load_results().get(name) if args.extend else None
+            run = run_module(name, args.workdir, args.sample, args.seed, args.profile, _record,
+                             limit=args.limit, previous=previous)  # fmt: skip
+            _record(run)
         return 0
     if args.command == "rerun":
         rerun(args.modules, args.workdir, args.tests)
