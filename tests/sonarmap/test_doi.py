@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from geometry_strategies import SMALL, arc_sets
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -20,7 +21,7 @@ from sonarmap.doi import (
     make_rays,
     pose_rays,
 )
-from sonarmap.grid import GridSpec, ray_cells
+from sonarmap.grid import GridSpec, ray_cells, vote_grid
 from sonarmap.readings import Readings, SensorArray, wrap_angle
 
 SETTINGS = settings(max_examples=50, deadline=None)
@@ -349,3 +350,119 @@ def test_rays_from_a_sensor_reach_the_reference_range_by_default() -> None:
     off = make_rays("wall", spec=spec, origins=[[-4.0, 1.0]], angles=[0.0])
     assert len(off) == 0
     assert len(make_rays("wall", spec=spec, origins=[[-2.0, 1.0]], angles=[0.0])) == 1
+
+
+# ---------------------------------------------------------------------------- mutation survivors
+
+
+def test_pose_rays_drop_a_repeat_anywhere_and_keep_a_return_to_the_start() -> None:
+    """Only a pose equal to the one before it is a repeat: a later standstill is dropped, a
+    path back to where it began is not (5 and then 3 rays 0.1 m apart, counted by hand)."""
+    spec = GridSpec.from_bounds((-1.0, -1.0, 1.0, 1.0), 0.1)
+    still = pose_rays([[0.0, 0.0], [0.2, 0.0], [0.2, 0.0], [0.4, 0.0]], [0.0] * 4, spec=spec)
+    np.testing.assert_allclose(still.origins[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4], atol=1e-12)
+    back = pose_rays([[0.0, 0.0], [0.2, 0.0], [0.0, 0.0]], [0.0] * 3, spec=spec)
+    np.testing.assert_allclose(back.origins[:, 0], [0.0, 0.1, 0.2, 0.1, 0.0], atol=1e-12)
+
+
+def test_rays_that_only_graze_the_grid_are_kept_when_they_have_a_cell() -> None:
+    """Rays the slab test cannot settle (inside the grid for less than its margin, or along an
+    edge) are decided by their cells: one starting a nanometre inside an edge and leaving at
+    once has its start cell; one along the left edge has column 0 (cells are half-open), one
+    along the right edge has none."""
+    spec = GridSpec(origin=(-0.5, -0.5), resolution=0.1, shape=(10, 10))
+    origins = [[-0.5 + 1e-9, 0.0], [0.5 - 1e-9, 0.0], [0.0, -0.5 + 1e-9], [-0.5, -0.6],
+               [0.5, -0.6], [-0.6, -0.5], [-0.6, 0.5]]  # fmt: skip
+    angles = [math.pi, 0.0, -math.pi / 2, math.pi / 2, math.pi / 2, 0.0, 0.0]
+    got = [len(pose_rays(np.array([o]), [a], spec=spec)) for o, a in zip(origins, angles)]
+    # start cells; left edge: column 0, right: none; bottom edge: row 0, top: none
+    assert got == [1, 1, 1, 1, 0, 1, 0]
+    both = pose_rays(np.array(origins[:2]), angles[:2], spec=spec)  # 1 m apart: 11 rays
+    assert len(both) == 11
+
+
+def test_an_isotropic_window_falls_back_to_the_line_of_sight() -> None:
+    """Four arcs facing one cell centre from the four sides: their votes around it are
+    symmetric under a quarter turn, so the spread has no main axis and each DOI is its own
+    line of sight (0, 90, 180, -90 degrees)."""
+    centre = np.array([0.01, 0.61])  # the centre of a cell of SMALL
+    sides = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    heading = np.arctan2(-sides[:, 1], -sides[:, 0])
+    hb = math.radians(12.5)
+    arcs = ArcSet.from_arrays(tx_xy=centre + 0.3 * sides, path=np.full(4, 0.6),
+                              phi_lo=heading - hb, phi_hi=heading + hb)  # fmt: skip
+    rays = estimated_rays(arcs, SMALL)
+    np.testing.assert_allclose(np.abs(wrap_angle(rays.angles - heading)), 0.0, atol=1e-9)
+
+
+def test_rays_need_a_positive_reach_and_empty_inputs_give_no_rays() -> None:
+    for bad in (0.0, -0.5, math.nan):
+        with pytest.raises(ValueError, match="reach must be positive"):
+            Rays(origins=[[0.0, 0.0]], angles=[0.0], reach=bad)
+    assert len(Rays(origins=[[0.0, 0.0]], angles=[0.0], reach=1e-9)) == 1
+    spec = GridSpec.from_bounds((-1.0, -1.0, 1.0, 1.0), 0.1)
+    none = pose_rays(np.zeros((0, 2)), np.zeros(0), spec=spec, kind="wall")
+    assert none.kind == "wall" and none.origins.shape == (0, 2) and none.angles.shape == (0,)
+    empty_arcs = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
+    est = estimated_rays(empty_arcs, spec)
+    assert est.kind == "estimated" and est.origins.shape == (0, 2) and len(est) == 0
+
+
+def _window_reference(arcs: ArcSet, spec: GridSpec, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The estimated DOI of each arc by brute force, from the docstring: the votes of the cells
+    whose centres lie within ``radius`` of the midpoint, as weighted points; the DOI is normal
+    to the covariance's main eigenvector (numpy's eigh), pointing from the transmitter towards
+    the midpoint. Returns the angles and whether each is well defined (votes in the window, a
+    clear main axis, no cell centre on the window's rim, the DOI not across the sight line)."""
+    votes = vote_grid(arcs, spec).astype(np.float64)
+    rows, cols = spec.shape
+    (ox, oy), res = spec.origin, spec.resolution
+    cy, cx = np.meshgrid(oy + (np.arange(rows) + 0.5) * res, ox + (np.arange(cols) + 0.5) * res,
+                         indexing="ij")  # fmt: skip
+    mids = arcs.midpoints()
+    angles, sure = np.zeros(len(arcs)), np.zeros(len(arcs), dtype=bool)
+    for k, (mx, my) in enumerate(mids):
+        d2 = (cx - mx) ** 2 + (cy - my) ** 2
+        w = np.where(d2 <= radius**2, votes, 0.0)
+        rim = np.abs(np.sqrt(d2) - radius) < 1e-9 * res
+        if w.sum() == 0 or np.any(rim & (votes > 0)):
+            continue
+        pts = np.column_stack([cx.ravel(), cy.ravel()])
+        cov = np.cov(pts.T, aweights=w.ravel(), bias=True)
+        val, vec = np.linalg.eigh(cov)
+        if not val[1] - val[0] > 1e-3 * (val[0] + val[1]):
+            continue  # nearly isotropic: the axis is ill-conditioned
+        axis = vec[:, 1]
+        normal = np.array([-axis[1], axis[0]])
+        sight = mids[k] - arcs.tx_xy[k]
+        toward = normal @ sight
+        if abs(toward) < 1e-6 * np.linalg.norm(sight):
+            continue
+        normal = normal if toward > 0 else -normal
+        angles[k], sure[k] = math.atan2(normal[1], normal[0]), True
+    return angles, sure
+
+
+# Arcs near the grid's bottom-left corner: windows cut by row 0 and column 0.
+_CORNER = ArcSet.from_arrays(
+    tx_xy=[[-0.75, 0.3], [-0.7, 0.35], [-0.6, 0.3], [-0.3, 0.35]],
+    path=[0.5, 0.56, 0.5, 0.64],
+    phi_lo=[-1.8, -2.0, -1.9, -1.6],
+    phi_hi=[-1.4, -1.6, -1.5, -1.2],
+)
+
+
+#: Transmitters drawn one cell inside SMALL, so each ray has its start cell.
+_INNER = GridSpec(origin=(-0.78, 0.02), resolution=0.02, shape=(58, 78))
+
+
+@settings(max_examples=20, deadline=None)
+@given(arc_sets(_INNER, min_arcs=2, max_arcs=12, max_range=0.4))
+@example(_CORNER)
+def test_estimated_rays_are_the_normals_of_the_brute_force_window_covariance(arcs) -> None:
+    radius = 0.15
+    rays = estimated_rays(arcs, SMALL, radius=radius)
+    want, sure = _window_reference(arcs, SMALL, radius)
+    assert len(rays) == len(arcs)
+    err = np.abs(wrap_angle(rays.angles - want))[sure]
+    assert np.all(err < 1e-6), err
