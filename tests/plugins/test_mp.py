@@ -120,3 +120,12 @@ def test_mp_parameters_accept_numpy_integers_as_int():
     config = mp.MPConfig(m=np.int32(5), iterations=np.int64(2))
     assert (config.m, config.iterations) == (5, 2)
     assert type(config.m) is int and type(config.iterations) is int
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("m", 6.5), ("m", 7.0), ("iterations", 1.5), ("m", True), ("m", "7")]
+)
+def test_mp_parameters_must_be_integers_not_floats_bools_or_strings(field, value):
+    """A float (even a whole one), a bool or a string is refused by name, not truncated."""
+    with pytest.raises(ConfigError, match=f"mp: {field} must be an integer"):
+        mp.MPConfig(**{field: value})
