@@ -129,3 +129,9 @@ def test_mp_parameters_must_be_integers_not_floats_bools_or_strings(field, value
     """A float (even a whole one), a bool or a string is refused by name, not truncated."""
     with pytest.raises(ConfigError, match=f"mp: {field} must be an integer"):
         mp.MPConfig(**{field: value})
+
+
+def test_mp_iterations_go_up_to_100():
+    assert mp.MPConfig(iterations=100).iterations == 100
+    with pytest.raises(ConfigError, match="iterations"):
+        mp.MPConfig(iterations=101)

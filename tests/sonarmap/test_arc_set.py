@@ -91,3 +91,26 @@ def test_samples_run_from_end_to_end_at_most_spacing_apart(lo, span, r, spacing)
     np.testing.assert_allclose(np.hypot(*(s.points - [0.3, -0.2]).T), r, rtol=1e-12)
     gaps = np.linalg.norm(np.diff(s.points, axis=0), axis=1)
     assert np.all(gaps <= spacing * (1 + 1e-9))
+
+
+def test_derived_geometry_is_read_only_so_the_cache_cannot_be_corrupted() -> None:
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0]], rx_xy=[[0.2, 0.0]], path=[1.0], phi_lo=[-0.1], phi_hi=[0.1]
+    )
+    for name in ("semi_major", "focal_half", "semi_minor_sq", "axis_angle"):
+        arr = getattr(arcs, name)
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 7.0
+    # a = 0.5, f = 0.1, b**2 = 0.24 (by hand), unchanged by the attempts
+    np.testing.assert_allclose([arcs.semi_major[0], arcs.focal_half[0]], [0.5, 0.1])
+    np.testing.assert_allclose(arcs.semi_minor_sq[0], 0.24)
+
+
+def test_bounds_of_an_arc_and_of_no_arcs() -> None:
+    """A unit circle arc from -0.1 to 0.1 rad spans x in [cos 0.1, 1], y in [-sin 0.1, sin 0.1];
+    an empty set has NaN bounds."""
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[2.0], phi_lo=[-0.1], phi_hi=[0.1])
+    want = (math.cos(0.1), -math.sin(0.1), 1.0, math.sin(0.1))
+    np.testing.assert_allclose(arcs.bounds, want, atol=1e-12)
+    empty = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
+    assert all(math.isnan(v) for v in empty.bounds)
