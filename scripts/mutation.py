@@ -656,7 +656,7 @@ def explore(seed: int | None, tests: Sequence[str]) -> int:
     """Run the property tests under the ``explore`` profile with a printed random seed."""
     seed = random.SystemRandom().randrange(2**32) if seed is None else seed
     print(f"mutation: explore profile, --hypothesis-seed={seed}", flush=True)
-    env = dict(os.environ)
+    env = _env(ROOT)  # this tree's code first, whatever the interpreter has installed
     env.pop("CI", None)
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow",
            "--hypothesis-profile=explore", f"--hypothesis-seed={seed}", *tests]  # fmt: skip
