@@ -114,3 +114,51 @@ def test_bounds_of_an_arc_and_of_no_arcs() -> None:
     np.testing.assert_allclose(arcs.bounds, want, atol=1e-12)
     empty = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
     assert all(math.isnan(v) for v in empty.bounds)
+
+
+@pytest.mark.parametrize("e", [0.3, 0.5, 0.7])
+@pytest.mark.parametrize("div", [100.5, 200.5])
+def test_an_ellipse_is_sampled_at_most_spacing_apart_where_it_is_fastest(e, div) -> None:
+    """One degree of an ellipse (eccentricity e, a = 1 m) starting square to its axis, where
+    the speed |dP/dphi| = rho sqrt(1 + (rho f sin / b^2)^2) meets its bound: samples are still
+    at most ``spacing`` apart (spacing = the arc's length, from 20000 chords, / div)."""
+    lo, hi = math.radians(90.0), math.radians(91.0)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], rx_xy=[[2 * e, 0.0]], path=[2.0],
+                              phi_lo=[lo], phi_hi=[hi])  # fmt: skip
+    fine = arcs.points_at(np.linspace(lo, hi, 20001), np.zeros(20001, dtype=np.int64))
+    spacing = np.linalg.norm(np.diff(fine, axis=0), axis=1).sum() / div
+    s = arcs.sample(spacing)
+    gaps = np.linalg.norm(np.diff(s.points, axis=0), axis=1)
+    assert gaps.max() <= spacing * (1 + 1e-9)
+
+
+def test_arc_sets_refuse_non_finite_geometry_and_each_bad_interval() -> None:
+    good = {"tx_xy": [[0.0, 0.0]], "rx_xy": [[0.1, 0.0]], "path": [1.0],
+            "phi_lo": [0.0], "phi_hi": [0.2]}  # fmt: skip
+    arcs = ArcSet.from_arrays(**good)
+    for name in ("tx_xy", "rx_xy", "path", "phi_lo", "phi_hi"):
+        for bad in (math.nan, math.inf):
+            value = np.array(good[name], dtype=np.float64)
+            value.reshape(-1)[0] = bad
+            with pytest.raises(ReadingsError, match=f"ArcSet.{name} must be finite"):
+                dataclasses.replace(arcs, **{name: value})
+    with pytest.raises(ReadingsError, match="phi_lo <= phi_hi"):
+        ArcSet.from_arrays(**{**good, "phi_hi": [-0.1]})  # reversed, span well below pi
+    with pytest.raises(ReadingsError, match="phi_lo <= phi_hi"):
+        ArcSet.from_arrays(**{**good, "phi_hi": [math.pi]})  # ordered, span pi
+
+
+@pytest.mark.parametrize("e", [0.0, 0.3, 0.8])
+def test_ellipse_lengths_are_the_length_of_the_curve(e) -> None:
+    """lengths() against the sum of 200000 chords, for a 25 degree arc of an ellipse whose
+    axis is tilted 0.4 rad, starting 10 degrees off its axis."""
+    tilt = 0.4
+    rx = [2 * e * math.cos(tilt), 2 * e * math.sin(tilt)]
+    lo = tilt + math.radians(10.0)
+    hi = lo + math.radians(25.0)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], rx_xy=[rx], path=[2.2], phi_lo=[lo],
+                              phi_hi=[hi])  # fmt: skip
+    n = 200001
+    fine = arcs.points_at(np.linspace(lo, hi, n), np.zeros(n, dtype=np.int64))
+    chords = np.linalg.norm(np.diff(fine, axis=0), axis=1).sum()
+    np.testing.assert_allclose(arcs.lengths(), [chords], rtol=1e-8)
