@@ -162,3 +162,15 @@ def test_ellipse_lengths_are_the_length_of_the_curve(e) -> None:
     fine = arcs.points_at(np.linspace(lo, hi, n), np.zeros(n, dtype=np.int64))
     chords = np.linalg.norm(np.diff(fine, axis=0), axis=1).sum()
     np.testing.assert_allclose(arcs.lengths(), [chords], rtol=1e-8)
+
+
+def test_positions_given_as_lists_become_read_only_arrays_of_the_right_shape() -> None:
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[1.0], phi_lo=[0.0], phi_hi=[0.2])
+    again = dataclasses.replace(arcs, tx_xy=[[0.1, 0.0]], rx_xy=[[0.1, 0.0]])
+    for name in ("tx_xy", "rx_xy"):
+        arr = getattr(again, name)
+        assert isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.shape == (1, 2)
+        assert not arr.flags.writeable
+    for name in ("tx_xy", "rx_xy"):
+        with pytest.raises(ReadingsError, match=name):
+            dataclasses.replace(arcs, **{name: [[0.0, 0.0], [0.0, 0.0]]})  # two rows, one arc
