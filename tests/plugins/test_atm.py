@@ -221,3 +221,13 @@ def test_atm_mod_has_a_lower_mae_than_atm_org_on_the_paper_scenarios(gm, name):
         mae[variant] = evaluate(method.build(arcs, config, context=context), run).mae
     print(f"{name}: MAE atm_org {mae['org'] * 100:.2f} cm, atm_mod {mae['mod'] * 100:.2f} cm")
     assert mae["mod"] < mae["org"]
+
+
+def test_each_variant_describes_itself():
+    """The method listing tells the variants apart: org keeps unsupported arcs' mid-points,
+    mod drops them."""
+    org, mod = atm.ATM("org"), atm.ATM("mod")
+    assert (org.name, mod.name) == ("atm_org", "atm_mod")
+    assert "original" in org.description and "mid-point" in org.description
+    assert "modified" in mod.description and "dropped" in mod.description
+    assert repr(mod) == "ATM('mod')"
