@@ -231,3 +231,14 @@ def test_each_variant_describes_itself():
     assert "original" in org.description and "mid-point" in org.description
     assert "modified" in mod.description and "dropped" in mod.description
     assert repr(mod) == "ATM('mod')"
+
+
+@pytest.mark.parametrize("ok", [0.0, 1.2, math.pi / 2, "auto"])
+def test_min_angle_accepts_0_to_a_right_angle_and_auto(ok):
+    assert atm.ATMConfig(min_angle=ok).min_angle == ok
+
+
+@pytest.mark.parametrize("bad", [-0.01, math.pi / 2 + 0.01, "median"])
+def test_min_angle_refuses_values_outside_0_to_a_right_angle(bad):
+    with pytest.raises(ConfigError, match="min_angle"):
+        atm.ATMConfig(min_angle=bad)

@@ -194,3 +194,41 @@ def test_rays_along_the_grid_edges_and_rays_without_cells():
     # short ray (meets neither line within 0.25 m); not scored: right, top, missing
     assert (s.n_full, s.n_empty) == (2, 1)
     assert (s.cdr_f, s.cdr_e) == (0.0, 1.0)
+
+
+class _Busy:
+    """A method stub: each build burns some CPU and notes the context it got."""
+
+    name = "busy"
+
+    def __init__(self) -> None:
+        self.contexts: list[object] = []
+
+    def build(self, arcs, config, /, *, context):
+        self.contexts.append(context)
+        total = 0.0
+        for k in range(20000):
+            total += math.sqrt(k)
+        return sm.Map(coords=np.zeros((0, 2)), provenance=sm.Provenance.of("busy", {}))
+
+
+def test_time_build_gives_the_median_cpu_time_of_the_builds():
+    import time
+
+    from sonarmap.methods import MethodContext
+    from sonarmap.metrics import time_build
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    context = MethodContext(spec=spec)
+    busy = _Busy()
+    before = time.process_time()
+    result, took = time_build(busy, None, None, context=context, repeats=3)
+    spent = time.process_time() - before
+    assert result.coords.shape == (0, 2)
+    assert 0.0 < took <= spent  # one build's CPU time, not more than the three together
+    assert len(busy.contexts) == 3 and all(c is context for c in busy.contexts)
+    cold = _Busy()
+    time_build(cold, None, None, context=context, repeats=2, cold=True)
+    assert len(cold.contexts) == 2 and all(c is not context for c in cold.contexts)
+    with pytest.raises(ValueError, match="repeats"):
+        time_build(busy, None, None, context=context, repeats=0)
