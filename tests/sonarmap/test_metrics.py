@@ -232,3 +232,13 @@ def test_time_build_gives_the_median_cpu_time_of_the_builds():
     assert len(cold.contexts) == 2 and all(c is not context for c in cold.contexts)
     with pytest.raises(ValueError, match="repeats"):
         time_build(busy, None, None, context=context, repeats=0)
+
+
+def test_mae_to_a_solid_pole_is_zero_inside_and_to_its_boundary_outside():
+    """A polygon truth is a solid: a map point inside it is 0 m from it, one 0.3 m right of
+    its edge 0.3 m; a ring of the same outline is hollow: the inside point is 0.2 m from it."""
+    pole = shapely.box(0.0, 0.0, 0.4, 0.4)
+    points = [[0.2, 0.2], [0.7, 0.2]]
+    assert mae(points, pole) == pytest.approx((0.0 + 0.3) / 2)
+    ring = shapely.LinearRing(pole.exterior.coords)
+    assert mae(points, ring) == pytest.approx((0.2 + 0.3) / 2)
