@@ -314,3 +314,9 @@ def test_dm_looks_along_a_ray_only_as_far_as_it_reaches():
 def test_dm_default_fixed_doi_is_the_papers_plus_y():
     # the paper's fixed DOI points along +y (section 3.3), used when doi="fixed"
     assert dm.DM().default_config().angle == math.pi / 2
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, True, "1.0", None])
+def test_dm_angle_must_be_a_finite_number(bad):
+    with pytest.raises(ConfigError, match="dm: angle must be "):
+        dm.DMConfig(angle=bad)

@@ -447,3 +447,18 @@ def test_tbf_range_sigma_must_be_positive():
     for bad in (0.0, -0.001):
         with pytest.raises(ConfigError, match="range_sigma"):
             tbf.TBFConfig(range_sigma=bad)
+
+
+def test_internally_tangent_circles_meet_at_an_angle_of_zero():
+    """Circles of radii 1 and 0.7 m whose centres lie 0.3 m apart along a direction u touch at
+    T_i + u, where both sight lines run along u: the angle there is ~0 (never NaN from a cosine
+    rounded above 1), and the pair fails the conditioning test (C5)."""
+    from sonarmap.triangulation import TriangulationFailure, triangulate_arcs
+
+    for th in np.linspace(0.01, 1.5, 40):
+        u = np.array([math.cos(th), math.sin(th)])
+        arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0], 0.3 * u], path=[2.0, 1.4],
+                                  phi_lo=[th - 0.2] * 2, phi_hi=[th + 0.2] * 2)  # fmt: skip
+        t = triangulate_arcs(arcs, [[0, 1]], min_angle=0.0)
+        assert 0.0 <= t.gamma[0] < 1e-6, th  # 0 but for the rounding of h = sqrt(~0)
+        assert t.reason[0] == TriangulationFailure.CONDITIONING
