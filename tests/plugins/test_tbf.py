@@ -462,3 +462,10 @@ def test_internally_tangent_circles_meet_at_an_angle_of_zero():
         t = triangulate_arcs(arcs, [[0, 1]], min_angle=0.0)
         assert 0.0 <= t.gamma[0] < 1e-6, th  # 0 but for the rounding of h = sqrt(~0)
         assert t.reason[0] == TriangulationFailure.CONDITIONING
+
+
+def test_a_window_holds_at_least_one_scan():
+    assert window_pairs([0, 0, 1], 1).tolist() == [[0, 1]]  # one scan: its own pairs only
+    for bad in (0, -1):
+        with pytest.raises(ValueError, match="columns must be >= 1"):
+            window_pairs([0, 0, 1], bad)
