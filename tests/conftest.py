@@ -31,3 +31,17 @@ settings.register_profile(
 )
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Under ``--hypothesis-profile=explore``, raise every property test's own example count
+    (``@settings(max_examples=N)`` on the test wins over any profile) to the profile's 1000, so
+    the explore run explores the tests that set a count too; other profiles are left alone."""
+    if config.getoption("hypothesis_profile", None) != "explore":
+        return
+    wanted = settings.get_profile("explore").max_examples
+    for item in items:
+        test = getattr(item, "obj", None)
+        own = getattr(test, "_hypothesis_internal_use_settings", None)
+        if own is not None and own.max_examples < wanted:
+            test._hypothesis_internal_use_settings = settings(own, max_examples=wanted)
