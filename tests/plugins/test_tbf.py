@@ -469,3 +469,19 @@ def test_a_window_holds_at_least_one_scan():
     for bad in (0, -1):
         with pytest.raises(ValueError, match="columns must be >= 1"):
             window_pairs([0, 0, 1], bad)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.8, 1.2])
+def test_beams_hold_the_directions_within_their_widened_half_width(margin):
+    """C4's beam test without trigonometry against its angle form, for beams narrower and
+    wider than a half turn (a 2 rad arc widened by 0.8 or 1.2 rad each side), directions all
+    round at 0.5 to 3 m."""
+    from sonarmap.triangulation import _Beams
+
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[2.0], phi_lo=[0.3], phi_hi=[2.3])
+    ang = np.linspace(-math.pi, math.pi, 721)[:-1] + 1e-3
+    length = np.tile([0.5, 1.0, 3.0], 240)
+    vx, vy = length * np.cos(ang), length * np.sin(ang)
+    beam = _Beams.of(arcs, margin).take(np.zeros(ang.shape[0], dtype=np.int64))
+    want = np.abs(sm.wrap_angle(ang - 1.3)) <= 1.0 + margin
+    np.testing.assert_array_equal(beam.holds(vx, vy), want)
