@@ -320,3 +320,14 @@ def test_dm_default_fixed_doi_is_the_papers_plus_y():
 def test_dm_angle_must_be_a_finite_number(bad):
     with pytest.raises(ConfigError, match="dm: angle must be "):
         dm.DMConfig(angle=bad)
+
+
+@pytest.mark.parametrize("angle", [-2 * math.pi, -4.0, 5.0, 2 * math.pi])
+def test_dm_angle_accepts_a_turn_either_way(angle):
+    assert dm.DMConfig(angle=angle).angle == angle
+
+
+@pytest.mark.parametrize("angle", [-2 * math.pi - 0.01, 2 * math.pi + 0.01])
+def test_dm_angle_refuses_more_than_a_turn(angle):
+    with pytest.raises(ConfigError, match="dm: angle must be in"):
+        dm.DMConfig(angle=angle)
