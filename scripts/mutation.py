@@ -71,7 +71,11 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         "sonarmap/grid.py",
         (
             "tests/sonarmap/test_grid.py",
+            "tests/sonarmap/test_grid_few.py",
             "tests/sonarmap/test_ray_cells_order.py",
+            "tests/sonarmap/test_ray_cells_values.py",
+            "tests/sonarmap/test_ray_cells_jit.py",
+            "tests/sonarmap/test_supercover_jit.py",
             "tests/sonarmap/test_grid_spec.py",
             VALUES,
         ),

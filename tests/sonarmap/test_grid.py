@@ -602,3 +602,13 @@ def test_a_ray_a_rounding_error_off_vertical_is_vertical(angle: float) -> None:
     spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 3))
     rc = ray_cells(spec, Rays(origins=[[1.0, 0.5]], angles=[angle]))
     assert list(zip(rc.row.tolist(), rc.col.tolist(), strict=True)) == [(r, 1) for r in range(4)]
+
+
+def test_ray_cells_arrays_are_read_only():
+    """RayCells keeps ray_cells' own arrays as they are (no copy), so they are frozen."""
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    cells = ray_cells(spec, Rays(origins=[[0.05, 0.05]], angles=[0.0]))
+    assert len(cells.row) == 10  # the bottom row, by hand
+    for arr in (cells.row, cells.col, cells.offsets):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 3
