@@ -331,3 +331,31 @@ def test_dm_angle_accepts_a_turn_either_way(angle):
 def test_dm_angle_refuses_more_than_a_turn(angle):
     with pytest.raises(ConfigError, match="dm: angle must be in"):
         dm.DMConfig(angle=angle)
+
+
+def test_dm_online_re_ranks_a_one_cell_ray_added_since_the_last_index():
+    """On-line DM with los rays: the second reading's ray starts in the last column facing out
+    (one cell, (8, 9), the only entry of the index's tail); the third reading's arc, off its own
+    axis, votes there, so that ray keeps (8, 9) as in the batch map."""
+    from sonarmap.methods import MethodContext
+    from sonarmap.readings import Readings, SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    mount = 0.2305  # transducer 1 sits 0.2305 m ahead of the robot, facing ahead
+    tx = [(0.05, 0.25), (0.95, 0.85), (0.35, 0.75)]
+    readings = Readings.from_robot(
+        sensors=sensors, t=[0.0, 0.04, 0.08], tx=[1, 1, 1], rx=[1, 1, 1],
+        pose=[(x - mount, y, 0.0) for x, y in tx],
+        path=[1.0, 1.0, 2 * math.hypot(0.6, 0.1)],  # the third: 9.5 degrees to (0.95, 0.85)
+    )  # fmt: skip
+    np.testing.assert_allclose(readings.tx_pose[:, :2], tx, atol=1e-12)
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    ctx = MethodContext(spec=spec, readings=readings, seed=0)
+    batch = sm.build_map(dm.DM(), sm.arcs_from_readings(readings), context=ctx, threshold=1,
+                         doi="los")  # fmt: skip
+    mapper = sm.online("dm", sensors=sensors, grid=spec, seed=0, threshold=1, doi="los")
+    for k in range(3):
+        mapper.update(readings.take([k]))
+    got = mapper.map()
+    assert batch.grid[8, 9]
+    np.testing.assert_array_equal(got.grid, batch.grid)
