@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from sonarmap_plugins import tbf
@@ -64,6 +64,9 @@ def test_point_target_from_two_poses_triangulates_within_1e_9():
     o1=st.floats(-0.2, 0.2),
     o2=st.floats(-0.2, 0.2),
 )
+# Found by the explore profile (seed 725164888): a 0.6 m baseline (the limit) along 1.484375 rad
+# lies one ulp beyond 0.6 m once the second sensor's position is rounded, so C2 rejects it.
+@example(x=0.0, y=0.5, b=0.6, direction=1.484375, o1=0.0, o2=0.0)
 def test_triangulation_recovers_any_well_conditioned_point_target(x, y, b, direction, o1, o2):
     t0 = np.array([0.0, 0.0])
     t1 = t0 + b * np.array([math.cos(direction), math.sin(direction)])
@@ -78,6 +81,8 @@ def test_triangulation_recovers_any_well_conditioned_point_target(x, y, b, direc
     if tri.ok[0]:
         assert np.abs(tri.points[0] - target).max() < 1e-9
         assert tri.gamma[0] == pytest.approx(gamma, abs=1e-9)
+    elif float(np.hypot(*(t1 - t0))) > 0.6:  # the rounded positions: beyond the limit
+        assert tri.reason[0] == F.BASELINE
     else:
         assert tri.reason[0] == F.AMBIGUOUS
 
