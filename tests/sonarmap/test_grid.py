@@ -612,3 +612,16 @@ def test_ray_cells_arrays_are_read_only():
     for arr in (cells.row, cells.col, cells.offsets):
         with pytest.raises(ValueError, match="read-only"):
             arr[0] = 3
+
+
+def test_cell_centers_are_rows_by_columns_of_points():
+    spec = GridSpec(origin=(1.0, -2.0), resolution=0.5, shape=(2, 3))
+    c = spec.cell_centers()
+    assert c.shape == (2, 3, 2)
+    np.testing.assert_allclose(c[0, 0], [1.25, -1.75])  # by hand: origin + half a cell
+    np.testing.assert_allclose(c[1, 2], [2.25, -1.25])  # row 1 is y, column 2 is x
+
+
+def test_ray_cells_need_as_many_columns_as_rows():
+    with pytest.raises(ValueError, match="RayCells.row has 2 cells but col 1"):
+        RayCells(row=[0, 1], col=[0], offsets=[0, 2])
