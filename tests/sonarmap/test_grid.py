@@ -623,5 +623,5 @@ def test_cell_centers_are_rows_by_columns_of_points():
 
 
 def test_ray_cells_need_as_many_columns_as_rows():
-    with pytest.raises(ValueError, match="RayCells.row has 2 cells but col 1"):
+    with pytest.raises(ValueError, match=r"RayCells\.row has 2 cells but col 1"):
         RayCells(row=[0, 1], col=[0], offsets=[0, 2])
