@@ -359,3 +359,19 @@ def test_dm_online_re_ranks_a_one_cell_ray_added_since_the_last_index():
     got = mapper.map()
     assert batch.grid[8, 9]
     np.testing.assert_array_equal(got.grid, batch.grid)
+
+
+def test_dm_online_auto_needs_the_rays_and_other_kinds_refuse_them():
+    """On-line, doi="auto" means the run's rays, so it needs them given; a kind that needs the
+    whole run is refused even when rays are given."""
+    from sonarmap.readings import SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    given = sm.Rays(origins=[(0.05, 0.05)], angles=[math.pi / 2], kind="wall")
+    assert sm.online("dm", sensors=sensors, grid=spec, rays=given, doi="auto") is not None
+    with pytest.raises(ConfigError, match="rays in advance"):
+        sm.online("dm", sensors=sensors, grid=spec, doi="auto")
+    for doi in ("estimated", "wall"):
+        with pytest.raises(ConfigError, match="rays in advance"):
+            sm.online("dm", sensors=sensors, grid=spec, rays=given, doi=doi)
