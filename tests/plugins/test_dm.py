@@ -375,3 +375,12 @@ def test_dm_online_auto_needs_the_rays_and_other_kinds_refuse_them():
     for doi in ("estimated", "wall"):
         with pytest.raises(ConfigError, match="rays in advance"):
             sm.online("dm", sensors=sensors, grid=spec, rays=given, doi=doi)
+
+
+def test_doi_rays_fixed_default_to_the_papers_plus_y():
+    from sonarmap.methods import MethodContext
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.5, 0.1]], path=[1.0], phi_lo=[1.4], phi_hi=[1.7])
+    rays = dm.doi_rays(arcs, kind="fixed", context=MethodContext(spec=spec))
+    assert len(rays) == 10 and np.allclose(rays.angles, math.pi / 2)  # the ten columns
