@@ -384,3 +384,25 @@ def test_doi_rays_fixed_default_to_the_papers_plus_y():
     arcs = ArcSet.from_arrays(tx_xy=[[0.5, 0.1]], path=[1.0], phi_lo=[1.4], phi_hi=[1.7])
     rays = dm.doi_rays(arcs, kind="fixed", context=MethodContext(spec=spec))
     assert len(rays) == 10 and np.allclose(rays.angles, math.pi / 2)  # the ten columns
+
+
+def test_dm_online_keeps_the_cell_a_column_ray_keeps_in_batch():
+    """On-line DM on the columns (fixed +y rays given at the start): one arc just above the
+    bottom edge votes only in row 0, so each column it crosses keeps its row-0 cell, (0, 1)
+    among them, as the batch map does."""
+    from sonarmap.methods import MethodContext
+    from sonarmap.readings import Readings, SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    # transducer 1 (0.2305 m ahead of the robot) at (0.15, 0.35), facing -y
+    readings = Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1],
+                                   pose=[(0.15, 0.35 + 0.2305, -math.pi / 2)], path=[0.6])  # fmt: skip
+    np.testing.assert_allclose(readings.tx_pose[0, :2], [0.15, 0.35], atol=1e-12)
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    params = {"threshold": 1, "doi": "fixed", "angle": math.pi / 2}
+    ctx = MethodContext(spec=spec, readings=readings, seed=0)
+    batch = sm.build_map(dm.DM(), sm.arcs_from_readings(readings), context=ctx, **params)
+    mapper = sm.online("dm", sensors=sensors, grid=spec, seed=0, **params)
+    mapper.update(readings)
+    assert batch.grid[0, 1] and not batch.grid[1:].any()
+    np.testing.assert_array_equal(mapper.map().grid, batch.grid)
