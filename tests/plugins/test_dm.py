@@ -395,8 +395,8 @@ def test_dm_online_keeps_the_cell_a_column_ray_keeps_in_batch():
 
     sensors = SensorArray.preset("nomad200-front3")
     # transducer 1 (0.2305 m ahead of the robot) at (0.15, 0.35), facing -y
-    readings = Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1],
-                                   pose=[(0.15, 0.35 + 0.2305, -math.pi / 2)], path=[0.6])  # fmt: skip
+    pose = [(0.15, 0.35 + 0.2305, -math.pi / 2)]
+    readings = Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1], pose=pose, path=[0.6])
     np.testing.assert_allclose(readings.tx_pose[0, :2], [0.15, 0.35], atol=1e-12)
     spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
     params = {"threshold": 1, "doi": "fixed", "angle": math.pi / 2}
