@@ -406,3 +406,12 @@ def test_dm_online_keeps_the_cell_a_column_ray_keeps_in_batch():
     mapper.update(readings)
     assert batch.grid[0, 1] and not batch.grid[1:].any()
     np.testing.assert_array_equal(mapper.map().grid, batch.grid)
+
+
+def test_doi_rays_report_a_bad_ray_as_a_config_error_naming_the_kind():
+    from sonarmap.methods import MethodContext
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.5, 0.1]], path=[1.0], phi_lo=[1.4], phi_hi=[1.7])
+    with pytest.raises(ConfigError, match="dm: doi='fixed': DOI reach must be positive"):
+        dm.doi_rays(arcs, kind="fixed", context=MethodContext(spec=spec), reach=-1.0)
