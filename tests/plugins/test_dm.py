@@ -314,3 +314,104 @@ def test_dm_looks_along_a_ray_only_as_far_as_it_reaches():
 def test_dm_default_fixed_doi_is_the_papers_plus_y():
     # the paper's fixed DOI points along +y (section 3.3), used when doi="fixed"
     assert dm.DM().default_config().angle == math.pi / 2
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, True, "1.0", None])
+def test_dm_angle_must_be_a_finite_number(bad):
+    with pytest.raises(ConfigError, match="dm: angle must be "):
+        dm.DMConfig(angle=bad)
+
+
+@pytest.mark.parametrize("angle", [-2 * math.pi, -4.0, 5.0, 2 * math.pi])
+def test_dm_angle_accepts_a_turn_either_way(angle):
+    assert dm.DMConfig(angle=angle).angle == angle
+
+
+@pytest.mark.parametrize("angle", [-2 * math.pi - 0.01, 2 * math.pi + 0.01])
+def test_dm_angle_refuses_more_than_a_turn(angle):
+    with pytest.raises(ConfigError, match="dm: angle must be in"):
+        dm.DMConfig(angle=angle)
+
+
+def test_dm_online_re_ranks_a_one_cell_ray_added_since_the_last_index():
+    """On-line DM with los rays: the second reading's ray starts in the last column facing out
+    (one cell, (8, 9), the only entry of the index's tail); the third reading's arc, off its own
+    axis, votes there, so that ray keeps (8, 9) as in the batch map."""
+    from sonarmap.methods import MethodContext
+    from sonarmap.readings import Readings, SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    mount = 0.2305  # transducer 1 sits 0.2305 m ahead of the robot, facing ahead
+    tx = [(0.05, 0.25), (0.95, 0.85), (0.35, 0.75)]
+    readings = Readings.from_robot(
+        sensors=sensors, t=[0.0, 0.04, 0.08], tx=[1, 1, 1], rx=[1, 1, 1],
+        pose=[(x - mount, y, 0.0) for x, y in tx],
+        path=[1.0, 1.0, 2 * math.hypot(0.6, 0.1)],  # the third: 9.5 degrees to (0.95, 0.85)
+    )  # fmt: skip
+    np.testing.assert_allclose(readings.tx_pose[:, :2], tx, atol=1e-12)
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    ctx = MethodContext(spec=spec, readings=readings, seed=0)
+    batch = sm.build_map(dm.DM(), sm.arcs_from_readings(readings), context=ctx, threshold=1,
+                         doi="los")  # fmt: skip
+    mapper = sm.online("dm", sensors=sensors, grid=spec, seed=0, threshold=1, doi="los")
+    for k in range(3):
+        mapper.update(readings.take([k]))
+    got = mapper.map()
+    assert batch.grid[8, 9]
+    np.testing.assert_array_equal(got.grid, batch.grid)
+
+
+def test_dm_online_auto_needs_the_rays_and_other_kinds_refuse_them():
+    """On-line, doi="auto" means the run's rays, so it needs them given; a kind that needs the
+    whole run is refused even when rays are given."""
+    from sonarmap.readings import SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    given = sm.Rays(origins=[(0.05, 0.05)], angles=[math.pi / 2], kind="wall")
+    assert sm.online("dm", sensors=sensors, grid=spec, rays=given, doi="auto") is not None
+    with pytest.raises(ConfigError, match="rays in advance"):
+        sm.online("dm", sensors=sensors, grid=spec, doi="auto")
+    for doi in ("estimated", "wall"):
+        with pytest.raises(ConfigError, match="rays in advance"):
+            sm.online("dm", sensors=sensors, grid=spec, rays=given, doi=doi)
+
+
+def test_doi_rays_fixed_default_to_the_papers_plus_y():
+    from sonarmap.methods import MethodContext
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.5, 0.1]], path=[1.0], phi_lo=[1.4], phi_hi=[1.7])
+    rays = dm.doi_rays(arcs, kind="fixed", context=MethodContext(spec=spec))
+    assert len(rays) == 10 and np.allclose(rays.angles, math.pi / 2)  # the ten columns
+
+
+def test_dm_online_keeps_the_cell_a_column_ray_keeps_in_batch():
+    """On-line DM on the columns (fixed +y rays given at the start): one arc just above the
+    bottom edge votes only in row 0, so each column it crosses keeps its row-0 cell, (0, 1)
+    among them, as the batch map does."""
+    from sonarmap.methods import MethodContext
+    from sonarmap.readings import Readings, SensorArray
+
+    sensors = SensorArray.preset("nomad200-front3")
+    # transducer 1 (0.2305 m ahead of the robot) at (0.15, 0.35), facing -y
+    pose = [(0.15, 0.35 + 0.2305, -math.pi / 2)]
+    readings = Readings.from_robot(sensors=sensors, t=[0.0], tx=[1], rx=[1], pose=pose, path=[0.6])
+    np.testing.assert_allclose(readings.tx_pose[0, :2], [0.15, 0.35], atol=1e-12)
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    params = {"threshold": 1, "doi": "fixed", "angle": math.pi / 2}
+    ctx = MethodContext(spec=spec, readings=readings, seed=0)
+    batch = sm.build_map(dm.DM(), sm.arcs_from_readings(readings), context=ctx, **params)
+    mapper = sm.online("dm", sensors=sensors, grid=spec, seed=0, **params)
+    mapper.update(readings)
+    assert batch.grid[0, 1] and not batch.grid[1:].any()
+    np.testing.assert_array_equal(mapper.map().grid, batch.grid)
+
+
+def test_doi_rays_report_a_bad_ray_as_a_config_error_naming_the_kind():
+    from sonarmap.methods import MethodContext
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    arcs = ArcSet.from_arrays(tx_xy=[[0.5, 0.1]], path=[1.0], phi_lo=[1.4], phi_hi=[1.7])
+    with pytest.raises(ConfigError, match="dm: doi='fixed': DOI reach must be positive"):
+        dm.doi_rays(arcs, kind="fixed", context=MethodContext(spec=spec), reach=-1.0)

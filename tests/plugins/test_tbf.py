@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from sonarmap_plugins import tbf
@@ -64,6 +64,9 @@ def test_point_target_from_two_poses_triangulates_within_1e_9():
     o1=st.floats(-0.2, 0.2),
     o2=st.floats(-0.2, 0.2),
 )
+# Found by the explore profile (seed 725164888): a 0.6 m baseline (the limit) along 1.484375 rad
+# lies one ulp beyond 0.6 m once the second sensor's position is rounded, so C2 rejects it.
+@example(x=0.0, y=0.5, b=0.6, direction=1.484375, o1=0.0, o2=0.0)
 def test_triangulation_recovers_any_well_conditioned_point_target(x, y, b, direction, o1, o2):
     t0 = np.array([0.0, 0.0])
     t1 = t0 + b * np.array([math.cos(direction), math.sin(direction)])
@@ -78,6 +81,8 @@ def test_triangulation_recovers_any_well_conditioned_point_target(x, y, b, direc
     if tri.ok[0]:
         assert np.abs(tri.points[0] - target).max() < 1e-9
         assert tri.gamma[0] == pytest.approx(gamma, abs=1e-9)
+    elif float(np.hypot(*(t1 - t0))) > 0.6:  # the rounded positions: beyond the limit
+        assert tri.reason[0] == F.BASELINE
     else:
         assert tri.reason[0] == F.AMBIGUOUS
 
@@ -447,3 +452,41 @@ def test_tbf_range_sigma_must_be_positive():
     for bad in (0.0, -0.001):
         with pytest.raises(ConfigError, match="range_sigma"):
             tbf.TBFConfig(range_sigma=bad)
+
+
+def test_internally_tangent_circles_meet_at_an_angle_of_zero():
+    """Circles of radii 1 and 0.7 m whose centres lie 0.3 m apart along a direction u touch at
+    T_i + u, where both sight lines run along u: the angle there is ~0 (never NaN from a cosine
+    rounded above 1), and the pair fails the conditioning test (C5)."""
+    from sonarmap.triangulation import TriangulationFailure, triangulate_arcs
+
+    for th in np.linspace(0.01, 1.5, 40):
+        u = np.array([math.cos(th), math.sin(th)])
+        arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0], 0.3 * u], path=[2.0, 1.4],
+                                  phi_lo=[th - 0.2] * 2, phi_hi=[th + 0.2] * 2)  # fmt: skip
+        t = triangulate_arcs(arcs, [[0, 1]], min_angle=0.0)
+        assert 0.0 <= t.gamma[0] < 1e-6, th  # 0 but for the rounding of h = sqrt(~0)
+        assert t.reason[0] == TriangulationFailure.CONDITIONING
+
+
+def test_a_window_holds_at_least_one_scan():
+    assert window_pairs([0, 0, 1], 1).tolist() == [[0, 1]]  # one scan: its own pairs only
+    for bad in (0, -1):
+        with pytest.raises(ValueError, match="columns must be >= 1"):
+            window_pairs([0, 0, 1], bad)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.8, 1.2])
+def test_beams_hold_the_directions_within_their_widened_half_width(margin):
+    """C4's beam test without trigonometry against its angle form, for beams narrower and
+    wider than a half turn (a 2 rad arc widened by 0.8 or 1.2 rad each side), directions all
+    round at 0.5 to 3 m."""
+    from sonarmap.triangulation import _Beams
+
+    arcs = ArcSet.from_arrays(tx_xy=[[0.0, 0.0]], path=[2.0], phi_lo=[0.3], phi_hi=[2.3])
+    ang = np.linspace(-math.pi, math.pi, 721)[:-1] + 1e-3
+    length = np.tile([0.5, 1.0, 3.0], 240)
+    vx, vy = length * np.cos(ang), length * np.sin(ang)
+    beam = _Beams.of(arcs, margin).take(np.zeros(ang.shape[0], dtype=np.int64))
+    want = np.abs(sm.wrap_angle(ang - 1.3)) <= 1.0 + margin
+    np.testing.assert_array_equal(beam.holds(vx, vy), want)

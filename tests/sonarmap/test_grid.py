@@ -615,3 +615,26 @@ def test_a_ray_a_rounding_error_off_vertical_is_vertical(angle: float) -> None:
     spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(4, 3))
     rc = ray_cells(spec, Rays(origins=[[1.0, 0.5]], angles=[angle]))
     assert list(zip(rc.row.tolist(), rc.col.tolist(), strict=True)) == [(r, 1) for r in range(4)]
+
+
+def test_ray_cells_arrays_are_read_only():
+    """RayCells keeps ray_cells' own arrays as they are (no copy), so they are frozen."""
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    cells = ray_cells(spec, Rays(origins=[[0.05, 0.05]], angles=[0.0]))
+    assert len(cells.row) == 10  # the bottom row, by hand
+    for arr in (cells.row, cells.col, cells.offsets):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 3
+
+
+def test_cell_centers_are_rows_by_columns_of_points():
+    spec = GridSpec(origin=(1.0, -2.0), resolution=0.5, shape=(2, 3))
+    c = spec.cell_centers()
+    assert c.shape == (2, 3, 2)
+    np.testing.assert_allclose(c[0, 0], [1.25, -1.75])  # by hand: origin + half a cell
+    np.testing.assert_allclose(c[1, 2], [2.25, -1.25])  # row 1 is y, column 2 is x
+
+
+def test_ray_cells_need_as_many_columns_as_rows():
+    with pytest.raises(ValueError, match=r"RayCells\.row has 2 cells but col 1"):
+        RayCells(row=[0, 1], col=[0], offsets=[0, 2])

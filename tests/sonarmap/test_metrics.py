@@ -219,3 +219,51 @@ def test_full_rays_do_not_depend_on_how_the_truth_is_cut_into_chunks(
     np.testing.assert_array_equal(truth_full_rays(truth, spec, rays), whole)
     chunks = list(metrics._piece_chunks(truth, 4))
     assert all(len(c) <= 4 for c in chunks) and sum(len(c) for c in chunks) == 29 + 2
+
+
+class _Busy:
+    """A method stub: each build burns some CPU and notes the context it got."""
+
+    name = "busy"
+
+    def __init__(self) -> None:
+        self.contexts: list[object] = []
+
+    def build(self, arcs, config, /, *, context):
+        self.contexts.append(context)
+        total = 0.0
+        for k in range(20000):
+            total += math.sqrt(k)
+        return sm.Map(coords=np.zeros((0, 2)), provenance=sm.Provenance.of("busy", {}))
+
+
+def test_time_build_gives_the_median_cpu_time_of_the_builds():
+    import time
+
+    from sonarmap.methods import MethodContext
+    from sonarmap.metrics import time_build
+
+    spec = GridSpec.from_bounds((0.0, 0.0, 1.0, 1.0), 0.1)
+    context = MethodContext(spec=spec)
+    busy = _Busy()
+    before = time.process_time()
+    result, took = time_build(busy, None, None, context=context, repeats=3)
+    spent = time.process_time() - before
+    assert result.coords.shape == (0, 2)
+    assert 0.0 < took <= spent  # one build's CPU time, not more than the three together
+    assert len(busy.contexts) == 3 and all(c is context for c in busy.contexts)
+    cold = _Busy()
+    time_build(cold, None, None, context=context, repeats=2, cold=True)
+    assert len(cold.contexts) == 2 and all(c is not context for c in cold.contexts)
+    with pytest.raises(ValueError, match="repeats"):
+        time_build(busy, None, None, context=context, repeats=0)
+
+
+def test_mae_to_a_solid_pole_is_zero_inside_and_to_its_boundary_outside():
+    """A polygon truth is a solid: a map point inside it is 0 m from it, one 0.3 m right of
+    its edge 0.3 m; a ring of the same outline is hollow: the inside point is 0.2 m from it."""
+    pole = shapely.box(0.0, 0.0, 0.4, 0.4)
+    points = [[0.2, 0.2], [0.7, 0.2]]
+    assert mae(points, pole) == pytest.approx((0.0 + 0.3) / 2)
+    ring = shapely.LinearRing(pole.exterior.coords)
+    assert mae(points, ring) == pytest.approx((0.2 + 0.3) / 2)
