@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from geometry_strategies import SMALL
+from geometry_strategies import SMALL, arc_sets
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -412,8 +412,9 @@ def _window_reference(arcs: ArcSet, spec: GridSpec, radius: float) -> tuple[np.n
     """The estimated DOI of each arc by brute force, from the docstring: the votes of the cells
     whose centres lie within ``radius`` of the midpoint, as weighted points; the DOI is normal
     to the covariance's main eigenvector (numpy's eigh), pointing from the transmitter towards
-    the midpoint. Returns the angles and whether each is well defined (votes in the window, a
-    clear main axis, no cell centre on the window's rim, the DOI not across the sight line)."""
+    the midpoint. Returns the angles and whether each is well defined (two or more voted cells
+    in the window, a clear main axis, no cell centre on the window's rim, the DOI not across
+    the sight line)."""
     votes = vote_grid(arcs, spec).astype(np.float64)
     rows, cols = spec.shape
     (ox, oy), res = spec.origin, spec.resolution
@@ -425,8 +426,8 @@ def _window_reference(arcs: ArcSet, spec: GridSpec, radius: float) -> tuple[np.n
         d2 = (cx - mx) ** 2 + (cy - my) ** 2
         w = np.where(d2 <= radius**2, votes, 0.0)
         rim = np.abs(np.sqrt(d2) - radius) < 1e-9 * res
-        if w.sum() == 0 or np.any(rim & (votes > 0)):
-            continue
+        if np.count_nonzero(w) < 2 or np.any(rim & (votes > 0)):
+            continue  # one voted cell is isotropic: np.cov of it is round-off, not an axis
         pts = np.column_stack([cx.ravel(), cy.ravel()])
         cov = np.cov(pts.T, aweights=w.ravel(), bias=True)
         val, vec = np.linalg.eigh(cov)
@@ -452,15 +453,41 @@ _CORNER = ArcSet.from_arrays(
 )
 
 
-# Drawn arc sets (arc_sets, 2-12 arcs one cell inside SMALL, ranges to 0.4 m) are not used
-# yet: CI's draw finds nine equal ellipses at (0, 0.0215) whose estimate differs from this
-# reference by 0.0625 rad, not yet understood (session 5, issue 16: reference or library), so
-# only the corner case, where they agree, is checked.
-def test_estimated_rays_are_the_normals_of_the_brute_force_window_covariance() -> None:
-    arcs = _CORNER
+#: Transmitters drawn one cell inside SMALL, so each ray has its start cell.
+_INNER = GridSpec(origin=(-0.78, 0.02), resolution=0.02, shape=(58, 78))
+
+#: Three equal short ellipses whose window holds one voted cell (and a fourth far away): the
+#: library falls back to the line of sight; the reference once took np.cov's round-off on that
+#: one cell for an axis (session 5: the drawn test was dropped for it, then the reference fixed).
+_ONE_CELL = ArcSet.from_arrays(
+    tx_xy=[[0.0, 0.02148438]] * 3 + [[0.0, 1.0]],
+    rx_xy=[[-0.0135299, 0.07447177]] * 3 + [[-0.0135299, 1.0529874]],
+    path=[0.2578125] * 4,
+    phi_lo=[0.1875] * 4,
+    phi_hi=[0.3125] * 4,
+    tx_heading=[0.25] * 4,
+    rx_heading=[0.25] * 4,
+)
+
+
+@settings(max_examples=20, deadline=None)
+@given(arc_sets(_INNER, min_arcs=2, max_arcs=12, max_range=0.4))
+@example(_CORNER)
+@example(_ONE_CELL)
+def test_estimated_rays_are_the_normals_of_the_brute_force_window_covariance(
+    arcs: ArcSet,
+) -> None:
     radius = 0.15
     rays = estimated_rays(arcs, SMALL, radius=radius)
     want, sure = _window_reference(arcs, SMALL, radius)
     assert len(rays) == len(arcs)
     err = np.abs(wrap_angle(rays.angles - want))[sure]
     assert np.all(err < 1e-6), err
+
+
+def test_a_window_with_one_voted_cell_falls_back_to_the_line_of_sight() -> None:
+    votes = vote_grid(_ONE_CELL, SMALL)
+    assert np.count_nonzero(votes[:10, 40:50]) == 1  # the three equal arcs: one cell
+    rays = estimated_rays(_ONE_CELL, SMALL, radius=0.15)
+    sight = _ONE_CELL.midpoints()[0] - _ONE_CELL.tx_xy[0]
+    assert rays.angles[0] == pytest.approx(math.atan2(sight[1], sight[0]), abs=1e-12)
