@@ -41,6 +41,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sonarmap import _triangulation_jit as _jit
 from sonarmap._arrays import frozen
 from sonarmap.arcs import ArcKind, ArcSet
 from sonarmap.readings import Readings, wrap_angle
@@ -171,33 +172,55 @@ def triangulate_arcs(
     """
     pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     n = pr.shape[0]
-    if n > _CHUNK_PAIRS:  # bounded memory: every value is per pair, so chunks concatenate
-        parts = [
-            triangulate_arcs(
-                arcs,
-                pr[lo : lo + _CHUNK_PAIRS],
-                range_sigma=range_sigma,
-                min_baseline=min_baseline,
-                max_baseline=max_baseline,
-                min_angle=min_angle,
-                max_sigma=max_sigma,
-                beam_margin=beam_margin,
-            )
-            for lo in range(0, n, _CHUNK_PAIRS)
-        ]
-        return PairTriangulation(
-            pairs=_frozen(pr),
-            ok=_frozen(np.concatenate([t.ok for t in parts])),
-            reason=_frozen(np.concatenate([t.reason for t in parts])),
-            points=_frozen(np.concatenate([t.points for t in parts])),
-            cov=_frozen(np.concatenate([t.cov for t in parts])),
-            gamma=_frozen(np.concatenate([t.gamma for t in parts])),
-        )
-    i, j = pr[:, 0], pr[:, 1]
     reason = np.zeros(n, dtype=np.int8)
     points = np.full((n, 2), np.nan)
     cov = np.full((n, 2, 2), np.nan)
     gamma = np.full(n, np.nan)
+    beams = _Beams.of(arcs, beam_margin)  # per arc: the trigonometry once per arc
+    fast = _jit.wanted(n)
+    # bounded memory: every value is per pair, so the chunks fill their rows of the outputs
+    for lo in range(0, n, _CHUNK_PAIRS):
+        rows = slice(lo, lo + _CHUNK_PAIRS)
+        run = _jit.triangulate if fast else _triangulate_chunk
+        run(
+            arcs, pr[rows], beams.arrays(), reason=reason[rows], points=points[rows],
+            cov=cov[rows], gamma=gamma[rows], range_sigma=range_sigma,
+            min_baseline=min_baseline, max_baseline=max_baseline, min_angle=min_angle,
+            max_sigma=max_sigma, margin=_BEAM_MARGIN,
+        )  # fmt: skip
+    return PairTriangulation(
+        pairs=_frozen(pr),
+        ok=_frozen(reason == 0),
+        reason=_frozen(reason),
+        points=_frozen(points),
+        cov=_frozen(cov),
+        gamma=_frozen(gamma),
+    )
+
+
+def _triangulate_chunk(
+    arcs: ArcSet,
+    pr: IntArray,
+    beam_arrays: tuple[NDArray[Any], ...],
+    *,
+    reason: NDArray[np.int8],
+    points: FloatArray,
+    cov: FloatArray,
+    gamma: FloatArray,
+    range_sigma: float,
+    min_baseline: float,
+    max_baseline: float,
+    min_angle: float,
+    max_sigma: float,
+    margin: float,
+) -> None:
+    """:func:`triangulate_arcs` of pairs ``pr`` in numpy, into the outputs' rows given.
+
+    The arguments are those of :func:`._triangulation_jit.triangulate`, which gives the same
+    values bit for bit (``margin`` is :data:`_BEAM_MARGIN`).
+    """
+    beams = _Beams(*beam_arrays)
+    i, j = pr[:, 0], pr[:, 1]
     # Each test runs only on the pairs that passed the earlier ones (``live``, indices
     # into the pairs), with the same arithmetic per pair as on all of them. Arrays are
     # 1-D and gathered with ``take``: boolean masks and row indexing of (P, 2) arrays
@@ -239,7 +262,6 @@ def triangulate_arcs(
     cx = (bx - h * uy, bx + h * uy)
     cy = (by + h * ux, by - h * ux)
 
-    beams = _Beams.of(arcs, beam_margin)  # per arc: the trigonometry once per arc
     beam_i, beam_j = beams.take(i), beams.take(j)
     inside = [
         beam_i.holds(cx[s] - tix, cy[s] - tiy) & beam_j.holds(cx[s] - tjx, cy[s] - tjy)
@@ -276,14 +298,6 @@ def triangulate_arcs(
     cov[live] = c.reshape(-1, 2, 2)
     gamma[live] = g
     reason[live[~conditioned & (reason.take(live) == 0)]] = TriangulationFailure.CONDITIONING
-    return PairTriangulation(
-        pairs=_frozen(pr),
-        ok=_frozen(reason == 0),
-        reason=_frozen(reason),
-        points=_frozen(points),
-        cov=_frozen(cov),
-        gamma=_frozen(gamma),
-    )
 
 
 def _reject(
@@ -327,6 +341,10 @@ class _Beams:
         half = (arcs.phi_hi - arcs.phi_lo) / 2.0 + margin + 1e-12
         c = np.cos(half)
         return cls(mid, half, np.cos(mid), np.sin(mid), c * c, c < 0.0)
+
+    def arrays(self) -> tuple[NDArray[Any], ...]:
+        """``(mid, half, mx, my, c2, wide)``, per arc (for the compiled kernels)."""
+        return self.mid, self.half, self.mx, self.my, self.c2, self.wide
 
     def take(self, k: IntArray) -> _Beams:
         """The beams of arcs ``k``."""

@@ -1,0 +1,116 @@
+"""Compiled kernels of :func:`sonarmap.triangulation.triangulate_arcs` (optional, numba).
+
+:func:`~sonarmap.triangulation.triangulate_arcs` runs :func:`triangulate` when numba is
+installed (the ``fast`` extra) and the work is large enough, and its numpy code otherwise.
+The kernels (:mod:`._triangulation_kernels`) fuse the per-pair tests into four passes, each
+dropping a pair at the first test it fails as the numpy code does, and give **the same
+reasons, points, covariances and angles bit for bit**: they evaluate the numpy code's
+expressions in the same order with only correctly rounded operations and no fast-math,
+while ``hypot`` (the baseline, the distances to the point), ``arctan2`` (C4's rare
+directions within a hair of a beam edge) and ``arccos`` (the angle gamma) stay numpy's and
+run between the kernels on their outputs, since a compiled kernel's libm may differ from
+numpy's in the last bit. They save the numpy code's 100-odd calls and its temporaries.
+
+Numba's import and cache load costs about 0.5 CPU s once per process (as
+:mod:`sonarmap._supercover_jit`'s), against about 0.4 us saved per pair: ``SONARMAP_NUMBA``
+decides as there, ``1`` always, ``0`` never, unset or ``auto`` from :data:`MIN_PAIRS` pairs
+in one call on (the ``room`` replica's TBF has about 19 k).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sonarmap.readings import wrap_angle
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from sonarmap.arcs import ArcSet
+
+__all__ = ["MIN_PAIRS", "triangulate", "wanted"]
+
+#: Pairs in one call from which ``auto`` runs the kernels: at about 0.4 us a pair saved,
+#: the 0.5 CPU s of numba's import pays from about 1.2e6.
+MIN_PAIRS = 1_200_000
+
+_KERNELS: dict[str, Any] = {}
+
+
+def wanted(pairs: int) -> bool:
+    """Whether to run the kernels on ``pairs`` pairs (see the module notes)."""
+    mode = os.environ.get("SONARMAP_NUMBA", "auto")
+    if mode == "0" or (mode != "1" and pairs < MIN_PAIRS):
+        return False
+    if not _KERNELS:
+        try:
+            from sonarmap import _triangulation_kernels as k
+        except ImportError:
+            return False
+        _KERNELS.update(
+            baseline=k.baseline, geometry=k.geometry, choose=k.choose,
+            conditioning=k.conditioning, finish=k.finish,
+        )  # fmt: skip
+    return True
+
+
+def triangulate(
+    arcs: ArcSet,
+    pairs: NDArray[np.int64],
+    beams: tuple[NDArray[Any], ...],
+    *,
+    range_sigma: float,
+    min_baseline: float,
+    max_baseline: float,
+    min_angle: float,
+    max_sigma: float,
+    margin: float,
+    reason: NDArray[np.int8],
+    points: NDArray[np.float64],
+    cov: NDArray[np.float64],
+    gamma: NDArray[np.float64],
+) -> None:
+    """Fill ``reason``, ``points``, ``cov`` and ``gamma`` of ``pairs`` as the numpy code does.
+
+    ``beams`` is ``(mid, half, mx, my, c2, wide)`` per arc (``triangulation._Beams.of``),
+    ``margin`` the relative margin of C4's angle fallback; the outputs come filled with 0
+    and NaN. Call only when :func:`wanted`.
+    """
+    from sonarmap.arcs import ArcKind
+
+    k = _KERNELS
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    n = i.shape[0]
+    circle = arcs.kind == ArcKind.CIRCLE
+    tx, ty = np.ascontiguousarray(arcs.tx_xy[:, 0]), np.ascontiguousarray(arcs.tx_xy[:, 1])
+    live, dx, dy = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+    lo2 = (min_baseline * (1.0 - 1e-9)) ** 2
+    hi2 = (max_baseline * (1.0 + 1e-9)) ** 2
+    m = k["baseline"](i, j, circle, tx, ty, lo2, hi2, reason, live, dx, dy)
+    b = np.hypot(dx[:m], dy[:m])
+    mid, half, mx, my, c2, wide = beams
+    cand, h = np.empty((m, 4)), np.empty(m)
+    holds = np.empty((m, 4), dtype=np.bool_)
+    unsure, vx, vy = np.empty(4 * m, dtype=np.int64), np.empty(4 * m), np.empty(4 * m)
+    m, nu = k["geometry"](
+        m, i, j, tx, ty, arcs.path, b, dx, dy, min_baseline, max_baseline, 3.0 * range_sigma,
+        mx, my, c2, wide, margin, reason, live, cand, h, holds, unsure, vx, vy,
+    )  # fmt: skip
+    if nu:  # within the margin of a beam's edge: decide by the angle, as _Beams.holds
+        flat = unsure[:nu]
+        row, t = flat // 4, flat % 2
+        p = live.take(row)
+        arc = np.where(t == 0, i.take(p), j.take(p))
+        d = np.arctan2(vy[:nu], vx[:nu]) - mid.take(arc)
+        holds.reshape(-1)[flat] = np.abs(wrap_angle(d)) <= half.take(arc)
+    vec = np.empty((m, 4))
+    m = k["choose"](m, live, cand, h, holds, i, j, tx, ty, reason, points, vec)
+    li, lj = np.hypot(vec[:m, 0], vec[:m, 1]), np.hypot(vec[:m, 2], vec[:m, 3])
+    dot, sigma = np.empty(m), np.empty(m)
+    k["conditioning"](m, live, vec, li, lj, range_sigma * range_sigma, cov, dot, sigma)
+    with np.errstate(invalid="ignore"):
+        g = np.arccos(np.clip(dot, -1.0, 1.0))
+    k["finish"](m, live, g, sigma, min_angle, max_sigma, reason, gamma)
