@@ -7,10 +7,10 @@ is what ``compare``'s ``cpu_s`` and its table show. *Warm*: the run's shared str
 (:mod:`sonarmap.shared`, :meth:`ArcGraph.of`) already made by an earlier build. The ratio is
 ours (cold) over the paper's Table 7 time (C on a 3 GHz Pentium 4); goal 1 asks <= 0.1.
 
-Rows marked *numba* run the compiled kernels of the vote grid, the ray cells and BU's update
-loop (the ``fast`` extra, ``SONARMAP_NUMBA=1``; bit-identical), which by default only start at
-about 20 times the room's arcs, 36 times its DOI rays' grid-line crossings and 5 times its BU
-sector cells. Their one-off import and cache
+Rows marked *numba* run the compiled kernels of the vote grid, the ray cells, BU's update
+loop and TBF's pair loop and diameters (the ``fast`` extra, ``SONARMAP_NUMBA=1``;
+bit-identical), which by default only start at about 20 times the room's arcs, 36 times its
+DOI rays' grid-line crossings, 5 times its BU sector cells and 34 times its TBF pairs. Their one-off import and cache
 load (about 0.5 CPU s a process) falls in the first build and is left out by the median; the
 other rows are the numpy code.
 """
@@ -32,7 +32,7 @@ def tasks(smoke: bool) -> list[dict[str, Any]]:
     if importlib.util.find_spec("numba") is not None:
         tasks += [
             {"method": n, "repeats": 1 if smoke else 7, "engine": "numba"}
-            for n in ("vt", "dm", "mp", "bu")
+            for n in ("vt", "dm", "mp", "bu", "tbf")
         ]
     return tasks
 

@@ -1,20 +1,25 @@
-"""Compiled kernels of :func:`sonarmap.triangulation.triangulate_arcs` (optional, numba).
+"""Compiled kernels of TBF's triangulation and fusion (optional, numba).
 
-:func:`~sonarmap.triangulation.triangulate_arcs` runs :func:`triangulate` when numba is
-installed (the ``fast`` extra) and the work is large enough, and its numpy code otherwise.
-The kernels (:mod:`._triangulation_kernels`) fuse the per-pair tests into four passes, each
-dropping a pair at the first test it fails as the numpy code does, and give **the same
-reasons, points, covariances and angles bit for bit**: they evaluate the numpy code's
-expressions in the same order with only correctly rounded operations and no fast-math,
-while ``hypot`` (the baseline, the distances to the point), ``arctan2`` (C4's rare
-directions within a hair of a beam edge) and ``arccos`` (the angle gamma) stay numpy's and
-run between the kernels on their outputs, since a compiled kernel's libm may differ from
-numpy's in the last bit. They save the numpy code's 100-odd calls and its temporaries.
+:func:`~sonarmap.triangulation.triangulate_arcs` runs :func:`triangulate`, and
+:func:`~sonarmap.triangulation.fuse_by_reading` :func:`group_diameters`, when numba is
+installed (the ``fast`` extra) and the work is large enough, and their numpy code
+otherwise. The kernels (:mod:`._triangulation_kernels`) fuse the per-pair tests into four
+passes, each dropping a pair at the first test it fails as the numpy code does, and the
+per-reading diameters into one pass over each reading's point pairs. They give **the same
+reasons, points, covariances, angles and diameters bit for bit**: they evaluate the numpy
+code's expressions in the same order with only correctly rounded operations and no
+fast-math, while ``hypot`` (the baseline, the distances to the point, the diameters),
+``arctan2`` (C4's rare directions within a hair of a beam edge) and ``arccos`` (the angle
+gamma) stay numpy's and run between the kernels on their outputs, since a compiled
+kernel's libm may differ from numpy's in the last bit. They save the numpy code's 100-odd
+calls and its temporaries.
 
 Numba's import and cache load costs about 0.5 CPU s once per process (as
-:mod:`sonarmap._supercover_jit`'s), against about 0.4 us saved per pair: ``SONARMAP_NUMBA``
-decides as there, ``1`` always, ``0`` never, unset or ``auto`` from :data:`MIN_PAIRS` pairs
-in one call on (the ``room`` replica's TBF has about 19 k).
+:mod:`sonarmap._supercover_jit`'s), against about 0.4 us saved per arc pair and 20 ns per
+pair of one reading's points: ``SONARMAP_NUMBA`` decides as there, ``1`` always, ``0``
+never, unset or ``auto`` from :data:`MIN_PAIRS` arc pairs in one call (and
+:data:`MIN_POINT_PAIRS` point pairs) on. The ``room`` replica's TBF has about 35 k arc
+pairs and 76 k point pairs, so by default it runs the numpy code.
 """
 
 from __future__ import annotations
@@ -31,19 +36,23 @@ if TYPE_CHECKING:
 
     from sonarmap.arcs import ArcSet
 
-__all__ = ["MIN_PAIRS", "triangulate", "wanted"]
+__all__ = ["MIN_PAIRS", "MIN_POINT_PAIRS", "group_diameters", "triangulate", "wanted"]
 
 #: Pairs in one call from which ``auto`` runs the kernels: at about 0.4 us a pair saved,
 #: the 0.5 CPU s of numba's import pays from about 1.2e6.
 MIN_PAIRS = 1_200_000
 
+#: Pairs of triangulation points (of one reading) from which ``auto`` runs
+#: :func:`group_diameters`: at about 20 ns a pair saved, from about 2.5e7.
+MIN_POINT_PAIRS = 25_000_000
+
 _KERNELS: dict[str, Any] = {}
 
 
-def wanted(pairs: int) -> bool:
-    """Whether to run the kernels on ``pairs`` pairs (see the module notes)."""
+def wanted(work: int, min_work: int = MIN_PAIRS) -> bool:
+    """Whether to run the kernels on ``work`` pairs (see the module notes)."""
     mode = os.environ.get("SONARMAP_NUMBA", "auto")
-    if mode == "0" or (mode != "1" and pairs < MIN_PAIRS):
+    if mode == "0" or (mode != "1" and work < min_work):
         return False
     if not _KERNELS:
         try:
@@ -52,7 +61,7 @@ def wanted(pairs: int) -> bool:
             return False
         _KERNELS.update(
             baseline=k.baseline, geometry=k.geometry, choose=k.choose,
-            conditioning=k.conditioning, finish=k.finish,
+            conditioning=k.conditioning, finish=k.finish, near=k.near_maxima,
         )  # fmt: skip
     return True
 
@@ -114,3 +123,27 @@ def triangulate(
     with np.errstate(invalid="ignore"):
         g = np.arccos(np.clip(dot, -1.0, 1.0))
     k["finish"](m, live, g, sigma, min_angle, max_sigma, reason, gamma)
+
+
+def group_diameters(
+    sel: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    counts: NDArray[np.int64],
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``triangulation._group_diameters`` of groups ``sel`` (each of >= 2 points), bit for bit.
+
+    The kernel keeps, per group, the point pairs whose squared length is within a relative
+    1e-12 of the largest, as ``triangulation._segment_max_hypot`` does; numpy's ``hypot``
+    takes their lengths. Call only when :func:`wanted`.
+    """
+    n = counts.take(sel)
+    cap = int((n * (n - 1) // 2).sum())
+    seg, dx, dy = np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap)
+    has_nan = np.empty(sel.shape[0], dtype=np.bool_)
+    m = _KERNELS["near"](sel, starts, counts, px, py, seg, dx, dy, has_nan)
+    out = np.full(sel.shape[0], -np.inf)
+    np.maximum.at(out, seg[:m], np.hypot(dx[:m], dy[:m]))
+    out[has_nan] = np.nan
+    return out

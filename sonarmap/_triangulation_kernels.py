@@ -16,7 +16,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["baseline", "choose", "conditioning", "finish", "geometry"]
+__all__ = ["baseline", "choose", "conditioning", "finish", "geometry", "near_maxima"]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
@@ -189,3 +189,42 @@ def finish(
         gamma[p] = g[k]
         if reason[p] == 0 and not (g[k] >= min_angle and sigma[k] <= max_sigma):
             reason[p] = _CONDITIONING
+
+
+@_jit
+def near_maxima(
+    sel: Any, starts: Any, counts: Any, px: Any, py: Any,
+    seg: Any, ddx: Any, ddy: Any, has_nan: Any,
+) -> int:  # fmt: skip
+    # triangulation._group_diameters's candidates: per group sel[g], the differences of its
+    # point pairs (p < q) whose squared length is within a relative 1e-12 of the largest
+    # (for numpy's hypot); has_nan where a squared length is NaN (the maximum is NaN).
+    m = 0
+    for g in range(sel.shape[0]):
+        s0 = starts[sel[g]]
+        s1 = s0 + counts[sel[g]]
+        m2 = -np.inf
+        nan = False
+        for p in range(s0, s1):
+            for q in range(p + 1, s1):
+                dx = px[p] - px[q]
+                dy = py[p] - py[q]
+                s2 = dx * dx + dy * dy
+                if s2 != s2:
+                    nan = True
+                elif s2 > m2:
+                    m2 = s2
+        has_nan[g] = nan
+        if nan:
+            continue
+        bound = m2 * (1.0 - 1e-12)
+        for p in range(s0, s1):
+            for q in range(p + 1, s1):
+                dx = px[p] - px[q]
+                dy = py[p] - py[q]
+                if dx * dx + dy * dy >= bound:
+                    seg[m] = g
+                    ddx[m] = dx
+                    ddy[m] = dy
+                    m += 1
+    return m

@@ -538,8 +538,12 @@ def _group_diameters(
     # Split the groups into chunks of bounded pair count (a loop over chunks, not groups).
     multi = np.flatnonzero(counts > 1)
     if multi.size:
+        fast = _jit.wanted(int(n_pairs.sum()), _jit.MIN_POINT_PAIRS)
         chunk = (np.cumsum(n_pairs[multi]) - 1) // _DIAMETER_CHUNK
         for sel in np.split(multi, np.flatnonzero(np.diff(chunk)) + 1):
+            if fast:
+                out[sel] = _jit.group_diameters(sel, starts, counts, px, py)
+                continue
             # Every pair (p, q), p < q, of each group in ``sel``, grouped by group.
             lo, hi = starts[sel[0]], starts[sel[-1]] + counts[sel[-1]]
             pos = np.arange(lo, hi)

@@ -114,3 +114,26 @@ def test_triangulation_kernels_on_no_pairs(monkeypatch):
     arcs = _edge_arcs(4, n=12)
     b = _by_engine(monkeypatch, "1", arcs, np.zeros((0, 2), dtype=np.int64))
     assert len(b) == 0 and b.points.shape == (0, 2) and b.cov.shape == (0, 2, 2)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_diameter_kernel_matches_numpy(monkeypatch, seed):
+    """fuse_by_reading's per-reading maxima (``_group_diameters``) by the kernel, bit for bit:
+    random groups of 1-40 points, some of them on a lattice (ties at the maximum)."""
+    pytest.importorskip("numba")
+    from sonarmap.triangulation import fuse_by_reading
+
+    rng = np.random.default_rng(seed)
+    n_items, n_pairs = 60, 900
+    pairs = rng.integers(0, n_items, (n_pairs, 2))
+    points = rng.normal(0.0, 1.0, (n_pairs, 2))
+    points[::3] = np.round(points[::3] * 2) / 2  # equal lengths
+    cov = rng.random((n_pairs, 2, 2))
+    fused = []
+    for engine in ("0", "1"):
+        monkeypatch.setenv("SONARMAP_NUMBA", engine)
+        fused.append(fuse_by_reading(pairs, points, cov, n_items + 3))  # 3 empty items
+    for name in ("n_t", "points", "deviation", "diameter", "cov"):
+        x, y = getattr(fused[0], name), getattr(fused[1], name)
+        assert np.array_equal(x.view(np.uint8), y.view(np.uint8)), name
+    assert np.isnan(fused[1].diameter[-1]) and np.all(fused[1].diameter[:n_items] > 0)
