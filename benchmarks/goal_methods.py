@@ -10,9 +10,9 @@ ours (cold) over the paper's Table 7 time (C on a 3 GHz Pentium 4); goal 1 asks 
 Rows marked *numba* run the compiled kernels of the vote grid, the ray cells, BU's update
 loop and TBF's pair loop and diameters (the ``fast`` extra, ``SONARMAP_NUMBA=1``;
 bit-identical), which by default only start at about 20 times the room's arcs, 36 times its
-DOI rays' grid-line crossings, 5 times its BU sector cells and 34 times its TBF pairs. Their one-off import and cache
-load (about 0.5 CPU s a process) falls in the first build and is left out by the median; the
-other rows are the numpy code.
+DOI rays' grid-line crossings, 5 times its BU sector cells and 70 times its TBF pairs.
+Their one-off import and cache load (about 0.5 CPU s a process) falls in the first build
+and is left out by the median; the other rows are the numpy code.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ kernel's libm may differ from numpy's in the last bit. They save the numpy code'
 calls and its temporaries.
 
 Numba's import and cache load costs about 0.5 CPU s once per process (as
-:mod:`sonarmap._supercover_jit`'s), against about 0.4 us saved per arc pair and 20 ns per
+:mod:`sonarmap._supercover_jit`'s), against about 0.2 us saved per arc pair and 20 ns per
 pair of one reading's points: ``SONARMAP_NUMBA`` decides as there, ``1`` always, ``0``
 never, unset or ``auto`` from :data:`MIN_PAIRS` arc pairs in one call (and
 :data:`MIN_POINT_PAIRS` point pairs) on. The ``room`` replica's TBF has about 35 k arc
@@ -38,9 +38,9 @@ if TYPE_CHECKING:
 
 __all__ = ["MIN_PAIRS", "MIN_POINT_PAIRS", "group_diameters", "triangulate", "wanted"]
 
-#: Pairs in one call from which ``auto`` runs the kernels: at about 0.4 us a pair saved,
-#: the 0.5 CPU s of numba's import pays from about 1.2e6.
-MIN_PAIRS = 1_200_000
+#: Pairs in one call from which ``auto`` runs the kernels: at about 0.2 us a pair saved,
+#: the 0.5 CPU s of numba's import pays from about 2.5e6 (70 times the ``room`` replica).
+MIN_PAIRS = 2_500_000
 
 #: Pairs of triangulation points (of one reading) from which ``auto`` runs
 #: :func:`group_diameters`: at about 20 ns a pair saved, from about 2.5e7.
