@@ -95,6 +95,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         "sonarmap/sim/echoes.py",
         (
             "tests/sonarmap/sim/test_echoes.py",
+            "tests/sonarmap/sim/test_echoes_edges.py",
             "tests/sonarmap/sim/test_occlusion_legs.py",
             "tests/sonarmap/sim/test_receiver.py",
             "tests/sonarmap/sim/test_shade.py",

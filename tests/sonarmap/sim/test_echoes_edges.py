@@ -1,0 +1,80 @@
+"""Echo-model edge cases the mutation run of sonarmap/sim/echoes.py found untested.
+
+Each test derives its expectation independently of the implementation: a parameter's
+documented domain, a rotation of a scene checked elsewhere, or a brute-force minimum.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sonarmap.readings import TransducerModel
+from sonarmap.sim import EchoKind, EchoModel, Environment, trace
+
+POLAROID = TransducerModel.preset("polaroid-6500")
+THETA0 = POLAROID.half_beamwidth
+
+
+def _first(env: Environment, tx: list[float], rx: list[float], model: EchoModel) -> tuple:
+    res = trace(env, model, POLAROID, np.atleast_2d(tx), np.atleast_2d(rx))[0]
+    return float(res.path[0]), int(res.kind[0])
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_detect_range_must_be_positive_zero_included(bad: float) -> None:
+    # "detect_range must be > 0": a plane heard at 0 m has no meaning
+    with pytest.raises(ValueError, match="detect_range"):
+        EchoModel(detect_range=bad)
+    assert EchoModel(detect_range=1e-3).detect_range == 1e-3
+
+
+@pytest.mark.parametrize("name", ["tvg_exponent", "blanking", "rise_time"])
+def test_receiver_parameters_refuse_a_negative_value(name: str) -> None:
+    EchoModel(**{name: 0.0})  # zero is allowed: no gain ramp, no blanking, instant rise
+    with pytest.raises(ValueError, match=name):
+        EchoModel(**{name: -1e-6})
+
+
+def test_rough_wall_is_heard_the_same_when_the_scene_is_turned_a_quarter_turn() -> None:
+    # The oblique rough wall of test_echoes.test_roughness_lets_an_oblique_wall_be_heard
+    # (y = 0, sensor 1 m below it, 17.5 degrees off the normal), and the same scene turned
+    # by -90 degrees, (x, y) -> (y, -x): the wall is x = 0, the normal is along x, and the
+    # facets' normals have no y component. The physics does not depend on the frame.
+    rough = EchoModel(mode="amplitude", detect_range=6.5, roughness=math.radians(6))
+    off = 1.4 * THETA0
+    flat = Environment.from_wkt(["LINESTRING (-20 0, 20 0)"])
+    upright = Environment.from_wkt(["LINESTRING (0 20, 0 -20)"])
+    tx_flat = [0.0, -1.0, math.pi / 2 + off]
+    tx_upright = [-1.0, 0.0, off]
+    path_flat, kind_flat = _first(flat, tx_flat, tx_flat, rough)
+    path_up, kind_up = _first(upright, tx_upright, tx_upright, rough)
+    assert kind_flat == kind_up == EchoKind.ROUGH
+    # a facet nearer the normal than the beam's edge, so shorter than the edge ray's path
+    assert 2.0 < path_up < 2.0 / math.cos(off)
+    assert path_up == pytest.approx(path_flat, rel=1e-9)
+
+
+@pytest.mark.parametrize("n_cylinders", [1, 2])
+def test_cylinder_bistatic_pair_one_above_the_other_is_not_taken_for_monostatic(
+    n_cylinders: int,
+) -> None:
+    # T and R share their x (a vertical baseline): the pair is bistatic all the same, and
+    # the echo is the shortest path T -> surface -> R, found by brute force on the circle.
+    # R is 0.3 m farther from the cylinder than T, so the monostatic path from T,
+    # 2 (|TC| - rho), would be shorter than the true one.
+    c, rho = np.array([1.0, 3.0]), 0.5
+    cyls = [(*c, rho)] + [(-6.0, -6.0, 0.2)] * (n_cylinders - 1)  # a second one far behind
+    env = Environment.from_wkt([], cyls)
+    t, r = np.array([0.0, 0.0]), np.array([0.0, -0.3])
+    tx = [*t, math.atan2(*(c - t)[::-1])]
+    rx = [*r, math.atan2(*(c - r)[::-1])]
+    path, kind = _first(env, tx, rx, EchoModel())
+    g = np.linspace(0, 2 * np.pi, 400_001)
+    q = c + rho * np.column_stack([np.cos(g), np.sin(g)])
+    brute = float(np.min(np.hypot(*(q - t).T) + np.hypot(*(q - r).T)))
+    assert kind == EchoKind.CYLINDER
+    assert path == pytest.approx(brute, abs=1e-8)
+    assert path > 2 * (math.hypot(*c) - rho) + 0.2
