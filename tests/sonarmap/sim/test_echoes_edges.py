@@ -78,3 +78,22 @@ def test_cylinder_bistatic_pair_one_above_the_other_is_not_taken_for_monostatic(
     assert kind == EchoKind.CYLINDER
     assert path == pytest.approx(brute, abs=1e-8)
     assert path > 2 * (math.hypot(*c) - rho) + 0.2
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+def test_no_multipath_echo_runs_straight_through_a_corner_vertex(order: int) -> None:
+    # An L-shaped wall with its 90 degree corner X at the origin, and a wall x = -3 behind
+    # it. T = (1, 0.5) aims at X; R = (0, -3) aims at B = (-3, -1.5) = X - 3 (T - X), on the
+    # straight line T -> X -> B. Images of T: in y = 0, (1, -0.5); then in x = 0,
+    # (-1, -0.5); then in x = -3, (-5, -0.5). Back from R, that last image gives B on
+    # x = -3; from B, the line to (-1, -0.5) meets x = 0 at X only beyond the image (at
+    # 1.5 times its distance), and X lies on y = 0 too: the image method's "path"
+    # T -> X -> X -> B -> R of length |R - (-5, -0.5)| = hypot(5, 2.5). It is no
+    # reflection: T -> X -> B is one straight leg through the corner vertex, which blocks it
+    # (sonarmap.sim.occluded). No other path leaves T's beam (around X) and reaches R's
+    # (around B), so the pair hears nothing at any multipath order.
+    env = Environment.from_wkt(["LINESTRING (2 0, 0 0, 0 2)", "LINESTRING (-3 -4, -3 1)"])
+    tx = [1.0, 0.5, math.atan2(-0.5, -1.0)]
+    rx = [0.0, -3.0, math.atan2(1.5, -3.0)]
+    path, _ = _first(env, tx, rx, EchoModel(multipath_order=order))
+    assert math.isinf(path)
