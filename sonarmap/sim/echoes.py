@@ -544,7 +544,9 @@ def _image_block(
         # u == 0 is the degenerate two-bounce path of a 90 degree corner through its
         # vertex (Q1 == Q2 == V): the limit of its retro-reflection, which is kept
         ok = (u >= -1e-9) & (u < 1.0 - 1e-12)
-        p = prev + np.nan_to_num(u)[..., None] * d
+        # a pair failing ok is dropped below: its point stays at prev, so an infinite u
+        # (d parallel to the wall) never overflows (ok's u are finite, as before)
+        p = prev + np.where(ok, u, 0.0)[..., None] * d
         s = np.einsum("kc,kc->k", p - ak, env.seg_u[seq[cols, k]])
         ok &= (s >= -1e-9) & (s <= env.seg_len[seq[cols, k]] + 1e-9)
         keep = np.flatnonzero(ok)

@@ -97,3 +97,34 @@ def test_no_multipath_echo_runs_straight_through_a_corner_vertex(order: int) -> 
     rx = [0.0, -3.0, math.atan2(1.5, -3.0)]
     path, _ = _first(env, tx, rx, EchoModel(multipath_order=order))
     assert math.isinf(path)
+
+
+#: A room with a wall, a bent wall and a triangle inside (WKT).
+_CLUTTERED = (
+    "POLYGON ((0 0, 4 0, 4 3, 0 3, 0 0))",
+    "LINESTRING (1 1, 2 1.5)",
+    "LINESTRING (3 0.5, 3.5 1.0, 3.0 1.5)",
+    "POLYGON ((2 2, 2.5 2, 2.5 2.5, 2 2))",
+)
+
+
+def test_third_order_paths_parallel_to_a_wall_raise_no_overflow() -> None:
+    # 40 random monostatic sensors: some candidate legs run parallel to a wall (u = inf);
+    # they are dropped, and computing their bounce point must not overflow (the suite turns
+    # a RuntimeWarning into an error; seed 0 raised one before session 5's fix)
+    import shapely
+
+    rng = np.random.default_rng(0)
+    env = Environment.from_wkt(list(_CLUTTERED), [])
+    m = 40
+    tx = np.column_stack(
+        [rng.uniform(0.1, 3.9, m), rng.uniform(0.1, 2.9, m), rng.uniform(-3.2, 3.2, m)]
+    )
+    res = trace(env, EchoModel(multipath_order=3), POLAROID, tx, tx.copy())[0]
+    heard = np.isfinite(res.path)
+    assert heard.any()
+    # a heard echo is at least twice the sensor's distance to the nearest surface
+    shapes = [shapely.from_wkt(w) for w in _CLUTTERED]
+    walls = shapely.union_all([g.boundary if g.geom_type == "Polygon" else g for g in shapes])
+    nearest = shapely.distance(shapely.points(tx[heard, :2]), walls)
+    assert np.all(res.path[heard] >= 2.0 * nearest - 1e-9)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import sonarmap as sm
@@ -32,6 +32,9 @@ def _shade_env(width: float, pitch: float, angle: float, *, glass: bool = False)
     st.floats(0.0, math.pi),
     st.floats(-1.2, 1.2),
 )
+# flat slats a quarter of the pitch wide, head on: a ray through a slat's end counts as
+# blocked, so each of the 8 slats may take one ray more at each end (a random draw found it)
+@example(0.05, 0.2, 0.0, 0.0)
 def test_energy_through_the_slats_matches_the_closed_form(width, pitch, angle, incidence):
     """Parallel rays at a known angle: the share that passes between the slats is open_fraction."""
     env = _shade_env(width, pitch, angle)
@@ -42,7 +45,9 @@ def test_energy_through_the_slats_matches_the_closed_form(width, pitch, angle, i
     p0 = np.column_stack([x0, np.zeros(n)]) - 0.5 * d / -d[1]
     p1 = np.column_stack([x0, np.zeros(n)]) + 0.5 * d / -d[1]
     passed = 1.0 - occluded(env, p0, p1).mean()
-    assert passed == pytest.approx(open_fraction(width, pitch, angle, incidence), abs=2e-3)
+    # sampling error: at most one ray at each end of each of the 8 slats' shadows
+    edge_rays = 2 * 8 / n
+    assert passed == pytest.approx(open_fraction(width, pitch, angle, incidence), abs=edge_rays)
 
 
 def test_open_fraction_known_values():
