@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,18 +33,20 @@ import sonarmap as sm
 from sonarmap import _online_jit
 from sonarmap.doi import make_rays
 from sonarmap.firing import FiringArcs
-from sonarmap.grid import ray_cells
+from sonarmap.grid import RayCells, ray_cells
 from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
 from sonarmap.methods import ConfigError, check_ranges, ranged
 from sonarmap.shared import shared_ray_cells, shared_vote_grid
 from sonarmap.tiles import DenseLayer
 
-__all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays"]
+__all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays", "kept_cells"]
 
 DoiKind = Literal["auto", "fixed", "wall", "los", "estimated"]
 
 #: Ray entries :func:`directional_maxima` compares with their ray's maximum at a time.
 _CHUNK_ENTRIES = 1 << 20
+#: Ray cells (whole rays) :func:`kept_cells` gathers the votes of at a time.
+_RAY_CHUNK_ENTRIES = 1 << 21
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -147,18 +149,28 @@ def directional_maxima(
     off = np.asarray(offsets, dtype=np.int64).reshape(-1)
     if off.size == 0 or off[0] != 0 or off[-1] != v.size or np.any(np.diff(off) < 0):
         raise ValueError("offsets must start at 0, be non-decreasing and end at len(values)")
-    gen = np.random.default_rng(rng)
-    n_rays = off.size - 1
-    coin = gen.integers(0, 2, size=n_rays)
+    coin = np.random.default_rng(rng).integers(0, 2, size=off.size - 1)
     keep = np.zeros(v.size, dtype=bool)
+    keep[_ray_maxima(v, off, coin, max(int(threshold), 1))] = True
+    return keep
+
+
+def _ray_maxima(
+    v: NDArray[np.integer[Any]], off: NDArray[np.int64], coin: NDArray[np.int64], low: int
+) -> NDArray[np.int64]:
+    """The entries :func:`directional_maxima` keeps, as indices into ``v`` (ascending).
+
+    ``off`` are the CSR offsets of ``v`` (checked by the caller), ``coin`` the
+    tie-breaking coin of each ray, ``low`` the smallest count kept (at least 1).
+    """
+    n_rays = off.size - 1
     if v.size == 0:
-        return keep
+        return np.zeros(0, dtype=np.int64)
     counts = np.diff(off)
     nonempty = counts > 0
     seg_max = np.zeros(n_rays, dtype=v.dtype)
     # Empty segments are dropped, so consecutive start indices bound each segment exactly.
     seg_max[nonempty] = np.maximum.reduceat(v, off[:-1][nonempty])
-    low = max(int(threshold), 1)
     # Candidates chunk by chunk of entries: no full-length copy of the ray maxima.
     parts = []
     step = _CHUNK_ENTRIES
@@ -171,7 +183,7 @@ def directional_maxima(
         parts.append(np.flatnonzero((chunk == ray_max) & (chunk >= low)) + lo)
     cand = np.concatenate(parts)
     if cand.size == 0:
-        return keep
+        return cand
     # Candidates are few; rank them within their ray (they come in ray order).
     ray = np.searchsorted(off, cand, side="right") - 1
     first = np.concatenate([[True], ray[1:] != ray[:-1]])
@@ -179,8 +191,51 @@ def directional_maxima(
     rank = np.arange(cand.size) - np.repeat(start, np.diff(np.append(start, cand.size)))
     n_cand = np.bincount(ray, minlength=n_rays)
     target = (n_cand - 1) // 2 + np.where(n_cand % 2 == 0, coin, 0)
-    keep[cand[rank == target[ray]]] = True
-    return keep
+    kept: NDArray[np.int64] = cand[rank == target[ray]]
+    return kept
+
+
+def kept_cells(
+    cells: RayCells, votes: NDArray[np.integer[Any]], *, threshold: int, rng: np.random.Generator
+) -> NDArray[np.signedinteger[Any]]:
+    """The flat cells :func:`directional_maxima` keeps on the rays ``cells``, ray chunk by chunk.
+
+    The same cells as ``cells.flat[directional_maxima(cells.values(votes), cells.offsets,
+    ...)]`` (the coins are drawn for all rays first, each ray is decided on its own), but
+    the votes are gathered for about ``_RAY_CHUNK_ENTRIES`` ray cells at a time, whole
+    rays, rather than for all of them at once.
+
+    Parameters
+    ----------
+    cells : RayCells
+        The rays' cells on the grid of ``votes``.
+    votes : numpy.ndarray of int, shape ``cells.shape``
+        Vote count of every cell.
+    threshold : int
+        Smallest count a kept cell may have.
+    rng : numpy.random.Generator
+        Source of the tie-breaking coins (one per ray, as :func:`directional_maxima`).
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (M,)
+        Flat cell indices, at most one per ray, in ray order (with repeats when
+        rays share a kept cell).
+    """
+    flat_votes = np.ascontiguousarray(votes).reshape(-1)
+    off = cells.offsets
+    coin = rng.integers(0, 2, size=len(cells))
+    low = max(int(threshold), 1)
+    # chunk boundaries at whole rays: each ray is ranked on its own
+    starts = np.searchsorted(off, np.arange(0, off[-1], _RAY_CHUNK_ENTRIES))
+    bounds = np.unique(np.concatenate([[0], starts, [len(cells)]]))
+    parts = []
+    for r0, r1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        e0, e1 = int(off[r0]), int(off[r1])
+        flat = cells.flat[e0:e1]
+        kept = _ray_maxima(flat_votes.take(flat), off[r0 : r1 + 1] - e0, coin[r0:r1], low)
+        parts.append(flat.take(kept))
+    return np.concatenate(parts) if parts else cells.flat[:0]
 
 
 def doi_rays(
@@ -486,15 +541,11 @@ class DM:
             arcs, kind=config.doi, context=context, angle=config.angle, reach=config.reach
         )
         cells = shared_ray_cells(context.shared, spec, rays)
-        keep = directional_maxima(
-            cells.values(votes),
-            cells.offsets,
-            threshold=config.threshold,
-            rng=np.random.default_rng(context.seed),
+        kept = kept_cells(
+            cells, votes, threshold=config.threshold, rng=np.random.default_rng(context.seed)
         )
         grid = np.zeros(spec.shape, dtype=bool)
-        kept = np.flatnonzero(keep)  # an index gather: faster than a boolean mask
-        grid.reshape(-1)[cells.flat.take(kept)] = True
+        grid.reshape(-1)[kept] = True
         return sm.Map(
             grid=grid,
             spec=spec,

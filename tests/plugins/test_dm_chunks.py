@@ -39,3 +39,29 @@ def test_chunked_candidates_match_one_pass(
     assert set(np.flatnonzero(whole)) <= set(cand.tolist())
     rays_with = np.unique(np.searchsorted(off, cand, side="right") - 1)
     assert int(whole.sum()) == rays_with.size
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    counts=st.lists(st.integers(0, 7), min_size=0, max_size=30),
+    seed=st.integers(0, 2**32 - 1),
+    step=st.integers(1, 12),
+    threshold=st.integers(0, 5),
+)
+def test_kept_cells_by_ray_chunks_match_directional_maxima(
+    counts: list[int], seed: int, step: int, threshold: int
+) -> None:
+    from sonarmap.grid import RayCells
+
+    gen = np.random.default_rng(seed)
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    shape = (4, 5)
+    cells = RayCells(flat=gen.integers(0, 20, int(off[-1])), offsets=off, shape=shape)
+    votes = gen.integers(0, 6, shape).astype(np.int32)
+    keep = dm.directional_maxima(
+        cells.values(votes), off, threshold=threshold, rng=np.random.default_rng(seed)
+    )
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dm, "_RAY_CHUNK_ENTRIES", step)
+        got = dm.kept_cells(cells, votes, threshold=threshold, rng=np.random.default_rng(seed))
+    assert got.tolist() == cells.flat[keep].tolist()
