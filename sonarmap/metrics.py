@@ -55,6 +55,8 @@ FloatArray = NDArray[np.float64]
 
 #: Truth pieces made at a time by :func:`truth_full_rays`.
 _PIECES_CHUNK = 1 << 15
+#: Ray cells :func:`detected_full_rays` looks up at a time.
+_ENTRIES_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -189,12 +191,20 @@ def truth_full_rays(truth: BaseGeometry | None, spec: GridSpec, rays: Rays) -> N
 
 
 def detected_full_rays(grid: NDArray[np.bool_], cells: RayCells) -> NDArray[np.bool_]:
-    """True for each ray with an occupied cell of ``grid`` among its cells."""
-    # The rays of the occupied entries (CSR: entry i belongs to the ray whose offsets
-    # bracket it), without a per-entry ray index.
-    hit = np.flatnonzero(cells.values(np.asarray(grid, dtype=bool)))
+    """True for each ray with an occupied cell of ``grid`` among its cells.
+
+    The cells are looked up ``_ENTRIES_CHUNK`` at a time, so that no array as long as
+    all the rays' cells is made.
+    """
+    occupied = np.asarray(grid, dtype=bool)
+    if occupied.shape != cells.shape:
+        raise ValueError(f"a grid of shape {occupied.shape} for cells of a {cells.shape} grid")
+    occupied = np.ascontiguousarray(occupied).reshape(-1)
     full = np.zeros(len(cells), dtype=bool)
-    full[np.searchsorted(cells.offsets, hit, side="right") - 1] = True
+    for lo in range(0, cells.flat.shape[0], _ENTRIES_CHUNK):
+        hit = np.flatnonzero(occupied.take(cells.flat[lo : lo + _ENTRIES_CHUNK])) + lo
+        # the rays of the occupied entries: entry i belongs to the ray whose offsets bracket it
+        full[np.searchsorted(cells.offsets, hit, side="right") - 1] = True
     return full
 
 
