@@ -580,7 +580,8 @@ def _vote_grid_jit(
     arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None
 ) -> NDArray[np.int32] | None:
     """:func:`vote_grid` by the compiled kernels, or None when they are not in use."""
-    counts = np.zeros(spec.size, dtype=np.int32)
+    votes = np.zeros(spec.shape, dtype=np.int32)
+    counts = votes.reshape(-1)  # a view: the kernels fill ``votes``, which owns its data
     # np.zeros maps pages lazily: the stamps cost memory only where an arc needs them.
     stamp = np.zeros(spec.size, dtype=np.int32 if len(arcs) < 2**31 - 1 else np.int64)
     if cells == "chain":
@@ -589,7 +590,7 @@ def _vote_grid_jit(
             return None
         for key in _chain_key_chunks(arcs, spec, step):
             _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
-        return counts.reshape(spec.shape)
+        return votes
     _check_rule(cells, spec, spacing)
     chunks = _supercover_chunks(arcs, spec)
     if not next(chunks, False):
@@ -604,7 +605,7 @@ def _vote_grid_jit(
             key = _supercover_chunk(sub, spec, boxes)
             key = key[key >= done * spec.size] + lo * spec.size
             _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
-    return counts.reshape(spec.shape)
+    return votes
 
 
 def _arc_keys(arcs: ArcSet, spec: GridSpec, cells: str, spacing: float | None) -> IntArray:
@@ -765,7 +766,8 @@ def vote_grid(
         flat.append(key.astype(small))
     cells_hit = np.concatenate(flat) if flat else np.zeros(0, dtype=small)
     counts = np.bincount(cells_hit, minlength=spec.size)
-    return np.asarray(counts.astype(np.int32).reshape(spec.shape))
+    # astype of the 2-D view: an array that owns its data (a Map can keep it without a copy)
+    return np.asarray(counts.reshape(spec.shape).astype(np.int32))
 
 
 # ---------------------------------------------------------------------------- rays -> cells

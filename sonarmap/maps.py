@@ -97,6 +97,17 @@ class Landmarks:
         return int(self.xy.shape[0])
 
 
+def _copy(a: object) -> bool | None:
+    """``None`` (keep it) for a read-only array that owns its data, else ``True`` (copy).
+
+    Such an array cannot change under the map (e.g. a vote grid shared between
+    methods, :mod:`sonarmap.shared`), so a private copy would only cost memory.
+    """
+    if isinstance(a, np.ndarray) and a.base is None and not a.flags.writeable:
+        return None
+    return True
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Map:
     """The output of a map-building method.
@@ -108,7 +119,9 @@ class Map:
     coords : numpy.ndarray, shape (K, 2), optional
         Occupied points, in metres (vector methods).
     grid : numpy.ndarray of bool, shape ``spec.shape``, optional
-        Occupied cells (grid methods).
+        Occupied cells (grid methods). The map keeps a private read-only copy
+        of ``grid`` and of every layer, except of a read-only array that owns
+        its data, which it keeps as it is.
     spec : GridSpec, optional
         The raster of ``grid`` and of every layer; required with either.
     layers : mapping of str to numpy.ndarray
@@ -139,13 +152,13 @@ class Map:
             raise ValueError("a Map with a grid or layers needs its GridSpec")
         if self.grid is not None:
             assert self.spec is not None
-            g = frozen(self.grid, dtype=bool)
+            g = frozen(self.grid, dtype=bool, copy=_copy(self.grid))
             if g.shape != self.spec.shape:
                 raise ValueError(f"Map.grid has shape {g.shape}, spec says {self.spec.shape}")
             object.__setattr__(self, "grid", g)
         layers = {}
         for name, layer in self.layers.items():
-            a = frozen(layer)
+            a = frozen(layer, copy=_copy(layer))
             if self.spec is None or a.shape != self.spec.shape:
                 raise ValueError(f"Map layer {name!r} does not match the grid shape")
             layers[name] = a

@@ -546,6 +546,7 @@ class DM:
         )
         grid = np.zeros(spec.shape, dtype=bool)
         grid.reshape(-1)[kept] = True
+        grid.flags.writeable = False  # the map keeps it without a copy
         return sm.Map(
             grid=grid,
             spec=spec,
