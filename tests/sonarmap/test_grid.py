@@ -635,6 +635,12 @@ def test_cell_centers_are_rows_by_columns_of_points():
     np.testing.assert_allclose(c[1, 2], [2.25, -1.25])  # row 1 is y, column 2 is x
 
 
-def test_ray_cells_need_as_many_columns_as_rows():
-    with pytest.raises(ValueError, match=r"RayCells\.row has 2 cells but col 1"):
-        RayCells(row=[0, 1], col=[0], offsets=[0, 2])
+def test_ray_cells_refuse_a_negative_shape_and_falling_offsets():
+    # (session 5: replaces the row/col length check, gone with the flat cell indices)
+    with pytest.raises(ValueError, match="must not be negative"):
+        RayCells(flat=[], offsets=[0], shape=(-1, 3))
+    with pytest.raises(ValueError, match="offsets"):
+        RayCells(flat=[0, 1], offsets=[0, 2, 1, 2], shape=(3, 3))
+    with pytest.raises(ValueError, match="outside"):
+        RayCells(flat=[-1], offsets=[0, 1], shape=(3, 3))
+    assert len(RayCells(flat=[0, 8], offsets=[0, 0, 2], shape=(3, 3))) == 2
