@@ -120,7 +120,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     "bu": (
         "plugins/sonarmap_plugins/bu.py",
-        ("tests/plugins/test_bu.py", EQ, ONLINE, PINNED, VALUES),
+        ("tests/plugins/test_bu.py", "tests/plugins/test_bu_edges.py", EQ, ONLINE, PINNED, VALUES),
     ),
     "atm": (
         "plugins/sonarmap_plugins/atm.py",

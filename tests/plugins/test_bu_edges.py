@@ -1,0 +1,160 @@
+"""Edge cases of BU (paper section 3.5): sector rows and wedges against a brute-force cell test,
+the chunks' memory bound, and the occupied rule ``p >= threshold and p > 0.5`` of the on-line
+forms at thresholds at or below 0.5 (issue 16's mutation survivors)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numba_mode import numba_mode
+from sonarmap_plugins import bu
+
+import sonarmap as sm
+from sonarmap.grid import GridSpec
+from sonarmap.methods import MethodContext
+from sonarmap.readings import Readings, SensorArray
+
+
+def _brute_sector(sx, sy, psi, radius, hb, spec):
+    """Cells whose centre lies in the disk of ``radius`` about (sx, sy) and within ``hb`` of
+    ``psi`` (closed), tested one cell at a time with atan2 and hypot."""
+    rows, cols = spec.shape
+    res = spec.resolution
+    cells = set()
+    for j in range(rows):
+        y = spec.origin[1] + (j + 0.5) * res
+        for c in range(cols):
+            x = spec.origin[0] + (c + 0.5) * res
+            theta = math.atan2(y - sy, x - sx) - psi
+            theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+            if math.hypot(x - sx, y - sy) <= radius and abs(theta) <= hb:
+                cells.add((j, c))
+    return cells
+
+
+def _pair_cells(sx, sy, psi, radius, hb, spec):
+    arc, row, c_lo, j0, n = bu._sector_pairs(
+        np.array([sx]), np.array([sy]), np.array([psi]), np.array([radius]), np.array([hb]), spec
+    )
+    return {
+        (int(r), int(c + j0k + k)) for r, c, j0k, nk in zip(row, c_lo, j0, n) for k in range(nk)
+    }
+
+
+SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(30, 30))
+
+
+def test_sector_with_an_edge_along_the_x_axis_excludes_the_rows_below_its_apex():
+    # psi = hb: the first edge points along +x exactly (sin 0 = 0), so on the rows below the
+    # apex that edge alone excludes every cell; the apex lies between rows (no dy = 0 row)
+    hb = 0.3
+    got = _pair_cells(1.02, 1.33, hb, 1.07, hb, SPEC)
+    want = _brute_sector(1.02, 1.33, hb, 1.07, hb, SPEC)
+    assert want and all((j + 0.5) * 0.1 > 1.33 for j, _ in want)  # nothing below the apex
+    assert got == want
+
+
+def test_sector_looking_up_has_no_row_past_the_top_of_its_disk():
+    # looking straight up from a cell centre's column: the row just past the disk's top has a
+    # zero-width chord right on that column, but its centre is farther than the radius
+    sx, sy, psi, radius, hb = 1.05, 0.51, math.pi / 2, 1.03, 0.2
+    got = _pair_cells(sx, sy, psi, radius, hb, SPEC)
+    want = _brute_sector(sx, sy, psi, radius, hb, SPEC)
+    top = max(j for j, _ in want)
+    assert SPEC.origin[1] + (top + 1.5) * SPEC.resolution > sy + radius  # the next row is out
+    assert got == want
+
+
+def test_each_chunk_of_terms_holds_at_most_chunk_cells(monkeypatch):
+    # the (pairs, width) array of a chunk is bounded by _CHUNK cells (padding included), which
+    # is what bounds the memory of a sector-heavy run (issue 13)
+    monkeypatch.setattr(bu, "_CHUNK", 40)
+    arcs = sm.ArcSet.from_arrays(
+        tx_xy=[[1.0, 0.2], [1.5, 0.4], [0.7, 1.1]],
+        path=[2.0, 3.0, 1.2],
+        phi_lo=[math.pi / 2 - 0.3, math.pi / 2 - 0.25, -0.3],
+        phi_hi=[math.pi / 2 + 0.3, math.pi / 2 + 0.25, 0.3],
+    )
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.05, shape=(60, 60))
+    sectors = bu._sectors(arcs, spec, half_beamwidth=0.3, r_eps=0.02, bistatic_sector="common")
+    sizes = [flat.shape[0] for flat, *_ in bu._elfes_chunks(sectors, spec, r_min=0.05, r_eps=0.02)]
+    widths = np.sort(sectors.n)
+    assert widths[0] < widths[-1] < 40  # rows of many widths, each fitting a chunk
+    assert sum(sizes) >= int(sectors.n.sum())  # every cell is in a chunk
+    assert max(sizes) <= 40
+
+
+SENSORS = SensorArray.preset("nomad200-front3")
+
+
+def _run():
+    """A robot driving past a wall 1 m ahead: empty cells (p < 0.5) and occupied ones."""
+    rows = []
+    for k in range(6):
+        pose = (0.3 + 0.1 * k, 0.2, math.pi / 2)
+        for tx in range(3):
+            rows.append((0.04 * (3 * k + tx), tx, tx, pose, 2.0 * (0.9 - 0.01 * tx)))
+    t, tx, rx, pose, path = zip(*rows)
+    return Readings.from_robot(sensors=SENSORS, t=t, tx=tx, rx=rx, pose=pose, path=path)
+
+
+@pytest.mark.parametrize("threshold", [0.3, 0.5])
+def test_online_bu_occupied_rule_at_thresholds_up_to_a_half(threshold):
+    # occupied means p >= threshold AND p > 0.5: at a threshold <= 0.5, empty cells (p < 0.5)
+    # and unknown ones (p = 0.5, e.g. never-updated cells of an allocated tile) stay free
+    readings = _run()
+    res = 1 / 64
+    spec = GridSpec(origin=(-2.0, -2.0), resolution=res, shape=(320, 320))
+    ctx = MethodContext(spec=spec, readings=readings)
+    arcs = sm.arcs_from_readings(readings)
+    batch = bu.BU().build(arcs, bu.BUConfig(threshold=threshold), context=ctx)
+    p = batch.layers["occupancy"]
+    assert np.any((p >= threshold) & (p < 0.5)) if threshold < 0.5 else np.any(p == 0.5)
+    assert np.any(p > 0.5)  # the test exercises the rule's both sides
+    assert np.array_equal(batch.grid, p > 0.5)  # the rule, by hand, for threshold <= 0.5
+    with numba_mode("0"):  # the dense sums (the compiled ones are test_online's)
+        on_grid = sm.online("bu", sensors=SENSORS, grid=spec, threshold=threshold)
+    on_grid.update(readings)
+    got = on_grid.map()
+    assert np.array_equal(got.layers["occupancy"], p)
+    assert np.array_equal(got.grid, batch.grid)
+    tiled = sm.online("bu", sensors=SENSORS, resolution=res, tile=32, threshold=threshold)
+    tiled.update(readings)
+    got = tiled.map()
+    q = got.layers["occupancy"]
+    assert np.any(q == 0.5) and np.any(q > 0.5)  # unknown cells inside the tiles
+    assert np.array_equal(got.grid, q > 0.5)
+    assert got.grid.sum() == batch.grid.sum()
+
+
+def test_tiled_bu_drops_zero_occupied_terms_in_step_with_their_cells():
+    # a reading whose occupied band ends (|sigma - r| = r_eps, q_O = 0 by eq. 4) within 1e-13 m
+    # of a cell centre: that cell's occupied term rounds to 0 and is not added on tiles; the
+    # tiled map must still equal the batch map on the same dyadic cells
+    res = 1 / 64
+    probe = Readings.from_robot(sensors=SENSORS, t=[0.0], tx=[0], rx=[0],
+                                pose=[(0.3, 0.2, 0.0)], path=[2.0])  # fmt: skip
+    arc = sm.arcs_from_readings(probe)
+    (sx, sy), psi = arc.tx_xy[0], float(arc.tx_heading[0])
+    cx = (math.floor((sx + math.cos(psi)) / res) + 0.5) * res  # a cell centre about 1 m ahead
+    cy = (math.floor((sy + math.sin(psi)) / res) + 0.5) * res
+    sigma = math.hypot(cx - sx, cy - sy)
+    readings = Readings.from_robot(sensors=SENSORS, t=[0.0], tx=[0], rx=[0],
+                                   pose=[(0.3, 0.2, 0.0)], path=[2.0 * (sigma - 0.02 + 1e-13)])  # fmt: skip
+    arcs = sm.arcs_from_readings(readings)
+    spec = GridSpec(origin=(-2.0, -2.0), resolution=res, shape=(320, 320))
+    hb = float(SENSORS.half_beamwidth)
+    r_min = bu.near_field_limit(SENSORS.transducer)
+    terms = list(bu.elfes_terms(arcs, spec, half_beamwidth=hb, r_min=r_min))
+    assert any(np.any(to == 0) for *_, to in terms)  # the case this test is about
+    batch = bu.BU().build(arcs, bu.BUConfig(), context=MethodContext(spec=spec, readings=readings))
+    tiled = sm.online("bu", sensors=SENSORS, resolution=res, tile=32)
+    tiled.update(readings)
+    got = tiled.map()
+    row0 = round((got.spec.origin[1] - spec.origin[1]) / res)
+    col0 = round((got.spec.origin[0] - spec.origin[0]) / res)
+    h, w = got.spec.shape
+    window = batch.layers["occupancy"][row0 : row0 + h, col0 : col0 + w]
+    assert np.array_equal(got.layers["occupancy"], window)
