@@ -35,7 +35,7 @@ def _brute_sector(sx, sy, psi, radius, hb, spec):
 
 
 def _pair_cells(sx, sy, psi, radius, hb, spec):
-    arc, row, c_lo, j0, n = bu._sector_pairs(
+    _, row, c_lo, j0, n = bu._sector_pairs(
         np.array([sx]), np.array([sy]), np.array([psi]), np.array([radius]), np.array([hb]), spec
     )
     return {
@@ -141,8 +141,9 @@ def test_tiled_bu_drops_zero_occupied_terms_in_step_with_their_cells():
     cx = (math.floor((sx + math.cos(psi)) / res) + 0.5) * res  # a cell centre about 1 m ahead
     cy = (math.floor((sy + math.sin(psi)) / res) + 0.5) * res
     sigma = math.hypot(cx - sx, cy - sy)
+    path = 2.0 * (sigma - 0.02 + 1e-13)
     readings = Readings.from_robot(sensors=SENSORS, t=[0.0], tx=[0], rx=[0],
-                                   pose=[(0.3, 0.2, 0.0)], path=[2.0 * (sigma - 0.02 + 1e-13)])  # fmt: skip
+                                   pose=[(0.3, 0.2, 0.0)], path=[path])  # fmt: skip
     arcs = sm.arcs_from_readings(readings)
     spec = GridSpec(origin=(-2.0, -2.0), resolution=res, shape=(320, 320))
     hb = float(SENSORS.half_beamwidth)
