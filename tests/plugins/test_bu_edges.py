@@ -4,6 +4,7 @@ forms at thresholds at or below 0.5 (issue 16's mutation survivors)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -47,12 +48,13 @@ SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(30, 30))
 
 
 def test_sector_with_an_edge_along_the_x_axis_excludes_the_rows_below_its_apex():
-    # psi = hb: the first edge points along +x exactly (sin 0 = 0), so on the rows below the
-    # apex that edge alone excludes every cell; the apex lies between rows (no dy = 0 row)
-    hb = 0.3
-    got = _pair_cells(1.02, 1.33, hb, 1.07, hb, SPEC)
-    want = _brute_sector(1.02, 1.33, hb, 1.07, hb, SPEC)
-    assert want and all((j + 0.5) * 0.1 > 1.33 for j, _ in want)  # nothing below the apex
+    # psi = hb: the first edge points along +x exactly (sin 0 = 0), so on a row below the apex
+    # that edge alone excludes every cell; the apex lies 0.5 um above row 13's centres, inside
+    # the 1 um margin of the row range, so that row is evaluated and must come out empty
+    hb, sy = 0.3, 1.35 + 5e-7
+    got = _pair_cells(1.02, sy, hb, 1.07, hb, SPEC)
+    want = _brute_sector(1.02, sy, hb, 1.07, hb, SPEC)
+    assert want and all(j >= 14 for j, _ in want)  # nothing on or below row 13
     assert got == want
 
 
@@ -159,3 +161,19 @@ def test_tiled_bu_drops_zero_occupied_terms_in_step_with_their_cells():
     h, w = got.spec.shape
     window = batch.layers["occupancy"][row0 : row0 + h, col0 : col0 + w]
     assert np.array_equal(got.layers["occupancy"], window)
+
+
+def test_a_chunk_stays_within_chunk_cells_when_the_widths_jump(monkeypatch):
+    # rows of 10, 10, 10 then 20 cells with a 40-cell chunk: three 10-cell rows would fit, but
+    # a chunk is laid out at its widest row's width, so it may hold at most two of them
+    monkeypatch.setattr(bu, "_CHUNK", 40)
+    arcs = sm.ArcSet.from_arrays(tx_xy=[[1.5, 0.2]], path=[2.0], phi_lo=[1.3], phi_hi=[1.8])
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.05, shape=(60, 60))
+    sectors = bu._sectors(arcs, spec, half_beamwidth=0.25, r_eps=0.02, bistatic_sector="common")
+    n = np.array([10, 10, 10, 20, 20])
+    zero = np.zeros(5, dtype=np.int64)
+    pairs = dataclasses.replace(sectors, arc=zero, row=np.arange(5) + 20, c_lo=zero + 15,
+                                j0=zero, n=n)  # fmt: skip
+    sizes = [flat.shape[0] for flat, *_ in bu._elfes_chunks(pairs, spec, r_min=0.05, r_eps=0.02)]
+    assert sum(sizes) >= int(n.sum())
+    assert max(sizes) <= 40
