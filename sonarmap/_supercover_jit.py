@@ -23,6 +23,7 @@ every input and ``SONARMAP_NUMBA=0`` never.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,8 @@ import numpy as np
 __all__ = [
     "accumulate_votes",
     "available",
+    "load",
+    "policy",
     "ray_cells",
     "supercover_keys",
     "supercover_votes",
@@ -39,12 +42,29 @@ __all__ = [
 _KERNELS: dict[str, Any] = {}
 
 
+def policy(work: int, min_work: int) -> bool:
+    """The ``SONARMAP_NUMBA`` rule every kernel module follows, for ``work`` units of work.
+
+    ``1``: always; ``0``: never; unset or ``auto``: from ``min_work`` on (where the time
+    the kernels save passes numba's import). Whether numba is installed is not asked here.
+    """
+    mode = os.environ.get("SONARMAP_NUMBA", "auto")
+    return mode != "0" and (mode == "1" or work >= min_work)
+
+
+def load(kernels: dict[str, Any], names: Callable[[], dict[str, Any]]) -> bool:
+    """Fill ``kernels`` once from ``names()`` (it imports a numba module); False without numba."""
+    if not kernels:
+        try:
+            kernels.update(names())
+        except ImportError:
+            return False
+    return True
+
+
 def wanted(work: int, min_work: int) -> bool:
     """Whether to run the kernels on ``work`` candidate crossings (see the module notes)."""
-    mode = os.environ.get("SONARMAP_NUMBA", "auto")
-    if mode == "0" or (mode != "1" and work < min_work):
-        return False
-    return available()
+    return policy(work, min_work) and available()
 
 
 def available() -> bool:

@@ -24,11 +24,11 @@ pairs and 76 k point pairs, so by default it runs the numpy code.
 
 from __future__ import annotations
 
-import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sonarmap import _supercover_jit
 from sonarmap.readings import wrap_angle
 
 if TYPE_CHECKING:
@@ -49,21 +49,22 @@ MIN_POINT_PAIRS = 25_000_000
 _KERNELS: dict[str, Any] = {}
 
 
+def _names() -> dict[str, Any]:
+    from sonarmap import _triangulation_kernels as k
+
+    return {
+        "baseline": k.baseline,
+        "geometry": k.geometry,
+        "choose": k.choose,
+        "conditioning": k.conditioning,
+        "finish": k.finish,
+        "near": k.near_maxima,
+    }
+
+
 def wanted(work: int, min_work: int = MIN_PAIRS) -> bool:
     """Whether to run the kernels on ``work`` pairs (see the module notes)."""
-    mode = os.environ.get("SONARMAP_NUMBA", "auto")
-    if mode == "0" or (mode != "1" and work < min_work):
-        return False
-    if not _KERNELS:
-        try:
-            from sonarmap import _triangulation_kernels as k
-        except ImportError:
-            return False
-        _KERNELS.update(
-            baseline=k.baseline, geometry=k.geometry, choose=k.choose,
-            conditioning=k.conditioning, finish=k.finish, near=k.near_maxima,
-        )  # fmt: skip
-    return True
+    return _supercover_jit.policy(work, min_work) and _supercover_jit.load(_KERNELS, _names)
 
 
 def triangulate(

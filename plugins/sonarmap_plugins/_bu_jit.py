@@ -18,10 +18,11 @@ passes the import.
 
 from __future__ import annotations
 
-import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from sonarmap import _supercover_jit
 
 if TYPE_CHECKING:
     from sonarmap.grid import GridSpec
@@ -39,20 +40,20 @@ _CHUNK_CELLS = 1 << 16
 _KERNELS: dict[str, Any] = {}
 
 
+def _names() -> dict[str, Any]:
+    from sonarmap_plugins import _bu_kernels as k
+
+    return {
+        "geometry": k.geometry,
+        "terms": k.terms,
+        "accumulate": k.accumulate,
+        "pairs": k.sector_pairs,
+    }
+
+
 def wanted(cells: int) -> bool:
     """Whether to run the kernels on ``cells`` sector cells (see the module notes)."""
-    mode = os.environ.get("SONARMAP_NUMBA", "auto")
-    if mode == "0" or (mode != "1" and cells < MIN_CELLS):
-        return False
-    if not _KERNELS:
-        try:
-            from sonarmap_plugins import _bu_kernels as k
-        except ImportError:
-            return False
-        _KERNELS.update(
-            geometry=k.geometry, terms=k.terms, accumulate=k.accumulate, pairs=k.sector_pairs
-        )
-    return True
+    return _supercover_jit.policy(cells, MIN_CELLS) and _supercover_jit.load(_KERNELS, _names)
 
 
 def sums(
