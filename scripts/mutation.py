@@ -104,7 +104,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     "pm": (
         "plugins/sonarmap_plugins/pm.py",
-        ("tests/plugins/test_pm.py", EQ, ONLINE, PINNED, VALUES),
+        ("tests/plugins/test_pm.py", "tests/plugins/test_pm_edges.py", EQ, ONLINE, PINNED, VALUES),
     ),
     "vt": (
         "plugins/sonarmap_plugins/vt.py",
