@@ -131,6 +131,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         (
             "tests/plugins/test_tbf.py",
             "tests/plugins/test_tbf_selection.py",
+            "tests/plugins/test_tbf_edges.py",
             EQ,
             ONLINE,
             PINNED,

@@ -1,0 +1,97 @@
+"""TBF's edges: documented parameter ranges, the default range margin and the on-line C1.
+
+Each test pins one rule of :mod:`sonarmap_plugins.tbf` whose mutation the rest of
+the suite did not notice (issue 16).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from sonarmap_plugins import tbf
+
+import sonarmap as sm
+from sonarmap.arcs import ArcKind
+from sonarmap.methods import ConfigError
+
+
+@pytest.mark.parametrize(
+    ("name", "top", "beyond"),
+    [
+        ("min_angle", math.pi / 2, math.pi / 2 + 0.01),  # a subtended angle of at most 90 deg
+        ("max_range_margin", 100.0, 100.5),
+    ],
+)
+def test_tbf_documented_upper_limits_are_inclusive(name, top, beyond):
+    assert getattr(tbf.TBFConfig(**{name: top}), name) == top
+    with pytest.raises(ConfigError, match=name):
+        tbf.TBFConfig(**{name: beyond})
+
+
+def test_tbf_track_gate_must_be_positive():
+    # a squared Mahalanobis gate of 0 would accept no observation: (0, 1e6]
+    assert tbf.TBFConfig(track_gate=1e-9).track_gate == 1e-9
+    with pytest.raises(ConfigError, match="track_gate"):
+        tbf.TBFConfig(track_gate=0.0)
+
+
+def _with_max_range(readings, max_range):
+    sensors = readings.sensors
+    assert sensors.models is None  # one model for all transducers
+    model = dataclasses.replace(sensors.transducer, max_range=max_range)
+    return dataclasses.replace(readings, sensors=dataclasses.replace(sensors, transducer=model))
+
+
+def test_default_range_margin_is_5_cm(gm):
+    # C1 with the default margin (0.05 m): the farthest circle reading is kept when the
+    # maximum range is 6 cm beyond it and dropped when it is 4 cm beyond it.
+    readings, _ = gm.wall_pole_pass()
+    arcs = sm.arcs_from_readings(readings)
+    circle = np.flatnonzero(arcs.kind == ArcKind.CIRCLE)
+    ranges = arcs.path[circle] / 2.0
+    far = float(ranges.max())
+    kept = tbf.analyse(arcs, tbf.TBFConfig(), readings=_with_max_range(readings, far + 0.06))
+    np.testing.assert_array_equal(np.sort(kept.arc), circle)
+    cut = tbf.analyse(arcs, tbf.TBFConfig(), readings=_with_max_range(readings, far + 0.04))
+    np.testing.assert_array_equal(np.sort(cut.arc), circle[ranges < far + 0.04 - 0.05])
+    assert cut.arc.size < circle.size
+
+
+def test_online_range_margin_keeps_a_reading_exactly_at_the_limit(gm):
+    # C1 is "range <= max_range - margin" in both forms. With max_range 1 m and the margin
+    # 1 m less the chosen range r (r in [0.5, 1], so both subtractions are exact), the limit
+    # is r to the last bit: the readings at r are used on-line as in batch.
+    readings, _ = gm.wall_pole_pass()
+    readings = _with_max_range(readings, 1.0)
+    arcs = sm.arcs_from_readings(readings)
+    circle = np.flatnonzero(arcs.kind == ArcKind.CIRCLE)
+    ranges = arcs.path[circle] / 2.0
+    r = float(ranges.max())  # the wall's readings (0.7695 m); the pole's are nearer
+    assert 0.5 <= r <= 1.0
+    margin = 1.0 - r
+    assert readings.sensors.max_range - margin == r
+    ctx = gm.context(readings=readings)
+    method = sm.load_registries().methods["tbf"]
+    batch = sm.build_map(method, arcs, context=ctx, max_range_margin=margin)
+    # the readings at exactly r make the map (a margin 1 nm wider drops them all)
+    below = sm.build_map(method, arcs, context=ctx, max_range_margin=margin + 1e-9)
+    assert batch.coords.shape != below.coords.shape
+    mapper = sm.online("tbf", sensors=readings.sensors, grid=ctx.spec, max_range_margin=margin)
+    mapper.update(readings)
+    got = mapper.map()
+    assert got.coords.shape == batch.coords.shape
+    assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
+
+
+def test_online_tbf_map_before_any_reading_is_empty(gm):
+    # no reading fed (or only an empty batch): no point, not even one at the origin
+    readings, _ = gm.wall_pole_pass()
+    ctx = gm.context(readings=readings)
+    assert ctx.spec is not None
+    mapper = sm.online("tbf", sensors=readings.sensors, grid=ctx.spec)
+    assert mapper.map().coords.shape == (0, 2)
+    mapper.update(readings.take(np.zeros(0, dtype=np.int64)))
+    assert mapper.map().coords.shape == (0, 2)
