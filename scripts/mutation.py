@@ -108,7 +108,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     "vt": (
         "plugins/sonarmap_plugins/vt.py",
-        ("tests/plugins/test_vt.py", EQ, ONLINE, PINNED, VALUES),
+        ("tests/plugins/test_vt.py", "tests/plugins/test_vt_edges.py", EQ, ONLINE, PINNED, VALUES),
     ),
     "dm": (
         "plugins/sonarmap_plugins/dm.py",
