@@ -89,7 +89,12 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "graph": ("sonarmap/graph.py", ("tests/sonarmap/test_graph.py", VALUES)),
     "triangulation": (
         "sonarmap/triangulation.py",
-        ("tests/plugins/test_tbf.py", "tests/plugins/test_tbf_selection.py", VALUES),
+        (
+            "tests/plugins/test_tbf.py",
+            "tests/plugins/test_tbf_selection.py",
+            "tests/sonarmap/test_triangulation_edges.py",
+            VALUES,
+        ),
     ),
     "echoes": (
         "sonarmap/sim/echoes.py",
