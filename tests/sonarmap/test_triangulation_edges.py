@@ -48,4 +48,3 @@ def test_scan_index_of_one_reading_and_of_none():
                                path=np.zeros(0))  # fmt: skip
     empty = scan_index(none)
     assert empty.shape == (0,) and empty.dtype == np.int64
-
