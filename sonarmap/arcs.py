@@ -35,6 +35,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 
 from sonarmap._arrays import frozen
+from sonarmap.budget import check_memory
 from sonarmap.errors import ReadingsError
 from sonarmap.readings import MAX_POSITION, Readings, wrap_angle
 from sonarmap.receiver import POLAROID_6500, Receiver, spreading
@@ -54,6 +55,13 @@ IntArray = NDArray[np.int64]
 
 #: Default resolution of the shapely LineString approximation, in metres.
 DEFAULT_GEOMETRY_RESOLUTION = 0.005
+
+
+#: Bytes per sample of :meth:`ArcSet.sample` (two coordinates, the arc and phi, and the
+#: temporaries that make them).
+_BYTES_PER_SAMPLE = 64.0
+#: Samples that :meth:`ArcSet.sample` makes without asking the memory budget.
+_SAMPLE_MEMORY_FREE = 1e6
 
 
 class ArcKind(IntEnum):
@@ -468,7 +476,16 @@ class ArcSet:
         sel = np.arange(len(self)) if index is None else np.asarray(index, dtype=np.int64)
         span = self.phi_hi[sel] - self.phi_lo[sel]  # only the selected arcs: chunks stay O(chunk)
         bound = self._speed_bound()[sel]
-        n = np.maximum(np.ceil(span * bound / spacing).astype(np.int64), 1)
+        steps = span * bound / spacing
+        total = float(np.sum(steps)) + 2.0 * steps.size
+        if steps.size and not total <= _SAMPLE_MEMORY_FREE:
+            w = int(np.argmax(steps))  # NaN included: argmax finds the first NaN
+            check_memory(
+                total * _BYTES_PER_SAMPLE,
+                f"sampling {steps.size} arcs every {spacing:g} m ({float(steps[w]):.3g} samples "
+                f"along arc {int(sel[w])}: an ellipse almost flat on its focal segment)",
+            )
+        n = np.maximum(np.ceil(steps).astype(np.int64), 1)
         counts = n + 1
         arc = np.repeat(sel, counts)
         starts = np.cumsum(counts) - counts

@@ -387,7 +387,9 @@ def test_candidate_pairs_finds_every_truly_intersecting_pair(data: st.DataObject
     th = floats(m, -math.pi, math.pi)
     tx = q - r[:, None] * np.column_stack([np.cos(th), np.sin(th)])
     ell = data.draw(hnp.arrays(bool, m))
-    off = floats(m, 0.02, 0.3)[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+    # the receiver stays short of the arc's middle (r >= 0.3 > 0.25): the path exceeds the
+    # focal distance by 2 (r - off) >= 10 cm (off = r made path == focal, which ArcSet refuses)
+    off = floats(m, 0.02, 0.25)[:, None] * np.column_stack([np.cos(th), np.sin(th)])
     sign = np.where(data.draw(hnp.arrays(bool, (m, 1))), 1.0, -1.0)
     rx = np.where(ell[:, None], tx + off * sign, tx)
     path = np.linalg.norm(q - tx, axis=1) + np.linalg.norm(q - rx, axis=1)
@@ -939,6 +941,22 @@ def test_two_needle_ellipses_one_ulp_over_their_focal_distance_do_not_exhaust_me
     path = np.linalg.norm(rx - tx, axis=1) + 1e-3
     arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, 1.0], phi_hi=[0.5, 2.0])
     assert len(arc_intersections(arcs, [[0, 1]]).points) >= 1
+
+
+def test_candidate_pairs_refuse_a_needle_ellipse_before_sampling_it() -> None:
+    # candidate_pairs samples every arc's outline: a needle ellipse (path 4e-16 over its
+    # baseline) would need ~1e18 samples (a random draw once asked numpy for 7.88 EiB); it
+    # is one BudgetError line naming the arc, and a 1 mm thin one is still sampled
+    tx = np.array([[0.0, 0.0], [0.0, 0.5]])
+    rx = np.array([[0.3, 0.0], [0.0, 0.5]])
+    path = np.array([0.3 * (1 + 4e-16), 1.0])
+    arcs = ArcSet.from_arrays(tx_xy=tx, rx_xy=rx, path=path, phi_lo=[-0.5, -1.0], phi_hi=[0.5, 1.0])
+    with pytest.raises(BudgetError, match=r"along arc 0: an ellipse almost flat"):
+        candidate_pairs(arcs)
+    thin = ArcSet.from_arrays(
+        tx_xy=tx, rx_xy=rx, path=[0.301, 1.0], phi_lo=[-0.5, -1.0], phi_hi=[0.5, 1.0]
+    )
+    assert candidate_pairs(thin).shape[1] == 2
 
 
 def _circle_through(p: np.ndarray) -> tuple[np.ndarray, float]:
