@@ -77,6 +77,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
             "tests/sonarmap/test_ray_cells_jit.py",
             "tests/sonarmap/test_supercover_jit.py",
             "tests/sonarmap/test_grid_spec.py",
+            "tests/sonarmap/test_grid_edges.py",
             VALUES,
         ),
     ),
