@@ -85,7 +85,10 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         "sonarmap/arcs.py",
         ("tests/sonarmap/test_arcs.py", "tests/sonarmap/test_arc_set.py", VALUES),
     ),
-    "metrics": ("sonarmap/metrics.py", ("tests/sonarmap/test_metrics.py", PINNED, VALUES)),
+    "metrics": (
+        "sonarmap/metrics.py",
+        ("tests/sonarmap/test_metrics.py", "tests/sonarmap/test_metrics_edges.py", PINNED, VALUES),
+    ),
     "doi": ("sonarmap/doi.py", ("tests/sonarmap/test_doi.py", VALUES)),
     "graph": ("sonarmap/graph.py", ("tests/sonarmap/test_graph.py", VALUES)),
     "triangulation": (
