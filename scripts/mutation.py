@@ -340,6 +340,18 @@ def pick_sample(job_ids: Sequence[str], n: int | None, seed: int | None) -> list
     return sorted(random.Random(seed).sample(ids, n))
 
 
+def uncommitted_tests(porcelain: str) -> list[str]:
+    """The test files ``git status --porcelain`` lists as changed or untracked (renamed: the new
+    path): files under ``tests/`` that a ``git archive HEAD`` copy holds in another form or not
+    at all."""
+    found = []
+    for line in porcelain.splitlines():
+        path = line[3:].split(" -> ")[-1].strip('"')
+        if path.startswith("tests/"):
+            found.append(path)
+    return found
+
+
 def first_failure(output: str) -> str:
     """The first ``FAILED tests/...::name`` of a pytest output ("" when none)."""
     found = re.search(r"^FAILED (\S+)", output, flags=re.MULTILINE)
@@ -616,6 +628,13 @@ def rerun(names: Sequence[str], workdir: Path, only: Sequence[str] = ()) -> None
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_item import MutationSpec
 
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all", "tests"],
+                            cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    stale = uncommitted_tests(status.stdout)
+    if stale:
+        more = f" and {len(stale) - 3} more" if len(stale) > 3 else ""
+        print(f"mutation: warning: rerun tests the committed tree (git archive HEAD), without the "
+              f"uncommitted changes to {', '.join(stale[:3])}{more}", flush=True)  # fmt: skip
     runs = load_results()
     triage = read_triage()
     old_cwd = Path.cwd()

@@ -110,3 +110,19 @@ def test_every_triage_entry_names_a_known_module_and_gives_a_reason():
         module, operator, line = e["key"].split("|", 2)
         assert module in mutation.MODULES and operator.startswith("core/") and line.strip()
         assert len(e["reason"]) > 20, e["key"]
+
+
+def test_uncommitted_tests_are_changed_untracked_or_renamed_test_files_only():
+    porcelain = (
+        " M tests/sonarmap/test_grid.py\n"
+        "?? tests/sonarmap/test_grid_edges.py\n"
+        "R  tests/old.py -> tests/new.py\n"
+        " M sonarmap/grid.py\n"
+        "?? notes.txt\n"
+    )
+    assert mutation.uncommitted_tests(porcelain) == [
+        "tests/sonarmap/test_grid.py",
+        "tests/sonarmap/test_grid_edges.py",
+        "tests/new.py",
+    ]
+    assert mutation.uncommitted_tests("") == []
