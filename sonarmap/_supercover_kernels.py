@@ -154,7 +154,6 @@ def supercover(
         wx[n] = chj
         wy[n] = shj
         n += 1
-        base = j * 4.0
         for i in range(n):
             c_rel = wx[i] * clj + wy[i] * slj
             s_rel = wy[i] * clj - wx[i] * slj
@@ -165,7 +164,7 @@ def supercover(
             p = s_rel / (c_rel + s_rel) if c_rel >= 0.0 else 1.0 - c_rel / (s_rel - c_rel)
             if not np.isfinite(p):
                 return -(j + 1)
-            key[i] = base + p
+            key[i] = p  # one arc: p alone, the exact order (grid._along_arcs)
             perm[i] = i
         merge_sort(key, perm, tmp, n, runs)
         sp = speed_m[j] / res

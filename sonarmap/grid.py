@@ -370,6 +370,33 @@ def _unit(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
     return x / n, y / n
 
 
+def _along_arcs(owner: IntArray, p: FloatArray) -> IntArray:
+    """The order that sorts crossings by arc (``owner``), then along each arc by the
+    pseudo-angle ``p`` in [0, 2]; stable (equal ``p`` of one arc stay in input order).
+
+    One sort of the keys ``4 owner + p`` (runs of sorted keys: timsort) orders the arcs,
+    since ``p <= 2 < 4``; it rounds away the last bits of ``p``, though (``ulp(4 owner)``,
+    about ``owner * 9e-16``), so crossings of an arc far into a chunk that are closer than
+    that would keep their input order, and an identical arc would get other cells at
+    another place in the set. The runs of equal keys (rare) are sorted again by ``p``
+    itself, which gives the exact order. The compiled kernel sorts each arc by ``p``
+    alone: the same order.
+    """
+    key = owner * 4.0 + p
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    tie = sk[1:] == sk[:-1]
+    if tie.any():
+        run = np.concatenate(([0], np.cumsum(~tie)))  # equal keys: one run number
+        member = np.zeros(order.shape[0], dtype=bool)
+        member[1:] |= tie
+        member[:-1] |= tie
+        at = np.flatnonzero(member)
+        sub = order[at]
+        order[at] = sub[np.lexsort((p[sub], run[at]))]
+    return np.asarray(order)
+
+
 def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...]) -> IntArray:
     """Keys ``arc * size + cell`` of the supercover cells of ``arcs`` (local arc index).
 
@@ -426,9 +453,8 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], .
     on &= wx2 * sh[own2] - wy2 * ch[own2] >= 0.0
     owner = np.concatenate([owner[one], own2[on]])
     wx, wy = _unit(np.concatenate([wx1, wx2[on]]), np.concatenate([wy1, wy2[on]]))
-    # Each arc's crossings with its two end points, sorted along the arc by the
-    # pseudo-angle p in [0, 2] (monotone in the angle from phi_lo over [0, pi]):
-    # arc k's keys are 4k + p, so one sort orders them arc by arc.
+    # Each arc's crossings with its two end points, sorted arc by arc and along each
+    # arc by the pseudo-angle p in [0, 2] (monotone in the angle from phi_lo over [0, pi]).
     idx = np.arange(m)
     owner = np.concatenate([idx, owner, idx])
     wx = np.concatenate([cl, wx, ch])
@@ -437,7 +463,7 @@ def _supercover_chunk(arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], .
     s_rel = np.maximum(wy * cl[owner] - wx * sl[owner], 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         p = np.where(c_rel >= 0.0, s_rel / (c_rel + s_rel), 1.0 - c_rel / (s_rel - c_rel))
-    order = np.argsort(owner * 4.0 + p, kind="stable")  # runs of sorted keys: timsort
+    order = _along_arcs(owner, p)
     owner, wx, wy = owner[order], wx[order], wy[order]
     # The stretches between consecutive crossings each lie in one cell: the
     # cell of their middle point. Stretches shorter than about _ARC_TOL cells go
@@ -754,7 +780,7 @@ def vote_grid(
     fast = _vote_grid_jit(arcs, spec, cells, spacing)
     if fast is not None:
         return fast
-    small = np.int32 if spec.size < 2**31 else np.int64
+    small = _flat_dtype(spec.size)
     flat = []
     for key in _arc_key_chunks(arcs, spec, cells, spacing):
         key.sort()
@@ -1308,7 +1334,7 @@ def arc_cells_few(arcs: ArcSet, spec: GridSpec) -> tuple[IntArray, IntArray, Int
     s_rel = np.maximum(wy * clo - wx * slo, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         p = np.where(c_rel >= 0.0, s_rel / (c_rel + s_rel), 1.0 - c_rel / (s_rel - c_rel))
-    order = (owner * 4.0 + p).argsort(kind="stable")
+    order = _along_arcs(owner, p)
     owner, wx, wy = owner[order], wx[order], wy[order]
     # ArcSet._speed_bound.
     rho_max = np.maximum(rho_end[0], rho_end[1]) if ellipse else a

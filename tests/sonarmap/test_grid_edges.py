@@ -14,7 +14,7 @@ import pytest
 from sonarmap.arcs import ArcSet
 from sonarmap.doi import Rays
 from sonarmap.errors import GridError
-from sonarmap.grid import GridSpec, arc_cells, ray_cells, vote_grid
+from sonarmap.grid import GridSpec, arc_cells, arc_cells_few, ray_cells, vote_grid
 
 
 @pytest.fixture(params=["0", "1"], ids=["numpy", "numba"])
@@ -108,3 +108,71 @@ def test_a_ray_along_an_axis_far_outside_the_grid_has_no_cells_and_no_warning(
     # takes the +y side): four cells.
     assert got.offsets.tolist() == [0, 0, 0, 4]
     assert got.row.tolist() == [1, 1, 1, 1] and got.col.tolist() == [0, 1, 2, 3]
+
+
+def test_copies_of_an_arc_just_outside_a_vertex_get_its_cells_wherever_they_are(
+    engine: str,
+) -> None:
+    # A circle about the origin of radius 10 m + 12 pm on a 1 cm grid passes 12 pm outside
+    # the vertex (6, 8) (|(6, 8)| = 10 m): anticlockwise it goes from the cell south-east of
+    # the vertex through the one north-east of it (for about 25 pm, 2.5e-9 cells, over the
+    # 1e-9 cell tolerance) to the north-west one, and never enters the south-west one. Every
+    # copy of the arc has these three cells (a regression: the sort keys 4 k + p of copy k
+    # rounded its two crossings 3.5e-12 rad apart to one key from k = 4096 on, and those
+    # copies took the south-west cell too).
+    n = 4500
+    spec = GridSpec(origin=(5.0, 7.0), resolution=0.01, shape=(200, 200))
+    bearing = np.arctan2(8.0, 6.0)
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.zeros((n, 2)),
+        path=np.full(n, 2 * (10.0 + 1.2e-11)),
+        phi_lo=np.full(n, bearing - 0.001),
+        phi_hi=np.full(n, bearing + 0.001),
+    )
+    got = arc_cells(arcs, spec)
+    se, ne, nw = (99, 100), (100, 100), (100, 99)
+    assert np.array_equal(got.arc, np.repeat(np.arange(n), 3))
+    assert got.row.reshape(n, 3).tolist() == [[se[0], ne[0], nw[0]]] * n
+    assert got.col.reshape(n, 3).tolist() == [[se[1], ne[1], nw[1]]] * n
+    want = np.zeros(spec.shape, dtype=np.int32)
+    for cell in (se, ne, nw):
+        want[cell] = n
+    assert np.array_equal(vote_grid(arcs, spec), want)
+
+
+def test_copies_of_a_few_arcs_just_outside_a_vertex_get_the_same_cells() -> None:
+    # As above for arc_cells_few (the on-line path, up to 64 arcs): radius 1 km + 5 pm about
+    # the origin, the vertex (600, 800) m, a 1 cm grid; the north-east passage is 1.04e-9
+    # cells long, and copies from k = 48 on rounded its two crossings to one key.
+    n = 64
+    spec = GridSpec(origin=(595.0, 795.0), resolution=0.01, shape=(1000, 1000))
+    bearing = np.arctan2(800.0, 600.0)
+    arcs = ArcSet.from_arrays(
+        tx_xy=np.zeros((n, 2)),
+        path=np.full(n, 2 * (1000.0 + 5e-12)),
+        phi_lo=np.full(n, bearing - 1e-5),
+        phi_hi=np.full(n, bearing + 1e-5),
+    )
+    arc, row, col = arc_cells_few(arcs, spec)
+    assert np.array_equal(arc, np.repeat(np.arange(n), 3))
+    assert row.reshape(n, 3).tolist() == [[499, 500, 500]] * n
+    assert col.reshape(n, 3).tolist() == [[500, 500, 499]] * n
+
+
+@pytest.mark.parametrize(
+    ("shape", "dtype"),
+    [((1, 2**31 - 1), np.int32), ((2**16, 2**15), np.int64)],
+    ids=["2**31-1 cells", "2**31 cells"],
+)
+def test_flat_cells_are_int32_below_2_to_the_31_cells_and_int64_from_there(
+    monkeypatch: pytest.MonkeyPatch, shape: tuple[int, int], dtype: type
+) -> None:
+    # RayCells.flat holds row * cols + col: int32 while the last cell, 2**31 - 2 or less,
+    # fits (int32 up to 2**31 - 1), int64 from 2**31 cells on. No grid-sized array is made,
+    # but GridSpec asks the memory budget for one.
+    monkeypatch.setenv("SONARMAP_MEMORY_BUDGET", "1e15")
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=shape)
+    rays = Rays(origins=np.array([[0.5, 0.5]]), angles=np.array([0.0]), reach=np.array([3.0]))
+    got = ray_cells(spec, rays)
+    assert got.flat.dtype == dtype
+    assert got.flat.tolist() == [0, 1, 2, 3]  # row 0, columns 0 to 3
