@@ -90,7 +90,10 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         ("tests/sonarmap/test_metrics.py", "tests/sonarmap/test_metrics_edges.py", PINNED, VALUES),
     ),
     "doi": ("sonarmap/doi.py", ("tests/sonarmap/test_doi.py", VALUES)),
-    "graph": ("sonarmap/graph.py", ("tests/sonarmap/test_graph.py", VALUES)),
+    "graph": (
+        "sonarmap/graph.py",
+        ("tests/sonarmap/test_graph.py", "tests/sonarmap/test_graph_edges.py", VALUES),
+    ),
     "triangulation": (
         "sonarmap/triangulation.py",
         (
