@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from sonarmap.arcs import ArcSet
+from sonarmap.budget import BudgetError
 from sonarmap.doi import Rays
 from sonarmap.errors import GridError
 from sonarmap.grid import GridSpec, arc_cells, arc_cells_few, ray_cells, vote_grid
@@ -176,3 +177,66 @@ def test_flat_cells_are_int32_below_2_to_the_31_cells_and_int64_from_there(
     got = ray_cells(spec, rays)
     assert got.flat.dtype == dtype
     assert got.flat.tolist() == [0, 1, 2, 3]  # row 0, columns 0 to 3
+
+
+@pytest.mark.parametrize(
+    ("centre", "bearing", "shape", "cell"),
+    [((0.5, 1.5), np.pi / 2, (4, 2), (1, 0)), ((1.5, 0.5), 0.0, (2, 4), (0, 1))],
+    ids=["top-on-y-2", "right-on-x-2"],
+)
+def test_an_arc_touching_a_grid_line_a_quarter_of_the_way_along_stays_in_its_cell(
+    engine: str,
+    centre: tuple[float, float],
+    bearing: float,
+    shape: tuple[int, int],
+    cell: tuple[int, int],
+) -> None:
+    # A circle of radius 0.5 m about (0.5, 1.5) reaches y = 2 (a grid line) at its top; the
+    # arc from 90 - 5.7 to 90 + 17.2 degrees touches the line there, a quarter of its span
+    # along, and otherwise lies in cell (1, 0) (x from 0.35 to 0.55 m, y from 1.98 m up): that
+    # is its only cell. Its middle point is off the line, so it decides the cell; the quarter
+    # point, on the line, would give the cell above. Likewise turned a quarter turn (the
+    # circle about (1.5, 0.5) touching x = 2).
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=shape)
+    arcs = ArcSet.from_arrays(
+        tx_xy=[centre], path=[1.0], phi_lo=[bearing - 0.1], phi_hi=[bearing + 0.3]
+    )
+    got = arc_cells(arcs, spec)
+    assert list(zip(got.row.tolist(), got.col.tolist())) == [cell]
+    arc, row, col = arc_cells_few(arcs, spec)
+    assert arc.tolist() == [0] and list(zip(row.tolist(), col.tolist())) == [cell]
+
+
+@pytest.mark.parametrize("before", [0.03, 0.01])
+def test_a_tilted_ellipse_starting_just_before_its_rightmost_point_keeps_the_cells_around_it(
+    before: float,
+) -> None:
+    # The ellipse with foci (0, 0) and (1, 1) and path 2 m (a = 1, b**2 = 1/2, axis at 45
+    # degrees) is rightmost at x = 0.5 + sqrt(3) / 2, 30 degrees from the first focus, y =
+    # 0.5 + 0.25 / (sqrt(3) / 2). An arc from `before` rad short of that bearing turns there:
+    # it crosses the x-lines between its start and the rightmost point twice. Every cell of a
+    # point sampled along it (2e5 points, 2e-6 rad apart) is among its cells, in
+    # arc_cells_few (which finds the extreme from its own sums) as in arc_cells.
+    spec = GridSpec(origin=(1.3, 0.6), resolution=0.0002, shape=(1500, 500))
+    b = np.pi / 6
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.0, 0.0]], rx_xy=[[1.0, 1.0]], path=[2.0], phi_lo=[b - before], phi_hi=[b + 0.3]
+    )
+    phi = np.linspace(b - before, b + 0.3, 200_001)
+    pts = arcs.points_at(phi, np.zeros(phi.size, dtype=np.int64))
+    row, col = spec.rowcol(pts[:, 0], pts[:, 1])
+    inside = spec.inside(row, col)  # the arc leaves the grid's top at y = 0.9 m
+    sampled = set(zip(row[inside].tolist(), col[inside].tolist()))
+    assert max(c for _, c in sampled) == 330  # (0.5 + sqrt(3) / 2 - 1.3) / 0.0002 = 330.1
+    _, r, c = arc_cells_few(arcs, spec)
+    assert sampled <= set(zip(r.tolist(), c.tolist()))
+    whole = arc_cells(arcs, spec)
+    assert np.array_equal(whole.row, r) and np.array_equal(whole.col, c)
+
+
+def test_bounds_too_many_cells_tall_for_a_float_are_one_budget_error() -> None:
+    # Half a cell wide and 1e310 cells tall (1 m at 1e-310 m, a subnormal resolution): the
+    # number of cells is not a float, so the grid is refused before its shape is rounded up
+    # (math.ceil of an infinity would raise OverflowError).
+    with pytest.raises(BudgetError, match="cells of 1e-310 m"):
+        GridSpec.from_bounds((0.0, 0.0, 0.5e-310, 1.0), 1e-310)
