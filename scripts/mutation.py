@@ -77,6 +77,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
             "tests/sonarmap/test_ray_cells_jit.py",
             "tests/sonarmap/test_supercover_jit.py",
             "tests/sonarmap/test_grid_spec.py",
+            "tests/sonarmap/test_grid_edges.py",
             VALUES,
         ),
     ),
@@ -84,9 +85,15 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         "sonarmap/arcs.py",
         ("tests/sonarmap/test_arcs.py", "tests/sonarmap/test_arc_set.py", VALUES),
     ),
-    "metrics": ("sonarmap/metrics.py", ("tests/sonarmap/test_metrics.py", PINNED, VALUES)),
+    "metrics": (
+        "sonarmap/metrics.py",
+        ("tests/sonarmap/test_metrics.py", "tests/sonarmap/test_metrics_edges.py", PINNED, VALUES),
+    ),
     "doi": ("sonarmap/doi.py", ("tests/sonarmap/test_doi.py", VALUES)),
-    "graph": ("sonarmap/graph.py", ("tests/sonarmap/test_graph.py", VALUES)),
+    "graph": (
+        "sonarmap/graph.py",
+        ("tests/sonarmap/test_graph.py", "tests/sonarmap/test_graph_edges.py", VALUES),
+    ),
     "triangulation": (
         "sonarmap/triangulation.py",
         (
@@ -334,6 +341,18 @@ def pick_sample(job_ids: Sequence[str], n: int | None, seed: int | None) -> list
     if n is None or n >= len(ids):
         return ids
     return sorted(random.Random(seed).sample(ids, n))
+
+
+def uncommitted_tests(porcelain: str) -> list[str]:
+    """The test files ``git status --porcelain`` lists as changed or untracked (renamed: the new
+    path): files under ``tests/`` that a ``git archive HEAD`` copy holds in another form or not
+    at all."""
+    found = []
+    for line in porcelain.splitlines():
+        path = line[3:].split(" -> ")[-1].strip('"')
+        if path.startswith("tests/"):
+            found.append(path)
+    return found
 
 
 def first_failure(output: str) -> str:
@@ -612,6 +631,13 @@ def rerun(names: Sequence[str], workdir: Path, only: Sequence[str] = ()) -> None
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_item import MutationSpec
 
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all", "tests"],
+                            cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    stale = uncommitted_tests(status.stdout)
+    if stale:
+        more = f" and {len(stale) - 3} more" if len(stale) > 3 else ""
+        print(f"mutation: warning: rerun tests the committed tree (git archive HEAD), without the "
+              f"uncommitted changes to {', '.join(stale[:3])}{more}", flush=True)  # fmt: skip
     runs = load_results()
     triage = read_triage()
     old_cwd = Path.cwd()
