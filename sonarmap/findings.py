@@ -550,7 +550,7 @@ FINDINGS: tuple[Finding, ...] = (
         text="PM has the largest MAE of PM, VT, DM (all replicas, Tables 1, 7, 8)",
         why="missing: the 6500's sensitivity to strong near echoes far off axis (flat walls "
         "to ±42°); the replicas' receiver just hears a plane at 10.7 m, so 90 % of monostatic "
-        "echoes come from within 6–8° of the axis and PM (2.3–2.9 cm, seeds 0–2) beats VT; "
+        "echoes come from within 6–8° of the axis and PM (1.9–3.2 cm, seeds 0–3) beats VT; "
         "with margin_db = 20 PM is the largest on the curved surface and the cylinder room, "
         "not the room (seed 1: 4.99 against VT 6.68 cm; docs/simulator.md, What the replicas "
         "lack)",
@@ -571,14 +571,17 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F5",
         text="TBF has the lowest CDR_O (all replicas, §4.3)",
-        why="ATM-mod keeps fewer rays than TBF on the replica",
+        why="ATM-mod keeps fewer rays than TBF on the curved surface, whose arcs are now "
+        "the paper's count (319 against 350, seed 1) but only 118 elliptical where it had "
+        "314: fewer crossings for ATM's medians (ATM-mod 0.507/0.523 against TBF 0.540/0.527 "
+        "on seeds 1/0; the paper's ATM-mod 0.754); docs/simulator.md, How loud a facet is",
         needs=tuple(_table_needs(SCENARIOS, _ALL)),
         predicate=_f5,
     ),
     Finding(
         key="F6",
         text="MP: CDR_F ≥ 0.99 for m ≤ 7 and CDR_E rising with m (curved surface, Table 3)",
-        why="MP at m ≤ 7 leaves full rays without a cell (CDR_F 0.909–0.914, seeds 0–2): "
+        why="MP at m ≤ 7 leaves full rays without a cell (CDR_F 0.901–0.914, seeds 0–3): "
         "stretches of the profile that no sensor hears near its axis; the missing off-axis "
         "sensitivity is part of it (margin_db = 20: 0.975, seed 1; docs/simulator.md)",
         needs=tuple(_series_needs("curved-surface", "mp", "m", _MP_M)),
@@ -617,7 +620,7 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F10",
         text="ATM-org's CDR_O below PM's by at most 0.1 (all replicas, Tables 1, 7, 8)",
-        why="ATM-org keeps fewer rays than PM (PM − ATM-org CDR_O +0.03 to +0.15, seeds 0–2) "
+        why="ATM-org keeps fewer rays than PM (PM − ATM-org CDR_O +0.07 to +0.15, seeds 0–3) "
         "and the receiver's sensitivity does not move it (margin_db = 20: +0.04/+0.09/+0.14, "
         "seed 1): the missing mechanism is in the arcs' geometry; a candidate is the cross "
         "echoes' arcs (65 % of the room's), drawn between the beams while their reflectors sit "
@@ -628,9 +631,9 @@ FINDINGS: tuple[Finding, ...] = (
     Finding(
         key="F11",
         text="DM or VT has the highest CDR_O (rooms, §4.2)",
-        why="BU (cylinder room, seeds 0 and 2: 0.950 against DM 0.947/0.945) or MP "
+        why="BU (cylinder room, seeds 0–3: 0.944–0.953 against DM 0.935–0.945) or MP "
         "(margin_db = 20: 0.942 against 0.940) covers rays VT and DM leave below threshold: "
-        "the replicas' arc density is not the paper's (room 3.7× its arcs; "
+        "the replicas' arc density is not the paper's (room 3.3× its arcs; "
         "docs/simulator.md)",
         needs=tuple(_table_needs(_ROOMS, _ALL)),
         predicate=_f11,

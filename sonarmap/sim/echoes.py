@@ -32,7 +32,9 @@ unoccluded path inside a listening window is the reading (paper section 2:
 ``ROUGH``
     Surface roughness: every surface is cut into facets of ``facet_spacing``;
     a facet whose normal is ``delta`` away from the bisector of the rays to
-    ``T`` and ``R`` reflects with gain ``exp(-delta**2 / (2 roughness**2))``.
+    ``T`` and ``R`` reflects with gain ``exp(-delta**2 / (2 roughness**2))``,
+    times, with ``facet_echo="strip"``, the part of the first Fresnel zone a
+    facet of its length covers (:func:`strip_fraction`).
 
 Detectability
 -------------
@@ -77,6 +79,7 @@ __all__ = [
     "beam_pattern",
     "crossing_delay",
     "spreading",
+    "strip_fraction",
     "trace",
     "tvg_threshold",
 ]
@@ -163,6 +166,14 @@ class EchoModel:
         model): every threshold ``10**(-margin_db / 20)`` times lower, so the
         on-axis plane at ``detect_range`` is heard with this margin at full
         gain (:attr:`sonarmap.receiver.Receiver.margin_db`); 0 by default.
+    facet_echo : {"mirror", "strip"}
+        Amplitude of a roughness facet's echo (amplitude model). ``"mirror"``:
+        as loud as a mirror plane at the same path, times the slope gain.
+        ``"strip"``: the physical-optics echo of a strip of the facet's length
+        ``w``, the part of the first Fresnel zone it covers,
+        ``min(1, w sqrt((1/l_T + 1/l_R) / lambda))`` of the mirror's
+        (:func:`strip_fraction`; ``l_T``, ``l_R`` the legs, ``lambda`` the
+        wavelength).
     """
 
     mode: Literal["cone", "amplitude"] = "cone"
@@ -183,6 +194,7 @@ class EchoModel:
     rise_time: float = 0.0
     pulse_cycles: int = 16
     margin_db: float = 0.0
+    facet_echo: Literal["mirror", "strip"] = "mirror"
 
     def __post_init__(self) -> None:
         if self.mode not in ("cone", "amplitude"):
@@ -202,6 +214,8 @@ class EchoModel:
             raise ValueError(f"receiver must be 'fixed' or 'tvg', got {self.receiver!r}")
         if not 1 <= self.tvg_steps <= 16:
             raise ValueError(f"tvg_steps must be 1-16, got {self.tvg_steps!r}")
+        if self.facet_echo not in ("mirror", "strip"):
+            raise ValueError(f"facet_echo must be 'mirror' or 'strip', got {self.facet_echo!r}")
         if self.pulse_cycles < 1:
             raise ValueError(f"pulse_cycles must be >= 1, got {self.pulse_cycles!r}")
         if not (math.isfinite(self.margin_db) and abs(self.margin_db) <= 120):
@@ -405,6 +419,35 @@ def _point_block(rays: _Rays, pts: FloatArray) -> tuple[FloatArray, ...]:
     return lt + lr, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr
 
 
+def strip_fraction(
+    width: FloatArray, leg_t: FloatArray, leg_r: FloatArray, wavelength: float
+) -> FloatArray:
+    """Echo of a reflecting strip as a fraction of a mirror plane's (physical optics).
+
+    A plane's echo is the Kirchhoff integral over its whole first Fresnel zone;
+    a strip of width ``w`` at its specular orientation integrates only
+    ``|x| <= w / 2`` of ``exp(-i k x**2 (1/l_T + 1/l_R) / 2)``, which for a strip
+    narrower than the zone is ``w sqrt((1/l_T + 1/l_R) / lambda)`` of the
+    plane's amplitude (capped at 1, the plane's).
+
+    Parameters
+    ----------
+    width : numpy.ndarray
+        Strip widths, in metres.
+    leg_t, leg_r : numpy.ndarray
+        Distances from the strip to the transmitter and to the receiver, in metres.
+    wavelength : float
+        Wavelength, in metres.
+
+    Returns
+    -------
+    numpy.ndarray
+        Amplitude fractions in ``(0, 1]``.
+    """
+    zone = np.sqrt((1.0 / leg_t + 1.0 / leg_r) / wavelength)
+    return np.asarray(np.minimum(1.0, width * zone))
+
+
 def _facet_block(
     rays: _Rays,
     dets: Sequence[_Detector],
@@ -412,7 +455,9 @@ def _facet_block(
     nrm: FloatArray,
     two_sided: BoolArray,
     sigma: float,
+    widths: FloatArray | None = None,
 ) -> _Block:
+    """Echoes of the roughness facets; ``widths`` (metres): strips (``facet_echo``)."""
     path, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr = _point_block(rays, pts)
     side_t = -(dxt * nrm[None, :, 0] + dyt * nrm[None, :, 1])  # (T - P) . n
     side_r = -(dxr * nrm[None, :, 0] + dyr * nrm[None, :, 1])
@@ -434,6 +479,11 @@ def _facet_block(
         gain = np.where(delta <= sigma, 1.0, 0.0)
     else:
         gain = np.exp(-0.5 * (delta / sigma) ** 2)
+        if widths is not None:
+            lam = SPEED_OF_SOUND / dets[0].transducer.frequency
+            lt = np.hypot(dxt.reshape(-1)[live], dyt.reshape(-1)[live])
+            lr = np.hypot(dxr.reshape(-1)[live], dyr.reshape(-1)[live])
+            gain = gain * strip_fraction(widths[col], lt, lr, lam)
     ct, cr, pl = cos_t.reshape(-1)[live], cos_r.reshape(-1)[live], path.reshape(-1)[live]
     measured = []
     for det in dets:
@@ -687,6 +737,7 @@ def _blocks(
     model: EchoModel,
     facets: tuple[FloatArray, FloatArray, BoolArray],
     sequences: list[tuple[int, NDArray[np.int64]]],
+    widths: FloatArray | None = None,
 ) -> list[_Block]:
     blocks: list[_Block] = []
     for n, seq in sequences:
@@ -698,7 +749,7 @@ def _blocks(
         blocks.append(_cylinder_block(rays, dets, env))
     if model.roughness > 0 and len(facets[0]):
         pts, nrm, two = facets
-        blocks.append(_facet_block(rays, dets, pts, nrm, two.astype(bool), model.roughness))
+        blocks.append(_facet_block(rays, dets, pts, nrm, two.astype(bool), model.roughness, widths))
     return blocks
 
 
@@ -832,6 +883,11 @@ def trace(
         if model.roughness > 0
         else (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=bool))
     )
+    widths = (
+        env.facet_lengths(model.facet_spacing)
+        if model.roughness > 0 and model.facet_echo == "strip" and model.mode == "amplitude"
+        else None
+    )
     sequences = _sequences(env, model.multipath_order)
     n_cand = max(1, len(facets[0]) + sum(len(q) * n for n, q in sequences))
     chunk = max(1, _CHUNK_ELEMENTS // n_cand)
@@ -841,7 +897,7 @@ def trace(
     for start in range(0, m_all, chunk):
         sl = slice(start, min(m_all, start + chunk))
         rays = _Rays(tp[sl, :2], tp[sl, 2], rp[sl, :2], rp[sl, 2])
-        blocks = _blocks(rays, list(detectors.values()), env, model, facets, sequences)
+        blocks = _blocks(rays, list(detectors.values()), env, model, facets, sequences, widths)
         for w, (lo, hi) in enumerate(wins):
             p, k, q = _select(env, blocks, which[offsets[w]], lo[sl], hi[sl], rays.m)
             out_path[w][sl], out_kind[w][sl], out_point[w][sl] = p, k, q

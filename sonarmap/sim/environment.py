@@ -309,6 +309,21 @@ class Environment:
             return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=bool)
         return np.concatenate(pts), np.concatenate(nrm), np.concatenate(two)
 
+    def facet_lengths(self, spacing: float) -> FloatArray:
+        """Length of every facet of :meth:`facets` (same order), in metres.
+
+        A segment's facets share its length equally; a cylinder's are arcs of
+        ``2 pi r / m``.
+        """
+        parts = []
+        if self.n_segments:
+            k = np.maximum(1, np.ceil(self.seg_len / spacing)).astype(np.int64)
+            parts.append(np.repeat(self.seg_len / k, k))
+        for _cx, _cy, r in self.cylinders:
+            m = max(8, math.ceil(2 * math.pi * r / spacing))
+            parts.append(np.full(m, 2 * math.pi * r / m))
+        return np.concatenate(parts) if parts else np.zeros(0)
+
     def samples(self, spacing: float) -> tuple[FloatArray, IntArray, FloatArray]:
         """Points along every surface (segments then cylinders), for the reference profile.
 

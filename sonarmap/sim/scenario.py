@@ -36,7 +36,8 @@ file and the key. Sections (all optional except ``name`` and ``[motion]``):
     ``edge_gain``, ``edge_half_angle_deg``, ``edge_max_range_m``, ``reflectivity``;
     the receiver (docs/simulator.md): ``receiver`` (``fixed`` | ``tvg``),
     ``tvg_steps`` (16, at most 16), ``tvg_exponent`` (1), ``blanking_s``,
-    ``rise_time_s``, ``pulse_cycles`` (16), ``margin_db`` (0).
+    ``rise_time_s``, ``pulse_cycles`` (16), ``margin_db`` (0); ``facet_echo``
+    (``mirror`` | ``strip``).
 ``[grid]``
     ``resolution_m`` (0.01) and ``bounds = [xmin, ymin, xmax, ymax]`` (default:
     the environment's bounds plus 0.25 m).
@@ -632,6 +633,7 @@ def _physics(t: _Table) -> EchoModel:
         rise_time=t.number("rise_time_s", 0.0, min=0.0),
         pulse_cycles=t.integer("pulse_cycles", 16, min=1),
         margin_db=t.number("margin_db", 0.0, min=-120.0, max=120.0),
+        facet_echo=t.string("facet_echo", "mirror", choices=("mirror", "strip")),  # type: ignore[arg-type]
     )
     t.finish()
     return model

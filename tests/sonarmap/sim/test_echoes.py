@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from sonarmap.readings import TransducerModel
 from sonarmap.sim import SPEED_OF_SOUND, EchoKind, EchoModel, Environment, beam_pattern, trace
+from sonarmap.sim.echoes import strip_fraction
 
 POLAROID = TransducerModel.preset("polaroid-6500")
 CONE = EchoModel()  # ideal cone, perfect mirrors, direct echoes and corners only
@@ -325,6 +326,58 @@ def test_rough_echo_comes_from_the_nearest_facet_its_gaussian_gain_lets_be_heard
     assert 0 < heard.sum() < 0.5 * heard.size
     assert res.kind[0] == EchoKind.ROUGH
     assert res.path[0] == pytest.approx(2 * r[heard].min(), rel=0, abs=1e-9)
+
+
+def test_strip_fraction_is_the_part_of_the_first_fresnel_zone_a_facet_covers():
+    # Kirchhoff: a strip of width w integrates exp(-i k x^2 (1/lT + 1/lR) / 2) over |x| <= w/2;
+    # the plane's integral over all x is sqrt(2 pi / (k (1/lT + 1/lR))). Narrow strip: the ratio
+    # is w sqrt((1/lT + 1/lR) / lambda); checked against the integral done numerically.
+    lam = SPEED_OF_SOUND / POLAROID.frequency
+    k = 2 * math.pi / lam
+    for w, lt, lr in [(0.02, 1.0, 1.0), (0.015, 0.8, 1.3), (0.01, 2.5, 2.4)]:
+        a = 0.5 * k * (1 / lt + 1 / lr)
+        x = np.linspace(-w / 2, w / 2, 20001)
+        strip = abs(np.trapezoid(np.exp(-1j * a * x**2), x))
+        exact = strip / math.sqrt(math.pi / a)
+        got = float(strip_fraction(np.array([w]), np.array([lt]), np.array([lr]), lam)[0])
+        assert got == pytest.approx(w * math.sqrt((1 / lt + 1 / lr) / lam), rel=1e-12)
+        assert got == pytest.approx(exact, rel=0.02)  # the narrow-strip limit
+    assert strip_fraction(np.array([0.5]), np.array([0.3]), np.array([0.3]), lam)[0] == 1.0
+
+
+def test_facet_lengths_tile_every_surface():
+    env = Environment.from_wkt(["LINESTRING (0 0, 0.05 0, 0.05 1)"], [(2.0, 2.0, 0.15)])
+    pts = env.facets(0.02)[0]
+    lengths = env.facet_lengths(0.02)
+    assert lengths.shape == (len(pts),)
+    assert lengths.max() <= 0.02 + 1e-12
+    assert lengths.sum() == pytest.approx(0.05 + 1.0 + 2 * math.pi * 0.15)
+
+
+@pytest.mark.parametrize(("aim", "rough_deg"), [(1.2, 6.0), (1.4, 8.0)])
+def test_strip_facet_echo_is_the_mirror_facets_times_its_fresnel_fraction(aim, rough_deg):
+    # As the mirror-facet test above, with each facet's amplitude times the part of the first
+    # Fresnel zone its 2 cm cover (facet_echo = "strip"): fewer facets are heard, and the
+    # reading is the nearest of them.
+    sigma = math.radians(rough_deg)
+    model = EchoModel(mode="amplitude", detect_range=6.5, roughness=sigma, facet_echo="strip")
+    x, y, heading = 0.0, -1.0, math.pi / 2 + aim * THETA0
+    res = first(WALL, [x, y, heading], model=model)
+    pts, nrm, _ = WALL.facets(model.facet_spacing)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    r = np.hypot(dx, dy)
+    cos_t = (dx * math.cos(heading) + dy * math.sin(heading)) / r
+    delta = np.arccos(np.abs(dx * nrm[:, 0] + dy * nrm[:, 1]) / r)
+    lam = SPEED_OF_SOUND / POLAROID.frequency
+    frac = np.minimum(1.0, 0.02 * np.sqrt(2 / r / lam))
+    beam = beam_pattern(cos_t, POLAROID) ** 2
+    amp = np.exp(-0.5 * (delta / sigma) ** 2) * frac * beam * 10 ** (-1.6 * 2 * r / 20) / (2 * r)
+    heard = amp >= 10 ** (-1.6 * 13.0 / 20) / 13.0
+    mirror = first(WALL, [x, y, heading], model=dataclasses.replace(model, facet_echo="mirror"))
+    assert heard.sum() > 0
+    assert res.kind[0] == EchoKind.ROUGH
+    assert res.path[0] == pytest.approx(2 * r[heard].min(), rel=0, abs=1e-9)
+    assert res.path[0] > mirror.path[0]  # the mirror facets are heard farther off
 
 
 def test_second_order_path_between_a_slanted_and_an_upright_wall():

@@ -151,6 +151,7 @@ def test_fixed_receiver_without_delay_is_unchanged():
         ("tvg_steps = 17", "physics.tvg_steps: must be <= 16"),
         ("rise_time_s = -1.0", "physics.rise_time_s"),
         ("margin_db = 200.0", "physics.margin_db"),
+        ('facet_echo = "lambert"', "physics.facet_echo"),
     ],
 )
 def test_bad_receiver_keys_name_the_key(tmp_path, line, message):
