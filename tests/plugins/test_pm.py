@@ -84,9 +84,10 @@ def test_pm_is_registered_by_the_projects_entry_point():
 #: band at threshold 4 is wider than with the sampled chain, and VT's MAE reaches PM's.
 VT_SUPERCOVER_DEVIATION = (
     "measured with supercover votes, the effective common beam of the 6500 receiver, the shade "
-    "and the receiver (stepped gain, late weak echoes), the Sensus 200's range scale, MAE to "
-    "run.truth (seed 1): curved-surface PM 2.86, VT 3.04, DM 3.50 cm; room PM 2.57, VT 4.80, DM "
-    "1.22 cm; PM's MAE is a quarter to a half of the paper's: the replicas' receiver has no "
+    "and the receiver (stepped gain, late weak echoes), the Sensus 200's range scale, the "
+    "facets' physical-optics amplitude, MAE to run.truth (seed 1): curved-surface PM 2.44, VT "
+    "2.67, DM 3.28 cm; room PM 2.52, VT 5.00, DM 1.17 cm; PM's MAE is a fifth to a half of the "
+    "paper's: the replicas' receiver has no "
     "margin to hear walls far off axis "
     "(docs/simulator.md, What the replicas lack; docs/reproduction.md, F3)"
 )

@@ -324,11 +324,23 @@ def test_tbf_is_installed_through_the_entry_point():
 # ------------------------------------------------------------------ the paper's finding
 
 
+#: Since the rough facets' echoes are as loud as their size allows (docs/simulator.md, How
+#: loud a facet is), the curved surface has the paper's arc count but fewer elliptical arcs,
+#: and ATM-mod's medians cover fewer rays than TBF's points.
+ATM_MOD_SPARSER = (
+    "measured with the facets' physical-optics amplitude (seed 1): curved-surface CDR_O "
+    "ATM-mod 0.507 below TBF 0.540 (319 arcs, 118 elliptical; before 535, 314: ATM-mod 0.617, "
+    "TBF 0.543); seed 0: 0.523 against 0.527 (docs/reproduction.md, F5)"
+)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
     [
-        "curved-surface",
+        pytest.param(
+            "curved-surface", marks=pytest.mark.xfail(strict=True, reason=ATM_MOD_SPARSER)
+        ),
         "room",
         "room-cylinder",
     ],
