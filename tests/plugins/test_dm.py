@@ -243,9 +243,9 @@ def test_dm_registers_through_its_hook(gm):
 #: reference's ends are charged their distance to it.
 SPAN_DEVIATION = (
     "measured on curved-surface (effective common beam from the 6500 receiver, the Sensus "
-    "200's range scale), MAE to run.truth: VT/DM 8.58/18.10, 5.59/5.95, 4.13/4.67, 3.04/3.50 cm "
-    "at thresholds 1-4 (DM charged for cells beyond the reference's ends); to the environment "
-    "DM 1.89 / VT 2.48 cm at threshold 4"
+    "200's range scale, the facets' physical-optics amplitude), MAE to run.truth: VT/DM "
+    "8.69/18.06, 5.42/5.86, 3.97/4.43, 2.67/3.29 cm at thresholds 1-4 (DM charged for cells "
+    "beyond the reference's ends); to the environment DM 1.76 / VT 1.97 cm at threshold 4"
 )
 
 
