@@ -1,4 +1,9 @@
-"""The command line as a user meets it (issue 18): subprocess runs with exit codes."""
+"""The command line as a user meets it (issue 18): exit codes, stdout and stderr.
+
+Most runs are in-process (tests/in_process.py answers as ``python -m sonarmap`` would, with a
+``DeprecationWarning`` raised as an error); the tests of ``--quiet``, of the import-time
+laziness and of the tour's core-only install run real processes.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +14,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from in_process import run_cli
 
 
 def sonarmap(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    """Run ``python -m sonarmap ARGS`` as a user would, stdout and stderr captured."""
+    """``sonarmap ARGS`` as a user would run it, stdout and stderr captured (in-process)."""
+    return run_cli(*args, cwd=cwd, deprecation_is_error=True)
+
+
+def sonarmap_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m sonarmap ARGS`` as a separate process, stdout and stderr captured."""
     env = {**os.environ, "PYTHONWARNINGS": "error::DeprecationWarning"}
     return subprocess.run(
         [sys.executable, "-m", "sonarmap", *args],
@@ -286,14 +297,15 @@ def test_progress_off_a_terminal_is_one_line_reports_from_the_start() -> None:
 
 
 def test_quiet_prints_nothing_but_errors(tmp_path: Path) -> None:
-    out = sonarmap("compare", "corner-90", "--methods", "pm", "--repeats", "1", "--quiet")
+    """In real processes: nothing at all on stderr, start-up included."""
+    out = sonarmap_process("compare", "corner-90", "--methods", "pm", "--repeats", "1", "--quiet")
     assert out.returncode == 0
     assert out.stderr == ""
     assert "pm" in out.stdout  # the data still comes
     run = tmp_path / "c.run.npz"
     out = sonarmap("simulate", "corner-90", "-o", str(run), "-q")
     assert (out.returncode, out.stderr) == (0, "")
-    out = sonarmap("simulate", "corner-90", "-o", str(tmp_path / "no" / "c.run.npz"), "-q")
+    out = sonarmap_process("simulate", "corner-90", "-o", str(tmp_path / "no" / "c.run.npz"), "-q")
     assert out.returncode == 1
     assert out.stderr.startswith("sonarmap: error:") and len(out.stderr.splitlines()) == 1
 
@@ -333,11 +345,8 @@ def test_plot_takes_a_scenario_name_readings_and_refuses_an_unknown_name(tmp_pat
 
 
 def test_a_bad_status_delay_is_a_usage_error(tmp_path: Path) -> None:
-    env = {**os.environ, "SONARMAP_STATUS_AFTER_S": "soon"}
-    out = subprocess.run(
-        [sys.executable, "-m", "sonarmap", "simulate", "corner-90", "-o", str(tmp_path / "c.npz")],
-        capture_output=True, text=True, env=env, check=False,
-    )  # fmt: skip
+    env = {"SONARMAP_STATUS_AFTER_S": "soon"}
+    out = run_cli("simulate", "corner-90", "-o", tmp_path / "c.npz", env=env)
     assert out.returncode == 2
     assert out.stderr.splitlines() == [
         "sonarmap: error: SONARMAP_STATUS_AFTER_S='soon' is not a number of seconds >= 0"

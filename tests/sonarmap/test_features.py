@@ -15,6 +15,7 @@ import pytest
 import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from in_process import run_cli
 
 import sonarmap as sm
 from sonarmap.arcs import ArcSet
@@ -520,15 +521,15 @@ def test_a_third_party_extractor_is_discovered_and_runs_from_the_cli(tmp_path):
 
 def test_features_cli_errors_are_one_line(tmp_path):
     # every one a usage error: exit 2, one line, before any simulation
-    res = _cli("features", "corner-90", "--extractor", "fit")
+    res = run_cli("features", "corner-90", "--extractor", "fit")
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "--from-map" in res.stderr
-    res = _cli("features", "corner-90", "--extractor", "nope")
+    res = run_cli("features", "corner-90", "--extractor", "nope")
     assert res.returncode == 2 and "no extractor named 'nope'" in res.stderr
-    res = _cli("features", "corner-90", "-o", str(tmp_path / "x.txt"))
+    res = run_cli("features", "corner-90", "-o", str(tmp_path / "x.txt"))
     assert res.returncode == 2 and "suffix" in res.stderr
     assert not (tmp_path / "x.txt").exists()
-    res = _cli("features", "corner-90", "--set", "gate=-1")
+    res = run_cli("features", "corner-90", "--set", "gate=-1")
     assert res.returncode == 2 and "gate" in res.stderr and "Traceback" not in res.stderr
 
 

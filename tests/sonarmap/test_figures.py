@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from in_process import run_cli
+from simulated import simulated
 
 import sonarmap as sm
 from sonarmap.arcs import arcs_from_readings
@@ -19,7 +19,7 @@ from sonarmap.plot import compare_figure, save_map_figure
 
 @pytest.fixture(scope="module")
 def corner() -> tuple[sm.Run, list]:
-    run = sm.simulate("corner-90")
+    run = simulated("corner-90")
     return run, compare(run, sm.load_registries().methods, repeats=1)
 
 
@@ -58,7 +58,7 @@ def test_points_outside_the_grid_widen_the_panel(tmp_path: Path) -> None:
     out = tmp_path / "m.png"
     save_map_figure(out, map_=m, spec=spec)
     assert out.stat().st_size > 0
-    fig = compare_figure(spec=spec, arcs=arcs_from_readings(sm.simulate("corner-90").readings),
+    fig = compare_figure(spec=spec, arcs=arcs_from_readings(simulated("corner-90").readings),
                          truth=None, maps=[("x", m)])  # fmt: skip
     ax = fig.axes[1]
     assert ax.get_xlim()[1] >= 2.5 and ax.get_ylim()[0] <= -1.0
@@ -70,7 +70,7 @@ def test_one_cell_of_a_large_grid_is_drawn() -> None:
     grid[1000, 7] = True
     grid[5, 2000] = True
     m = Map(grid=grid, spec=spec, provenance=sm.Provenance(method="bu"))
-    fig = compare_figure(spec=spec, arcs=arcs_from_readings(sm.simulate("corner-90").readings),
+    fig = compare_figure(spec=spec, arcs=arcs_from_readings(simulated("corner-90").readings),
                          truth=None, maps=[("bu", m)])  # fmt: skip
     (line,) = _map_lines(fig.axes[1])
     assert len(line.get_xdata()) == 2
@@ -95,25 +95,19 @@ def test_compare_figure_by_suffix_from_the_command_line(
     ]
     if suffix == ".png":
         args += ["--dpi", "50"]
-    done = subprocess.run([sys.executable, "-m", "sonarmap", *args], capture_output=True, text=True,
-                          check=False, timeout=300)  # fmt: skip
+    done = run_cli(*args)
     assert done.returncode == 0, done.stderr
     assert f"wrote {out}" in done.stderr
     assert out.read_bytes().startswith(magic)
     if suffix == ".png":
         big = tmp_path / "big.png"
         args[-3:] = [str(big)]
-        assert subprocess.run([sys.executable, "-m", "sonarmap", *args], check=False,
-                              capture_output=True).returncode == 0  # fmt: skip
+        assert run_cli(*args).returncode == 0
         assert big.stat().st_size > out.stat().st_size  # --dpi 200 (default) is finer than 50
 
 
 def test_bad_dpi_is_a_usage_error(tmp_path: Path) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "sonarmap", "plot", "x.run.npz", "-o", str(tmp_path / "a.png"),
-         "--dpi", "0"],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
+    done = run_cli("plot", "x.run.npz", "-o", tmp_path / "a.png", "--dpi", "0")
     assert done.returncode == 2 and "--dpi" in done.stderr
 
 

@@ -1,10 +1,13 @@
 """Issue 11: no input crashes the command line, overwrites data, or exhausts the machine.
 
-Every probe of the issue runs here as a separate ``python -m sonarmap`` process
-(all of them concurrently, once per session), and each test checks its
-process: the exit status, exactly one line on stderr (no traceback, no warning),
-no output left behind, and every file that was there before byte for byte as
-it was.
+Every probe of the issue runs here once per session as ``sonarmap ARGS`` in its own
+directory, and each test checks its run: the exit status, exactly one line on
+stderr (no traceback, no warning), no output left behind, and every file that
+was there before byte for byte as it was. The probes run in the test process
+(tests/in_process.py: what ``python -m sonarmap`` would answer, warnings and
+tracebacks included); the few in ``IN_A_PROCESS``, one of each kind, also run
+as a separate ``python -m sonarmap`` process under ``PYTHONWARNINGS=default``
+and are checked the same way.
 """
 
 from __future__ import annotations
@@ -17,12 +20,13 @@ import subprocess
 import sys
 import zipfile
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
+from in_process import run_cli
+from simulated import simulated
 
 import sonarmap as sm
 from sonarmap import io
@@ -141,7 +145,7 @@ def _set(path: list[str], value: object) -> Callable[[dict], None]:
 def base_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     """A run and a map of the curved surface (native, ROS map_server, CSV)."""
     d = tmp_path_factory.mktemp("base")
-    run = sm.simulate("curved-surface")
+    run = simulated("curved-surface")
     io.write(run, d / "c.run.npz")
     arcs = sm.arcs_from_readings(run.readings)
     reg = sm.load_registries()
@@ -339,40 +343,56 @@ def _cases(base: dict[str, bytes]) -> dict[str, Case]:
     return cases
 
 
+# One probe of each exit status also runs as a real process: a data error naming a file and a
+# key, a refusal over the budget (1), a usage error from argparse (2), and a success that must
+# print no warning (0).
+IN_A_PROCESS = ("3-nan-in-wkt", "3-step-m-budget", "8-memory-budget", "9-thin-cylinders")
+
+
+def _probe_dir(root: Path, name: str, case: Case, base_files: dict[str, bytes]) -> Path:
+    d = root / name.replace("/", "_").replace(":", "_").replace("=", "_")
+    d.mkdir()
+    for fname, content in base_files.items():
+        (d / fname).write_bytes(content)
+    for fname, content in case.files.items():
+        if fname.startswith("@"):
+            (d / fname[1:]).symlink_to(d / str(content))
+            continue
+        target = d / fname
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(content if isinstance(content, bytes) else content.encode())
+    return d
+
+
 @pytest.fixture(scope="session")
 def probes(tmp_path_factory: pytest.TempPathFactory, base_files: dict[str, bytes]):
-    """Run every probe in its own directory, four processes at a time."""
+    """Run every probe in its own directory in-process; those of ``IN_A_PROCESS`` also as
+    ``python -m sonarmap`` processes (started first, so they run alongside)."""
     root = tmp_path_factory.mktemp("probes")
     cases = _cases(base_files)
-    env = {**os.environ, "SONARMAP_MEMORY_BUDGET": "4G", "PYTHONWARNINGS": "default"}
+    env = {"SONARMAP_MEMORY_BUDGET": "4G"}
+    penv = {**os.environ, **env, "PYTHONWARNINGS": "default"}
     snapshots: dict[str, dict[str, bytes]] = {}
-
-    def run_one(name: str, case: Case) -> None:
-        d = root / name.replace("/", "_").replace(":", "_").replace("=", "_")
-        d.mkdir()
-        for fname, content in base_files.items():
-            (d / fname).write_bytes(content)
-        for fname, content in case.files.items():
-            if fname.startswith("@"):
-                (d / fname[1:]).symlink_to(d / str(content))
-                continue
-            target = d / fname
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(content if isinstance(content, bytes) else content.encode())
-        snapshots[name] = _snapshot(d)
-        case.result = subprocess.run(
-            [sys.executable, "-m", "sonarmap", *case.argv],
-            cwd=d,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=240,
-        )
-        case.dir = d
-
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        list(pool.map(lambda item: run_one(*item), cases.items()))
-    return cases, snapshots
+    procs: dict[str, tuple[Case, subprocess.Popen[str]]] = {}
+    again = _cases(base_files)  # the same probes, as separate objects
+    for name in IN_A_PROCESS:
+        case = again[name]
+        case.dir = _probe_dir(root, f"process-{name}", case, base_files)
+        snapshots[f"process-{name}"] = _snapshot(case.dir)
+        argv = [sys.executable, "-m", "sonarmap", *case.argv]
+        pipe = subprocess.PIPE
+        proc = subprocess.Popen(argv, cwd=case.dir, env=penv, stdout=pipe, stderr=pipe, text=True)
+        procs[name] = (case, proc)
+    for name, case in cases.items():
+        case.dir = _probe_dir(root, name, case, base_files)
+        snapshots[name] = _snapshot(case.dir)
+        case.result = run_cli(*case.argv, cwd=case.dir, env=env)
+    in_a_process: dict[str, Case] = {}
+    for name, (case, proc) in procs.items():
+        out, err = proc.communicate(timeout=240)
+        case.result = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+        in_a_process[f"process-{name}"] = case
+    return {**cases, **in_a_process}, snapshots
 
 
 def _snapshot(d: Path) -> dict[str, bytes]:
@@ -388,9 +408,10 @@ def _snapshot(d: Path) -> dict[str, bytes]:
 
 
 CASE_NAMES = list(_cases({"c.csv": b"a\nb\nc\nd\ne\nf\n", "victim.yaml": b"", "victim.pgm": b""}))
+assert set(IN_A_PROCESS) <= set(CASE_NAMES)
 
 
-@pytest.mark.parametrize("name", CASE_NAMES)
+@pytest.mark.parametrize("name", CASE_NAMES + [f"process-{n}" for n in IN_A_PROCESS])
 def test_probe(name: str, probes) -> None:
     cases, snapshots = probes
     case = cases[name]
@@ -501,7 +522,7 @@ def test_the_budget_is_settable_and_restorable() -> None:
 def test_outputs_honour_the_umask(tmp_path: Path) -> None:
     old = os.umask(0o027)
     try:
-        io.write(sm.simulate("curved-surface").readings, tmp_path / "r.csv")
+        io.write(simulated("curved-surface").readings, tmp_path / "r.csv")
     finally:
         os.umask(old)
     assert (tmp_path / "r.csv").stat().st_mode & 0o777 == 0o640
@@ -518,7 +539,7 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None
     stale_file.write_bytes(b"partial")
     alive = tmp_path / f".z.csv.sonarmap-tmp-{os.getpid()}-00000000"
     alive.write_bytes(b"mine")
-    io.write(sm.simulate("curved-surface").readings, tmp_path / "r.csv")
+    io.write(simulated("curved-surface").readings, tmp_path / "r.csv")
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == sorted(["r.csv", alive.name])
     alive.unlink()
