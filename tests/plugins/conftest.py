@@ -198,6 +198,22 @@ def scenario_context(run: Run) -> MethodContext:
     return MethodContext(spec=run.grid, rays=run.doi, readings=run.readings, seed=0)
 
 
+def tbf_batch(readings: Readings, **params: Any) -> sm.Map:
+    """Batch TBF's map of ``readings`` on :data:`SMALL` with ``params``."""
+    method = sm.load_registries().methods["tbf"]
+    ctx = context(readings=readings)
+    return sm.build_map(method, sm.arcs_from_readings(readings), context=ctx, **params)
+
+
+def assert_tbf_online_matches(readings: Readings, batch: sm.Map, **params: Any) -> None:
+    """On-line TBF with ``params``, fed every reading, gives ``batch``'s points (to 1e-12 m)."""
+    mapper = sm.online("tbf", sensors=readings.sensors, grid=SMALL, **params)
+    mapper.update(readings)
+    got = mapper.map()
+    assert got.coords.shape == batch.coords.shape
+    assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
+
+
 @pytest.fixture(scope="session")
 def gm() -> SimpleNamespace:
     """Builders for the grid-method tests."""
@@ -217,4 +233,6 @@ def gm() -> SimpleNamespace:
         registered=registered,
         scenario=scenario,
         scenario_context=scenario_context,
+        tbf_batch=tbf_batch,
+        assert_tbf_online_matches=assert_tbf_online_matches,
     )

@@ -73,17 +73,11 @@ def test_online_range_margin_keeps_a_reading_exactly_at_the_limit(gm):
     assert 0.5 <= r <= 1.0
     margin = 1.0 - r
     assert readings.sensors.max_range - margin == r
-    ctx = gm.context(readings=readings)
-    method = sm.load_registries().methods["tbf"]
-    batch = sm.build_map(method, arcs, context=ctx, max_range_margin=margin)
+    batch = gm.tbf_batch(readings, max_range_margin=margin)
     # the readings at exactly r make the map (a margin 1 nm wider drops them all)
-    below = sm.build_map(method, arcs, context=ctx, max_range_margin=margin + 1e-9)
+    below = gm.tbf_batch(readings, max_range_margin=margin + 1e-9)
     assert batch.coords.shape != below.coords.shape
-    mapper = sm.online("tbf", sensors=readings.sensors, grid=ctx.spec, max_range_margin=margin)
-    mapper.update(readings)
-    got = mapper.map()
-    assert got.coords.shape == batch.coords.shape
-    assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
+    gm.assert_tbf_online_matches(readings, batch, max_range_margin=margin)
 
 
 def test_online_tbf_map_before_any_reading_is_empty(gm):

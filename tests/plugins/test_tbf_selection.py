@@ -35,18 +35,10 @@ def test_online_tbf_applies_the_same_range_margin(gm):
     # after every reading is in are batch TBF's with that margin, which differ from the
     # default margin's (a pole reading beyond 0.7 m is dropped).
     readings, _ = gm.wall_pole_pass()
-    arcs = sm.arcs_from_readings(readings)
     margin = readings.sensors.max_range - 0.7
-    ctx = gm.context(readings=readings)
-    method = sm.load_registries().methods["tbf"]
-    batch = sm.build_map(method, arcs, context=ctx, max_range_margin=margin)
-    default = sm.build_map(method, arcs, context=ctx)
-    assert batch.coords.shape != default.coords.shape
-    mapper = sm.online("tbf", sensors=readings.sensors, grid=ctx.spec, max_range_margin=margin)
-    mapper.update(readings)
-    got = mapper.map()
-    assert got.coords.shape == batch.coords.shape
-    assert np.allclose(got.coords, batch.coords, rtol=0, atol=1e-12)
+    batch = gm.tbf_batch(readings, max_range_margin=margin)
+    assert batch.coords.shape != gm.tbf_batch(readings).coords.shape  # the default margin's
+    gm.assert_tbf_online_matches(readings, batch, max_range_margin=margin)
 
 
 def test_edges_only_keeps_only_edge_like_readings_that_triangulated_often_enough(gm):

@@ -180,7 +180,8 @@ def test_rays_the_kernel_hands_back_are_decided_by_numpy(monkeypatch: pytest.Mon
     assert len(calls) > 20
 
 
-def test_kernel_stops_at_a_nan() -> None:
+def test_kernel_stops_at_a_nan(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SONARMAP_NUMBA", "1")  # the compiled kernel, whatever the suite's setting
     assert _supercover_jit.available()
     f = np.array([0.5, np.nan, 0.5])
     z, one = np.zeros(3), np.ones(3)
