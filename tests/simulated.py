@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import functools
 
+import pytest
+
 import sonarmap as sm
 
-__all__ = ["simulated"]
+__all__ = ["serve_simulated", "simulated"]
 
 
 @functools.cache
@@ -21,3 +23,21 @@ def simulated(name: str) -> sm.Run:
     from sonarmap.sim import simulate  # the simulator is imported only by tests that need it
 
     return simulate(name)
+
+
+def serve_simulated(monkeypatch: pytest.MonkeyPatch, *names: str) -> None:
+    """``sonarmap.simulate(NAME)`` of the built-in ``names`` (no seed) returns :func:`simulated`'s
+    run for the rest of the test, for a test whose subject is what is done with the run (the
+    command line and the examples call the simulator themselves); other calls simulate."""
+    from sonarmap import sim
+
+    real = sim.simulate
+    runs = {name: simulated(name) for name in names}  # simulated before the patch
+
+    def simulate(scenario: object, *args: object, **kwargs: object) -> sm.Run:
+        if scenario in runs and not args and kwargs.get("seed") is None:
+            return runs[str(scenario)]
+        return real(scenario, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(sim, "simulate", simulate)
+    monkeypatch.setattr(sm, "simulate", simulate)

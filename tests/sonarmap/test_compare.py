@@ -6,6 +6,7 @@ import json
 import math
 
 import pytest
+from simulated import serve_simulated
 
 from sonarmap.cli import main
 from sonarmap.compare import parse_range
@@ -54,9 +55,10 @@ def test_compare_cdr_of_dm_equals_vt(curved_rows):
     assert by["dm"]["n_points"] <= by["vt"]["n_points"]
 
 
-def test_compare_room_with_figure(tmp_path, capsys):
+def test_compare_room_with_figure(tmp_path, capsys, monkeypatch):
     # (how long it takes is measured in benchmarks/, not asserted here: a shared machine's
-    # timings are not a test)
+    # timings are not a test; the room is the session's run of it, tests/simulated.py)
+    serve_simulated(monkeypatch, "room")
     fig = tmp_path / "room.png"
     assert main(["compare", "room", "--figure", str(fig), "--repeats", "1"]) == 0
     out = capsys.readouterr().out

@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+from simulated import serve_simulated
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -19,7 +20,10 @@ def _python_blocks(path: Path) -> list[str]:
 @pytest.mark.parametrize(
     "doc", ["README.md", "docs/tutorial.md", "docs/features.md", "docs/embedding.md"]
 )
-def test_python_examples_run(doc, capsys):
+def test_python_examples_run(doc, capsys, monkeypatch):
+    # the README's sm.simulate("room") is the session's run of it (tests/simulated.py): the
+    # example is what is done with the run; the simulator has tests of its own
+    serve_simulated(monkeypatch, "room")
     blocks = _python_blocks(ROOT / doc)
     assert blocks, f"{doc} has no python example"
     for i, code in enumerate(blocks):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from numba_mode import numba_mode
+from simulated import simulated
 
 import sonarmap as sm
 from sonarmap import _online_jit
@@ -20,7 +21,7 @@ pytest.importorskip("numba")
 
 
 def test_firing_cells_on_every_firing_of_the_room_replica():
-    run = sm.simulate("room")
+    run = simulated("room")
     spec = run.grid
     with numba_mode("1"):
         firing = FiringArcs(run.readings.sensors)
