@@ -4,7 +4,7 @@ Seed files of every format (written by sonarmap itself) are mutated -- bytes
 flipped, set to edge values, cut, duplicated, spliced; text lines and numbers
 replaced by NaN, huge, empty or non-ASCII values; ``.npz`` members rewritten
 one at a time -- and each mutant is read in-process by its format's reader
-(fast), a few through ``python -m sonarmap convert`` as well. Every read must
+(fast), a few through ``sonarmap convert`` as well. Every read must
 either succeed or raise one :class:`~sonarmap.FormatError` whose single line
 starts with the path and names no temporary file; no warning may be emitted,
 no read may take longer than a few seconds, and the input must be unchanged.
@@ -17,8 +17,6 @@ import io as _io
 import os
 import random
 import signal
-import subprocess
-import sys
 import time
 import warnings
 import zipfile
@@ -29,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from in_process import run_cli
 
 from sonarmap import io
 from sonarmap.errors import FormatError
@@ -264,7 +263,8 @@ def test_every_reader_survives_thousands_of_mutants(
 
 
 def test_mutants_through_the_command_line(seeds: dict[str, bytes], tmp_path: Path) -> None:
-    """A few mutants via ``convert``: exit 0 or 1, one stderr line, nothing half-written."""
+    """A few mutants via ``convert`` (in-process, tests/in_process.py): exit 0 or 1, one stderr
+    line, nothing half-written."""
     rnd = random.Random(SEED + 1)
     pool = list(seeds.values())
     jobs = []
@@ -280,16 +280,9 @@ def test_mutants_through_the_command_line(seeds: dict[str, bytes], tmp_path: Pat
             except FormatError:
                 break
         out = "out.map.npz" if name == "m.geojson" else "out.csv"
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "sonarmap", "convert", name, out],
-            cwd=d,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        jobs.append((d, src, data, out, proc))
+        jobs.append((d, src, data, out, run_cli("convert", name, out, cwd=d)))
     for d, src, data, out, proc in jobs:
-        _, err = proc.communicate(timeout=120)
+        err = proc.stderr
         lines = err.splitlines()
         assert proc.returncode in (0, 1), err
         assert len(lines) == 1 and "Traceback" not in err and "Warning" not in err, err

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import shapely
+from in_process import run_cli
 
 import sonarmap
 from sonarmap.cli import main
@@ -202,11 +201,7 @@ def test_cli_bad_scenario_file_is_one_line_and_exit_1(tmp_path):
         '[motion]\nkind = "straight"\nstart = [0, 0]\nend = [1, 0]\nstep_m = "fast"\n',
         encoding="utf-8",
     )
-    proc = subprocess.run(
-        [sys.executable, "-m", "sonarmap", "simulate", str(bad), "-o", str(tmp_path / "x.run.npz")],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_cli("simulate", bad, "-o", tmp_path / "x.run.npz")
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(bad) in lines[0] and "motion.step_m" in lines[0]
