@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-pytestmark = pytest.mark.slow  # two pip installs and a dozen CLI runs: about 20 s
+pytestmark = pytest.mark.slow  # two pip installs and a dozen CLI runs (in 3 processes)
 
 
 def _files(doc: str) -> dict[str, str]:
@@ -56,11 +56,25 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return env
 
 
-def _sonarmap(env: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [str(env / "bin" / "python"), "-m", "sonarmap", *args],
+def _sonarmap(env: Path, *steps: list[str], cwd: Path) -> list[subprocess.CompletedProcess[str]]:
+    """Run ``sonarmap STEP`` for each step, in order, in one process of the venv ``env``.
+
+    The steps run in that interpreter through tests/in_process.py (the exit status, stdout and
+    stderr ``python -m sonarmap STEP`` would give), so the plugins are the venv's, found by its
+    entry points, and the interpreter starts once rather than once per step.
+    """
+    code = (
+        "import json, sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parents[1])!r})\n"
+        "from in_process import run_cli\n"
+        "print(json.dumps([vars(run_cli(*step)) for step in json.loads(sys.argv[1])]))\n"
+    )
+    done = subprocess.run(
+        [str(env / "bin" / "python"), "-c", code, json.dumps(steps)],
         capture_output=True, text=True, cwd=cwd, check=False, timeout=300,
     )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    return [subprocess.CompletedProcess(**r) for r in json.loads(done.stdout)]
 
 
 def test_the_suite_environment_is_untouched(venv: Path) -> None:
@@ -71,33 +85,42 @@ def test_the_suite_environment_is_untouched(venv: Path) -> None:
 
 
 def test_method_howto_runs_from_compare(venv: Path, tmp_path: Path) -> None:
-    out = _sonarmap(venv, "methods", "--json", cwd=tmp_path)
-    assert out.returncode == 0, out.stderr
-    row = next(r for r in json.loads(out.stdout) if r["name"] == "majority")
+    listing, table, bad = _sonarmap(
+        venv,
+        ["methods", "--json"],
+        ["compare", "corner-90", "--methods", "majority,vt", "--repeats", "1", "--json"],
+        ["map", "corner-90", "--method", "majority", "--set", "fraction=2", "-o", "m.map.npz"],
+        cwd=tmp_path,
+    )
+    assert listing.returncode == 0, listing.stderr
+    row = next(r for r in json.loads(listing.stdout) if r["name"] == "majority")
     assert row["provider"] and row["description"].startswith("Majority voting")
-    out = _sonarmap(venv, "compare", "corner-90", "--methods", "majority,vt", "--repeats", "1",
-                    "--json", cwd=tmp_path)  # fmt: skip
-    assert out.returncode == 0, out.stderr
-    rows = {r["method"]: r for r in json.loads(out.stdout)}
+    assert table.returncode == 0, table.stderr
+    rows = {r["method"]: r for r in json.loads(table.stdout)}
     assert rows["majority"]["params"] == {"fraction": 0.5}  # a plugin default, shown in force
     assert rows["majority"]["n_points"] > 0 and rows["majority"]["mae_m"] is not None
-    out = _sonarmap(venv, "map", "corner-90", "--method", "majority", "--set", "fraction=2",
-                    "-o", "m.map.npz", cwd=tmp_path)  # fmt: skip
-    assert out.returncode == 2 and "fraction must be in [0, 1]" in out.stderr
+    assert bad.returncode == 2 and "fraction must be in [0, 1]" in bad.stderr
 
 
 def test_format_howto_round_trips_and_runs_from_convert(venv: Path, tmp_path: Path) -> None:
-    out = _sonarmap(venv, "formats", cwd=tmp_path)
-    assert out.returncode == 0
-    assert re.search(r"^sonarlog +\[\.sonarlog\] Sonar readings as text", out.stdout, re.M)
+    (tmp_path / "bad.sonarlog").write_text("# sonarlog 1\n# sensors: {}\n# t_s\n")
     steps = [
         ["simulate", "corner-90", "-o", "corner.run.npz"],
         ["convert", "corner.run.npz", "corner.sonarlog"],
         ["convert", "corner.sonarlog", "corner.csv"],
         ["convert", "corner.run.npz", "direct.csv"],
     ]
-    for step in steps:
-        out = _sonarmap(venv, *step, cwd=tmp_path)
+    listing, *outs, table, bad = _sonarmap(
+        venv,
+        ["formats"],
+        *steps,
+        ["compare", "corner.sonarlog", "--methods", "dm,pm", "--repeats", "1"],
+        ["convert", "bad.sonarlog", "bad.csv"],
+        cwd=tmp_path,
+    )
+    assert listing.returncode == 0
+    assert re.search(r"^sonarlog +\[\.sonarlog\] Sonar readings as text", listing.stdout, re.M)
+    for step, out in zip(steps, outs, strict=True):
         assert out.returncode == 0, (step, out.stderr)
     # the readings that went through the plugin are the readings that did not
     code = (
@@ -114,10 +137,6 @@ def test_format_howto_round_trips_and_runs_from_convert(venv: Path, tmp_path: Pa
     check = subprocess.run([str(venv / "bin" / "python"), "-c", code], capture_output=True,
                            text=True, cwd=tmp_path, check=False)  # fmt: skip
     assert check.returncode == 0, check.stderr
-    out = _sonarmap(venv, "compare", "corner.sonarlog", "--methods", "dm,pm", "--repeats", "1",
-                    cwd=tmp_path)  # fmt: skip
-    assert out.returncode == 0, out.stderr
-    assert "no reference profile" in out.stdout
-    (tmp_path / "bad.sonarlog").write_text("# sonarlog 1\n# sensors: {}\n# t_s\n")
-    out = _sonarmap(venv, "convert", "bad.sonarlog", "bad.csv", cwd=tmp_path)
-    assert out.returncode == 1 and out.stderr.startswith("sonarmap: error: bad.sonarlog:1:")
+    assert table.returncode == 0, table.stderr
+    assert "no reference profile" in table.stdout
+    assert bad.returncode == 1 and bad.stderr.startswith("sonarmap: error: bad.sonarlog:1:")
