@@ -107,8 +107,9 @@ def test_nbytes_is_the_vote_layer_plus_the_compiled_paths_stamps():
     numpy_mapper = _mapper("0", 4, grid=SPEC)
     assert numpy_mapper.nbytes == numpy_mapper.state.votes.nbytes == SPEC.size * 4  # int32 votes
     fast_mapper = _mapper("1", 4, grid=SPEC)
-    if not _online_jit.enabled():
-        pytest.skip("numba not available")
+    with numba_mode("1"):  # whatever the suite's SONARMAP_NUMBA: skipped only without numba
+        if not _online_jit.enabled():
+            pytest.skip("numba not available")
     fast = fast_mapper.state._fast
     assert fast is not None and fast.nbytes > 0
     assert fast_mapper.nbytes == fast_mapper.state.votes.nbytes + fast.nbytes
