@@ -88,6 +88,7 @@ BoolArray = NDArray[np.bool_]
 SPEED_OF_SOUND = 343.3
 
 _CHUNK_ELEMENTS = 600_000  # rays x candidates per block evaluated at once
+_FRONT_MARGIN = 1e-6  # m: a segment this far behind a transducer is out of its beam
 
 
 class EchoKind(IntEnum):
@@ -326,6 +327,7 @@ class _Rays:
         self.ct, self.st = np.cos(pt), np.sin(pt)
         self.cr, self.sr = np.cos(pr), np.sin(pr)
         self.m = t.shape[0]
+        self.mono = bool(np.array_equal(t, r) and np.array_equal(pt, pr))
 
 
 class _Detector:
@@ -413,19 +415,39 @@ def _facet_block(
     two_sided: BoolArray,
     sigma: float,
 ) -> _Block:
-    path, cos_t, cos_r, bx, by, dxt, dyt, dxr, dyr = _point_block(rays, pts)
+    # The offsets from each ray's T and R to every facet, shape (m, C), as _point_block
+    dxt = pts[None, :, 0] - rays.t[:, None, 0]
+    dyt = pts[None, :, 1] - rays.t[:, None, 1]
+    dxr = pts[None, :, 0] - rays.r[:, None, 0]
+    dyr = pts[None, :, 1] - rays.r[:, None, 1]
     side_t = -(dxt * nrm[None, :, 0] + dyt * nrm[None, :, 1])  # (T - P) . n
     side_r = -(dxr * nrm[None, :, 0] + dyr * nrm[None, :, 1])
     facing = np.where(two_sided[None], side_t * side_r > 0, (side_t > 0) & (side_r > 0))
     # Only a facing facet in front of both transducers can be heard: elsewhere the gain or
     # the beam pattern (zero from 90 degrees off the boresight; the cone's edge is nearer)
     # is 0, so is the amplitude, and every detector (its threshold is positive) measures
-    # +inf. The rest runs on those pairs alone, the same elementwise arithmetic as on the
-    # full (m, C) arrays.
-    live = np.flatnonzero(facing & (cos_t > 0.0) & (cos_r > 0.0))
+    # +inf. In front: cos_t = (offset . boresight) / length > 0, so the numerators' signs
+    # pick a superset of the pairs on the full (m, C) arrays and the rest (lengths,
+    # cosines, bisectors) runs on those alone, the same elementwise arithmetic as
+    # _point_block's on the full arrays.
+    num_t = dxt * rays.ct[:, None] + dyt * rays.st[:, None]
+    num_r = dxr * rays.cr[:, None] + dyr * rays.sr[:, None]
+    live = np.flatnonzero(facing & (num_t > 0.0) & (num_r > 0.0))
+    dxt, dyt = dxt.reshape(-1)[live], dyt.reshape(-1)[live]
+    dxr, dyr = dxr.reshape(-1)[live], dyr.reshape(-1)[live]
+    lt = np.maximum(np.hypot(dxt, dyt), 1e-12)
+    lr = np.maximum(np.hypot(dxr, dyr), 1e-12)
+    ct = num_t.reshape(-1)[live] / lt
+    cr = num_r.reshape(-1)[live] / lr
+    front = np.flatnonzero((ct > 0.0) & (cr > 0.0))
+    live, ct, cr = live[front], ct[front], cr[front]
+    dxt, dyt, dxr, dyr, lt, lr = (v[front] for v in (dxt, dyt, dxr, dyr, lt, lr))
+    # bisector of the directions from the point back to T and to R
+    bxl = -(dxt / lt + dxr / lr)
+    byl = -(dyt / lt + dyr / lr)
+    pl = lt + lr
     col = live % pts.shape[0]
     nx, ny = nrm[col, 0], nrm[col, 1]
-    bxl, byl = bx.reshape(-1)[live], by.reshape(-1)[live]
     sign = np.where(side_t.reshape(-1)[live] >= 0, 1.0, -1.0)
     bnorm = np.maximum(np.hypot(bxl, byl), 1e-12)
     cos_d = sign * (bxl * nx + byl * ny) / bnorm
@@ -434,10 +456,9 @@ def _facet_block(
         gain = np.where(delta <= sigma, 1.0, 0.0)
     else:
         gain = np.exp(-0.5 * (delta / sigma) ** 2)
-    ct, cr, pl = cos_t.reshape(-1)[live], cos_r.reshape(-1)[live], path.reshape(-1)[live]
     measured = []
     for det in dets:
-        full = np.full(path.shape, np.inf)
+        full = np.full(side_t.shape, np.inf)
         full.reshape(-1)[live] = det.measured(ct, cr, pl, gain)
         measured.append(full)
     return _Block(EchoKind.ROUGH, measured, _legs_fixed(rays, pts))
@@ -474,6 +495,21 @@ def _vertex_block(
     return blocks
 
 
+def _in_front(env: Environment, at: FloatArray, c: FloatArray, s: FloatArray) -> BoolArray:
+    """Whether each segment reaches the half-plane in front of each transducer, shape (m, S).
+
+    ``False`` only where both of the segment's ends lie more than :data:`_FRONT_MARGIN`
+    behind the line through the transducer ``at`` (shape (m, 2)) across its boresight
+    ``(c, s)``: every point of the segment (and the bounce points found on it, within
+    ``1e-9`` of it) is then at least 90 degrees off the boresight.
+    """
+    ends = []
+    for e in (env.seg_a, env.seg_b):
+        ends.append((e[None, :, 0] - at[:, 0, None]) * c[:, None])
+        ends[-1] += (e[None, :, 1] - at[:, 1, None]) * s[:, None]
+    return np.asarray(np.maximum(ends[0], ends[1]) > -_FRONT_MARGIN)
+
+
 def _image_block(
     rays: _Rays,
     dets: Sequence[_Detector],
@@ -483,16 +519,23 @@ def _image_block(
 ) -> _Block:
     """Specular paths through the segment sequences ``seq`` (shape (Q, n)), image method.
 
-    The images of T are computed for every (ray, sequence) pair; the bounce points, back
-    from R, only for the pairs whose later bounce points were valid: a path through a given
-    sequence is geometrically possible for few pairs, so the candidates are compacted
-    after each bounce. Each pair's arithmetic is the same as on the full (m, Q) arrays.
+    Only the (ray, sequence) pairs whose first segment reaches the half-plane in front of
+    T and whose last reaches the one in front of R (:func:`_in_front`) are candidates:
+    any other path leaves T or arrives at R 90 degrees or more off its boresight, where
+    the beam pattern (and so the amplitude; the cone is narrower) is 0, and every
+    detector (its threshold is positive) measures +inf. The images of T are computed for
+    the candidates, the bounce points, back from R, only for the pairs whose later bounce
+    points were valid: a path through a given sequence is geometrically possible for few
+    pairs, so the candidates are compacted after each bounce. Each pair's arithmetic is
+    the same as on the full (m, Q) arrays.
     """
     m, (q, n) = rays.m, seq.shape
-    a, nn = env.seg_a[seq], env.seg_n[seq]  # (Q, n, 2)
-    # The full (m, Q) arrays are held as x and y components: a dot product of two
-    # 2-vectors is x0 * y0 + x1 * y1 either way (numpy's einsum over 2 components
-    # rounds the same products and the same sum).
+    # (rays, candidates) as x and y components: a dot product of two 2-vectors is
+    # x0 * y0 + x1 * y1 either way (numpy's einsum over 2 components rounds the same
+    # products and the same sum)
+    front_t = _in_front(env, rays.t, rays.ct, rays.st)
+    front_r = front_t if rays.mono else _in_front(env, rays.r, rays.cr, rays.sr)
+    rows, cols = np.nonzero(front_t[:, seq[:, 0]] & front_r[:, seq[:, n - 1]])
     tx, ty = rays.t[:, 0, None], rays.t[:, 1, None]
     rx, ry = rays.r[:, 0, None], rays.r[:, 1, None]
     # T's image in each segment, once per segment, then in the rest of each sequence
@@ -501,43 +544,49 @@ def _image_block(
     h1 = (tx - sax) * snx + (ty - say) * sny
     f2 = 2.0 * h1
     fx, fy = tx - f2 * snx, ty - f2 * sny  # (m, S)
-    images = [(fx[:, seq[:, 0]], fy[:, seq[:, 0]])]
+    seg = seq[cols, 0]
+    images = [(fx[rows, seg], fy[rows, seg])]
     for k in range(1, n):
         ix, iy = images[-1]
-        ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
+        seg = seq[cols, k]
+        ax, ay = env.seg_a[seg, 0], env.seg_a[seg, 1]
+        nx, ny = env.seg_n[seg, 0], env.seg_n[seg, 1]
         h2 = 2.0 * ((ix - ax) * nx + (iy - ay) * ny)
         images.append((ix - h2 * nx, iy - h2 * ny))
-    # The last bounce point, back from R, for every pair: where the line from R to the
-    # last image meets the last segment's line, on the segment; the earlier ones only
-    # for the pairs still possible
-    k = n - 1
-    ax, ay, nx, ny = a[None, :, k, 0], a[None, :, k, 1], nn[None, :, k, 0], nn[None, :, k, 1]
-    seg = seq[:, k]
-    dx, dy = images[k][0] - rx, images[k][1] - ry
+    # The last bounce point, back from R, for every candidate: where the line from R to
+    # the last image meets the last segment's line (seg: ax, ay, nx, ny), on the segment;
+    # the earlier ones only for the pairs still possible
+    if n == 1:
+        ax, ay = env.seg_a[seg, 0], env.seg_a[seg, 1]
+        nx, ny = env.seg_n[seg, 0], env.seg_n[seg, 1]
+    rxc, ryc = rx[rows, 0], ry[rows, 0]
+    dx, dy = images[n - 1][0] - rxc, images[n - 1][1] - ryc
     den_all = dx * nx
     den_all += dy * ny
     # (A - R) . n depends on the ray and the last segment only: once per segment
-    num = ((sax - rx) * snx + (say - ry) * sny)[:, seg]
+    num = ((sax - rx) * snx + (say - ry) * sny)[rows, seg]
     with np.errstate(divide="ignore", invalid="ignore"):
         u_all = np.divide(num, den_all, out=num)
         px, py = u_all * dx, u_all * dy  # R + u d, used only where u_all is in range
-        px += rx
-        py += ry
+        px += rxc
+        py += ryc
         s_all = px - ax
-        s_all *= env.seg_u[None, seg, 0]
+        s_all *= env.seg_u[seg, 0]
         sy = py - ay
-        sy *= env.seg_u[None, seg, 1]
+        sy *= env.seg_u[seg, 1]
         s_all += sy
     ok_all = u_all >= -1e-9
     ok_all &= u_all < 1.0 - 1e-12
     ok_all &= s_all >= -1e-9
-    ok_all &= s_all <= env.seg_len[None, seg] + 1e-9
-    rows, cols = np.nonzero(ok_all)
-    prev = np.stack([px[rows, cols], py[rows, cols]], axis=-1)
+    ok_all &= s_all <= env.seg_len[seg] + 1e-9
+    keep = np.flatnonzero(ok_all)
+    rows, cols = rows[keep], cols[keep]
+    images = [(ix[keep], iy[keep]) for ix, iy in images]
+    prev = np.stack([px[keep], py[keep]], axis=-1)
     bounce: list[FloatArray] = [prev] * n  # bounce point k of each surviving pair
     for k in range(n - 2, -1, -1):
-        ak, nk = a[cols, k], nn[cols, k]
-        d = np.stack([images[k][0][rows, cols], images[k][1][rows, cols]], axis=-1) - prev
+        ak, nk = env.seg_a[seq[cols, k]], env.seg_n[seq[cols, k]]
+        d = np.stack([images[k][0], images[k][1]], axis=-1) - prev
         den = np.einsum("kc,kc->k", d, nk)
         with np.errstate(divide="ignore", invalid="ignore"):
             u = np.einsum("kc,kc->k", ak - prev, nk) / den
@@ -551,13 +600,14 @@ def _image_block(
         ok &= (s >= -1e-9) & (s <= env.seg_len[seq[cols, k]] + 1e-9)
         keep = np.flatnonzero(ok)
         rows, cols, prev = rows[keep], cols[keep], p[keep]
+        images = [(ix[keep], iy[keep]) for ix, iy in images]
         bounce = [b[keep] for b in bounce]
         bounce[k] = prev
     # each bounce: the points before and after lie on the same side (strictly for
     # T and R; an intermediate point may lie on the line only at a shared vertex)
     valid = np.ones(rows.size, dtype=bool)
     for k in range(n):
-        ak, nk = a[cols, k], nn[cols, k]
+        ak, nk = env.seg_a[seq[cols, k]], env.seg_n[seq[cols, k]]
         before = rays.t[rows] if k == 0 else bounce[k - 1]
         after = rays.r[rows] if k == n - 1 else bounce[k + 1]
         sb = np.einsum("kc,kc->k", before - ak, nk)
@@ -574,9 +624,7 @@ def _image_block(
     keep = np.flatnonzero(valid)
     rows, cols = rows[keep], cols[keep]
     bounce = [b[keep] for b in bounce]
-    path = np.hypot(
-        images[-1][0][rows, cols] - rx[rows, 0], images[-1][1][rows, cols] - ry[rows, 0]
-    )
+    path = np.hypot(images[-1][0][keep] - rx[rows, 0], images[-1][1][keep] - ry[rows, 0])
     dep = bounce[0] - rays.t[rows]
     arr = bounce[-1] - rays.r[rows]
     ld = np.maximum(np.hypot(dep[..., 0], dep[..., 1]), 1e-12)
@@ -647,8 +695,20 @@ def _cylinder_block(rays: _Rays, dets: Sequence[_Detector], env: Environment) ->
     return _Block(EchoKind.CYLINDER, measured, legs)
 
 
-def _sequences(env: Environment, order: int) -> list[tuple[int, NDArray[np.int64]]]:
-    """Segment sequences of the image method: ``[(n_bounces, seq (Q, n)), ...]``."""
+@functools.lru_cache(maxsize=8)
+def _sequences(env: Environment, order: int) -> tuple[tuple[int, NDArray[np.int64]], ...]:
+    """Segment sequences of the image method: ``((n_bounces, seq (Q, n)), ...)``.
+
+    Cached (read-only arrays) per environment (an :class:`Environment` is immutable and
+    hashed by identity) and order: the wall follower traces its ring once a step.
+    """
+    out = _make_sequences(env, order)
+    for _, seq in out:
+        seq.setflags(write=False)
+    return tuple(out)
+
+
+def _make_sequences(env: Environment, order: int) -> list[tuple[int, NDArray[np.int64]]]:
     s = env.n_segments
     out: list[tuple[int, NDArray[np.int64]]] = []
     if s == 0:
@@ -686,7 +746,7 @@ def _blocks(
     env: Environment,
     model: EchoModel,
     facets: tuple[FloatArray, FloatArray, BoolArray],
-    sequences: list[tuple[int, NDArray[np.int64]]],
+    sequences: Sequence[tuple[int, NDArray[np.int64]]],
 ) -> list[_Block]:
     blocks: list[_Block] = []
     for n, seq in sequences:
