@@ -28,7 +28,7 @@ import numpy as np
 
 from benchmarks._common import ROOT
 
-GOALS = ["goal_methods", "goal_vote_grid", "goal_scaling", "goal_vector", "goal_sim"]
+GOALS = ["goal_methods", "goal_tbf", "goal_vote_grid", "goal_scaling", "goal_vector", "goal_sim"]
 
 
 def _run_task(module: str, task: dict[str, Any], inline: bool) -> dict[str, Any]:

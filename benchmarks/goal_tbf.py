@@ -1,0 +1,77 @@
+"""Goal 1 for TBF: its cold build on `room`, numpy and numba alternated in one process.
+
+TBF's build on the room replica takes a few milliseconds, where medians of separate
+processes scatter by 10-20 % on a shared machine; here one process builds it cold
+(:meth:`MethodContext.cold`, as ``compare``'s ``cpu_s``) ``repeats`` times with the numpy
+code (``SONARMAP_NUMBA=0``) and with the compiled pair loop and diameters (``=1``, the
+``fast`` extra; bit-identical), alternating build by build after one warm-up build of each
+(numba's import and cache load). The ratio is over the paper's Table 7 time (10 ms, C on a
+3 GHz Pentium 4); goal 1 asks <= 0.1.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import PAPER_ROOM_S, numba_engine, peak_rss_mb, room, table
+
+TITLE = "Goal 1 for TBF: `room`, numpy and numba alternated in one process"
+
+
+def tasks(smoke: bool) -> list[dict[str, Any]]:
+    engines = ["numpy"]
+    if importlib.util.find_spec("numba") is not None:
+        engines.append("numba")
+    return [{"method": "tbf", "repeats": 2 if smoke else 100, "engines": engines}]
+
+
+def measure(task: dict[str, Any]) -> dict[str, Any]:
+    from sonarmap.arcs import arcs_from_readings
+    from sonarmap.compare import context_for
+    from sonarmap.methods import configure
+    from sonarmap.registry import load_registries
+
+    run = room()
+    arcs = arcs_from_readings(run.readings)
+    method = load_registries().methods[task["method"]]
+    config = configure(method, dict(run.methods.get(task["method"], {})))
+    context = context_for(run, arcs=arcs)
+    times: dict[str, list[float]] = {e: [] for e in task["engines"]}
+    for engine in task["engines"]:  # warm-up: imports, caches, numba's compiled code
+        with numba_engine(engine):
+            method.build(arcs, config, context=context.cold())
+    for _ in range(task["repeats"]):
+        for engine in task["engines"]:
+            with numba_engine(engine):
+                t = time.process_time()
+                method.build(arcs, config, context=context.cold())
+                times[engine].append(time.process_time() - t)
+    return {
+        **task,
+        "arcs": len(arcs),
+        "cold_s": {e: float(np.median(v)) for e, v in times.items()},
+        "rss_mb": peak_rss_mb(),
+    }
+
+
+def report(results: list[dict[str, Any]]) -> str:
+    (r,) = results
+    paper = PAPER_ROOM_S[r["method"]]
+    rows = []
+    for engine, cold in r["cold_s"].items():
+        ratio = cold / paper
+        rows.append([
+            f"{r['method']} ({engine})", r["arcs"], cold * 1e3, paper * 1e3, ratio,
+            "yes" if ratio <= 0.1 else "**no**",
+        ])  # fmt: skip
+    head = ["method", "arcs", "cold (ms)", "paper (ms)", "cold / paper", "≤ 0.1"]
+    note = f"\n\nMedians of {r['repeats']} alternated cold builds; the process's peak RSS "
+    note += f"{r['rss_mb']:.0f} MB."
+    if len(r["cold_s"]) == 2:
+        speed = r["cold_s"]["numpy"] / r["cold_s"]["numba"]
+        note += f" numpy / numba: **{speed:.2f}**."
+    return table(head, rows) + note
