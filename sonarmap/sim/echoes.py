@@ -797,16 +797,20 @@ def _select(
         if rr.size:
             rows, cols = todo[rr], idx[rr, cc]
             bid = np.searchsorted(offsets, cols, side="right") - 1
-            hit = np.zeros(rr.size, dtype=bool)
             first = np.full((rr.size, 2), np.nan)
+            # every leg of every candidate in one occlusion test (each leg's own arithmetic)
+            starts, ends, owner = [], [], []
             for b in np.unique(bid):
                 sel = np.flatnonzero(bid == b)
                 legs = blocks[b].legs(rows[sel], cols[sel] - offsets[b])
-                hb = np.zeros(sel.size, dtype=bool)
                 for p0, p1 in itertools.pairwise(legs):
-                    hb |= occluded(env, p0, p1)
-                hit[sel] = hb
+                    starts.append(p0)
+                    ends.append(p1)
+                    owner.append(sel)
                 first[sel] = legs[1]
+            hit = np.zeros(rr.size, dtype=bool)
+            leg_hit = occluded(env, np.concatenate(starts), np.concatenate(ends))
+            hit[np.concatenate(owner)[leg_hit]] = True
             blocked[rr, cc] = hit
             firstpts[rr, cc] = first
             bids[rr, cc] = bid
