@@ -2,10 +2,13 @@
 
 *Simulator*: CPU seconds of one ``simulate("room")`` in a fresh process, this tree against
 ``BEFORE`` (main at ``b5f75c8``, the last commit before the simulator's speed work of
-branches perfs5 and tbf6, with the same physics), exported by ``git archive`` and run
-with its own code (``benchmarks/bench_sim_against.py``'s child). The two alternate, round
-by round; the speed-up is the median of the rounds' ratios (before / this tree; goal
->= 3). The readings of the two trees are compared array by array (bit for bit).
+branches perfs5 and tbf6), exported by ``git archive`` and run with its own code
+(``benchmarks/bench_sim_against.py``'s child). The physics must be the same on both sides,
+so this tree simulates the scenario with ``[physics] facet_echo = "mirror"``, the facet
+model ``BEFORE`` had (fid6 made ``"strip"`` the replicas' default after it, a change of
+physics, not of speed). The two alternate, round by round; the speed-up is the median of
+the rounds' ratios (before / this tree; goal >= 3). The readings of the two trees are
+compared array by array (bit for bit).
 
 *Parts*: this tree's ``simulate("room")`` by stage, in one process: the wall follower
 (556 sequential traces of its 16-sonar ring), the firing pass of the mapping sensors and
@@ -72,11 +75,24 @@ def _digest(npz: Path) -> str:
     return h.hexdigest()
 
 
+def _before_physics(name: str, tmp: Path) -> str:
+    """A copy of the built-in scenario ``name`` with ``BEFORE``'s facet model; its path."""
+    src = ROOT / "sonarmap" / "sim" / "scenarios" / f"{name}.toml"
+    lines = src.read_text().splitlines(keepends=True)
+    text = "".join(
+        'facet_echo = "mirror"\n' if ln.split("=")[0].strip() == "facet_echo" else ln
+        for ln in lines
+    )
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    return str(path)
+
+
 def _simulate(task: dict[str, Any]) -> dict[str, Any]:
     from benchmarks.bench_sim_against import _simulate as run_child
 
     with tempfile.TemporaryDirectory() as tmp:
-        tree = ROOT
+        tree, scenario = ROOT, task["scenario"]
         if task["tree"] != "this":
             tree = Path(tmp) / "tree"
             tree.mkdir()
@@ -85,8 +101,10 @@ def _simulate(task: dict[str, Any]) -> dict[str, Any]:
             ).stdout
             with tarfile.open(fileobj=io.BytesIO(archive)) as t:
                 t.extractall(tree, filter="data")
+        else:
+            scenario = _before_physics(task["scenario"], Path(tmp))
         out = Path(tmp) / "readings.npz"
-        cpu = run_child(tree, task["scenario"], out)
+        cpu = run_child(tree, scenario, out)
         return {**task, "cpu_s": cpu, "readings": _digest(out)}
 
 
