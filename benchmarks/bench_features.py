@@ -1,7 +1,8 @@
 """Feature extraction against the issue's goals: accuracy, corner/plane decisions, CPU time.
 
 Run with ``python benchmarks/bench_features.py [--json] [--repeats N] [--seeds S ...]
-[--extractors NAME ...] [--no-corners]``.
+[--extractors NAME ...] [--set KEY=VALUE ...] [--no-corners]`` (``--set`` gives every
+extractor run those parameters, as ``sonarmap features --set``).
 
 * ``room`` and ``room-cylinder``: every extractor (``hough`` and ``rcd`` on the
   arcs, ``fit`` on the DM map, ``contour`` on the DM map when installed) scored by
@@ -49,6 +50,7 @@ def rooms(
     repeats: int,
     seeds: list[int | None] | None = None,
     extractors: list[str] | None = None,
+    params: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     rows = []
     for name, seed in ((n, s) for n in ("room", "room-cylinder") for s in seeds or [None]):
@@ -70,7 +72,7 @@ def rooms(
                 data, source = arcs, "arcs"
             else:
                 data, source = dm_map, "dm map"
-            cfg = sm.configure(ex, {})
+            cfg = sm.configure(ex, params or {})
 
             def run_ex(
                 ex: Any = ex, data: Any = data, cfg: Any = cfg, run: Any = run, arcs: Any = arcs
@@ -135,11 +137,13 @@ def main() -> None:
         "--seeds", type=int, nargs="*", help="simulate the rooms with these seeds (default: theirs)"
     )
     parser.add_argument("--extractors", nargs="*", help="only these extractors (default: all)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     parser.add_argument("--no-corners", action="store_true", help="skip the corner replicas")
     args = parser.parse_args()
     reg = sm.load_registries()
     load = os.getloadavg()
-    room_rows = rooms(reg, args.repeats, args.seeds, args.extractors)
+    params = dict(kv.split("=", 1) for kv in args.set)
+    room_rows = rooms(reg, args.repeats, args.seeds, args.extractors, params)
     corner_rows = [] if args.no_corners else corners(reg)
     if args.json:
         out = {"load_start": load, "load_end": os.getloadavg(), "rooms": room_rows}

@@ -35,6 +35,13 @@ part of the two beams that its arc spans. A cylinder's echo point lies between i
 nearest the transmitter and nearest the receiver, so the beam test takes the bearings of
 both (one, the centre's, for a monostatic reading).
 
+The voters are regions of constant depth (``vote_depth``; Leonard & Durrant-Whyte 1992):
+consecutive readings of one transmitter-receiver pair with nearly the same range. A
+region's middle arc votes, only for the lines (points) every arc of the region agrees with
+within the gate, with as many votes as the region has free arcs; on ``room`` 2,765 arcs
+make 653 regions, so the vote tables are smaller and hold fewer of the spurious votes
+that a reading casts across its beam. Supports are still gathered arc by arc.
+
 Everything is vectorised over arcs and samples: each vote space is one sort of its votes.
 The line and the point/cylinder peaks are refined in batches (the same gates and fits,
 vectorised over the peaks and their support; ``_screen_lines``, ``_screen_points``) along
@@ -168,6 +175,15 @@ class HoughConfig:
         Within a region the echo geometry, and with it the receiver's lateness, hardly
         changes, so its readings' errors do not average out. 0 keeps the covariance of
         independent readings.
+    vote_depth : float, default 0.01
+        The votes are cast per region of constant depth (consecutive readings of one
+        transmitter-receiver pair whose half paths differ by at most this, in metres;
+        Leonard & Durrant-Whyte 1992), not per reading: a region's middle arc votes, for
+        the lines (points, cylinders) that *every* arc of the region is tangent to
+        (agrees with) within ``gate``, and counts as many votes as the region has arcs not
+        yet taken. The readings of one region see one reflector, so they would vote for the
+        same true feature anyway; their other votes, spread across the beam, are what a
+        region rules out. 0 casts one vote per reading (each reading a region).
     """
 
     alpha_step: float = math.radians(1.0)
@@ -194,6 +210,7 @@ class HoughConfig:
     vertices: bool = True
     snap_ends: bool = True
     cluster_depth: float = 0.01
+    vote_depth: float = 0.01
 
     def __post_init__(self) -> None:
         for name in (
@@ -215,6 +232,7 @@ class HoughConfig:
             "min_baseline",
             "min_length",
             "cluster_depth",
+            "vote_depth",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -307,28 +325,162 @@ def _outward_normals(arcs: ArcSet, arc: IntArray, phi: FloatArray) -> tuple[Floa
     return p, n
 
 
-class _Votes:
-    """Distinct (arc, cell) votes with a running count per cell."""
+@dataclass(frozen=True, slots=True)
+class _Regions:
+    """Arcs grouped into regions of constant depth (:func:`_depth_regions`), the voters of
+    a vote table: ``label`` is each arc's region (-1: in none), region ``g``'s arcs are
+    ``members[start[g]:start[g + 1]]`` in firing order and ``rep`` its middle arc."""
 
-    def __init__(self, arc: IntArray, cell: IntArray) -> None:
-        # one vote per (arc, cell), grouped by cell: one sort of a 1-D cell-major key (far
+    label: IntArray
+    members: IntArray
+    start: IntArray
+
+    @classmethod
+    def of(cls, arcs: ArcSet, depth: float, index: IntArray | None = None) -> _Regions:
+        """The regions of the arcs ``index`` (all by default), ``depth`` apart at most (0:
+        each arc a region of its own)."""
+        m = len(arcs)
+        idx = np.arange(m) if index is None else np.asarray(index, dtype=np.int64)
+        label = np.full(m, -1, dtype=np.int64)
+        if depth > 0:
+            label[idx] = _depth_regions(arcs.take(idx), depth)
+        else:
+            label[idx] = np.arange(idx.shape[0])
+        members = idx[np.argsort(label[idx], kind="stable")]
+        size = np.bincount(label[idx], minlength=int(label.max()) + 1 if idx.size else 0)
+        return cls(label=label, members=members, start=np.concatenate([[0], np.cumsum(size)]))
+
+    @property
+    def size(self) -> IntArray:
+        return np.asarray(np.diff(self.start), dtype=np.int64)
+
+    @property
+    def rep(self) -> IntArray:
+        return np.asarray(self.members[self.start[:-1] + self.size // 2], dtype=np.int64)
+
+    def expand(self, regions: IntArray) -> tuple[IntArray, IntArray]:
+        """(position in ``regions``, arc) of every member arc of each of ``regions``."""
+        size = self.size[regions]
+        lo = self.start[regions]
+        pos = np.repeat(np.arange(regions.shape[0]), size)
+        first = np.repeat(np.cumsum(size) - size, size)
+        return pos, self.members[np.repeat(lo, size) + np.arange(pos.shape[0]) - first]
+
+
+def _slices(lo: IntArray, hi: IntArray) -> IntArray:
+    """The concatenated ranges ``lo[k]:hi[k]``."""
+    size = hi - lo
+    first = np.repeat(np.cumsum(size) - size, size)
+    return np.asarray(np.repeat(lo, size) + np.arange(int(size.sum())) - first, dtype=np.int64)
+
+
+def _line_residuals(arcs: ArcSet, arc: IntArray, n: FloatArray, rho: FloatArray) -> FloatArray:
+    """Tangency residual of arc ``arc[k]`` against the line ``x . n[k] = rho[k]`` on the side
+    of its outward normal: the arc's support function (its centre's projection on ``n`` plus
+    its extent along ``n``) minus ``rho``."""
+    c = (arcs.tx_xy[arc] + arcs.rx_xy[arc]) / 2.0
+    u = arcs.axis_angle[arc]
+    cu, su = np.cos(u), np.sin(u)
+    mu = n[:, 0] * cu + n[:, 1] * su
+    mv = n[:, 1] * cu - n[:, 0] * su
+    h = c[:, 0] * n[:, 0] + c[:, 1] * n[:, 1]
+    return np.asarray(
+        h + np.sqrt(arcs.semi_major[arc] ** 2 * mu**2 + arcs.semi_minor_sq[arc] * mv**2) - rho
+    )
+
+
+def _point_residuals(arcs: ArcSet, arc: IntArray, xy: FloatArray, radius: FloatArray) -> FloatArray:
+    """Range residual of arc ``arc[k]`` against the circle (``xy[k]``, ``radius[k]``), as
+    ``Hough._support_point``."""
+    d = np.hypot(*(xy - arcs.tx_xy[arc]).T) + np.hypot(*(xy - arcs.rx_xy[arc]).T)
+    return np.asarray(d / 2 - radius - arcs.semi_major[arc])
+
+
+def _region_agrees(
+    regions: _Regions,
+    region: IntArray,
+    residual: Callable[[IntArray, IntArray], FloatArray],
+    gate: float,
+) -> NDArray[np.bool_]:
+    """Which votes (one per row, cast by ``region``) every arc of its region agrees with:
+    ``|residual(rows, arcs)| <= gate``. A region's end arcs are tested first (they are the
+    furthest apart, and most votes fail on them), the others on the votes that pass."""
+    ok = np.ones(region.shape[0], dtype=bool)
+    rows = np.flatnonzero(regions.size[region] > 1)
+    if rows.size == 0:
+        return ok
+    g = region[rows]
+    for end in (0, 1):
+        arc = regions.members[regions.start[g + end] - end]  # the first, then the last
+        bad = np.abs(residual(rows, arc)) > gate
+        ok[rows[bad]] = False
+        rows, g = rows[~bad], g[~bad]
+    rows, g = rows[regions.size[g] > 2], g[regions.size[g] > 2]
+    pos, arc = regions.expand(g)
+    bad = np.abs(residual(rows[pos], arc)) > gate
+    ok[rows] = np.bincount(pos, weights=bad, minlength=rows.shape[0]) == 0
+    return ok
+
+
+def _region_agrees_line(
+    arcs: ArcSet, regions: _Regions, region: IntArray, n: FloatArray, rho: FloatArray, gate: float
+) -> NDArray[np.bool_]:
+    """Which line votes ``x . n = rho`` (one per row, cast by ``region``) every arc of the
+    region is tangent to within ``gate`` (:func:`_line_residuals`)."""
+    return _region_agrees(
+        regions, region, lambda k, arc: _line_residuals(arcs, arc, n[k], rho[k]), gate
+    )
+
+
+def _region_agrees_point(
+    arcs: ArcSet,
+    regions: _Regions,
+    region: IntArray,
+    centre: FloatArray,
+    radius: FloatArray,
+    gate: float,
+) -> NDArray[np.bool_]:
+    """Which point or cylinder votes (``centre``, ``radius``; one per row, cast by
+    ``region``) every arc of the region agrees with within ``gate`` (:func:`_point_residuals`)."""
+    return _region_agrees(
+        regions, region, lambda k, arc: _point_residuals(arcs, arc, centre[k], radius[k]), gate
+    )
+
+
+class _Votes:
+    """Distinct (voter, cell) votes with a running count per cell: the number of live arcs
+    of the voters that voted for it. A voter is an arc, or with ``regions`` a region of
+    constant depth, which counts as many votes as it has arcs not yet removed."""
+
+    def __init__(self, arc: IntArray, cell: IntArray, regions: _Regions | None = None) -> None:
+        # one vote per (voter, cell), grouped by cell: one sort of a 1-D cell-major key (far
         # faster than unique over axis=0, and than a second sort to group by cell)
-        n_arc = int(arc.max()) + 1 if arc.size else 1
-        key = np.sort(cell.astype(np.int64) * n_arc + arc)
+        self.regions = regions
+        if regions is None:
+            n_voter = n_arc = int(arc.max()) + 1 if arc.size else 1
+            weight = np.ones(n_voter, dtype=np.int64)
+        else:
+            n_voter = regions.size.shape[0]
+            n_arc = regions.label.shape[0]
+            weight = regions.size.copy()
+        n_key = max(n_voter, 1)
+        key = np.sort(cell.astype(np.int64) * n_key + arc)
         if key.size:
             key = key[np.concatenate([[True], key[1:] != key[:-1]])]
-        self.arc = key % n_arc
-        self.cell = key // n_arc
+        self.arc = key % n_key  # the voter of each vote (-1 once it has no live arcs)
+        self.cell = key // n_key
         new_cell = np.concatenate([[True], self.cell[1:] != self.cell[:-1]]) if key.size else key
         self.cells = self.cell[new_cell]
         self.inv = np.cumsum(new_cell) - 1
-        self.count = np.bincount(self.inv, minlength=self.cells.shape[0]).astype(np.int64)
+        self.count = np.bincount(
+            self.inv, weights=weight[self.arc], minlength=self.cells.shape[0]
+        ).astype(np.int64)
+        self.weight = weight
         # votes are grouped by cell, so that a cell's voters are one slice
-        self.by_cell = np.arange(key.shape[0])
-        self.start = np.concatenate([[0], np.cumsum(self.count)])
-        # and each arc's votes, for removing them
+        self.start = np.concatenate([[0], np.cumsum(np.bincount(self.inv))]).astype(np.int64)
+        # and each voter's votes, for removing them
         self.by_arc = np.argsort(self.arc, kind="stable")
-        self.arc_start = np.concatenate([[0], np.cumsum(np.bincount(self.arc, minlength=n_arc))])
+        self.arc_start = np.concatenate([[0], np.cumsum(np.bincount(self.arc, minlength=n_key))])
         self.removed = np.zeros(n_arc, dtype=bool)
 
     def best(self) -> tuple[int, int]:
@@ -341,8 +493,12 @@ class _Votes:
     def voters(self, cell: int) -> IntArray:
         """The arcs (not yet removed) that voted for ``cell``."""
         k = int(np.searchsorted(self.cells, cell))
-        arcs = self.arc[self.by_cell[self.start[k] : self.start[k + 1]]]
-        return np.asarray(arcs[arcs >= 0], dtype=np.int64)
+        who = self.arc[self.start[k] : self.start[k + 1]]
+        who = who[who >= 0]
+        if self.regions is None:
+            return np.asarray(who, dtype=np.int64)
+        _, arcs = self.regions.expand(who)
+        return np.asarray(np.sort(arcs[~self.removed[arcs]]), dtype=np.int64)
 
     def drop_cell(self, cell: int) -> None:
         k = int(np.searchsorted(self.cells, cell))
@@ -354,17 +510,27 @@ class _Votes:
         self.count[k[self.cells[k] == cells]] = 0
 
     def remove(self, arcs_removed: NDArray[np.bool_]) -> None:
+        """Count the arcs ``arcs_removed`` out of every cell their voters voted for (an arc
+        is never counted out twice)."""
         n = self.removed.shape[0]
         out = np.flatnonzero(arcs_removed[:n] & ~self.removed)
-        self.removed[out] = True  # counted out; never removed twice
-        lo, hi = self.arc_start[out], self.arc_start[out + 1]
-        size = hi - lo
-        pos = np.repeat(lo - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(
-            int(size.sum())
-        )
-        gone = self.by_arc[pos]
-        self.count -= np.bincount(self.inv[gone], minlength=self.count.shape[0])
-        self.arc[gone] = -1
+        self.removed[out] = True
+        if self.regions is None:
+            voter, dec = out, np.ones(out.shape[0], dtype=np.int64)
+        else:
+            lab = self.regions.label[out]
+            lab = lab[lab >= 0]
+            dec_all = np.bincount(lab, minlength=self.weight.shape[0])
+            voter = np.flatnonzero(dec_all)
+            dec = dec_all[voter]
+        gone = self.by_arc[_slices(self.arc_start[voter], self.arc_start[voter + 1])]
+        per_vote = np.repeat(dec, self.arc_start[voter + 1] - self.arc_start[voter])
+        self.count -= np.bincount(
+            self.inv[gone], weights=per_vote, minlength=self.count.shape[0]
+        ).astype(np.int64)
+        self.weight[voter] -= dec
+        dead = self.weight[self.arc[gone]] <= 0 if gone.size else np.zeros(0, dtype=bool)
+        self.arc[gone[dead]] = -1
 
 
 _SCREEN_CHUNK = 8  # peaks screened together at first, doubling up to _SCREEN_MAX
@@ -947,9 +1113,15 @@ class Hough:
     ) -> list[tuple[FloatArray, FloatArray, Fit, IntArray]]:
         if len(arcs) == 0:
             return []
-        arc, phi = _samples(arcs, config.alpha_step / 2)
-        p, n = _outward_normals(arcs, arc, phi)
+        # one voter per region of constant depth: its middle arc's tangent lines, where
+        # every arc of the region is tangent to the line within the gate
+        regions = _Regions.of(arcs, config.vote_depth)
+        rep = regions.rep
+        arc, phi = _samples(arcs.take(rep), config.alpha_step / 2)  # arc: the region
+        p, n = _outward_normals(arcs, rep[arc], phi)
         rho = np.einsum("kd,kd->k", p, n)
+        keep = _region_agrees_line(arcs, regions, arc, n, rho, config.gate)
+        arc, n, rho = arc[keep], n[keep], rho[keep]
         alpha = np.arctan2(n[:, 1], n[:, 0])
         flip = rho < 0
         alpha = np.where(flip, alpha + math.pi, alpha)
@@ -958,7 +1130,7 @@ class Hough:
         n_alpha = math.ceil(2 * math.pi / config.alpha_step)
         ia = np.minimum(((alpha + math.pi) / config.alpha_step).astype(np.int64), n_alpha - 1)
         ir = (rho / config.rho_step).astype(np.int64)
-        votes = _Votes(arc, ir * n_alpha + ia)
+        votes = _Votes(arc, ir * n_alpha + ia, regions)
         out: list[tuple[FloatArray, FloatArray, Fit, IntArray]] = []
         pos_id = _position_ids(arcs.tx_xy, config.pose_spacing)
         da, dr = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
@@ -1092,24 +1264,30 @@ class Hough:
         free = np.flatnonzero(~used)
         if free.size == 0:
             return [], []
-        sub = arcs.take(free)
+        regions = _Regions.of(arcs, config.vote_depth, free)
+        rep = regions.rep
+        sub = arcs.take(rep)  # one voter per region of constant depth: its middle arc
         radius_steps = math.floor(config.radii / config.radius_step + 1e-9)
         radii = np.concatenate([[0.0], config.radius_step * np.arange(1, radius_steps + 1)])
         radii = radii[(radii == 0) | (radii >= config.min_radius - config.radius_step / 2)]
-        mean_r = float(np.mean(sub.semi_major))
+        mean_r = float(np.mean(arcs.semi_major[free]))
         arc, phi = _samples(sub, config.xy_step / 2 / max(mean_r, 0.1))
         p, n = _outward_normals(sub, arc, phi)
         nr = radii.shape[0]
         centres = (p[:, None, :] + radii[None, :, None] * n[:, None, :]).reshape(-1, 2)
         ir = np.tile(np.arange(nr), p.shape[0])
-        arc_all = np.repeat(free[arc], nr)
+        arc_all = np.repeat(arc, nr)  # the region
+        keep = _region_agrees_point(arcs, regions, arc_all, centres, radii[ir], config.gate)
+        centres, ir, arc_all = centres[keep], ir[keep], arc_all[keep]
+        if centres.shape[0] == 0:
+            return [], []
         ij = np.floor(centres / config.xy_step).astype(np.int64)
         ij -= ij.min(axis=0)
         width = int(ij[:, 0].max()) + 1
         height = int(ij[:, 1].max()) + 1
         cell = (ij[:, 1] * width + ij[:, 0]) * nr + ir
         origin = np.floor(centres.min(axis=0) / config.xy_step) * config.xy_step
-        votes = _Votes(arc_all, cell)
+        votes = _Votes(arc_all, cell, regions)
         del height
         points: list[tuple[Fit, IntArray]] = []
         circles: list[tuple[Fit, IntArray]] = []

@@ -260,3 +260,72 @@ def test_the_cross_echoes_lateness_is_fitted_not_taken_as_the_walls_offset(alpha
     if lag > 0.005:
         assert plain.x[1] - rho > lag / 4
     assert fit.cov.shape == (2, 2) and np.all(np.isfinite(fit.cov))
+
+
+def _regions(sizes: list[int], n_arcs: int, seed: int) -> hg._Regions:
+    """Regions of the given sizes over a shuffled subset of ``n_arcs`` arcs."""
+    rng = np.random.default_rng(seed)
+    arcs = rng.permutation(n_arcs)[: sum(sizes)]
+    label = np.full(n_arcs, -1)
+    label[arcs] = np.repeat(np.arange(len(sizes)), sizes)
+    members = arcs[np.argsort(label[arcs], kind="stable")]
+    return hg._Regions(label=label, members=members, start=np.concatenate([[0], np.cumsum(sizes)]))
+
+
+def test_region_votes_count_the_live_arcs_of_their_voters():
+    regions = _regions([3, 1, 4, 2], 14, 0)
+    rng = np.random.default_rng(1)
+    voter, cell = rng.integers(0, 4, 40), rng.integers(0, 9, 40)
+    table = hg._Votes(voter, cell, regions)
+    gone = np.zeros(14, dtype=bool)
+    for removed in ([], regions.members[:2], regions.members[1:5], np.arange(14)[::3]):
+        mask = np.zeros(14, dtype=bool)
+        mask[removed] = True
+        table.remove(mask)
+        table.remove(mask)  # never counted out twice
+        gone |= mask
+        for k, c in enumerate(table.cells.tolist()):
+            live = sorted(
+                a
+                for g in set(voter[cell == c].tolist())
+                for a in regions.members[regions.start[g] : regions.start[g + 1]].tolist()
+                if not gone[a]
+            )
+            assert table.count[k] == len(live)
+            assert table.voters(c).tolist() == live
+
+
+def test_region_agreement_is_every_member_within_the_gate():
+    regions = _regions([1, 2, 3, 5, 8, 1, 4], 30, 2)
+    rng = np.random.default_rng(3)
+    region = rng.integers(0, 7, 200)
+    table = rng.normal(0, 0.02, (200, 30))  # residual of vote k against arc a
+    ok = hg._region_agrees(regions, region, lambda k, a: table[k, a], 0.03)
+    for k, g in enumerate(region.tolist()):
+        arcs = regions.members[regions.start[g] : regions.start[g + 1]]
+        expect = len(arcs) == 1 or bool(np.all(np.abs(table[k, arcs]) <= 0.03))
+        assert ok[k] == expect
+
+
+def test_a_wall_followed_in_parallel_votes_as_one_region_and_gives_the_same_segment():
+    # eight readings of one sensor moving along a wall 0.9 m away: one region of constant
+    # depth; voting once for it or once per reading finds the same wall from the same arcs
+    rng = np.random.default_rng(5)
+    sensors = np.column_stack([0.05 * np.arange(8), np.zeros(8)])
+    ranges = 0.9 + rng.normal(0, 0.002, 8)
+    arcs = ArcSet.from_arrays(
+        tx_xy=sensors,
+        path=2 * ranges,
+        phi_lo=np.full(8, math.pi / 2 - NOMINAL),
+        phi_hi=np.full(8, math.pi / 2 + NOMINAL),
+        source=np.arange(8),
+    )
+    assert hg._Regions.of(arcs, 0.01).size.tolist() == [8]
+    ctx = sm.ExtractorContext(arcs=arcs)
+    one, each = (
+        hg.Hough().extract(arcs, hg.HoughConfig(vote_depth=d), context=ctx) for d in (0.01, 0.0)
+    )
+    assert len(one.segments) == len(each.segments) == 1
+    assert one.segments.support[0].tolist() == each.segments.support[0].tolist()
+    assert np.allclose([one.segments.alpha[0], one.segments.rho[0]], [math.pi / 2, 0.9], atol=0.01)
+    assert abs(one.segments.rho[0] - each.segments.rho[0]) < 1e-9
