@@ -42,6 +42,9 @@ from sonarmap.compare import context_for
 from sonarmap.readings import Readings
 
 NOMAD_FIRINGS_PER_S = 25.0
+#: The throughput goals, multiples of 25 firings/s (issue 14).
+GOALS = {"pm": 1000, "vt": 1000, "dm": 1000, "bu": 1000, "tbf": 100}
+ONLINE = tuple(GOALS)
 
 
 def _grid_10m(run: sm.Run) -> sm.GridSpec:
@@ -68,27 +71,52 @@ def call_floor() -> float:
 
 
 def _per_firing(name: str, run: sm.Run, spec: sm.GridSpec, parts: list[Readings],
-                params: dict[str, object], mode: str) -> tuple[float, float]:  # fmt: skip
-    """Mean and median seconds of ``update`` of one firing, ``SONARMAP_NUMBA=mode``.
+                params: dict[str, object], mode: str) -> tuple[float, float, float]:  # fmt: skip
+    """CPU seconds of ``update`` of one firing, ``SONARMAP_NUMBA=mode``: mean, median; and
+    the median wall time.
 
+    CPU time is this thread's (``time.thread_time``): a preemption by the other jobs on the
+    machine is not counted, as wall time counts it. The mean is the CPU time of the whole
+    loop over the updates divided by their number (one pair of clock reads); the median is
+    of per-update readings, each including one clock read (about 1 us, a system call).
     The mapper is made and fed one firing before the clock starts (numba's import and
     cache load, about 0.5-2 CPU s once per process, are not an update's cost).
     """
     os.environ["SONARMAP_NUMBA"] = mode
     mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
     mapper.update(parts[0])
-    each = []
+    cpu, wall = [], []
+    total = time.thread_time()
     for part in parts[1:]:
-        t = time.perf_counter()
+        w, c = time.perf_counter(), time.thread_time()
         mapper.update(part)
-        each.append(time.perf_counter() - t)
-    return statistics.fmean(each), statistics.median(each)
+        cpu.append(time.thread_time() - c)
+        wall.append(time.perf_counter() - w)
+    total = time.thread_time() - total - 2 * CLOCK * len(cpu)  # less the clock reads in the loop
+    return total / len(cpu), statistics.median(cpu), statistics.median(wall)
 
 
-def throughput(run: sm.Run, *, max_updates: int) -> None:
+def _clock() -> float:
+    """CPU seconds of one ``time.thread_time()`` and ``time.perf_counter()`` pair."""
+    best = float("inf")
+    for _ in range(5):
+        t = time.thread_time()
+        for _ in range(2000):
+            time.perf_counter()
+            time.thread_time()
+        best = min(best, (time.thread_time() - t) / 2000)
+    return best / 2
+
+
+CLOCK = 0.0
+
+
+def throughput(run: sm.Run, *, max_updates: int, methods: tuple[str, ...] = ONLINE) -> None:
+    global CLOCK
+    CLOCK = _clock()
     print(
         f"one numpy call on 3 floats: {call_floor() * 1e6:.2f} us (the per-step floor; "
-        f"1000 x 25 firings/s leaves 40 us per firing)"
+        f"1000 x 25 firings/s leaves 40 us per firing); one clock read {CLOCK * 1e6:.2f} us CPU"
     )
     spec = _grid_10m(run)
     run10 = dataclasses.replace(run, grid=spec)
@@ -96,20 +124,22 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
     reg = sm.load_registries().methods
     print(f"1. update throughput: {len(run.readings)} readings of {run.name!r} on a "
           f"{spec.shape[0]} x {spec.shape[1]} grid of 1 cm (10 m x 10 m); per firing "
-          f"(3 readings, one per update): mean and median us, numpy (SONARMAP_NUMBA=0) "
-          f"and compiled (=1), and the mean as a multiple of 25 firings/s")  # fmt: skip
-    print(f"{'method':<6} {'numpy us':>9} {'med':>6} {'x 25/s':>7} {'numba us':>9} {'med':>6} "
+          f"(3 readings, one per update), CPU us of the updating thread: the mean (numpy, "
+          f"SONARMAP_NUMBA=0, and compiled, =1) and the compiled median, then the compiled "
+          f"wall median and the CPU mean as a multiple of 25 firings/s")  # fmt: skip
+    print(f"{'method':<6} {'numpy cpu':>9} {'numba cpu':>9} {'med':>6} {'wall med':>8} "
           f"{'x 25/s':>7} {'gain':>5} {'buffered x':>11} {'goal':>5} {'batch r/s':>10} "
           f"{'map() ms':>9}")  # fmt: skip
-    for name, goal in (("pm", 1000), ("vt", 1000), ("dm", 1000), ("bu", 1000), ("tbf", 100)):
+    for name in methods:
+        goal = GOALS[name]
         params = run.methods.get(name, {})
         os.environ["SONARMAP_NUMBA"] = "0"
-        t = time.perf_counter()
+        t = time.thread_time()
         sm.build_map(reg[name], arcs, context=context_for(run10), **params)
-        batch_rate = len(run.readings) / (time.perf_counter() - t)
+        batch_rate = len(run.readings) / (time.thread_time() - t)
         firings = _parts(run.readings, 3)[: max_updates + 1]
-        # numpy and compiled alternated twice, the best mean of each (load swings)
-        numpy_t, numba_t = (1e9, 1e9), (1e9, 1e9)
+        # numpy and compiled alternated twice, the better of each (cache and load swings)
+        numpy_t, numba_t = (1e9, 1e9, 1e9), (1e9, 1e9, 1e9)
         for _ in range(2):
             numpy_t = min(numpy_t, _per_firing(name, run, spec, firings, params, "0"))
             numba_t = min(numba_t, _per_firing(name, run, spec, firings, params, "1"))
@@ -118,24 +148,24 @@ def throughput(run: sm.Run, *, max_updates: int) -> None:
                            buffer=75, **params)  # fmt: skip
         mapper.update(firings[0])
         mapper.map()
-        t = time.perf_counter()
+        t = time.thread_time()
         for k, part in enumerate(firings[1:]):
             mapper.update(part)
             if k % 25 == 24:
                 mapper.map()
         mapper.map()
-        buffered = (len(firings) - 1) / (time.perf_counter() - t)
+        buffered = (len(firings) - 1) / (time.thread_time() - t)
         # map() right after an update
         mapper = sm.online(name, sensors=run.readings.sensors, grid=spec, rays=run.doi, **params)
         lat = []
         for part in firings[: min(max_updates, 300)]:
             mapper.update(part)
-            t = time.perf_counter()
+            t = time.thread_time()
             mapper.map()
-            lat.append(time.perf_counter() - t)
+            lat.append(time.thread_time() - t)
         rate = 1.0 / NOMAD_FIRINGS_PER_S
-        print(f"{name:<6} {numpy_t[0] * 1e6:>9.0f} {numpy_t[1] * 1e6:>6.0f} "
-              f"{rate / numpy_t[0]:>7.0f} {numba_t[0] * 1e6:>9.0f} {numba_t[1] * 1e6:>6.0f} "
+        print(f"{name:<6} {numpy_t[0] * 1e6:>9.0f} {numba_t[0] * 1e6:>9.0f} "
+              f"{numba_t[1] * 1e6:>6.0f} {numba_t[2] * 1e6:>8.0f} "
               f"{rate / numba_t[0]:>7.0f} {numpy_t[0] / numba_t[0]:>5.1f} "
               f"{buffered / NOMAD_FIRINGS_PER_S:>11.0f} {goal:>5} {batch_rate:>10.0f} "
               f"{statistics.median(lat) * 1e3:>9.2f}")  # fmt: skip
@@ -229,13 +259,16 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="smaller corridor, fewer updates")
     parser.add_argument("--bu-tiles", action="store_true", help="only BU's tile contents")
     parser.add_argument("--only", choices=["throughput", "memory"], help="one part only")
+    parser.add_argument("--methods", default=",".join(ONLINE), help="comma-separated subset")
     args = parser.parse_args()
     if args.bu_tiles:
         bu_tiles(length=5.0, copies=4)
         return
     if args.only != "memory":
         run = sm.simulate("room")
-        throughput(run, max_updates=300 if args.quick else 1500)
+        throughput(
+            run, max_updates=300 if args.quick else 1500, methods=tuple(args.methods.split(","))
+        )
         print("\n2. map() latency: the last column above (median, ms, after an update of 3 "
               "readings)")  # fmt: skip
     if args.only != "throughput":

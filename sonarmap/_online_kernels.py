@@ -26,6 +26,7 @@ __all__ = [
     "arcs_ends",
     "arcs_ratio",
     "arcs_select",
+    "arcs_valid",
     "bu_add",
     "dm_rerank",
     "dm_votes",
@@ -34,11 +35,25 @@ __all__ = [
     "firing_cells",
     "pm_angles",
     "pm_marks",
+    "remainder",
     "vt_votes",
 ]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
+
+
+@_jit
+def remainder(a: float, b: float) -> float:
+    # numpy's float ``np.mod(a, b)`` (npy_divmod): the exact IEEE fmod, moved to the
+    # sign of b by one correctly rounded addition; a zero takes b's sign.
+    m: float = np.fmod(a, b)
+    if m != 0.0:
+        if (b < 0.0) != (m < 0.0):
+            m += b
+    else:
+        m = math.copysign(0.0, b)
+    return m
 
 
 @_jit
@@ -295,6 +310,36 @@ def dm_votes(
 
 
 @_jit
+def arcs_valid(
+    path: Any, rx: Any, mins: Any, maxs: Any, lo: float, hi: float, ok: Any, counts: Any
+) -> bool:  # fmt: skip
+    # FiringArcs.valid (a finite range path / 2 within the receiver's limits: lo, hi, or
+    # per receiver mins[rx], maxs[rx] when those are given) into ok, and
+    # Readings.status_counts (no echo, too close, invalid, out of limits) into counts.
+    # Returns whether any reading is valid.
+    for j in range(4):
+        counts[j] = 0
+    anyone = False
+    for i in range(path.shape[0]):
+        p = path[i]
+        r = p / 2.0
+        low = lo if mins.shape[0] == 0 else mins[rx[i]]
+        high = hi if maxs.shape[0] == 0 else maxs[rx[i]]
+        good = np.isfinite(r) and r >= low and r <= high
+        ok[i] = good
+        anyone = anyone or good
+        if p == np.inf:
+            counts[0] += 1
+        elif p == -np.inf:
+            counts[1] += 1
+        elif p != p:
+            counts[2] += 1
+        elif not good:
+            counts[3] += 1
+    return anyone
+
+
+@_jit
 def arcs_candidates(
     path: Any, tx: Any, rx: Any, tx_pose: Any, rx_pose: Any, ok: Any, hbs: Any, hb: float,
     absorption: float, tvg: bool, start: float, full: float, width: float, steps: int,
@@ -395,24 +440,35 @@ def arcs_ends(
 
 @_jit
 def arcs_select(
-    bounds: Any, s: Any, v: Any, cand: Any, bi: Any, tx: Any, rx: Any, path: Any,
+    ang: Any, s: Any, v: Any, cand: Any, bi: Any, tx: Any, rx: Any, path: Any,
     tx_pose: Any, rx_pose: Any, fout: Any, iout: Any, xy: Any, kind: Any,
 ) -> int:  # fmt: skip
     # FiringArcs.__call__ from the bistatic interval on: the interval of each
     # candidate (the receiver's edges clipped to the effective half beam), the arcs
-    # kept (lo <= hi) and their fields: fout rows path, pi - (psi_t + lo) (phi_lo is
-    # pi - mod(that, 2 pi), numpy's mod), width, tx_heading, rx_heading; iout rows
-    # source, tx, rx; xy[0] tx_xy, xy[1] rx_xy; kind. Returns the number kept.
+    # kept (lo <= hi) and their fields: fout rows path, phi_lo (wrap_angle(psi_t + lo):
+    # pi - mod(pi - (psi_t + lo), 2 pi), numpy's mod), phi_hi (phi_lo + width),
+    # tx_heading, rx_heading; iout rows source, tx, rx; xy[0] tx_xy, xy[1] rx_xy; kind.
+    # ang: numpy's arctan2 of the receiver's beam edges seen from the transmitter, shape
+    # (2, nb); the interval's bounds are wrap_angle(ang - psi_t). Returns the number kept.
+    # fout row 5: the half beam of the arc, the effective one of a bistatic arc
+    # (effective_half_beamwidth of its path, the transmitter's nominal beam), the nominal
+    # one of a circle (bu's per-arc beam under bistatic_sector="effective").
     nc = cand.shape[0]
     lo = np.empty(nc)
     hi = np.empty(nc)
+    beam = np.empty(nc)
     for c in range(nc):
         lo[c] = -v[0, c]
         hi[c] = v[0, c]
+        beam[c] = v[0, c]
+    two_pi = 2.0 * np.pi
     for q in range(bi.shape[0]):
         half = s[0, q]
+        beam[bi[q]] = half
         nh = -half
-        b0, b1 = bounds[0, q], bounds[1, q]
+        psi_q = tx_pose[cand[bi[q]], 2]
+        b0 = np.pi - remainder(np.pi - (ang[0, q] - psi_q), two_pi)
+        b1 = np.pi - remainder(np.pi - (ang[1, q] - psi_q), two_pi)
         lo[bi[q]] = nh if nh >= b0 else b0
         hi[bi[q]] = half if half <= b1 else b1
     k = 0
@@ -428,10 +484,12 @@ def arcs_select(
         xy[1, k, 0], xy[1, k, 1] = rx_pose[i, 0], rx_pose[i, 1]
         psi_t = tx_pose[i, 2]
         fout[0, k] = path[i]
-        fout[1, k] = np.pi - (psi_t + lo[c])
-        fout[2, k] = hi[c] - lo[c]
+        phi_lo = np.pi - remainder(np.pi - (psi_t + lo[c]), two_pi)
+        fout[1, k] = phi_lo
+        fout[2, k] = phi_lo + (hi[c] - lo[c])
         fout[3, k] = psi_t
         fout[4, k] = rx_pose[i, 2]
+        fout[5, k] = beam[c]
         k += 1
     return k
 

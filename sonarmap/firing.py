@@ -132,8 +132,20 @@ class FiringArcs:
         # transcendental functions still numpy's; the receiver's constants as
         # effective_half_beamwidth computes them.
         self._fast = _online_jit.enabled()
+        #: After a compiled call (``compiled``): each arc's half beam, in radians, the
+        #: effective one (``effective_half_beamwidth`` of its path) for a bistatic arc, the
+        #: transmitter's nominal one for a circle; a view the next call replaces.
+        self.beams: FloatArray | None = None
         rec = self.receiver
         self._hbs_or_none = np.zeros(0) if self._hbs is None else self._hbs
+        # valid's limits for the kernel: one pair, or one per receiver
+        none = np.zeros(0)
+        uniform = self._hbs is None
+        self._lo = float(self._min) if uniform else 0.0
+        self._hi = float(self._max) if uniform else 0.0
+        self._mins = none if uniform else np.asarray(self._min, dtype=np.float64)
+        self._maxs = none if uniform else np.asarray(self._max, dtype=np.float64)
+        self._counted: tuple[Readings, NDArray[np.bool_], NDArray[np.int64]] | None = None
         self._rec = (
             float(rec.absorption), rec.kind == "tvg", float(rec.start), float(rec.full),
             (rec.full - rec.start) / rec.steps, int(rec.steps),
@@ -155,12 +167,34 @@ class FiringArcs:
         half = effective_half_beamwidth(path, hb, self.receiver)
         return _bistatic_interval(tx_pose, rx_pose, path, psi_t, psi_r, half)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether calls run the compiled kernels (and set :attr:`beams`)."""
+        return self._fast
+
     def valid(self, readings: Readings) -> NDArray[np.bool_]:
         """``readings.valid`` (finite range within the receiver's limits)."""
         r = readings.path / 2.0
         lo, hi = (self._min, self._max) if self._hbs is None else (
             self._min[readings.rx], self._max[readings.rx])  # fmt: skip
         return np.asarray(np.isfinite(r) & (r >= lo) & (r <= hi))  # (NaN compares silently)
+
+    def echoes(self, readings: Readings) -> NDArray[np.bool_] | None:
+        """:meth:`valid`, or None when no reading is valid (nothing to draw).
+
+        Compiled, the REP 117 counts are taken in the same pass and kept for the
+        next call on these ``readings`` with this mask.
+        """
+        if not self._fast:
+            ok = self.valid(readings)
+            return ok if ok.any() else None
+        n = readings.path.shape[0]
+        ok = np.empty(n, dtype=np.bool_)
+        counts = np.empty(4, dtype=np.int64)
+        anyone = _online_jit.KERNELS["valid"](readings.path, readings.rx, self._mins, self._maxs,
+                                              self._lo, self._hi, ok, counts)  # fmt: skip
+        self._counted = (readings, ok, counts)
+        return ok if anyone else None
 
     def __call__(self, readings: Readings, valid: NDArray[np.bool_] | None = None) -> ArcSet:
         """The arcs of ``readings``, equal to ``arcs_from_readings(readings)``.
@@ -174,9 +208,16 @@ class FiringArcs:
         """
         ok = self.valid(readings) if valid is None else valid
         path = readings.path
-        no_echo, too_close, invalid, out = _status_counts(path, ok)
         if self._fast:
-            return self._compiled(readings, ok, (no_echo, too_close, invalid, out))
+            got = self._counted
+            if got is not None and got[0] is readings and got[1] is ok:
+                c = got[2].tolist()
+                counts = (c[0], c[1], c[2], c[3])
+            else:
+                counts = _status_counts(path, ok)
+            self._counted = None
+            return self._compiled(readings, ok, counts)
+        no_echo, too_close, invalid, out = _status_counts(path, ok)
         tx_pose, rx_pose = readings.tx_pose, readings.rx_pose
         bistatic = readings.tx != readings.rx
         cand_mask = ok
@@ -271,18 +312,16 @@ class FiringArcs:
             chi = s[6:8]
             cos4 = np.cos(np.concatenate((chi - alpha_r, chi)))
             k["arc_ends"](cos4, np.sin(chi), tp, rp, cand, bi, s)
-            ang = np.arctan2(s[9:11], s[11:13]) - tp[cand[bi], 2]
-            bounds = np.pi - np.mod(np.pi - ang, 2.0 * np.pi)  # wrap_angle
+            ang = np.arctan2(s[9:11], s[11:13])
         else:
-            bounds = s[:2]
-        fout = np.empty((5, nc))
+            ang = s[:2]
+        fout = np.empty((6, nc))
         iout = np.empty((3, nc), dtype=np.int64)
         xy = np.empty((2, nc, 2))
         kind = np.empty(nc, dtype=np.int8)
-        m = k["select"](bounds, s, v, cand, bi, tx, rx, path, tp, rp, fout, iout, xy, kind)
-        phi_lo = np.pi - np.mod(fout[1, :m], 2.0 * np.pi)
-        phi_hi = phi_lo + fout[2, :m]
-        for base in (fout, iout, xy, kind, phi_lo, phi_hi):  # the arcs' views: read-only
+        m = k["select"](ang, s, v, cand, bi, tx, rx, path, tp, rp, fout, iout, xy, kind)
+        self.beams = fout[5, :m]
+        for base in (fout, iout, xy, kind):  # the arcs' views: read-only
             base.flags.writeable = False
         no_echo, too_close, invalid, out = counts
         stats = ArcStats(
@@ -302,8 +341,8 @@ class FiringArcs:
                 "tx_xy": xy[0, :m],
                 "rx_xy": xy[1, :m],
                 "path": fout[0, :m],
-                "phi_lo": phi_lo,
-                "phi_hi": phi_hi,
+                "phi_lo": fout[1, :m],
+                "phi_hi": fout[2, :m],
                 "tx_heading": fout[3, :m],
                 "rx_heading": fout[4, :m],
                 "tx": iout[1, :m],

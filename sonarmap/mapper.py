@@ -428,6 +428,15 @@ class Mapper:
         self._n_held = 0
         self._pending: list[Changes] = []
         self._n_pending = 0
+        # On a bounded canvas the changed cells are kept as a mask of the grid (one byte a
+        # cell): marking costs a few calls per update, where the list of change sets needs
+        # an occasional sort of millions of cells (BU changes thousands a firing). (An
+        # on-line form's changes are cells of the grid; the regional form's points of a
+        # vector method need not be.)
+        spec = context.canvas.spec
+        self._dirty = None
+        if spec is not None and not self.regional:
+            self._dirty = np.zeros(spec.size, dtype=bool)
         self.n_readings = 0
         self._last_t = -math.inf
 
@@ -486,6 +495,10 @@ class Mapper:
 
     def _apply(self, readings: Readings) -> None:
         changes = self.state.update(readings)
+        if self._dirty is not None:
+            assert self.context.canvas.spec is not None
+            self._dirty[changes.rows * self.context.canvas.spec.shape[1] + changes.cols] = True
+            return
         if len(changes):
             self._pending.append(changes)
             self._n_pending += len(changes)
@@ -509,14 +522,22 @@ class Mapper:
     def changed(self) -> Changes:
         """Cells updated since ``changed`` was last read (reading it starts a new delta)."""
         self.flush()
+        if self._dirty is not None:
+            assert self.context.canvas.spec is not None
+            flat = np.flatnonzero(self._dirty)
+            self._dirty[flat] = False
+            rows, cols = np.divmod(flat, self.context.canvas.spec.shape[1])
+            return Changes(rows=rows, cols=cols)
         out = Changes.merge(self._pending).unique()
         self._pending, self._n_pending = [], 0
         return out
 
     @property
     def nbytes(self) -> int:
-        """Memory the map's layers hold, in bytes (as reported by the method's state)."""
-        return int(getattr(self.state, "nbytes", 0))
+        """Memory the map's layers hold, in bytes (as reported by the method's state), and
+        the mask of changed cells on a bounded canvas."""
+        mask = 0 if self._dirty is None else int(self._dirty.nbytes)
+        return int(getattr(self.state, "nbytes", 0)) + mask
 
 
 def online(

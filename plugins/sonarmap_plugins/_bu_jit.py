@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from sonarmap.grid import GridSpec
     from sonarmap_plugins.bu import _Sectors
 
-__all__ = ["MIN_CELLS", "sector_pairs", "sums", "wanted"]
+__all__ = ["MIN_CELLS", "OnlineSums", "sector_pairs", "sums", "wanted"]
 
 #: Sector cells from which ``auto`` runs the kernels: at about 40 ns a cell saved, the
 #: 0.5 CPU s of numba's import pays from about 1.2e7 (the ``room`` replica has 2.2e6).
@@ -48,6 +48,10 @@ def _names() -> dict[str, Any]:
         "terms": k.terms,
         "accumulate": k.accumulate,
         "pairs": k.sector_pairs,
+        "online_angles": k.online_angles,
+        "online_cells": k.online_cells,
+        "online_terms": k.online_terms,
+        "online_add": k.online_add,
     }
 
 
@@ -137,3 +141,92 @@ def sector_pairs(
         ox, oy, res, int(spec.shape[1]), 1e-9 * max(1.0, res), *out,
     )  # fmt: skip
     return tuple(a[:m].copy() for a in out)
+
+
+class OnlineSums:
+    """``BUOnline.update``'s sums on a grid for a few arcs at a time, in five compiled calls.
+
+    The same fixed-point terms as :func:`sonarmap_plugins.bu.elfes_terms` (the
+    batch's sector rows, pairs, geometry and terms, the kernels of :func:`sums`), fused
+    per update: the angles of the sectors' edges, numpy's ``sin`` and ``cos`` of them,
+    the sector rows, pairs and cell geometry, numpy's ``arctan2`` of every cell (off
+    both lines of sight, one call), Elfes' ``q``, numpy's ``log1p`` of ``-q`` (one call,
+    both updates), the sums. Only numpy computes transcendental values: numba's
+    ``arctan2``, ``log1p``, ``log`` and ``**`` differ from numpy's SIMD loops in the last
+    bit on this library's development machine (in 7 %, 8 %, 0.2 % and 5 % of 2e6
+    random arguments), so they stay numpy's, always on contiguous arrays.
+
+    Parameters
+    ----------
+    spec : GridSpec
+        The grid.
+    r_min, r_eps : float
+        Elfes' near-field limit and range error, in metres.
+    common : bool
+        An ellipse's cells outside the receiver's beam get no update
+        (``bistatic_sector`` other than ``"transmitter"``).
+    """
+
+    def __init__(self, spec: GridSpec, *, r_min: float, r_eps: float, common: bool) -> None:
+        from sonarmap_plugins.bu import _LOG_FLOOR, LOG_QUANTUM
+
+        if not _supercover_jit.load(_KERNELS, _names):
+            raise ImportError("numba is not installed")
+        ox, oy = (float(v) for v in spec.origin)
+        res = float(spec.resolution)
+        self._n_cols = int(spec.shape[1])
+        self._geo = (float(r_eps), bool(common), ox, oy, res, int(spec.shape[0]),
+                     self._n_cols, 1e-9 * max(1.0, res))  # fmt: skip
+        self._terms = (float(r_min), float(r_eps))
+        self._floor, self._scale = float(_LOG_FLOOR), 1.0 / LOG_QUANTUM
+        self._common = bool(common)
+        self._pairs = np.empty((5, 256), dtype=np.int64)
+        self._at = np.empty(257, dtype=np.int64)
+        self._cells(1 << 14)
+
+    def _cells(self, size: int) -> None:
+        self._sigma, self._ac, self._al, self._neg, self._arg = (np.empty(size) for _ in range(5))
+        self._flat = np.empty(size, dtype=np.int64)
+        self._scratch_f = np.empty(size, dtype=np.int64)
+        self._scratch_q = np.empty(size)
+        self._rc = np.empty((2, size), dtype=np.int64)
+
+    def __call__(
+        self,
+        arcs: Any,
+        beams: np.ndarray[Any, np.dtype[np.float64]],
+        log_e: np.ndarray[Any, np.dtype[np.int64]],
+        log_o: np.ndarray[Any, np.dtype[np.int64]],
+        stale: np.ndarray[Any, np.dtype[np.bool_]],
+    ) -> np.ndarray[Any, np.dtype[np.int64]]:
+        """Add the terms of ``arcs`` (half beams ``beams``) to the flat sums; mark the
+        updated cells in ``stale``; return their rows and columns, shape (2, K) (a view
+        the next call overwrites)."""
+        k = _KERNELS
+        m = len(arcs)
+        psi, path, kind = arcs.tx_heading, arcs.path, arcs.kind
+        ang = np.empty(6 * m)
+        k["online_angles"](psi, arcs.rx_heading, beams, ang)
+        trig = np.empty((12, m))
+        np.sin(ang, out=trig[:6].reshape(-1))
+        np.cos(ang, out=trig[6:].reshape(-1))
+        while True:
+            npairs, n = k["online_cells"](path, arcs.tx_xy, arcs.rx_xy, psi, kind, beams, trig,
+                                          *self._geo, self._pairs, self._at, self._sigma,
+                                          self._ac, self._al)  # fmt: skip
+            if npairs >= 0:
+                break
+            if npairs == -1:
+                self._pairs = np.empty((5, 2 * n), dtype=np.int64)
+                self._at = np.empty(2 * n + 1, dtype=np.int64)
+            else:
+                self._cells(2 * n)
+        theta = np.arctan2(self._ac[: 2 * n], self._al[: 2 * n])
+        ne, no = k["online_terms"](npairs, self._pairs, self._at, self._n_cols, path, beams,
+                                   kind, self._common, *self._terms, theta, self._sigma,
+                                   self._flat, self._neg, self._arg, self._scratch_f,
+                                   self._scratch_q)  # fmt: skip
+        log_q = np.log1p(self._arg[: ne + no])
+        k["online_add"](ne, no, self._flat, self._neg, log_q, self._floor, self._scale, log_e,
+                        log_o, stale, self._n_cols, self._rc)  # fmt: skip
+        return self._rc[:, : ne + no]

@@ -10,12 +10,24 @@ by :mod:`._bu_jit` on the kernels' outputs.
 # mypy: disable-error-code="misc"
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
 import numpy as np
 
-__all__ = ["accumulate", "geometry", "sector_pairs", "terms"]
+from sonarmap._online_kernels import remainder
+
+__all__ = [
+    "accumulate",
+    "geometry",
+    "online_add",
+    "online_angles",
+    "online_cells",
+    "online_terms",
+    "sector_pairs",
+    "terms",
+]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
@@ -185,3 +197,151 @@ def sector_pairs(
             n_out[m] = np.int64(c_hi) - np.int64(k_lo) + 1
             m += 1
     return m
+
+
+@_jit
+def online_cells(
+    path: Any, txy: Any, rxy: Any, psi: Any, kind: Any, hb: Any, trig: Any,
+    r_eps: float, common: bool, ox: float, oy: float, res: float, n_rows: int, n_cols: int,
+    tol: float, pairs: Any, at: Any, sigma: Any, ac: Any, al: Any,
+) -> tuple[int, int]:  # fmt: skip
+    # BUOnline's compiled update, part 1: every arc's sector rows (bu._sector_rows), its
+    # (arc, row) pairs (sector_pairs) and the geometry of their cells (geometry): sigma[:n],
+    # the arctan2 arguments off the line of sight in ac[:n], al[:n] and off the receiver's
+    # in ac[n:2n], al[n:2n] (zero and one for the cells of arcs that are not cut).
+    # trig rows: sin then cos (rows 0-5 and 6-11) of psi - hb, psi + hb, rpsi - (hb +
+    # 1e-9), rpsi + (hb + 1e-9), psi, rpsi. pairs: (5, cap) arc, row, c_lo, j0, n.
+    # Returns (pairs, n); (-1, size) where ``pairs`` needs ``size`` columns and ``at``
+    # size + 1 elements, (-2, size) where sigma, ac and al need ``size`` elements (the
+    # sums are not touched: call again with larger buffers).
+    m = path.shape[0]
+    j_lo = np.empty(m, dtype=np.int64)
+    j_hi = np.empty(m, dtype=np.int64)
+    reach = np.empty(m)
+    t_x = np.empty(m)
+    t_y = np.empty(m)
+    r_x = np.empty(m)
+    r_y = np.empty(m)
+    ell = np.empty(m, dtype=np.bool_)
+    cut = np.empty(m, dtype=np.bool_)
+    half_pi = 0.5 * math.pi
+    two_pi = 2.0 * math.pi
+    margin = 1e-6 * max(1.0, res)
+    cap = 0
+    for k in range(m):
+        ell[k] = kind[k] == 1
+        cut[k] = common and ell[k] and hb[k] < 0.5 * math.pi - 1e-6
+        t_x[k], t_y[k] = txy[k, 0], txy[k, 1]
+        r_x[k], r_y[k] = rxy[k, 0], rxy[k, 1]
+        dx = r_x[k] - t_x[k]
+        dy = r_y[k] - t_y[k]
+        radius = path[k] / 2.0 + r_eps + np.sqrt(dx * dx + dy * dy) / 2.0
+        reach[k] = radius
+        sy = t_y[k]
+        e0 = trig[0, k] * radius
+        e1 = trig[1, k] * radius
+        y_lo = sy + min(0.0, min(e0, e1))
+        y_hi = sy + max(0.0, max(e0, e1))
+        if abs(remainder(-half_pi - psi[k] + math.pi, two_pi) - math.pi) <= hb[k] + 1e-9:
+            y_lo = sy - radius
+        if abs(remainder(half_pi - psi[k] + math.pi, two_pi) - math.pi) <= hb[k] + 1e-9:
+            y_hi = sy + radius
+        y_lo = max(y_lo - margin, sy - radius)
+        y_hi = min(y_hi + margin, sy + radius)
+        j_lo[k] = np.int64(min(max(np.ceil((y_lo - oy) / res - 0.5), 0.0), float(n_rows)))
+        j_hi[k] = np.int64(min(max(np.floor((y_hi - oy) / res - 0.5), -1.0), n_rows - 1.0))
+        cap += max(j_hi[k] - j_lo[k] + 1, 0)
+    if pairs.shape[1] < cap or at.shape[0] <= cap:
+        return -1, cap
+    s1, s2, rs1, rs2, uy, vy = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    c1, c2, rc1, rc2, ux, vx = trig[6], trig[7], trig[8], trig[9], trig[10], trig[11]
+    npairs = sector_pairs(
+        t_x, t_y, reach, j_lo, j_hi, s1, c1, s2, c2, r_x, r_y, cut, rs1, rc1, rs2, rc2,
+        ox, oy, res, n_cols, tol, pairs[0], pairs[1], pairs[2], pairs[3], pairs[4],
+    )  # fmt: skip
+    at[0] = 0
+    for p in range(npairs):
+        at[p + 1] = at[p] + pairs[4, p]
+    n = at[npairs]
+    if sigma.shape[0] < 2 * n:
+        return -2, 2 * n
+    geometry(
+        0, npairs, at, pairs[0], pairs[1], pairs[2], pairs[3], pairs[4], ox, oy, res,
+        t_x, t_y, ux, uy, r_x, r_y, vx, vy, ell, common,
+        sigma, ac[:n], al[:n], ac[n : 2 * n], al[n : 2 * n],
+    )  # fmt: skip
+    for p in range(npairs):
+        if not (common and ell[pairs[0, p]]):
+            for i in range(at[p], at[p + 1]):
+                ac[n + i] = 0.0
+                al[n + i] = 1.0
+    return npairs, n
+
+
+@_jit
+def online_terms(
+    npairs: int, pairs: Any, at: Any, n_cols: int, path: Any, hb: Any, kind: Any, common: bool,
+    r_min: float, r_eps: float, theta: Any, sigma: Any, flat: Any, neg: Any, arg: Any,
+    scratch_f: Any, scratch_q: Any,
+) -> tuple[int, int]:  # fmt: skip
+    # Part 2: Elfes' q of the cells (terms), packed: flat[:ne], neg[:ne] the empty update's
+    # cells and -q, flat[ne:ne + no], neg[ne:ne + no] the occupied's; arg = neg except 0.0
+    # where q = 1 (numpy's log1p(-1) is -inf, which the floor replaces; 0.0 keeps numpy quiet).
+    n = at[npairs]
+    r = np.empty(path.shape[0])
+    ell = np.empty(path.shape[0], dtype=np.bool_)
+    for k in range(path.shape[0]):
+        r[k] = path[k] / 2.0
+        ell[k] = kind[k] == 1
+    q_e = neg[:n]
+    ne, no = terms(
+        0, npairs, at, pairs[0], pairs[1], pairs[2], pairs[3], pairs[4], n_cols, r, hb, ell,
+        common, r_min, r_eps, theta[:n], theta[n : 2 * n], sigma, flat, q_e, scratch_f,
+        scratch_q,
+    )  # fmt: skip
+    for i in range(no):
+        flat[ne + i] = scratch_f[i]
+        neg[ne + i] = scratch_q[i]
+    for i in range(ne + no):
+        v = -neg[i]
+        neg[i] = v
+        arg[i] = 0.0 if v == -1.0 else v
+    return ne, no
+
+
+@_jit
+def online_add(
+    ne: int, no: int, flat: Any, neg: Any, log_q: Any, floor: float, scale: float,
+    log_e: Any, log_o: Any, stale: Any, n_cols: int, rc: Any,
+) -> None:  # fmt: skip
+    # Part 3: the fixed-point terms (accumulate's) added to the sums, the cells marked
+    # stale, and their rows and columns into rc[:, :ne + no].
+    for i in range(ne + no):
+        x = floor if neg[i] == -1.0 else log_q[i]
+        if x < floor:
+            x = floor
+        c = flat[i]
+        if i < ne:
+            log_e[c] += np.int64(np.rint(x * scale))
+        else:
+            log_o[c] += np.int64(np.rint(x * scale))
+        stale[c] = True
+        row = c // n_cols
+        rc[0, i] = row
+        rc[1, i] = c - row * n_cols
+
+
+@_jit
+def online_angles(psi: Any, rpsi: Any, hb: Any, ang: Any) -> None:
+    # Part 0: the angles whose sines and cosines online_cells takes (its ``trig`` rows),
+    # as bu._sectors forms them: psi - hb, psi + hb, rpsi - (hb + 1e-9), rpsi + (hb +
+    # 1e-9), psi, rpsi; ang is flat, 6 m long.
+    m = psi.shape[0]
+    for k in range(m):
+        h9 = hb[k] + 1e-9
+        ang[k] = psi[k] - hb[k]
+        ang[m + k] = psi[k] + hb[k]
+        ang[2 * m + k] = rpsi[k] - h9
+        ang[3 * m + k] = rpsi[k] + h9
+        ang[4 * m + k] = psi[k]
+        ang[5 * m + k] = rpsi[k]

@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 import sonarmap as sm
 from sonarmap import _online_jit
 from sonarmap.arcs import effective_half_beamwidth
-from sonarmap.firing import FiringArcs
+from sonarmap.firing import FiringArcs, take_arcs
 from sonarmap.mapper import Changes, OnlineContext, layer_spec
 from sonarmap.methods import ConfigError, check_ranges, ranged
 from sonarmap.tiles import DenseLayer, Layer, TileLayer
@@ -680,13 +680,26 @@ class BUOnline:
         self._occupied = None if spec is None else np.zeros(spec.size, dtype=bool)
         self._stale = None if spec is None else np.zeros(spec.size, dtype=bool)
         self._fast = spec is not None and _online_jit.enabled()  # compiled sums on a grid
+        # With FiringArcs' kernels too, the whole update in a few compiled calls
+        # (_bu_jit.OnlineSums); FiringArcs' half beams are bu's when every transducer has
+        # the one half beamwidth bu uses.
+        self._sums = None
+        if self._fast and self._arcs.compiled and spec is not None:
+            hbs = sensors.half_beamwidths
+            if bool(np.all(hbs == self.half_beamwidth)):
+                self._sums = _bu_jit.OnlineSums(
+                    spec, r_min=self.r_min, r_eps=float(config.r_eps),
+                    common=config.bistatic_sector != "transmitter",
+                )  # fmt: skip
 
     def update(self, readings: sm.Readings) -> Changes:
         """Update the cells of the new readings' sectors."""
-        valid = self._arcs.valid(readings)
-        if not valid.any():  # no echo: nothing to draw
+        valid = self._arcs.echoes(readings)
+        if valid is None:  # no echo: nothing to draw
             return Changes()
         arcs = self._arcs(readings, valid)
+        if self._sums is not None:
+            return self._compiled(arcs)
         if self.config.bistatic == "skip":
             arcs = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
         if len(arcs) == 0:
@@ -728,6 +741,23 @@ class BUOnline:
             self._stale[flat] = True
         rows, cols = np.divmod(flat, spec.shape[1])
         return Changes(rows=rows + row0, cols=cols + col0)
+
+    def _compiled(self, arcs: sm.ArcSet) -> Changes:
+        """:meth:`update` on a grid by :class:`~sonarmap_plugins._bu_jit.OnlineSums`."""
+        assert self._sums is not None and self._stale is not None
+        assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
+        beams = self._arcs.beams
+        assert beams is not None
+        if self.config.bistatic_sector != "effective":
+            beams = np.full(len(arcs), self.half_beamwidth)
+        if self.config.bistatic == "skip":
+            keep = np.flatnonzero(arcs.kind == int(sm.ArcKind.CIRCLE))
+            if keep.shape[0] < len(arcs):
+                arcs, beams = take_arcs(arcs, keep), beams[keep]
+        if len(arcs) == 0:
+            return Changes()
+        rc = self._sums(arcs, beams, self.log_e.values, self.log_o.values, self._stale)
+        return Changes(rows=rc[0], cols=rc[1])
 
     def map(self) -> sm.Map:
         """Occupied cells and layer ``"occupancy"``, as ``BU().build`` gives them."""

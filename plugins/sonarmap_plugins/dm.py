@@ -413,8 +413,8 @@ class DMOnline:
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings``, re-rank the rays whose maximum they reached,
         and (``doi="los"``) add the new readings' rays."""
-        valid = self._arcs.valid(readings)
-        if not valid.any():  # no echo: nothing to draw
+        valid = self._arcs.echoes(readings)
+        if valid is None:  # no echo: nothing to draw
             return Changes()
         arcs = self._arcs(readings, valid)
         moved = [np.zeros(0, dtype=np.int64)]

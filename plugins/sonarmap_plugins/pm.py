@@ -178,8 +178,8 @@ class PMOnline:
 
     def update(self, readings: sm.Readings) -> Changes:
         """Mark the arcs of ``readings``."""
-        valid = self._arcs.valid(readings)
-        if not valid.any():  # no echo: nothing to draw
+        valid = self._arcs.echoes(readings)
+        if valid is None:  # no echo: nothing to draw
             return Changes()
         arcs = self._arcs(readings, valid)
         if self._fast and len(arcs):

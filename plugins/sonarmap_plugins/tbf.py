@@ -305,8 +305,8 @@ class TBFOnline:
         c = self.config.columns
         scans = self._scans(readings)
         self._last = max(self._last, int(scans.max()))
-        valid = self._arcs.valid(readings)
-        if valid.any():
+        valid = self._arcs.echoes(readings)
+        if valid is not None:
             arcs = self._arcs(readings, valid)
             used = (arcs.kind == _CIRCLE).nonzero()[0]  # (an IntEnum operand: ~5 us against ~0.5)
             used = used[arcs.path[used] / 2.0 <= self._limit]

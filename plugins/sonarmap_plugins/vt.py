@@ -116,8 +116,8 @@ class VTOnline:
 
     def update(self, readings: sm.Readings) -> Changes:
         """Vote with the arcs of ``readings``."""
-        valid = self._arcs.valid(readings)
-        if not valid.any():  # no echo: nothing to draw
+        valid = self._arcs.echoes(readings)
+        if valid is None:  # no echo: nothing to draw
             return Changes()
         arcs = self._arcs(readings, valid)
         if self._fast is not None and self._grid is not None:

@@ -66,11 +66,19 @@ PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[Healt
 MODES = st.sampled_from(["0", "1"])
 
 
+#: BU's sector rules (each path of its compiled on-line update).
+BU_RULES = st.sampled_from(
+    [{}, {"bistatic_sector": "common"}, {"bistatic_sector": "transmitter"}, {"bistatic": "skip"}]
+)
+
+
 @PROPERTY
-@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3), MODES)
-def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold, mode):
+@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3), MODES, BU_RULES)
+def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold, mode, rule):
     readings, spec, cuts = case
     params = {} if name == "pm" else {"threshold": threshold if name == "vt" else 0.6}
+    if name == "bu":
+        params.update(rule)
     method = METHODS[name]
     ctx = MethodContext(spec=spec, readings=readings)
     with numba_mode("0"):

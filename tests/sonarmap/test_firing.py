@@ -48,8 +48,15 @@ def readings(draw):
 def test_firing_arcs_are_arcs_from_readings_bit_for_bit(r, mode):
     with numba_mode(mode):  # numpy, or the compiled kernels (sonarmap._online_jit)
         firing = FiringArcs(r.sensors)
-    _same(firing(r), sm.arcs_from_readings(r))
+    arcs = sm.arcs_from_readings(r)
+    _same(firing(r), arcs)
     assert np.array_equal(firing.valid(r), r.valid)
+    # the mappers' way: the valid mask (and, compiled, the status counts) first
+    ok = firing.echoes(r)
+    assert (ok is None) == (not r.valid.any())
+    if ok is not None:
+        assert np.array_equal(ok, r.valid)
+        _same(firing(r, ok), arcs)
 
 
 @pytest.mark.parametrize("mode", ["0", "1"])

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numba_mode import numba_mode
 
 import sonarmap as sm
@@ -59,3 +61,20 @@ def test_numba_off_means_numpy():
     with numba_mode("0"):
         assert not _online_jit.enabled()
         assert not FiringArcs(sm.SensorArray.preset("nomad200-front3"))._fast
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.one_of(
+        st.floats(allow_nan=False, allow_infinity=False),
+        st.floats(-20.0, 20.0),
+        st.integers(-8, 8).map(lambda k: k * 2.0 * np.pi),
+        st.integers(-8, 8).map(lambda k: np.nextafter(k * 2.0 * np.pi, np.inf)),
+    ),
+    st.sampled_from([2.0 * np.pi, -2.0 * np.pi, 1.5]),
+)
+def test_the_kernels_remainder_is_numpys_mod(a, b):
+    from sonarmap._online_kernels import remainder
+
+    got, want = remainder(a, b), float(np.mod(a, b))
+    assert got == want and np.signbit(got) == np.signbit(want)
