@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import statistics
 import time
 import tracemalloc
@@ -180,7 +181,9 @@ def _shifted(readings: Readings, dx: float, dt: float) -> Readings:
                     doi=readings.doi)  # fmt: skip
 
 
-def corridor_memory(*, length: float, copies: int) -> None:
+def corridor_memory(
+    *, length: float, copies: int, methods: tuple[str, ...], tile: int = 64
+) -> None:
     from sonarmap.sim import load_scenario, simulate
     from sonarmap.sim.builtin import builtin_path
 
@@ -190,14 +193,14 @@ def corridor_memory(*, length: float, copies: int) -> None:
     run = simulate(sc)
     print(f"\n3. memory: corridor of {length:g} m simulated in {time.perf_counter() - t:.0f} s "
           f"({len(run.readings)} readings); fed {copies} times, shifted {length:g} m each: "
-          f"a {length * copies:g} m path at 1 cm")  # fmt: skip
+          f"a {length * copies:g} m path at 1 cm, tiles of {tile} x {tile} cells")  # fmt: skip
     span = float(run.readings.t.max() - run.readings.t.min()) + 0.04
     parts = _parts(run.readings, 75)
     print(f"{'method':<6} {'tiles':>7} {'sealed':>7} {'layers MB':>10} {'peak MB':>8} "
-          f"{'rectangle MB':>13} {'s':>6}")  # fmt: skip
-    for name in ("pm", "vt", "bu", "tbf"):
+          f"{'rectangle MB':>13} {'s':>6} {'max RSS MB':>11}")  # fmt: skip
+    for name in (m for m in methods if m != "dm"):  # (DM needs a grid: its rays end at its edge)
         tracemalloc.start()
-        mapper = sm.online(name, sensors=run.readings.sensors, resolution=0.01, tile=64)
+        mapper = sm.online(name, sensors=run.readings.sensors, resolution=0.01, tile=tile)
         t = time.perf_counter()
         for k in range(copies):
             for part in parts:
@@ -214,8 +217,9 @@ def corridor_memory(*, length: float, copies: int) -> None:
         box = layer.cell_bounds() if layer is not None and tiles else None
         bytes_per_cell = {"pm": 1, "vt": 4, "bu": 16}.get(name, 0)
         rect = box[2] * box[3] * bytes_per_cell / 1e6 if box else 0.0
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3  # kB on Linux
         print(f"{name:<6} {tiles:>7} {sealed:>7} {mapper.nbytes / 1e6:>10.1f} {peak / 1e6:>8.1f} "
-              f"{rect:>13.1f} {elapsed:>6.1f}")  # fmt: skip
+              f"{rect:>13.1f} {elapsed:>6.1f} {rss:>11.1f}", flush=True)  # fmt: skip
 
 
 def bu_tiles(*, length: float, copies: int) -> None:
@@ -260,6 +264,9 @@ def main() -> None:
     parser.add_argument("--bu-tiles", action="store_true", help="only BU's tile contents")
     parser.add_argument("--only", choices=["throughput", "memory"], help="one part only")
     parser.add_argument("--methods", default=",".join(ONLINE), help="comma-separated subset")
+    parser.add_argument("--length", type=float, help="corridor metres (memory part)")
+    parser.add_argument("--copies", type=int, default=10, help="corridor copies (memory part)")
+    parser.add_argument("--tile", type=int, default=64, help="tile side, cells (memory part)")
     args = parser.parse_args()
     if args.bu_tiles:
         bu_tiles(length=5.0, copies=4)
@@ -272,7 +279,9 @@ def main() -> None:
         print("\n2. map() latency: the last column above (median, ms, after an update of 3 "
               "readings)")  # fmt: skip
     if args.only != "throughput":
-        corridor_memory(length=20.0 if args.quick else 100.0, copies=10)
+        corridor_memory(length=args.length or (20.0 if args.quick else 100.0),
+                        copies=args.copies, methods=tuple(args.methods.split(",")),
+                        tile=args.tile)  # fmt: skip
 
 
 if __name__ == "__main__":

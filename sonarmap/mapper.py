@@ -433,10 +433,15 @@ class Mapper:
         # an occasional sort of millions of cells (BU changes thousands a firing). (An
         # on-line form's changes are cells of the grid; the regional form's points of a
         # vector method need not be.)
+        # On an unbounded canvas they are a layer of tiles of flags (one byte a cell of the
+        # tiles changed since the last read), for the same reason.
         spec = context.canvas.spec
         self._dirty = None
+        self._dirty_tiles: TileLayer | None = None
         if spec is not None and not self.regional:
             self._dirty = np.zeros(spec.size, dtype=bool)
+        elif spec is None:
+            self._dirty_tiles = TileLayer(np.bool_, tile=context.canvas.tile)
         self.n_readings = 0
         self._last_t = -math.inf
 
@@ -470,13 +475,17 @@ class Mapper:
         if len(readings) == 0:
             return
         t = readings.t
-        first = float(t[0]) if t.shape[0] == 1 else float(t.min())
+        if t.shape[0] <= 16:  # a firing or so: Python's min and max are cheaper than numpy's
+            times = t.tolist()
+            first, last = min(times), max(times)
+        else:
+            first, last = float(t.min()), float(t.max())
         if first < self._last_t:
             raise ReadingsError(
                 f"readings must come in time order: got t = {first!r} s after t = "
                 f"{self._last_t!r} s"
             )
-        self._last_t = first if t.shape[0] == 1 else float(t.max())
+        self._last_t = last
         self.n_readings += len(readings)
         if self.buffer:
             self._held.append(readings)
@@ -498,6 +507,10 @@ class Mapper:
         if self._dirty is not None:
             assert self.context.canvas.spec is not None
             self._dirty[changes.rows * self.context.canvas.spec.shape[1] + changes.cols] = True
+            return
+        if self._dirty_tiles is not None:
+            if len(changes):
+                self._dirty_tiles.put(changes.rows, changes.cols, True)
             return
         if len(changes):
             self._pending.append(changes)
@@ -528,6 +541,15 @@ class Mapper:
             self._dirty[flat] = False
             rows, cols = np.divmod(flat, self.context.canvas.spec.shape[1])
             return Changes(rows=rows, cols=cols)
+        if self._dirty_tiles is not None:
+            layer, n = self._dirty_tiles, self.context.canvas.tile
+            self._dirty_tiles = TileLayer(np.bool_, tile=n)
+            t = layer.tile_index()
+            local_r, local_c = np.divmod(np.arange(n * n), n)
+            rows = (t[:, :1] * n + local_r).reshape(-1)
+            cols = (t[:, 1:] * n + local_c).reshape(-1)
+            hit = np.flatnonzero(layer.get(rows, cols))
+            return Changes(rows=rows[hit], cols=cols[hit]).unique()
         out = Changes.merge(self._pending).unique()
         self._pending, self._n_pending = [], 0
         return out
@@ -537,6 +559,7 @@ class Mapper:
         """Memory the map's layers hold, in bytes (as reported by the method's state), and
         the mask of changed cells on a bounded canvas."""
         mask = 0 if self._dirty is None else int(self._dirty.nbytes)
+        mask += 0 if self._dirty_tiles is None else self._dirty_tiles.nbytes
         return int(getattr(self.state, "nbytes", 0)) + mask
 
 

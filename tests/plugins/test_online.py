@@ -14,6 +14,7 @@ from numba_mode import numba_mode
 import sonarmap as sm
 from sonarmap.doi import fixed_rays, los_rays, make_rays
 from sonarmap.grid import GridSpec, ray_cells
+from sonarmap.mapper import Changes
 from sonarmap.methods import ConfigError, MethodContext
 from sonarmap.readings import Readings, SensorArray
 
@@ -327,3 +328,26 @@ def test_online_dm_los_rays_reach_as_far_as_the_batch_rays(mode):
     assert np.array_equal(mapper.map().grid, batch.grid)
     rays = make_rays("los", spec=spec, readings=readings)  # the batch's rays
     assert mapper.state.offsets[-1] == len(ray_cells(spec, rays).row)
+
+
+def test_changed_on_tiles_is_every_cell_the_method_reported_each_once(corner):
+    run, _ = corner
+    mapper = sm.online("vt", sensors=run.readings.sensors, resolution=0.02, tile=16)
+    reported = []
+    update = mapper.state.update
+
+    def recording(readings):
+        out = update(readings)
+        reported.append(out)
+        return out
+
+    mapper.state.update = recording
+    for k, part in enumerate(np.array_split(np.arange(len(run.readings)), 6)):
+        mapper.update(run.readings.take(part))
+        if k % 2:
+            want = Changes.merge(reported).unique()
+            got = mapper.changed
+            assert len(want) > 0
+            assert np.array_equal(got.rows, want.rows) and np.array_equal(got.cols, want.cols)
+            reported.clear()
+    assert len(mapper.changed) == 0 and mapper.nbytes > 0
