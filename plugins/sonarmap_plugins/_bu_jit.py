@@ -52,6 +52,7 @@ def _names() -> dict[str, Any]:
         "online_cells": k.online_cells,
         "online_terms": k.online_terms,
         "online_add": k.online_add,
+        "online_fixed": k.online_fixed,
     }
 
 
@@ -172,17 +173,25 @@ class OnlineSums:
 
         if not _supercover_jit.load(_KERNELS, _names):
             raise ImportError("numba is not installed")
-        ox, oy = (float(v) for v in spec.origin)
-        res = float(spec.resolution)
-        self._n_cols = int(spec.shape[1])
-        self._geo = (float(r_eps), bool(common), ox, oy, res, int(spec.shape[0]),
-                     self._n_cols, 1e-9 * max(1.0, res))  # fmt: skip
+        self._r_eps = float(r_eps)
         self._terms = (float(r_min), float(r_eps))
         self._floor, self._scale = float(_LOG_FLOOR), 1.0 / LOG_QUANTUM
         self._common = bool(common)
         self._pairs = np.empty((5, 256), dtype=np.int64)
         self._at = np.empty(257, dtype=np.int64)
         self._cells(1 << 14)
+        self._spec: GridSpec | None = None
+        self._grid(spec)
+
+    def _grid(self, spec: GridSpec) -> None:
+        if spec is self._spec:
+            return
+        ox, oy = (float(v) for v in spec.origin)
+        res = float(spec.resolution)
+        self._n_cols = int(spec.shape[1])
+        self._geo = (self._r_eps, self._common, ox, oy, res, int(spec.shape[0]), self._n_cols,
+                     1e-9 * max(1.0, res))  # fmt: skip
+        self._spec = spec
 
     def _cells(self, size: int) -> None:
         self._sigma, self._ac, self._al, self._neg, self._arg = (np.empty(size) for _ in range(5))
@@ -191,17 +200,11 @@ class OnlineSums:
         self._scratch_q = np.empty(size)
         self._rc = np.empty((2, size), dtype=np.int64)
 
-    def __call__(
-        self,
-        arcs: Any,
-        beams: np.ndarray[Any, np.dtype[np.float64]],
-        log_e: np.ndarray[Any, np.dtype[np.int64]],
-        log_o: np.ndarray[Any, np.dtype[np.int64]],
-        stale: np.ndarray[Any, np.dtype[np.bool_]],
-    ) -> np.ndarray[Any, np.dtype[np.int64]]:
-        """Add the terms of ``arcs`` (half beams ``beams``) to the flat sums; mark the
-        updated cells in ``stale``; return their rows and columns, shape (2, K) (a view
-        the next call overwrites)."""
+    def _log_terms(
+        self, arcs: Any, beams: np.ndarray[Any, np.dtype[np.float64]]
+    ) -> tuple[int, int, np.ndarray[Any, np.dtype[np.float64]]]:
+        """The cells and ``-q`` of every non-zero update (in ``_flat``, ``_neg``), and
+        numpy's ``log1p`` of them: ``(ne, no, log_q)``."""
         k = _KERNELS
         m = len(arcs)
         psi, path, kind = arcs.tx_heading, arcs.path, arcs.kind
@@ -226,7 +229,31 @@ class OnlineSums:
                                    kind, self._common, *self._terms, theta, self._sigma,
                                    self._flat, self._neg, self._arg, self._scratch_f,
                                    self._scratch_q)  # fmt: skip
-        log_q = np.log1p(self._arg[: ne + no])
-        k["online_add"](ne, no, self._flat, self._neg, log_q, self._floor, self._scale, log_e,
-                        log_o, stale, self._n_cols, self._rc)  # fmt: skip
+        return ne, no, np.log1p(self._arg[: ne + no])
+
+    def __call__(
+        self,
+        arcs: Any,
+        beams: np.ndarray[Any, np.dtype[np.float64]],
+        log_e: np.ndarray[Any, np.dtype[np.int64]],
+        log_o: np.ndarray[Any, np.dtype[np.int64]],
+        stale: np.ndarray[Any, np.dtype[np.bool_]],
+    ) -> np.ndarray[Any, np.dtype[np.int64]]:
+        """Add the terms of ``arcs`` (half beams ``beams``) to the flat sums; mark the
+        updated cells in ``stale``; return their rows and columns, shape (2, K) (a view
+        the next call overwrites)."""
+        ne, no, log_q = self._log_terms(arcs, beams)
+        _KERNELS["online_add"](ne, no, self._flat, self._neg, log_q, self._floor, self._scale,
+                               log_e, log_o, stale, self._n_cols, self._rc)  # fmt: skip
         return self._rc[:, : ne + no]
+
+    def terms(
+        self, arcs: Any, beams: np.ndarray[Any, np.dtype[np.float64]], spec: GridSpec
+    ) -> tuple[np.ndarray[Any, np.dtype[np.int64]], np.ndarray[Any, np.dtype[np.int64]], int]:
+        """The fixed-point terms of ``arcs`` on ``spec`` (a frame of tiles): ``(flat, terms,
+        ne)``, the empty update's first ``ne``, then the occupied's; a term may be zero."""
+        self._grid(spec)
+        ne, no, log_q = self._log_terms(arcs, beams)
+        out = np.empty(ne + no, dtype=np.int64)
+        _KERNELS["online_fixed"](self._neg, log_q, self._floor, self._scale, out)
+        return self._flat[: ne + no].copy(), out, ne

@@ -24,6 +24,7 @@ __all__ = [
     "online_add",
     "online_angles",
     "online_cells",
+    "online_fixed",
     "online_terms",
     "sector_pairs",
     "terms",
@@ -345,3 +346,13 @@ def online_angles(psi: Any, rpsi: Any, hb: Any, ang: Any) -> None:
         ang[3 * m + k] = rpsi[k] + h9
         ang[4 * m + k] = psi[k]
         ang[5 * m + k] = rpsi[k]
+
+
+@_jit
+def online_fixed(neg: Any, log_q: Any, floor: float, scale: float, out: Any) -> None:
+    # Part 3 on tiles: the fixed-point terms (accumulate's) into out.
+    for i in range(out.shape[0]):
+        x = floor if neg[i] == -1.0 else log_q[i]
+        if x < floor:
+            x = floor
+        out[i] = np.int64(np.rint(x * scale))

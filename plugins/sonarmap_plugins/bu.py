@@ -683,14 +683,15 @@ class BUOnline:
         # With FiringArcs' kernels too, the whole update in a few compiled calls
         # (_bu_jit.OnlineSums); FiringArcs' half beams are bu's when every transducer has
         # the one half beamwidth bu uses.
+        # On tiles, the same kernels give each update's terms on a frame around its arcs.
         self._sums = None
-        if self._fast and self._arcs.compiled and spec is not None:
-            hbs = sensors.half_beamwidths
-            if bool(np.all(hbs == self.half_beamwidth)):
-                self._sums = _bu_jit.OnlineSums(
-                    spec, r_min=self.r_min, r_eps=float(config.r_eps),
-                    common=config.bistatic_sector != "transmitter",
-                )  # fmt: skip
+        self._tiles = False
+        if self._arcs.compiled and bool(np.all(sensors.half_beamwidths == self.half_beamwidth)):
+            self._tiles = spec is None
+            self._sums = _bu_jit.OnlineSums(
+                spec if spec is not None else self.canvas.box(0, 0, 1, 1), r_min=self.r_min,
+                r_eps=float(config.r_eps), common=config.bistatic_sector != "transmitter",
+            )  # fmt: skip
 
     def update(self, readings: sm.Readings) -> Changes:
         """Update the cells of the new readings' sectors."""
@@ -704,17 +705,7 @@ class BUOnline:
             arcs = arcs.take(arcs.kind == int(sm.ArcKind.CIRCLE))
         if len(arcs) == 0:
             return Changes()
-        if self.canvas.spec is not None:
-            spec, row0, col0 = self.canvas.spec, 0, 0
-        else:
-            reach = arcs.path / 2.0 + self.config.r_eps + arcs.focal_half
-            t = arcs.tx_xy
-            frame = self.canvas.frame((float(np.min(t[:, 0] - reach)),
-                                       float(np.min(t[:, 1] - reach)),
-                                       float(np.max(t[:, 0] + reach)),
-                                       float(np.max(t[:, 1] + reach))))  # fmt: skip
-            assert frame is not None
-            spec, row0, col0 = frame
+        spec, row0, col0 = self._frame(arcs)
         touched = []
         for flat_e, te, flat_o, to in elfes_terms(
             arcs, spec, half_beamwidth=self.half_beamwidth, r_min=self.r_min,
@@ -744,8 +735,7 @@ class BUOnline:
 
     def _compiled(self, arcs: sm.ArcSet) -> Changes:
         """:meth:`update` on a grid by :class:`~sonarmap_plugins._bu_jit.OnlineSums`."""
-        assert self._sums is not None and self._stale is not None
-        assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
+        assert self._sums is not None
         beams = self._arcs.beams
         assert beams is not None
         if self.config.bistatic_sector != "effective":
@@ -756,8 +746,42 @@ class BUOnline:
                 arcs, beams = take_arcs(arcs, keep), beams[keep]
         if len(arcs) == 0:
             return Changes()
+        if self._tiles:
+            return self._compiled_tiles(arcs, beams)
+        assert self._stale is not None
+        assert isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer)
         rc = self._sums(arcs, beams, self.log_e.values, self.log_o.values, self._stale)
         return Changes(rows=rc[0], cols=rc[1])
+
+    def _compiled_tiles(self, arcs: sm.ArcSet, beams: FloatArray) -> Changes:
+        """The tile branch of :meth:`update` with the terms of
+        :meth:`~sonarmap_plugins._bu_jit.OnlineSums.terms`."""
+        assert self._sums is not None
+        spec, row0, col0 = self._frame(arcs)
+        flat, terms, ne = self._sums.terms(arcs, beams, spec)
+        nz = terms != 0  # only the terms that change a sum: no tile is allocated for zeros
+        nz_e = np.flatnonzero(nz[:ne])
+        nz_o = np.flatnonzero(nz[ne:]) + ne
+        rows, cols = np.divmod(flat, spec.shape[1])
+        rows += row0
+        cols += col0
+        self.log_e.add(rows[nz_e], cols[nz_e], terms[nz_e])
+        self.log_o.add(rows[nz_o], cols[nz_o], terms[nz_o])
+        keep = np.flatnonzero(nz)
+        return Changes(rows=rows[keep], cols=cols[keep])
+
+    def _frame(self, arcs: sm.ArcSet) -> tuple[sm.GridSpec, int, int]:
+        """The canvas's grid, or on tiles the frame holding every arc's sector."""
+        if self.canvas.spec is not None:
+            return self.canvas.spec, 0, 0
+        reach = arcs.path / 2.0 + self.config.r_eps + arcs.focal_half
+        t = arcs.tx_xy
+        frame = self.canvas.frame((float(np.min(t[:, 0] - reach)),
+                                   float(np.min(t[:, 1] - reach)),
+                                   float(np.max(t[:, 0] + reach)),
+                                   float(np.max(t[:, 1] + reach))))  # fmt: skip
+        assert frame is not None
+        return frame
 
     def map(self) -> sm.Map:
         """Occupied cells and layer ``"occupancy"``, as ``BU().build`` gives them."""

@@ -115,8 +115,8 @@ def test_online_dm_equals_batch_once_every_reading_is_in(
 
 
 @PROPERTY
-@given(runs(), st.sampled_from(["vt", "bu"]))
-def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name):
+@given(runs(), st.sampled_from(["vt", "bu"]), MODES)
+def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name, mode):
     # 1/64 m cells: every tile origin is exact in floating point, so the tiles' local grids put
     # every point in the cell the batch grid does (for other resolutions see docs/embedding.md)
     readings, _, cuts = case
@@ -124,7 +124,8 @@ def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name):
     spec = GridSpec(origin=(-8.0, -8.0), resolution=res, shape=(1024, 1024))
     batch = sm.build_map(METHODS[name], sm.arcs_from_readings(readings),
                          context=MethodContext(spec=spec, readings=readings))  # fmt: skip
-    mapper = sm.online(name, sensors=SENSORS, resolution=res, tile=32)
+    with numba_mode(mode):
+        mapper = sm.online(name, sensors=SENSORS, resolution=res, tile=32)
     got = _feed(mapper, readings, cuts)
     if not batch.grid.any() and name == "vt":
         assert not got.grid.any()
