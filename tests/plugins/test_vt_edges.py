@@ -105,10 +105,11 @@ def test_online_on_tiles_equals_batch_on_the_maps_window(mode):
 
 def test_nbytes_is_the_vote_layer_plus_the_compiled_paths_stamps():
     numpy_mapper = _mapper("0", 4, grid=SPEC)
-    assert numpy_mapper.nbytes == numpy_mapper.state.votes.nbytes == SPEC.size * 4  # int32 votes
+    assert numpy_mapper.state.nbytes == numpy_mapper.state.votes.nbytes == SPEC.size * 4  # int32
+    assert numpy_mapper.nbytes == numpy_mapper.state.nbytes + SPEC.size  # + the changed mask
     fast_mapper = _mapper("1", 4, grid=SPEC)
     if not _online_jit.enabled():
         pytest.skip("numba not available")
     fast = fast_mapper.state._fast
     assert fast is not None and fast.nbytes > 0
-    assert fast_mapper.nbytes == fast_mapper.state.votes.nbytes + fast.nbytes
+    assert fast_mapper.nbytes == fast_mapper.state.votes.nbytes + fast.nbytes + SPEC.size
