@@ -14,6 +14,7 @@ from numba_mode import numba_mode
 import sonarmap as sm
 from sonarmap.doi import fixed_rays, los_rays, make_rays
 from sonarmap.grid import GridSpec, ray_cells
+from sonarmap.mapper import Changes
 from sonarmap.methods import ConfigError, MethodContext
 from sonarmap.readings import Readings, SensorArray
 
@@ -66,11 +67,19 @@ PROPERTY = settings(max_examples=25, deadline=None, suppress_health_check=[Healt
 MODES = st.sampled_from(["0", "1"])
 
 
+#: BU's sector rules (each path of its compiled on-line update).
+BU_RULES = st.sampled_from(
+    [{}, {"bistatic_sector": "common"}, {"bistatic_sector": "transmitter"}, {"bistatic": "skip"}]
+)
+
+
 @PROPERTY
-@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3), MODES)
-def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold, mode):
+@given(runs(), st.sampled_from(["pm", "vt", "bu"]), st.integers(1, 3), MODES, BU_RULES)
+def test_online_is_bit_identical_to_batch_for_pm_vt_bu(case, name, threshold, mode, rule):
     readings, spec, cuts = case
     params = {} if name == "pm" else {"threshold": threshold if name == "vt" else 0.6}
+    if name == "bu":
+        params.update(rule)
     method = METHODS[name]
     ctx = MethodContext(spec=spec, readings=readings)
     with numba_mode("0"):
@@ -106,8 +115,8 @@ def test_online_dm_equals_batch_once_every_reading_is_in(
 
 
 @PROPERTY
-@given(runs(), st.sampled_from(["vt", "bu"]))
-def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name):
+@given(runs(), st.sampled_from(["vt", "bu"]), MODES)
+def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name, mode):
     # 1/64 m cells: every tile origin is exact in floating point, so the tiles' local grids put
     # every point in the cell the batch grid does (for other resolutions see docs/embedding.md)
     readings, _, cuts = case
@@ -115,7 +124,8 @@ def test_growing_tiles_equal_batch_on_a_grid_with_dyadic_cells(case, name):
     spec = GridSpec(origin=(-8.0, -8.0), resolution=res, shape=(1024, 1024))
     batch = sm.build_map(METHODS[name], sm.arcs_from_readings(readings),
                          context=MethodContext(spec=spec, readings=readings))  # fmt: skip
-    mapper = sm.online(name, sensors=SENSORS, resolution=res, tile=32)
+    with numba_mode(mode):
+        mapper = sm.online(name, sensors=SENSORS, resolution=res, tile=32)
     got = _feed(mapper, readings, cuts)
     if not batch.grid.any() and name == "vt":
         assert not got.grid.any()
@@ -319,3 +329,26 @@ def test_online_dm_los_rays_reach_as_far_as_the_batch_rays(mode):
     assert np.array_equal(mapper.map().grid, batch.grid)
     rays = make_rays("los", spec=spec, readings=readings)  # the batch's rays
     assert mapper.state.offsets[-1] == len(ray_cells(spec, rays).row)
+
+
+def test_changed_on_tiles_is_every_cell_the_method_reported_each_once(corner):
+    run, _ = corner
+    mapper = sm.online("vt", sensors=run.readings.sensors, resolution=0.02, tile=16)
+    reported = []
+    update = mapper.state.update
+
+    def recording(readings):
+        out = update(readings)
+        reported.append(out)
+        return out
+
+    mapper.state.update = recording
+    for k, part in enumerate(np.array_split(np.arange(len(run.readings)), 6)):
+        mapper.update(run.readings.take(part))
+        if k % 2:
+            want = Changes.merge(reported).unique()
+            got = mapper.changed
+            assert len(want) > 0
+            assert np.array_equal(got.rows, want.rows) and np.array_equal(got.cols, want.cols)
+            reported.clear()
+    assert len(mapper.changed) == 0 and mapper.nbytes > 0
