@@ -65,7 +65,7 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
         base_rss = peak_rss_mb()
         t = cpu_median(lambda: vote_grid(arcs, spec, cells=rule), task["repeats"])
         rss = peak_rss_mb()
-        key = np.unique(_arc_keys(arcs, spec, rule, None))
+        key = _unique(_arc_keys(arcs, spec, rule, None))
     flat = key % spec.size
     floor = cpu_median(lambda: np.bincount(flat, minlength=spec.size), max(task["repeats"], 5))
     return {
@@ -74,21 +74,42 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
     }  # fmt: skip
 
 
+def _key(r: dict[str, Any]) -> tuple[str, str, str]:
+    return (r.get("code", ""), r.get("engine", "numpy"), r["rule"])
+
+
+def _unique(key: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """``np.unique(key)`` by a sort in place (numpy's took minutes on 3.7e7 keys here)."""
+    key.sort()
+    first = np.empty(key.shape[0], dtype=bool)
+    first[:1] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    return key[first]
+
+
 def report(results: list[dict[str, Any]]) -> str:
+    """The table (a ``code`` column when some results carry one: which tree measured
+    them, e.g. a baseline commit run in the same session) and the growth exponents."""
+    labelled = any("code" in r for r in results)
     rows = []
     for r in results:
         rows.append([
+            *([r.get("code", "")] if labelled else []),
             r.get("engine", "numpy"), r["rule"], r["arcs"], r["cells"], r["pairs"], r["vote_s"],
             r["floor_s"], r["vote_s"] / r["floor_s"], r["rss_mb"] - r["rss_before_mb"],
-            r["index_mb"],
+            r["index_mb"], (r["rss_mb"] - r["rss_before_mb"]) / r["index_mb"],
         ])  # fmt: skip
-    head = ["engine", "rule", "arcs", "cells", "(arc, cell) pairs", "vote_grid (s)", "floor (s)",
-            "vote / floor", "RSS growth (MB)", "index array (MB)"]  # fmt: skip
+    head = [*(["code"] if labelled else []), "engine", "rule", "arcs", "cells",
+            "(arc, cell) pairs", "vote_grid (s)", "floor (s)", "vote / floor",
+            "RSS growth (MB)", "index array (MB)", "RSS growth / index"]  # fmt: skip
     out = [table(head, rows), ""]
-    for engine in ("numpy", "numba"):
-        for rule in ("supercover", "chain"):
-            sel = [r for r in results if r["rule"] == rule and r.get("engine", "numpy") == engine]
-            if len(sel) > 1:
-                e = exponent([r["arcs"] for r in sel], [r["vote_s"] for r in sel])
-                out.append(f"- growth exponent, {engine}, {rule}: **{e:.2f}** (goal ≤ 1.1)")
+    for code in dict.fromkeys(r.get("code", "") for r in results):
+        for engine in ("numpy", "numba"):
+            for rule in ("supercover", "chain"):
+                key = (code, engine, rule)
+                sel = [r for r in results if _key(r) == key]
+                if len(sel) > 1:
+                    e = exponent([r["arcs"] for r in sel], [r["vote_s"] for r in sel])
+                    what = ", ".join(x for x in (code, engine, rule) if x)
+                    out.append(f"- growth exponent, {what}: **{e:.2f}** (goal ≤ 1.1)")
     return "\n".join(out)

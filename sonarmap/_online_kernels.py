@@ -204,10 +204,12 @@ def firing_cells(
     if keys.shape[0] < 4 * capacity:
         return -2 - 4 * capacity
     size = rows * cols
+    ell = np.empty(m, dtype=np.bool_)
+    ell[:] = curve
     n = supercover(
         a, b2, fc, fs, tx, ty, cl, sl, ch, sh, span, bound,
         xfirst, xcount, yfirst, ycount, turn_u, turn_v, up_u, up_v,
-        ox, oy, res, rows, cols, size, curve, arc_tol, vertex_near, keys,
+        ox, oy, res, rows, cols, size, ell, arc_tol, vertex_near, keys,
         False, 0, none, none,
     )  # fmt: skip
     if n < 0:

@@ -95,7 +95,7 @@ def supercover_keys(
     oy: float,
     res: float,
     shape: tuple[int, int],
-    ellipses: bool,
+    ell: np.ndarray[Any, np.dtype[np.bool_]],
     arc_tol: float,
     vertex_near: float,
     capacity: int,
@@ -103,13 +103,14 @@ def supercover_keys(
     """Keys ``arc * size + cell`` of one chunk, or None where numpy must decide.
 
     ``arrays`` are the per-arc inputs of ``grid._supercover_chunk`` in the
-    kernel's order; ``capacity`` bounds the number of keys (4 per stretch).
+    kernel's order, ``ell`` is True for the arcs whose ``rho`` takes the ellipse
+    formula; ``capacity`` bounds the number of keys (4 per stretch).
     """
     out = np.empty(max(capacity, 1), dtype=np.int64)
     rows, cols = shape
     none = np.zeros(0, dtype=np.int32)
     n = _KERNELS["supercover"](
-        *arrays, ox, oy, res, rows, cols, rows * cols, ellipses, arc_tol, vertex_near, out,
+        *arrays, ox, oy, res, rows, cols, rows * cols, ell, arc_tol, vertex_near, out,
         False, 0, none, none,
     )  # fmt: skip
     if n < 0:
@@ -123,24 +124,25 @@ def supercover_votes(
     oy: float,
     res: float,
     shape: tuple[int, int],
-    ellipses: bool,
+    ell: np.ndarray[Any, np.dtype[np.bool_]],
     arc_tol: float,
     vertex_near: float,
-    arc0: int,
+    start: int,
     stamp: np.ndarray[Any, Any],
     counts: np.ndarray[Any, Any],
 ) -> int:
-    """Add one chunk's votes to ``counts`` (its arcs numbered from ``arc0`` in ``stamp``).
+    """Add the votes of the arcs from ``start`` on to ``counts`` (arc ``j`` is ``j + 1``
+    in ``stamp``; ``ell`` as for :func:`supercover_keys`).
 
-    Returns the number of arcs voted, from the first: all of them, or fewer where
-    the kernel met an arc the numpy code must decide (that arc and the later ones
-    are left to the caller).
+    Returns the arc the voting stopped before: ``len(arcs)`` when all were voted, or
+    the first arc the numpy code must decide (that arc and the later ones are left
+    to the caller).
     """
     rows, cols = shape
     none = np.zeros(0, dtype=np.int64)
     n = _KERNELS["supercover"](
-        *arrays, ox, oy, res, rows, cols, rows * cols, ellipses, arc_tol, vertex_near, none,
-        True, arc0, stamp, counts,
+        *arrays, ox, oy, res, rows, cols, rows * cols, ell, arc_tol, vertex_near, none,
+        True, start, stamp, counts,
     )  # fmt: skip
     return int(arrays[0].shape[0]) if n >= 0 else -n - 1
 

@@ -12,7 +12,7 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["accumulate", "ray_cells", "supercover"]
+__all__ = ["accumulate", "ray_cells", "start_cell", "supercover"]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
@@ -84,12 +84,14 @@ def supercover(
     xfirst: Any, xcount: Any, yfirst: Any, ycount: Any,
     turn_u: Any, turn_v: Any, up_u: Any, up_v: Any,
     ox: float, oy: float, res: float, rows: int, cols: int, size: int,
-    ellipses: bool, arc_tol: float, vertex_near: float, out: Any,
-    vote: bool, arc0: int, stamp: Any, counts: Any,
+    ell: Any, arc_tol: float, vertex_near: float, out: Any,
+    vote: bool, start: int, stamp: Any, counts: Any,
 ) -> int:  # fmt: skip
+    # Arcs from ``start`` on; ``ell[j]``: arc j's rho takes the ellipse formula. Keys
+    # (``vote`` False) go into ``out``; votes into ``counts``, arc j stamped j + 1.
     m = a.shape[0]
     cap = 2
-    for j in range(m):
+    for j in range(start, m):
         cap = max(cap, 2 + 2 * (xcount[j] + ycount[j]))
     wx = np.empty(cap)
     wy = np.empty(cap)
@@ -101,8 +103,9 @@ def supercover(
     cbuf = np.empty(4 * cap, dtype=np.int64)
     nout = 0
     inv_res = 1.0 / res
-    for j in range(m):
+    for j in range(start, m):
         aj, b2j, fcj, fsj, txj, tyj = a[j], b2[j], fc[j], fs[j], tx[j], ty[j]
+        ellipses = ell[j]
         clj, slj, chj, shj = cl[j], sl[j], ch[j], sh[j]
         # Entries in the order numpy concatenates them: the start point, the
         # single roots (x-lines, then y-lines), the first roots of two, the
@@ -265,8 +268,8 @@ def supercover(
                     if cell != prev:
                         counts[cell] += 1
                         prev = cell
-                elif stamp[cell] != arc0 + j + 1:
-                    stamp[cell] = arc0 + j + 1
+                elif stamp[cell] != j + 1:
+                    stamp[cell] = j + 1
                     counts[cell] += 1
     return nout
 
@@ -289,6 +292,21 @@ def accumulate(keys: Any, size: int, stamp: Any, counts: Any) -> None:
         if stamp[cell] != arc + 1:
             stamp[cell] = arc + 1
             counts[cell] += 1
+
+
+@_jit
+def start_cell(step: int, first: int, p: float, tm: float, d: float) -> tuple[Any, bool]:
+    # A ray's start cell along one axis, as ``grid._ray_cells_chunk``: the cell before
+    # the first line crossed (``first``, crossed with ``step``), or, where the ray does
+    # not move along the axis, the cell of the point at ``tm``; False past 2**62.
+    if step > 0:
+        return first - 1, True
+    if step < 0:
+        return first, True
+    cm = np.floor(p + tm * d)
+    if not abs(cm) < 2.0**62:
+        return np.int64(0), False
+    return np.int64(cm), True
 
 
 @_jit
@@ -331,24 +349,10 @@ def ray_cells(
         if np.isnan(t1k):
             return -(k + 1)
         tm = 0.5 * (t0[k] + min(first, t1k))
-        if sxk > 0:
-            c0 = xfk - 1
-        elif sxk < 0:
-            c0 = xfk
-        else:
-            cm = np.floor(u + tm * dk)
-            if not abs(cm) < 2.0**62:
-                return -(k + 1)
-            c0 = np.int64(cm)
-        if syk > 0:
-            r0 = yfk - 1
-        elif syk < 0:
-            r0 = yfk
-        else:
-            rm = np.floor(v + tm * ek)
-            if not abs(rm) < 2.0**62:
-                return -(k + 1)
-            r0 = np.int64(rm)
+        c0, c_ok = start_cell(sxk, xfk, u, tm, dk)
+        r0, r_ok = start_cell(syk, yfk, v, tm, ek)
+        if not (c_ok and r_ok):
+            return -(k + 1)
         # Merged crossings: x-crossing a goes to slot a + (y-crossings before it).
         for s in range(ne):
             isx[s] = False

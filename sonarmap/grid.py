@@ -298,44 +298,63 @@ def _arc_boxes(arcs: ArcSet, spec: GridSpec) -> tuple[NDArray[Any], ...]:
     In the centred form ``P(t) = C + a cos t e1 + b sin t e2`` of the ellipse
     (``e1`` along the focal axis), ``x`` peaks at ``C + (Rx, f**2 sin cos / Rx)``
     with ``Rx = hypot(a cos alpha, b sin alpha)``, and ``y`` likewise.
+
+    The arithmetic is :meth:`ArcSet.points_at` and :meth:`ArcSet.contains_angle`'s,
+    element for element (so the same bits), on 1-D columns with the end points and
+    the extreme points stacked: a few passes over the arcs instead of dozens.
     """
     m = len(arcs)
+    out = tuple(np.empty(m) for _ in range(4)) + tuple(np.empty(m, dtype=bool) for _ in range(4))
+    ellipse = arcs._has_ellipse()
+    cols = (
+        arcs.semi_major, arcs.focal_half, arcs.semi_minor_sq, arcs.axis_angle, arcs.tx_xy[:, 0],
+        arcs.tx_xy[:, 1], arcs.rx_xy[:, 0], arcs.rx_xy[:, 1], arcs.phi_lo, arcs.phi_hi,
+    )  # fmt: skip
+    for lo in range(0, m, _BOX_BLOCK):  # blocks of arcs: the temporaries stay in cache
+        sl = slice(lo, min(lo + _BOX_BLOCK, m))
+        for dst, src in zip(out, _block_boxes(tuple(c[sl] for c in cols), spec, ellipse)):
+            dst[sl] = src
+    return out
+
+
+#: Arcs :func:`_arc_boxes` handles at a time.
+_BOX_BLOCK = 1 << 13
+
+
+def _block_boxes(
+    cols: tuple[FloatArray, ...], spec: GridSpec, ellipse: bool
+) -> tuple[NDArray[Any], ...]:
+    """:func:`_arc_boxes` of one block of arcs, from their columns ``(a, f, b**2, alpha,
+    tx, ty, rx, ry, phi_lo, phi_hi)`` (``ellipse``: whether the whole arc set has an
+    ellipse, as :meth:`ArcSet.radius_at` asks)."""
+    a, f, b2, alpha, tx, ty, rx, ry, phi_lo, phi_hi = cols
+    m = a.shape[0]
     ox, oy = spec.origin
     res = spec.resolution
-    a, f, b2, alpha = arcs.semi_major, arcs.focal_half, arcs.semi_minor_sq, arcs.axis_angle
     ca, sa = np.cos(alpha), np.sin(alpha)
     b = np.sqrt(b2)
-    centre = (arcs.tx_xy + arcs.rx_xy) / 2.0
+    cx, cy = (tx + rx) / 2.0, (ty + ry) / 2.0
     shear = f * f * sa * ca
     rx_amp = np.hypot(a * ca, b * sa)
     ry_amp = np.hypot(a * sa, b * ca)
-    offsets = [
-        np.column_stack([rx_amp, shear / rx_amp]),
-        np.column_stack([-rx_amp, -shear / rx_amp]),
-        np.column_stack([shear / ry_amp, ry_amp]),
-        np.column_stack([-shear / ry_amp, -ry_amp]),
-    ]
-    ends = [arcs.points_at(arcs.phi_lo), arcs.points_at(arcs.phi_hi)]
-    us = [(p[:, 0] - ox) / res for p in ends]
-    vs = [(p[:, 1] - oy) / res for p in ends]
-    idx = np.arange(m)
-    turn_u, turn_v = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
-    up_u, up_v = us[1] > us[0], vs[1] > vs[0]
-    for k, off in enumerate(offsets):
-        p = centre + off
-        d = p - arcs.tx_xy
-        on = arcs.contains_angle(np.arctan2(d[:, 1], d[:, 0]), idx)
-        u, v = (p[:, 0] - ox) / res, (p[:, 1] - oy) / res
-        if k < 2:  # an x extreme: only u matters
-            us.append(np.where(on, u, us[0]))
-            turn_u |= on
-        else:
-            vs.append(np.where(on, v, vs[0]))
-            turn_v |= on
-    uu, vv = np.stack(us), np.stack(vs)
+    # ArcSet.points_at(phi_lo) and (phi_hi): rows 0 and 1.
+    ends = np.stack((phi_lo, phi_hi))
+    rho = b2 / (a - f * np.cos(ends - alpha)) if ellipse else a
+    u_end = np.broadcast_to((tx + rho * np.cos(ends) - ox) / res, (2, m))
+    v_end = np.broadcast_to((ty + rho * np.sin(ends) - oy) / res, (2, m))
+    # The four extreme points, rows 0..3 (x largest, x smallest, y largest, y smallest).
+    nshear = -shear
+    px = cx + np.stack((rx_amp, -rx_amp, shear / ry_amp, nshear / ry_amp))
+    py = cy + np.stack((shear / rx_amp, nshear / rx_amp, ry_amp, -ry_amp))
+    # ArcSet.contains_angle of their bearings (wrap_angle, then the interval test).
+    rel = np.pi - np.mod(np.pi - (np.arctan2(py - ty, px - tx) - phi_lo), 2.0 * np.pi)
+    rel = np.where(rel < -1e-12, rel + 2.0 * np.pi, np.maximum(rel, 0.0))
+    on = rel <= (phi_hi - phi_lo) + 1e-12
+    uu = np.concatenate((u_end, np.where(on[:2], (px[:2] - ox) / res, u_end[0])))
+    vv = np.concatenate((v_end, np.where(on[2:], (py[2:] - oy) / res, v_end[0])))
     return (
         uu.min(axis=0), uu.max(axis=0), vv.min(axis=0), vv.max(axis=0),
-        turn_u, turn_v, up_u, up_v,
+        on[0] | on[1], on[2] | on[3], u_end[1] > u_end[0], v_end[1] > v_end[0],
     )  # fmt: skip
 
 
@@ -517,6 +536,18 @@ def _supercover_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[Any]:
     if len(arcs) == 0:
         yield False
         return
+    boxes, edges, work = _supercover_plan(arcs, spec)
+    yield _supercover_jit.wanted(work, _JIT_MIN_WORK)
+    for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
+        sl = slice(lo, hi)
+        yield lo, arcs.take(sl), tuple(b[sl] for b in boxes)
+
+
+def _supercover_plan(
+    arcs: ArcSet, spec: GridSpec
+) -> tuple[tuple[NDArray[Any], ...], IntArray, int]:
+    """The boxes of (at least one) ``arcs``, the edges of their chunks and the candidate
+    crossings in all (the work the compiled kernels are chosen by)."""
     _check_keys(arcs, spec)
     boxes = _arc_boxes(arcs, spec)
     umin, umax, vmin, vmax = boxes[:4]
@@ -526,10 +557,7 @@ def _supercover_chunks(arcs: ArcSet, spec: GridSpec) -> Iterator[Any]:
     work = np.cumsum(2 * (nx + ny) + 2)
     cuts = np.searchsorted(work, np.arange(_CHUNK_CROSSINGS, int(work[-1]), _CHUNK_CROSSINGS))
     edges = np.unique(np.concatenate([[0], cuts, [len(arcs)]])).astype(np.int64)
-    yield _supercover_jit.wanted(int(work[-1]), _JIT_MIN_WORK)
-    for lo, hi in zip(edges[:-1].tolist(), edges[1:].tolist()):
-        sl = slice(lo, hi)
-        yield lo, arcs.take(sl), tuple(b[sl] for b in boxes)
+    return boxes, edges, int(work[-1])
 
 
 #: Fewest candidate crossings (summed over arcs) for which :func:`arc_cells` and
@@ -563,6 +591,51 @@ def _jit_inputs(
     return arrays, bool(np.any(fc) or np.any(fs))
 
 
+def _jit_inputs_all(
+    arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...], edges: IntArray
+) -> tuple[tuple[NDArray[Any], ...], NDArray[np.bool_]]:
+    """:func:`_jit_inputs` of every chunk at once (the chunks ``edges[k]:edges[k + 1]``).
+
+    The two values of a chunk that depend on its other arcs are per arc here: whether
+    ``rho`` needs the ellipse formula (any focal offset in the chunk, the flag returned
+    per arc) and :meth:`ArcSet._speed_bound` (the chunk's :meth:`ArcSet.radius_at`
+    takes ``rho = a`` where the chunk holds circles only), so the values are the
+    chunks' own, bit for bit.
+    """
+    rows, cols = spec.shape
+    umin, umax, vmin, vmax, turn_u, turn_v, up_u, up_v = boxes
+    a, f, b2, alpha = arcs.semi_major, arcs.focal_half, arcs.semi_minor_sq, arcs.axis_angle
+    phi_lo, phi_hi = arcs.phi_lo, arcs.phi_hi
+    fc, fs = f * np.cos(alpha), f * np.sin(alpha)
+    starts, length = edges[:-1], np.diff(edges)
+    ell = np.repeat(np.logical_or.reduceat((fc != 0.0) | (fs != 0.0), starts), length)
+    has_e = np.repeat(np.logical_or.reduceat(f != 0.0, starts), length)
+    span = phi_hi - phi_lo
+    # ArcSet._speed_bound_of of each chunk.
+    if has_e.any():
+        rho_max = np.maximum(
+            np.where(has_e, b2 / (a - f * np.cos(phi_lo - alpha)), a),
+            np.where(has_e, b2 / (a - f * np.cos(phi_hi - alpha)), a),
+        )
+    else:
+        rho_max = a
+    rel = np.pi - np.mod(np.pi - (alpha - phi_lo), 2.0 * np.pi)  # contains_angle(alpha)
+    rel = np.where(rel < -1e-12, rel + 2.0 * np.pi, np.maximum(rel, 0.0))
+    rho_max = np.where(rel <= span + 1e-12, b2 / (a - f), rho_max)
+    speed = rho_max * np.sqrt(1.0 + (rho_max * f / b2) ** 2)
+    xfirst, xcount = _lines_within(umin, umax, cols)
+    yfirst, ycount = _lines_within(vmin, vmax, rows)
+    arrays = tuple(
+        np.ascontiguousarray(x)
+        for x in (
+            a, b2, fc, fs, arcs.tx_xy[:, 0], arcs.tx_xy[:, 1],
+            np.cos(phi_lo), np.sin(phi_lo), np.cos(phi_hi), np.sin(phi_hi), span, speed,
+            xfirst, xcount, yfirst, ycount, turn_u, turn_v, up_u, up_v,
+        )
+    )  # fmt: skip
+    return arrays, ell
+
+
 def _supercover_chunk_jit(
     arcs: ArcSet, spec: GridSpec, boxes: tuple[NDArray[Any], ...]
 ) -> IntArray | None:
@@ -570,8 +643,9 @@ def _supercover_chunk_jit(
     the numpy code must decide (a NaN or an infinity on the way)."""
     arrays, ellipses = _jit_inputs(arcs, spec, boxes)
     capacity = 4 * int(np.sum(2 * (arrays[13] + arrays[15]) + 1))
+    ell = np.full(len(arcs), ellipses)
     return _supercover_jit.supercover_keys(
-        arrays, *spec.origin, spec.resolution, spec.shape, ellipses, _ARC_TOL, _VERTEX_NEAR,
+        arrays, *spec.origin, spec.resolution, spec.shape, ell, _ARC_TOL, _VERTEX_NEAR,
         capacity,
     )  # fmt: skip
 
@@ -592,19 +666,29 @@ def _vote_grid_jit(
             _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
         return votes
     _check_rule(cells, spec, spacing)
-    chunks = _supercover_chunks(arcs, spec)
-    if not next(chunks, False):
+    m = len(arcs)
+    if m == 0:
         return None
-    for lo, sub, boxes in chunks:
-        arrays, ellipses = _jit_inputs(sub, spec, boxes)
+    boxes, edges, work = _supercover_plan(arcs, spec)
+    if not _supercover_jit.wanted(work, _JIT_MIN_WORK):
+        return None
+    # One kernel call for all the arcs (it accumulates, so chunks would bound nothing); the
+    # inputs are the chunks' own, so an arc it cannot decide goes to the numpy code of
+    # its chunk, which then finishes that chunk.
+    arrays, ell = _jit_inputs_all(arcs, spec, boxes, edges)
+    lo = 0
+    while lo < m:
         done = _supercover_jit.supercover_votes(
-            arrays, *spec.origin, spec.resolution, spec.shape, ellipses, _ARC_TOL,
-            _VERTEX_NEAR, lo, stamp, counts,
+            arrays, *spec.origin, spec.resolution, spec.shape, ell, _ARC_TOL, _VERTEX_NEAR,
+            lo, stamp, counts,
         )  # fmt: skip
-        if done < len(sub):  # the numpy code decides the rest of the chunk
-            key = _supercover_chunk(sub, spec, boxes)
-            key = key[key >= done * spec.size] + lo * spec.size
-            _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
+        if done >= m:
+            break
+        c = int(np.searchsorted(edges, done, side="right")) - 1
+        c0, lo = int(edges[c]), int(edges[c + 1])
+        key = _supercover_chunk(arcs.take(slice(c0, lo)), spec, tuple(b[c0:lo] for b in boxes))
+        key = key[key >= (done - c0) * spec.size] + c0 * spec.size
+        _supercover_jit.accumulate_votes(key, spec.size, stamp, counts)
     return votes
 
 

@@ -38,6 +38,7 @@ from sonarmap.mapper import Changes, OnlineContext, arc_canvas_cells
 from sonarmap.methods import ConfigError, check_ranges, ranged
 from sonarmap.shared import shared_ray_cells, shared_vote_grid
 from sonarmap.tiles import DenseLayer
+from sonarmap_plugins import _dm_jit
 
 __all__ = ["DM", "DMConfig", "DMOnline", "directional_maxima", "doi_rays", "kept_cells"]
 
@@ -226,6 +227,10 @@ def kept_cells(
     off = cells.offsets
     coin = rng.integers(0, 2, size=len(cells))
     low = max(int(threshold), 1)
+    if _dm_jit.wanted(int(off[-1])):  # the same cells, compiled (no chunks: no gathers)
+        if tuple(votes.shape) != cells.shape:
+            raise ValueError(f"votes of shape {votes.shape} for cells of a {cells.shape} grid")
+        return _dm_jit.kept_cells(cells.flat, off, flat_votes, coin, low)
     # chunk boundaries at whole rays: each ray is ranked on its own
     starts = np.searchsorted(off, np.arange(0, off[-1], _RAY_CHUNK_ENTRIES))
     bounds = np.unique(np.concatenate([[0], starts, [len(cells)]]))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -108,4 +109,47 @@ def test_votes_handed_back_by_the_kernel_are_counted_by_numpy(
         return half
 
     monkeypatch.setattr(_supercover_jit, "supercover_votes", stop_halfway)
+    assert np.array_equal(vote_grid(arcs, SMALL), plain)
+
+
+def test_one_kernel_call_keeps_each_chunks_own_values(monkeypatch: pytest.MonkeyPatch) -> None:
+    # vote_grid's kernel takes all the arcs at once, with each chunk's ellipse flag and
+    # speed bound (they depend on the chunk's other arcs): small chunks here, circles-only
+    # chunks between chunks with ellipses, and a kernel that stops inside a middle chunk.
+    rng = np.random.default_rng(5)
+    m = 240
+    tx = np.column_stack([rng.uniform(-0.6, 0.6, m), rng.uniform(0.0, 1.2, m)])
+    rx = tx.copy()
+    rx[100:130] += rng.uniform(-0.05, 0.05, (30, 2))
+    heading = rng.uniform(-math.pi, math.pi, m)
+    path = np.linalg.norm(rx - tx, axis=1) + rng.uniform(0.2, 1.5, m)
+    arcs = ArcSet.from_arrays(
+        tx_xy=tx, rx_xy=rx, path=path, phi_lo=heading - 0.2, phi_hi=heading + 0.2
+    )
+    monkeypatch.setattr(grid, "_CHUNK_CROSSINGS", 600)
+    boxes, edges, _ = grid._supercover_plan(arcs, SMALL)
+    assert len(edges) > 6
+    # the whole set's inputs are the chunks' inputs, bit for bit
+    arrays, ell = grid._jit_inputs_all(arcs, SMALL, boxes, edges)
+    mixed = 0
+    for lo, hi in itertools.pairwise(edges.tolist()):
+        sub = arcs.take(slice(lo, hi))
+        own, ellipses = grid._jit_inputs(sub, SMALL, tuple(b[lo:hi] for b in boxes))
+        assert all(np.array_equal(x[lo:hi], y) for x, y in zip(arrays, own))
+        assert np.all(ell[lo:hi] == ellipses)
+        mixed += ellipses and not np.all(sub.focal_half > 0)
+    assert mixed and not ell.all()  # chunks of circles, and circles in ellipses' chunks
+    plain, fast = _both(monkeypatch, vote_grid, arcs, SMALL)
+    assert np.array_equal(plain, fast)
+    real = _supercover_jit.supercover_votes
+    stop = int(edges[len(edges) // 2]) + 3  # inside a middle chunk
+
+    def stop_inside(arrays, *args):  # type: ignore[no-untyped-def]
+        start = args[-3]
+        if start < stop:
+            real(tuple(x[:stop] for x in arrays), *args)
+            return stop
+        return real(arrays, *args)
+
+    monkeypatch.setattr(_supercover_jit, "supercover_votes", stop_inside)
     assert np.array_equal(vote_grid(arcs, SMALL), plain)
