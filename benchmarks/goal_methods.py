@@ -57,16 +57,20 @@ def measure(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def report(results: list[dict[str, Any]]) -> str:
+    # A ``code`` column when some results carry one (the tree that measured them, e.g. a
+    # baseline commit run in the same session), and their load average.
+    labelled = any("code" in r for r in results)
     rows = []
     for r in results:
         paper = PAPER_ROOM_S[r["method"]]
         rows.append([
+            *([r.get("code", ""), r.get("load", float("nan"))] if labelled else []),
             r["method"] + (" (numba)" if r.get("engine") == "numba" else ""), r["arcs"],
             r["cold_s"] * 1e3, r["warm_s"] * 1e3, paper * 1e3,
             r["cold_s"] / paper, "yes" if r["cold_s"] / paper <= 0.1 else "**no**", r["rss_mb"],
         ])  # fmt: skip
-    head = ["method", "arcs", "cold (ms)", "warm (ms)", "paper (ms)", "cold / paper",
-            "≤ 0.1", "peak RSS (MB)"]  # fmt: skip
+    head = [*(["code", "load"] if labelled else []), "method", "arcs", "cold (ms)",
+            "warm (ms)", "paper (ms)", "cold / paper", "≤ 0.1", "peak RSS (MB)"]  # fmt: skip
     return table(head, rows) + (
         "\n\nThe `compare` table's `cpu_s` is the **cold** time (median of the repeats);"
         " `Result.cpu_warm_s` is the warm one."
