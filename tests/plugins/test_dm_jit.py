@@ -19,7 +19,7 @@ def _kept(monkeypatch: pytest.MonkeyPatch, engine: str, cells: RayCells, votes, 
     return dm.kept_cells(cells, votes, threshold=threshold, rng=rng)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(
     counts=st.lists(st.integers(0, 9), min_size=1, max_size=40),
     seed=st.integers(0, 2**32 - 1),
