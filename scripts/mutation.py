@@ -38,6 +38,7 @@ import argparse
 import ast
 import fcntl
 import json
+import math
 import os
 import random
 import re
@@ -428,12 +429,27 @@ def covering_tests(
     return names, at_import
 
 
-def _coverage(tree: Path, path: str, tests: Sequence[str], env: Mapping[str, str]) -> dict:
+def fast_first(names: Iterable[str], seconds: Mapping[str, float]) -> list[str]:
+    """The tests ``names`` in the order a mutant runs them: fastest first.
+
+    ``seconds`` are the tests' times in the coverage run (tests it did not time go last, by
+    name). A mutant's run stops at its first failure (``pytest -x``), so a mutant that a quick
+    test kills costs seconds; the set run is the same, so a mutant is killed iff one of its
+    covering tests fails, whatever the order.
+    """
+    return sorted(names, key=lambda n: (seconds.get(n, math.inf), n))
+
+
+def _coverage(
+    tree: Path, path: str, tests: Sequence[str], env: Mapping[str, str]
+) -> tuple[dict[int, set[str]], dict[str, float]]:
     """Line -> the tests that ran it, from one coverage run of the module's tests, each line
-    labelled with the tests that ran it (``mutation_contexts.py``, pytest-cov's contexts)."""
+    labelled with the tests that ran it (``mutation_contexts.py``, pytest-cov's contexts); and
+    each test's seconds in that run."""
     data_file = tree / ".mutation-coverage"
+    times_file = tree / ".mutation-durations.json"
     plugin_dir = str(Path(__file__).resolve().parent)  # mutation_contexts.py: the test labels
-    run_env = {**env, "COVERAGE_FILE": str(data_file),
+    run_env = {**env, "COVERAGE_FILE": str(data_file), "MUTATION_DURATIONS": str(times_file),
                "PYTHONPATH": os.pathsep.join([env["PYTHONPATH"], plugin_dir])}  # fmt: skip
     package = (tree / path).parent
     pytest_args = shlex.split(_test_command(tests, "mutation"))[1:]  # "-m pytest ..."
@@ -447,7 +463,8 @@ def _coverage(tree: Path, path: str, tests: Sequence[str], env: Mapping[str, str
     data = coverage.CoverageData(basename=str(data_file))
     data.read()
     got = data.contexts_by_lineno(str(tree / path))
-    return {int(k): set(v) for k, v in got.items()}
+    seconds = json.loads(times_file.read_text()) if times_file.exists() else {}
+    return {int(k): set(v) for k, v in got.items()}, seconds
 
 
 def run_module(
@@ -478,7 +495,7 @@ def run_module(
     blob = _blob(path)
     env = _env(tree)
     start = time.monotonic()
-    contexts = _coverage(tree, path, tests, env)
+    contexts, seconds = _coverage(tree, path, tests, env)
     baseline = time.monotonic() - start
     source = (tree / path).read_text()
     is_inert = inert_positions(source)
@@ -536,7 +553,7 @@ def run_module(
                 mutants.append(Mutant(name, row, spec.operator_name, spec.occurrence, line,
                                       "survived", diff="(no test runs this line)"))  # fmt: skip
                 continue
-            chosen_tests = tests if at_import else sorted(names)
+            chosen_tests = tests if at_import else fast_first(names, seconds)
             command = _test_command(chosen_tests, "explore" if profile == "explore" else "mutation")
             t0 = time.monotonic()
             result = mutate_and_test([spec], command, max(60.0, 3 * baseline))

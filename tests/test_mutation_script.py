@@ -83,6 +83,14 @@ def test_first_failure_and_covering_tests():
     assert mutation.covering_tests(contexts, (5, 8)) == (set(), False)
 
 
+def test_fast_first_orders_the_same_tests_by_their_seconds_untimed_last():
+    seconds = {"t.py::slow": 9.0, "t.py::quick": 0.1, "t.py::b": 0.5, "t.py::a": 0.5}
+    names = {"t.py::slow", "t.py::quick", "t.py::a", "t.py::b", "t.py::untimed"}
+    got = mutation.fast_first(names, seconds)
+    assert got == ["t.py::quick", "t.py::a", "t.py::b", "t.py::slow", "t.py::untimed"]
+    assert mutation.fast_first([], seconds) == []
+
+
 def test_inert_positions_are_annotations_and_the_keyword_only_star():
     source = "def f(a: int | None, *, b: float = 1 | 2) -> list[int | str]:\n    return a | b\n"
     inert = mutation.inert_positions(source)
