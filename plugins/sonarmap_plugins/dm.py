@@ -490,10 +490,10 @@ class DMOnline:
 
     @property
     def nbytes(self) -> int:
-        """Memory of the votes, the rays' cells and their state, in bytes."""
+        """Memory of the votes, the map, the rays' cells and their state, in bytes."""
         arrays = (self.entry, self.owner, self.offsets, self._by_cell, self._cell_offsets,
-                  self._tail, self.keepers, self.ray_max, self.n_ties, self.kept,
-                  self.coin, self._touched, self._seen)  # fmt: skip
+                  self._tail, self.keepers, self._grid, self.ray_max, self.n_ties, self.kept,
+                  self.coin, self._los_keys, self._touched, self._seen)  # fmt: skip
         fast = 0 if self._fast is None else self._fast.nbytes
         return self.votes.nbytes + fast + sum(a.nbytes for a in arrays)
 
