@@ -174,3 +174,74 @@ def test_positions_given_as_lists_become_read_only_arrays_of_the_right_shape() -
     for name in ("tx_xy", "rx_xy"):
         with pytest.raises(ReadingsError, match=name):
             dataclasses.replace(arcs, **{name: [[0.0, 0.0], [0.0, 0.0]]})  # two rows, one arc
+
+
+@pytest.mark.parametrize("rx", [(0.5, 0.0), (0.0, 0.0)])
+def test_a_path_equal_to_its_focal_distance_is_refused(rx):
+    """The ellipse |P - T| + |P - R| = path needs path > |R - T|; at path == |R - T| it is the
+    focal segment itself (0.5 m and 0 are exact in binary, so the two are equal to the bit)."""
+    focal = math.hypot(*rx)
+    with pytest.raises(ReadingsError, match="must exceed the focal distance"):
+        ArcSet.from_arrays(tx_xy=[(0.0, 0.0)], rx_xy=[rx], path=[focal], phi_lo=[0.0],
+                           phi_hi=[0.5])  # fmt: skip
+    ok = ArcSet.from_arrays(tx_xy=[(0.0, 0.0)], rx_xy=[rx], path=[focal + 1e-9], phi_lo=[0.0],
+                            phi_hi=[0.5])  # fmt: skip
+    assert len(ok) == 1
+
+
+def _circle_arcs(n, span):
+    """``n`` arcs of the circle of radius 0.5 m about the origin, each ``span`` rad long."""
+    return ArcSet.from_arrays(tx_xy=np.zeros((n, 2)), path=np.ones(n), phi_lo=np.zeros(n),
+                              phi_hi=np.full(n, span))  # fmt: skip
+
+
+def test_sample_asks_the_memory_budget_only_above_a_million_samples(monkeypatch):
+    """Sampling makes about length / spacing + 1 points an arc, its two ends at least. Up to a
+    million in all it asks no budget (even a 1-byte one); above, it asks for at least what the
+    samples hold (two float64 coordinates, the int64 arc, the float64 phi: 32 bytes each), and
+    refuses naming the arc with the most."""
+    from sonarmap import arcs as arcs_module
+    from sonarmap.budget import BudgetError, set_limits
+
+    one = _circle_arcs(1, 0.5)  # 0.25 m of circle
+    below, above = 0.25 / 990_000, 0.25 / 1_010_000  # spacings: 0.99 and 1.01 million steps
+    three = ArcSet.from_arrays(tx_xy=np.zeros((3, 2)), path=[1.0, 1.0, 1.0], phi_lo=[0.0] * 3,
+                               phi_hi=[0.5, 0.01, 0.02])  # fmt: skip
+    previous = set_limits(memory=1.0)
+    try:
+        assert 990_001 <= len(one.sample(below).arc) <= 990_002  # (the ceil of ~990000 steps)
+        with pytest.raises(BudgetError, match="along arc 0: an ellipse"):
+            one.sample(above)
+        with pytest.raises(BudgetError, match=r"sampling 3 arcs .* along arc 0: an ellipse"):
+            three.sample(above, index=[2, 0, 1])  # the longest arc, by its number
+        set_limits(memory=32.0 * 1_010_001)  # the samples' own bytes
+        with pytest.raises(BudgetError):
+            one.sample(above)
+        # zero-length arcs: two end points each; asked only above the free count, 1000 here
+        set_limits(memory=1.0)
+        monkeypatch.setattr(arcs_module, "_SAMPLE_MEMORY_FREE", 1000)
+        assert len(_circle_arcs(500, 0.0).sample(1.0).arc) == 1000
+        with pytest.raises(BudgetError, match="sampling 501 arcs"):
+            _circle_arcs(501, 0.0).sample(1.0)
+    finally:
+        set_limits(**previous)
+
+
+def test_an_empty_arc_set_has_no_outlines():
+    empty = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
+    outlines = empty.geometry()
+    assert outlines.shape == (0,) and outlines.dtype == object
+    assert len(empty.tree().geometries) == 0
+
+
+def test_from_arrays_makes_circles_where_the_receiver_is_the_transmitter():
+    from sonarmap.arcs import ArcKind
+
+    arcs = ArcSet.from_arrays(
+        tx_xy=[(0.0, 0.0), (1.0, 1.0), (2.0, 0.0)],
+        rx_xy=[(0.0, 0.0), (1.0, 1.0 + 1e-12), (2.0, 0.0)],
+        path=[1.0, 1.0, 1.0], phi_lo=[0.0] * 3, phi_hi=[0.5] * 3,
+    )  # fmt: skip
+    assert arcs.kind.tolist() == [ArcKind.CIRCLE, ArcKind.ELLIPSE, ArcKind.CIRCLE]
+    omitted = ArcSet.from_arrays(tx_xy=[(0.0, 0.0)], path=[1.0], phi_lo=[0.0], phi_hi=[0.5])
+    assert omitted.kind.tolist() == [ArcKind.CIRCLE]
