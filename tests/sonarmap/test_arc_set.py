@@ -227,11 +227,12 @@ def test_sample_asks_the_memory_budget_only_above_a_million_samples(monkeypatch)
         set_limits(**previous)
 
 
-def test_an_empty_arc_set_has_no_outlines():
+def test_an_empty_arc_set_has_no_outlines_and_no_lengths():
     empty = ArcSet.from_arrays(tx_xy=np.zeros((0, 2)), path=[], phi_lo=[], phi_hi=[])
     outlines = empty.geometry()
     assert outlines.shape == (0,) and outlines.dtype == object
     assert len(empty.tree().geometries) == 0
+    assert empty.lengths().shape == (0,)
 
 
 def test_from_arrays_makes_circles_where_the_receiver_is_the_transmitter():
