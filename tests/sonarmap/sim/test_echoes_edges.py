@@ -128,3 +128,42 @@ def test_third_order_paths_parallel_to_a_wall_raise_no_overflow() -> None:
     walls = shapely.union_all([g.boundary if g.geom_type == "Polygon" else g for g in shapes])
     nearest = shapely.distance(shapely.points(tx[heard, :2]), walls)
     assert np.all(res.path[heard] >= 2.0 * nearest - 1e-9)
+
+
+def _j1_series(x: float) -> float:
+    """Bessel J1 by its power series, sum of (-1)^m (x/2)^(2m+1) / (m! (m+1)!)."""
+    return math.fsum(
+        (-1) ** m * (x / 2) ** (2 * m + 1) / (math.factorial(m) * math.factorial(m + 1))
+        for m in range(80)
+    )
+
+
+def test_piston_beam_pattern_is_the_bessel_formula():
+    """|2 J1(k a sin t) / (k a sin t)| (the docstring's formula), J1 from its power series,
+    at angles off the table's nodes; 1 on the axis and 0 behind."""
+    from sonarmap.sim.echoes import SPEED_OF_SOUND, beam_pattern
+
+    tr = TransducerModel(half_beamwidth=0.2, min_range=0.1, max_range=5.0)
+    ka = 2 * math.pi * tr.frequency / SPEED_OF_SOUND * tr.aperture_radius
+    theta = np.array([0.013, 0.05, 0.11, 0.2, 0.33, 0.5, 0.8, 1.2])
+    got = beam_pattern(np.cos(theta), tr, "piston")
+    want = [abs(2 * _j1_series(ka * math.sin(t)) / (ka * math.sin(t))) for t in theta]
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-5)
+    assert beam_pattern(1.0, tr, "piston") == 1.0
+    assert beam_pattern(-0.3, tr, "piston") == 0.0
+
+
+def test_two_bounce_sequences_leave_out_a_nearly_collinear_pair_apart_along_x():
+    """Two parallel walls 5 cm apart across, 1.5 m along x: nearly collinear (no turn, an offset
+    of 0.05 m <= sin(20 deg) x 1.5 m between their middles), so no two-bounce sequence pairs
+    them; 1 m across instead, they face each other and are paired both ways."""
+    from sonarmap.sim.echoes import _sequences
+
+    def pairs(env):
+        seqs = dict(_sequences(env, 2))
+        return sorted(map(tuple, seqs.get(2, np.zeros((0, 2), dtype=int)).tolist()))
+
+    near = Environment.from_wkt(["LINESTRING (0 0, 1 0)", "LINESTRING (1.5 0.05, 2.5 0.05)"])
+    assert pairs(near) == []
+    apart = Environment.from_wkt(["LINESTRING (0 0, 1 0)", "LINESTRING (1.5 1, 2.5 1)"])
+    assert pairs(apart) == [(0, 1), (1, 0)]
