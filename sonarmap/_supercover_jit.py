@@ -87,6 +87,7 @@ def _compile() -> None:
     _KERNELS["supercover"] = k.supercover
     _KERNELS["accumulate"] = k.accumulate
     _KERNELS["ray_cells"] = k.ray_cells
+    _KERNELS["overflow"] = k.OVERFLOW
 
 
 def supercover_keys(
@@ -104,6 +105,12 @@ def supercover_keys(
 
     ``arrays`` are the per-arc inputs of ``grid._supercover_chunk`` in the
     kernel's order; ``capacity`` bounds the number of keys (4 per stretch).
+
+    Raises
+    ------
+    RuntimeError
+        The keys did not fit in ``capacity`` (a bug in the bound, not in the
+        input): the kernel stops before writing past its buffer.
     """
     out = np.empty(max(capacity, 1), dtype=np.int64)
     rows, cols = shape
@@ -112,6 +119,11 @@ def supercover_keys(
         *arrays, ox, oy, res, rows, cols, rows * cols, ellipses, arc_tol, vertex_near, out,
         False, 0, none, none,
     )  # fmt: skip
+    if n == _KERNELS["overflow"]:
+        raise RuntimeError(
+            f"sonarmap internal error: the supercover keys overflow their buffer of "
+            f"{out.shape[0]} (a wrong capacity bound; please report it)"
+        )
     if n < 0:
         return None
     return out[:n].copy()

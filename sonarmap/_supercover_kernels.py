@@ -12,10 +12,14 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["accumulate", "ray_cells", "supercover"]
+__all__ = ["OVERFLOW", "accumulate", "ray_cells", "supercover"]
 
 #: No fast-math (no reassociation, no fused multiply-add): every operation rounds as numpy.
 _jit = numba.njit(cache=True, error_model="numpy", fastmath=False, nogil=True)
+
+#: What :func:`supercover` returns when the keys would overflow ``out`` (a wrong
+#: capacity, a bug): distinct from ``-(j + 1)``, "numpy decides arc j".
+OVERFLOW = -(1 << 62)
 
 
 @_jit
@@ -100,6 +104,7 @@ def supercover(
     rbuf = np.empty(4 * cap, dtype=np.int64)
     cbuf = np.empty(4 * cap, dtype=np.int64)
     nout = 0
+    limit = out.shape[0]
     inv_res = 1.0 / res
     for j in range(m):
         aj, b2j, fcj, fsj, txj, tyj = a[j], b2[j], fc[j], fs[j], tx[j], ty[j]
@@ -231,6 +236,8 @@ def supercover(
             for i in range(na):
                 row, col = rbuf[i], cbuf[i]
                 if row >= 0 and row < rows and col >= 0 and col < cols:
+                    if nout == limit:
+                        return OVERFLOW
                     out[nout] = arc_key + row * cols + col
                     nout += 1
             continue
