@@ -13,12 +13,18 @@ along the line are more than ``max_gap`` apart; every piece with at least
 ``min_points`` points and ``min_length`` metres becomes a segment (end points:
 the extreme projections of its points) and its points are removed.
 
-Corners and edges are where two segments meet: two segments whose directions
-differ by at least ``min_corner_angle`` and whose lines cross within ``join``
-of an end of each give a vertex at the crossing, with the covariance
-propagated from both lines; it is a ``corner`` when the nearest robot position
-(``context.readings``) is inside the angle smaller than 180 degrees, an
-``edge`` otherwise (``unknown`` without readings). Circles: RANSAC on triples
+Corners and edges are where two segments' supported extents meet
+(:func:`meeting_vertices`): two segments whose directions differ by at least
+``min_corner_angle`` give a vertex at the crossing of their lines when the
+crossing is inside neither, within ``join`` of an end of each, and the map has
+a point inside the crossing's 99 % ellipse (its covariance, propagated from
+both lines, widened by ``tol``): sonar rarely sees a wall up to its corner,
+but a corner or an edge is heard from wide angles, so the map has points at a
+vertex it saw, and none where two lines are merely extended across an
+opening. Each segment's face is the side of its line where the robot position
+nearest its middle is (``context.readings``): the vertex is a ``corner`` when
+each segment lies on the other's face side, an ``edge`` when each lies behind
+the other, and no vertex otherwise; ``unknown`` without readings. Circles: RANSAC on triples
 of the points left, refined by the geometric fit
 (:func:`sonarmap.fitting.circle_fit`); radii within ``[min_radius,
 max_radius]``. A map's landmarks (TBF's tracked edges) become ``edge`` points
@@ -38,6 +44,7 @@ from numpy.typing import NDArray
 import sonarmap as sm
 from sonarmap.extractors import ExtractorContext
 from sonarmap.features import (
+    POINT_SUBTYPES,
     Circles,
     FeatureProvenance,
     FeatureSet,
@@ -45,12 +52,12 @@ from sonarmap.features import (
     Segments,
 )
 from sonarmap.fitting import Fit as LSFit
-from sonarmap.fitting import circle_fit, segment_vertices, snap_ends, tls_line
+from sonarmap.fitting import circle_fit, snap_ends, tls_line
 from sonarmap.maps import Map
 from sonarmap.methods import ConfigError
 from sonarmap.registry import ExtractorRegistry
 
-__all__ = ["FitConfig", "MapFit"]
+__all__ = ["FitConfig", "MapFit", "meeting_vertices"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -73,7 +80,8 @@ class FitConfig:
     hypotheses : int, default 400
         Point pairs (triples for circles) drawn per RANSAC round.
     join : float, default 1.2
-        Two segments meet when their lines cross within this of an end of each, in metres.
+        Two segments meet only where their lines cross within this of an end of each (and
+        the map has a point there), in metres.
     min_corner_angle : float, default 30 degrees
         Smallest angle between two segments that meet at a vertex, in radians.
     circles : bool, default True
@@ -203,6 +211,125 @@ def _circles(
     return out
 
 
+_CHI2_2_99 = 9.2103  # 99 % quantile of chi-square with 2 degrees of freedom
+
+
+def _crossings(lines: FloatArray, other: FloatArray) -> FloatArray:
+    """Crossing points, shape (P, 2), of the lines ``(alpha, rho)`` (P, 2) and ``other``."""
+    c1, s1, r1 = np.cos(lines[:, 0]), np.sin(lines[:, 0]), lines[:, 1]
+    c2, s2, r2 = np.cos(other[:, 0]), np.sin(other[:, 0]), other[:, 1]
+    det = c1 * s2 - s1 * c2
+    return np.column_stack([(r1 * s2 - r2 * s1) / det, (c1 * r2 - c2 * r1) / det])
+
+
+def meeting_vertices(
+    seg_a: FloatArray,
+    seg_b: FloatArray,
+    lines: FloatArray,
+    covs: FloatArray,
+    points: FloatArray,
+    *,
+    observers: FloatArray | None,
+    spread: float,
+    join: float,
+    min_angle: float,
+    margin: float,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int8], list[tuple[int, int]]]:
+    """Vertices where pairs of segments' supported extents meet, vectorised over pairs.
+
+    Segments ``s`` and ``t`` whose directions differ by at least ``min_angle`` (radians)
+    meet at the crossing ``v`` of their lines when ``v`` is inside neither (more than
+    ``margin`` metres from its ends), within ``join`` metres of an end of each, and the map
+    saw it: some map point is inside the crossing's 99 % ellipse, its covariance ``C``
+    widened by a map point's own spread, ``(p - v)' (C + spread^2 I)^-1 (p - v) <=
+    chi2_2(0.99) = 9.21``. A concave corner (a retro-reflector) and a convex edge (a
+    diffracting point) are heard from wide angles, so the map has points at a vertex it saw;
+    a crossing with none is two lines extended through space the map has no points in
+    (a wall carried across an opening, or to a junction hidden behind another wall).
+    Each segment's face is the side of its line
+    where the observer nearest its middle is; the vertex is a ``corner`` when each segment's
+    far end is on the other's face side (concave), an ``edge`` when each is behind the other
+    (convex), and is dropped when one is in front and the other behind (no vertex the two
+    walls can make as seen). Without observers every vertex is ``unknown``.
+
+    Parameters
+    ----------
+    seg_a, seg_b : numpy.ndarray, shape (S, 2)
+        End points, in metres.
+    lines : numpy.ndarray, shape (S, 2)
+        ``(alpha, rho)`` of each segment's line, in radians and metres.
+    covs : numpy.ndarray, shape (S, 2, 2)
+        Covariance of each ``(alpha, rho)``.
+    points : numpy.ndarray, shape (N, 2)
+        The map's points, in metres.
+    spread : float
+        Standard deviation of a map point about the surface it lies on, in metres.
+    observers : numpy.ndarray, shape (K, 2), or None
+        Robot positions, in metres.
+
+    Returns
+    -------
+    xy : numpy.ndarray, shape (V, 2)
+    cov : numpy.ndarray, shape (V, 2, 2)
+    subtype : numpy.ndarray of int8, shape (V,)
+        Index into :data:`sonarmap.features.POINT_SUBTYPES`.
+    pairs : list of (int, int)
+        The two segments of each vertex.
+    """
+    s_i, t_i = np.triu_indices(len(seg_a), k=1)
+    diff = np.abs(np.remainder(lines[s_i, 0] - lines[t_i, 0] + np.pi / 2, np.pi) - np.pi / 2)
+    s_i, t_i = s_i[diff >= min_angle], t_i[diff >= min_angle]
+    v = _crossings(lines[s_i], lines[t_i])
+
+    def ends(k: IntArray) -> tuple[FloatArray, FloatArray]:
+        da = np.linalg.norm(seg_a[k] - v, axis=1)
+        db = np.linalg.norm(seg_b[k] - v, axis=1)
+        d = seg_b[k] - seg_a[k]
+        length = np.linalg.norm(d, axis=1)
+        t = np.einsum("pd,pd->p", v - seg_a[k], d) / length**2
+        inside = (t > margin / length) & (t < 1 - margin / length)
+        near = np.minimum(da, db)
+        far = np.where((da > db)[:, None], seg_a[k], seg_b[k])
+        return far, np.where(inside, np.inf, near)
+
+    far_s, gate_s = ends(s_i)
+    far_t, gate_t = ends(t_i)
+    meet = np.maximum(gate_s, gate_t) <= join
+    sub = np.full(len(v), POINT_SUBTYPES.index("unknown"), dtype=np.int8)
+    if observers is not None and len(observers) and len(v):
+        mid = (seg_a + seg_b) / 2
+        nearest = observers[np.argmin(np.linalg.norm(mid[:, None] - observers[None], axis=2), 1)]
+        n = np.column_stack([np.cos(lines[:, 0]), np.sin(lines[:, 0])])
+        face = np.sign(np.einsum("sd,sd->s", nearest, n) - lines[:, 1])
+
+        def front(k: IntArray, far: FloatArray) -> NDArray[np.bool_]:
+            # is the other segment's far end on the face side of line k?
+            return np.sign(np.einsum("pd,pd->p", far, n[k]) - lines[k, 1]) == face[k]
+
+        fs, ft = front(s_i, far_t), front(t_i, far_s)
+        meet &= fs == ft
+        sub = np.where(fs, POINT_SUBTYPES.index("corner"), POINT_SUBTYPES.index("edge"))
+        sub = sub.astype(np.int8)
+    # covariance: numerical Jacobian of the crossing in the four line parameters
+    x = np.concatenate([lines[s_i], lines[t_i]], axis=1)
+    jac = np.empty((len(v), 2, 4))
+    for k in range(4):  # the four parameters, each perturbation vectorised over pairs
+        xp = x.copy()
+        xp[:, k] += 1e-7
+        jac[:, :, k] = (_crossings(xp[:, :2], xp[:, 2:]) - v) / 1e-7
+    c = np.zeros((len(v), 4, 4))
+    c[:, :2, :2], c[:, 2:, 2:] = covs[s_i], covs[t_i]
+    cov = jac @ c @ jac.transpose(0, 2, 1)
+    if len(v):
+        d = points[None, :, :] - v[:, None, :]
+        w = np.linalg.inv(cov + spread**2 * np.eye(2))
+        seen = (np.einsum("vnd,vde,vne->vn", d, w, d) <= _CHI2_2_99).any(axis=1)
+        meet &= seen
+    s_i, t_i, v, sub, cov = s_i[meet], t_i[meet], v[meet], sub[meet], cov[meet]
+    pairs = list(zip(s_i.tolist(), t_i.tolist(), strict=True))
+    return v.reshape(-1, 2), cov.reshape(-1, 2, 2), sub, pairs
+
+
 class MapFit:
     """Walls, corners and cylinders fitted to a map's points (RANSAC + total least squares)."""
 
@@ -219,12 +346,14 @@ class MapFit:
         segs, left = _segments(p, config, rng)
         observers = None if context.readings is None else context.readings.pose[:, :2]
         lines = np.array([s[2].x for s in segs]).reshape(-1, 2)
-        vxy, vcov, vsub, pairs = segment_vertices(
+        vxy, vcov, vsub, pairs = meeting_vertices(
             np.array([s[0] for s in segs]).reshape(-1, 2),
             np.array([s[1] for s in segs]).reshape(-1, 2),
             lines,
             np.array([s[2].cov for s in segs]).reshape(-1, 2, 2),
+            p,
             observers=observers,
+            spread=config.tol,
             join=config.join,
             min_angle=config.min_corner_angle,
             margin=5 * config.tol,

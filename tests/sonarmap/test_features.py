@@ -178,9 +178,10 @@ def test_line_tangency_is_the_support_function_of_the_curve(cx, cy, fx, fy, extr
 # --------------------------------------------------------------------------- fit
 def test_fit_finds_two_walls_and_the_corner_where_they_meet(registries):
     rng = np.random.default_rng(5)
-    wall1 = np.column_stack([np.linspace(0.8, 3.0, 120), np.zeros(120)])
-    wall2 = np.column_stack([np.zeros(100), np.linspace(0.8, 2.5, 100)])
-    pts = np.concatenate([wall1, wall2]) + rng.normal(0, 0.003, (220, 2))
+    # an L whose points reach its vertex: a map sees a corner it heard
+    wall1 = np.column_stack([np.linspace(0.0, 3.0, 150), np.zeros(150)])
+    wall2 = np.column_stack([np.zeros(125), np.linspace(0.02, 2.5, 125)])
+    pts = np.concatenate([wall1, wall2]) + rng.normal(0, 0.003, (275, 2))
     m = sm.Map(coords=pts, provenance=sm.Provenance(method="by-hand"))
     fs = sm.extract(m, "fit", registries=registries)
     assert len(fs.segments) == 2
@@ -194,6 +195,43 @@ def test_fit_finds_two_walls_and_the_corner_where_they_meet(registries):
     ctx = sm.ExtractorContext(readings=_readings_at([[1.0, 1.0]]))
     fs = sm.extract(m, "fit", registries=registries, context=ctx)
     assert fs.points.subtypes() == ["corner"]
+
+
+def _two_walls(start: float, seed: int = 5) -> sm.Map:
+    """Points of walls y = 0 (x from ``start`` to 2.5) and x = 0 (y from ``start`` to 2.5)."""
+    rng = np.random.default_rng(seed)
+    n = 100
+    t = np.linspace(start, 2.5, n)
+    pts = np.concatenate([np.column_stack([t, np.zeros(n)]), np.column_stack([np.zeros(n), t])])
+    return sm.Map(
+        coords=pts + rng.normal(0, 0.003, pts.shape), provenance=sm.Provenance(method="x")
+    )
+
+
+def test_fit_builds_no_vertex_where_two_walls_end_a_metre_apart(registries):
+    # the walls' ends are 0.75 m from their lines' crossing, 1.06 m from each other, and no
+    # map point is there: extending both lines to meet is a guess the data do not make
+    ctx = sm.ExtractorContext(readings=_readings_at([[1.0, 1.0]]))
+    fs = sm.extract(_two_walls(0.75), "fit", registries=registries, context=ctx)
+    assert len(fs.segments) == 2 and len(fs.points) == 0
+    # the same walls drawn up to the vertex make the corner
+    fs = sm.extract(_two_walls(0.0), "fit", registries=registries, context=ctx)
+    assert fs.points.subtypes() == ["corner"] and np.linalg.norm(fs.points.xy[0]) < 0.02
+
+
+def test_fit_calls_a_vertex_seen_from_outside_both_walls_an_edge(registries):
+    # each wall is seen from the side away from the other: a convex edge
+    ctx = sm.ExtractorContext(readings=_readings_at([[1.0, -1.0], [-1.0, 1.0]]))
+    fs = sm.extract(_two_walls(0.0), "fit", registries=registries, context=ctx)
+    assert fs.points.subtypes() == ["edge"] and np.linalg.norm(fs.points.xy[0]) < 0.02
+
+
+def test_fit_builds_no_vertex_when_one_wall_faces_the_other_and_one_turns_away(registries):
+    # y = 0 is seen from below (the other wall is behind it), x = 0 from the right (the
+    # other wall is in front of it): no corner or edge the two walls can make
+    ctx = sm.ExtractorContext(readings=_readings_at([[1.25, -0.5], [0.5, 1.25]]))
+    fs = sm.extract(_two_walls(0.0), "fit", registries=registries, context=ctx)
+    assert len(fs.segments) == 2 and len(fs.points) == 0
 
 
 def _readings_at(xy: list[list[float]]) -> sm.Readings:
