@@ -304,7 +304,10 @@ def meeting_vertices(
 
         def front(k: IntArray, far: FloatArray) -> NDArray[np.bool_]:
             # is the other segment's far end on the face side of line k?
-            return np.sign(np.einsum("pd,pd->p", far, n[k]) - lines[k, 1]) == face[k]
+            side: NDArray[np.bool_] = (
+                np.sign(np.einsum("pd,pd->p", far, n[k]) - lines[k, 1]) == face[k]
+            )
+            return side
 
         fs, ft = front(s_i, far_t), front(t_i, far_s)
         meet &= fs == ft
