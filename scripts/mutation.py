@@ -287,12 +287,23 @@ def status(m: Mutant, triage: Mapping[str, str]) -> str:
     return f"equivalent: {reason}" if reason else "open"
 
 
-def format_report(runs: Sequence[ModuleRun], triage: Mapping[str, str]) -> str:
+def is_stale(run: ModuleRun, current: Mapping[str, str]) -> bool:
+    """Whether ``run`` measured another source than today's: its recorded git blob hash differs
+    from ``current[run.path]`` (the working tree's file). Unknown either side: not stale."""
+    now = current.get(run.path, "")
+    return bool(run.blob and now and run.blob != now)
+
+
+def format_report(
+    runs: Sequence[ModuleRun], triage: Mapping[str, str], current: Mapping[str, str] | None = None
+) -> str:
     """The markdown of ``docs/testing.md``'s measured part: one row per module, then survivors.
 
     A module's score is killed / (executed - equivalent); timeouts count as killed (the mutant
     never finished), incompetent mutants (the mutated module does not import) as killed too.
     Survivors killed by a test written after the run count as killed in the "now" column only.
+    ``current`` maps a source path to its git blob hash today; a row whose run measured another
+    blob says "stale since <commit>": its scores are not a proof for today's code.
     """
     lines = [
         "| module | generated | ran | killed | survived | equivalent | score at run | "
@@ -322,6 +333,8 @@ def format_report(runs: Sequence[ModuleRun], triage: Mapping[str, str]) -> str:
         ran_txt = f"{ran} ({how}, at {run.commit})" if run.commit else f"{ran} ({how})"
         if run.planned > ran:
             ran_txt += f", stopped at {ran} of {run.planned}"
+        if is_stale(run, current or {}):
+            ran_txt += f", **stale since {run.commit.split('+')[-1]}**: the source changed"
         lines.append(
             f"| `{run.path}` | {run.generated} | {ran_txt} | {killed} | {len(surv)} | "
             f"{len(equivalent)} | {at_run:.1%} | {now:.1%} | {interval} |"
@@ -396,6 +409,14 @@ def _test_command(tests: Iterable[str], profile: str) -> str:
 def _blob(path: str) -> str:
     """The git blob hash of ``path`` as committed at HEAD (what the run mutates)."""
     out = subprocess.run(["git", "rev-parse", f"HEAD:{path}"], cwd=ROOT, capture_output=True)
+    return out.stdout.decode().strip()
+
+
+def _blob_now(path: str) -> str:
+    """The git blob hash of the working tree's ``path`` ("" when it is missing)."""
+    if not (ROOT / path).exists():
+        return ""
+    out = subprocess.run(["git", "hash-object", path], cwd=ROOT, capture_output=True)
     return out.stdout.decode().strip()
 
 
@@ -699,7 +720,14 @@ def read_triage() -> dict[str, str]:
 def write_report() -> None:
     """Replace the measured part of ``docs/testing.md`` (between the markers) with the results."""
     runs = load_results()
-    body = format_report([runs[n] for n in MODULES if n in runs], read_triage())
+    chosen = [runs[n] for n in MODULES if n in runs]
+    current = {r.path: _blob_now(r.path) for r in chosen}
+    for r in chosen:
+        if not r.blob and r.commit:  # an older record: the blob at its (last) commit
+            at = subprocess.run(["git", "rev-parse", f"{r.commit.split('+')[-1]}:{r.path}"],
+                                cwd=ROOT, capture_output=True)  # fmt: skip
+            r.blob = at.stdout.decode().strip() if at.returncode == 0 else ""
+    body = format_report(chosen, read_triage(), current)
     text = REPORT.read_text()
     start, end = "<!-- mutation-results -->", "<!-- /mutation-results -->"
     head, rest = text.split(start, 1)

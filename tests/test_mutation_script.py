@@ -63,6 +63,24 @@ def test_report_scores_count_equivalent_survivors_out_and_later_kills_in():
     assert mutation.mutated_line(_mutant(1, "survived", diff=diff)) == "x = a - b"
 
 
+def test_report_marks_a_run_of_another_source_stale_since_its_commit():
+    run = _run([_mutant(1, "killed")], sample=1)
+    run.blob, run.commit = "aaaa", "abc1234+def5678"
+
+    def ran_cell(current):
+        text = mutation.format_report([run], {}, current)
+        row = next(line for line in text.splitlines() if line.startswith("| `sonarmap/grid.py`"))
+        return [c.strip() for c in row.strip("|").split("|")][2]
+
+    assert "stale" not in ran_cell({"sonarmap/grid.py": "aaaa"})
+    assert ran_cell({"sonarmap/grid.py": "bbbb"}).endswith(
+        "**stale since def5678**: the source changed"
+    )
+    assert "stale" not in ran_cell({})  # today's blob unknown: no claim
+    run.blob = ""
+    assert "stale" not in ran_cell({"sonarmap/grid.py": "bbbb"})  # the run's blob unknown
+
+
 def test_pick_sample_is_seeded_and_whole_when_small():
     ids = [f"{i:03d}" for i in range(50)]
     a, b = mutation.pick_sample(ids, 10, 16), mutation.pick_sample(ids[::-1], 10, 16)
