@@ -109,6 +109,7 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
         (
             "tests/sonarmap/sim/test_echoes.py",
             "tests/sonarmap/sim/test_echoes_edges.py",
+            "tests/sonarmap/sim/test_echoes_pruning.py",
             "tests/sonarmap/sim/test_occlusion_legs.py",
             "tests/sonarmap/sim/test_receiver.py",
             "tests/sonarmap/sim/test_shade.py",
