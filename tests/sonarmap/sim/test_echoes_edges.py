@@ -31,6 +31,13 @@ def test_detect_range_must_be_positive_zero_included(bad: float) -> None:
     assert EchoModel(detect_range=1e-3).detect_range == 1e-3
 
 
+def test_a_burst_of_one_cycle_is_allowed_and_none_is_refused() -> None:
+    # "pulse_cycles must be >= 1": a single-cycle burst is the shortest one that exists
+    assert EchoModel(pulse_cycles=1).pulse_cycles == 1
+    with pytest.raises(ValueError, match="pulse_cycles"):
+        EchoModel(pulse_cycles=0)
+
+
 @pytest.mark.parametrize("name", ["tvg_exponent", "blanking", "rise_time"])
 def test_receiver_parameters_refuse_a_negative_value(name: str) -> None:
     EchoModel(**{name: 0.0})  # zero is allowed: no gain ramp, no blanking, instant rise
