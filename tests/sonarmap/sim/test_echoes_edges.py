@@ -13,6 +13,7 @@ import pytest
 
 from sonarmap.readings import TransducerModel
 from sonarmap.sim import EchoKind, EchoModel, Environment, trace
+from sonarmap.sim.echoes import beam_pattern
 
 POLAROID = TransducerModel.preset("polaroid-6500")
 THETA0 = POLAROID.half_beamwidth
@@ -190,3 +191,40 @@ def test_rough_wall_in_the_cone_model_is_heard_only_from_facets_within_the_rough
     assert 2.0 / math.cos(0.4 * THETA0) - 0.005 < path < 2.0 / math.cos(0.6 * THETA0)
     path, kind = _first(flat, tx, tx, EchoModel(roughness=0.3 * THETA0, facet_spacing=0.002))
     assert kind != EchoKind.ROUGH
+
+
+def test_cone_beam_pattern_includes_its_half_beamwidth() -> None:
+    # "1 inside the half beamwidth": the edge itself is inside, as for the detector's cut-off
+    edge = math.cos(THETA0)
+    got = beam_pattern(np.array([edge, np.nextafter(edge, 0.0), 1.0, 0.0]), POLAROID, "cone")
+    assert got.tolist() == [1.0, 0.0, 1.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        EchoModel(roughness=0.2, facet_spacing=0.02),
+        EchoModel(mode="amplitude", roughness=0.2, facet_spacing=0.02, facet_echo="strip"),
+    ],
+    ids=["cone", "amplitude-strip"],
+)
+def test_rough_wall_echo_is_reciprocal_when_transmitter_and_receiver_swap(model) -> None:
+    # Helmholtz reciprocity: a facet's specular deviation (the bisector of the directions to
+    # T and R), its strip fraction (1/l_T + 1/l_R) and the two beam patterns' product are
+    # symmetric in T and R, so swapping them must give every reading again, bit for bit
+    env = Environment.from_wkt(["LINESTRING (-3 0, 3 0)"])
+    rng = np.random.default_rng(3)
+    m = 120
+    t = np.column_stack([rng.uniform(-1, 1, m), rng.uniform(0.5, 2.0, m)])
+    ang = rng.uniform(0, 2 * np.pi, m)
+    r = t + rng.uniform(0.2, 0.8, m)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    r[:, 1] = np.abs(r[:, 1]) + 0.3  # both above the wall, facing down within 35 degrees
+    tp = np.column_stack([t, -np.pi / 2 + rng.uniform(-0.6, 0.6, m)])
+    rp = np.column_stack([r, -np.pi / 2 + rng.uniform(-0.6, 0.6, m)])
+    forth = trace(env, model, POLAROID, tp, rp)[0]
+    back = trace(env, model, POLAROID, rp, tp)[0]
+    heard = np.isfinite(forth.path)
+    assert 0.2 * m < heard.sum() < m  # some pairs hear the wall, not every one
+    assert np.array_equal(forth.path, back.path)
+    assert np.array_equal(forth.kind, back.kind)
+    assert (forth.kind == EchoKind.ROUGH).sum() > 0.1 * m  # many are facet echoes
