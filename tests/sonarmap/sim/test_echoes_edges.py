@@ -39,6 +39,14 @@ def test_a_burst_of_one_cycle_is_allowed_and_none_is_refused() -> None:
         EchoModel(pulse_cycles=0)
 
 
+@pytest.mark.parametrize("db", [-120.0, 120.0])
+def test_receiver_margin_takes_its_whole_range_ends_included(db: float) -> None:
+    # "margin_db must be in [-120, 120]": both ends are allowed, just beyond is refused
+    assert EchoModel(margin_db=db).margin_db == db
+    with pytest.raises(ValueError, match="margin_db"):
+        EchoModel(margin_db=float(np.nextafter(db, 2 * db)))
+
+
 @pytest.mark.parametrize("name", ["tvg_exponent", "blanking", "rise_time"])
 def test_receiver_parameters_refuse_a_negative_value(name: str) -> None:
     EchoModel(**{name: 0.0})  # zero is allowed: no gain ramp, no blanking, instant rise
