@@ -185,14 +185,16 @@ def test_two_bounce_sequences_leave_out_a_nearly_collinear_pair_apart_along_x():
     assert pairs(apart) == [(0, 1), (1, 0)]
 
 
-def test_rough_wall_in_the_cone_model_is_heard_only_from_facets_within_the_roughness():
-    """Cone model: the wall y = 0 seen from 1 m below, aimed 1.4 half beamwidths off its
+@pytest.mark.parametrize("side", [-1.0, 1.0], ids=["below", "above"])
+def test_rough_wall_in_the_cone_model_is_heard_only_from_facets_within_the_roughness(side):
+    """Cone model: the wall y = 0 seen from 1 m below (or above, mirrored: either side of
+    the wall's normal), aimed 1.4 half beamwidths off its
     normal, so the specular foot is outside the cone and the facets in it lie 0.4 to 2.4 half
     beamwidths off the normal (a monostatic facet's tilt to the bisector is its angle off the
     normal). With a roughness of 0.6 half beamwidths the first facet in the cone is heard, at a
     path between 2 / cos(0.4 theta0) and 2 / cos(0.6 theta0); with 0.3, none is."""
     flat = Environment.from_wkt(["LINESTRING (-20 0, 20 0)"])
-    tx = [0.0, -1.0, math.pi / 2 + 1.4 * THETA0]
+    tx = [0.0, side, -side * (math.pi / 2 + 1.4 * THETA0)]
     heard = EchoModel(roughness=0.6 * THETA0, facet_spacing=0.002)
     path, kind = _first(flat, tx, tx, heard)
     assert kind == EchoKind.ROUGH
