@@ -58,6 +58,21 @@ def test_sector_with_an_edge_along_the_x_axis_excludes_the_rows_below_its_apex()
     assert got == want
 
 
+def test_sector_with_an_edge_along_the_x_axis_keeps_that_edge_on_its_apex_row():
+    # psi = hb and the apex exactly on row 13's centres: that row's cells right of the apex lie
+    # on the first edge (theta = -hb, the sector is closed), so the row holds them
+    hb, sx = 0.3, 1.02
+    sy = SPEC.origin[1] + 13.5 * SPEC.resolution
+    got = _pair_cells(sx, sy, hb, 1.07, hb, SPEC)
+    on_row = {c for j, c in got if j == 13}
+    # the centres x > sx within the radius, by hand
+    want_row = {c for c in range(30) if 0 < (c + 0.5) * 0.1 - sx <= 1.07}
+    assert on_row == want_row and want_row
+    assert {cell for cell in got if cell[0] != 13} == {
+        cell for cell in _brute_sector(sx, sy, hb, 1.07, hb, SPEC) if cell[0] != 13
+    }
+
+
 def test_sector_looking_up_has_no_row_past_the_top_of_its_disk():
     # looking straight up from a cell centre's column: the row just past the disk's top has a
     # zero-width chord right on that column, but its centre is farther than the radius
