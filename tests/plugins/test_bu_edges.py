@@ -192,3 +192,11 @@ def test_a_chunk_stays_within_chunk_cells_when_the_widths_jump(monkeypatch):
     sizes = [flat.shape[0] for flat, *_ in bu._elfes_chunks(pairs, spec, r_min=0.05, r_eps=0.02)]
     assert sum(sizes) >= int(n.sum())
     assert max(sizes) <= 40
+
+
+@pytest.mark.parametrize("bad", [1.5, -0.1, True, math.nan])
+def test_bu_config_made_directly_refuses_a_threshold_outside_zero_to_one(bad):
+    # the dataclass checks its own fields (configure() also checks the ranges, first)
+    with pytest.raises(sm.methods.ConfigError, match="threshold"):
+        bu.BUConfig(threshold=bad)
+    assert bu.BUConfig(threshold=1.0).threshold == 1.0 and bu.BUConfig(threshold=0).threshold == 0
