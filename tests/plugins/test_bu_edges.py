@@ -200,3 +200,13 @@ def test_bu_config_made_directly_refuses_a_threshold_outside_zero_to_one(bad):
     with pytest.raises(sm.methods.ConfigError, match="threshold"):
         bu.BUConfig(threshold=bad)
     assert bu.BUConfig(threshold=1.0).threshold == 1.0 and bu.BUConfig(threshold=0).threshold == 0
+
+
+def test_a_sector_may_be_wide_up_to_but_not_at_a_quarter_turn():
+    # "half_beamwidth must be in (0, pi/2)": 1.2 rad (69 degrees, wider than pi/3) is a sector
+    arcs = sm.ArcSet.from_arrays(tx_xy=[[1.5, 0.2]], path=[2.0], phi_lo=[0.4], phi_hi=[2.8])
+    terms = list(bu.elfes_terms(arcs, SPEC, half_beamwidth=1.2, r_min=0.05))
+    assert sum(flat.shape[0] for flat, *_ in terms) > 0
+    for bad in (math.pi / 2, 0.0):
+        with pytest.raises(ValueError, match="half_beamwidth"):
+            list(bu.elfes_terms(arcs, SPEC, half_beamwidth=bad, r_min=0.05))
