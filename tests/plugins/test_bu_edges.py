@@ -58,6 +58,21 @@ def test_sector_with_an_edge_along_the_x_axis_excludes_the_rows_below_its_apex()
     assert got == want
 
 
+def test_sector_with_an_edge_along_the_x_axis_keeps_that_edge_on_its_apex_row():
+    # psi = hb and the apex exactly on row 13's centres: that row's cells right of the apex lie
+    # on the first edge (theta = -hb, the sector is closed), so the row holds them
+    hb, sx = 0.3, 1.02
+    sy = SPEC.origin[1] + 13.5 * SPEC.resolution
+    got = _pair_cells(sx, sy, hb, 1.07, hb, SPEC)
+    on_row = {c for j, c in got if j == 13}
+    # the centres x > sx within the radius, by hand
+    want_row = {c for c in range(30) if 0 < (c + 0.5) * 0.1 - sx <= 1.07}
+    assert on_row == want_row and want_row
+    assert {cell for cell in got if cell[0] != 13} == {
+        cell for cell in _brute_sector(sx, sy, hb, 1.07, hb, SPEC) if cell[0] != 13
+    }
+
+
 def test_sector_looking_up_has_no_row_past_the_top_of_its_disk():
     # looking straight up from a cell centre's column: the row just past the disk's top has a
     # zero-width chord right on that column, but its centre is farther than the radius
@@ -177,3 +192,21 @@ def test_a_chunk_stays_within_chunk_cells_when_the_widths_jump(monkeypatch):
     sizes = [flat.shape[0] for flat, *_ in bu._elfes_chunks(pairs, spec, r_min=0.05, r_eps=0.02)]
     assert sum(sizes) >= int(n.sum())
     assert max(sizes) <= 40
+
+
+@pytest.mark.parametrize("bad", [1.5, -0.1, True, math.nan])
+def test_bu_config_made_directly_refuses_a_threshold_outside_zero_to_one(bad):
+    # the dataclass checks its own fields (configure() also checks the ranges, first)
+    with pytest.raises(sm.methods.ConfigError, match="threshold"):
+        bu.BUConfig(threshold=bad)
+    assert bu.BUConfig(threshold=1.0).threshold == 1.0 and bu.BUConfig(threshold=0).threshold == 0
+
+
+def test_a_sector_may_be_wide_up_to_but_not_at_a_quarter_turn():
+    # "half_beamwidth must be in (0, pi/2)": 1.2 rad (69 degrees, wider than pi/3) is a sector
+    arcs = sm.ArcSet.from_arrays(tx_xy=[[1.5, 0.2]], path=[2.0], phi_lo=[0.4], phi_hi=[2.8])
+    terms = list(bu.elfes_terms(arcs, SPEC, half_beamwidth=1.2, r_min=0.05))
+    assert sum(flat.shape[0] for flat, *_ in terms) > 0
+    for bad in (math.pi / 2, 0.0):
+        with pytest.raises(ValueError, match="half_beamwidth"):
+            list(bu.elfes_terms(arcs, SPEC, half_beamwidth=bad, r_min=0.05))

@@ -13,6 +13,7 @@ import pytest
 
 from sonarmap.readings import TransducerModel
 from sonarmap.sim import EchoKind, EchoModel, Environment, trace
+from sonarmap.sim.echoes import beam_pattern
 
 POLAROID = TransducerModel.preset("polaroid-6500")
 THETA0 = POLAROID.half_beamwidth
@@ -29,6 +30,21 @@ def test_detect_range_must_be_positive_zero_included(bad: float) -> None:
     with pytest.raises(ValueError, match="detect_range"):
         EchoModel(detect_range=bad)
     assert EchoModel(detect_range=1e-3).detect_range == 1e-3
+
+
+def test_a_burst_of_one_cycle_is_allowed_and_none_is_refused() -> None:
+    # "pulse_cycles must be >= 1": a single-cycle burst is the shortest one that exists
+    assert EchoModel(pulse_cycles=1).pulse_cycles == 1
+    with pytest.raises(ValueError, match="pulse_cycles"):
+        EchoModel(pulse_cycles=0)
+
+
+@pytest.mark.parametrize("db", [-120.0, 120.0])
+def test_receiver_margin_takes_its_whole_range_ends_included(db: float) -> None:
+    # "margin_db must be in [-120, 120]": both ends are allowed, just beyond is refused
+    assert EchoModel(margin_db=db).margin_db == db
+    with pytest.raises(ValueError, match="margin_db"):
+        EchoModel(margin_db=float(np.nextafter(db, 2 * db)))
 
 
 @pytest.mark.parametrize("name", ["tvg_exponent", "blanking", "rise_time"])
@@ -169,17 +185,56 @@ def test_two_bounce_sequences_leave_out_a_nearly_collinear_pair_apart_along_x():
     assert pairs(apart) == [(0, 1), (1, 0)]
 
 
-def test_rough_wall_in_the_cone_model_is_heard_only_from_facets_within_the_roughness():
-    """Cone model: the wall y = 0 seen from 1 m below, aimed 1.4 half beamwidths off its
+@pytest.mark.parametrize("side", [-1.0, 1.0], ids=["below", "above"])
+def test_rough_wall_in_the_cone_model_is_heard_only_from_facets_within_the_roughness(side):
+    """Cone model: the wall y = 0 seen from 1 m below (or above, mirrored: either side of
+    the wall's normal), aimed 1.4 half beamwidths off its
     normal, so the specular foot is outside the cone and the facets in it lie 0.4 to 2.4 half
     beamwidths off the normal (a monostatic facet's tilt to the bisector is its angle off the
     normal). With a roughness of 0.6 half beamwidths the first facet in the cone is heard, at a
     path between 2 / cos(0.4 theta0) and 2 / cos(0.6 theta0); with 0.3, none is."""
     flat = Environment.from_wkt(["LINESTRING (-20 0, 20 0)"])
-    tx = [0.0, -1.0, math.pi / 2 + 1.4 * THETA0]
+    tx = [0.0, side, -side * (math.pi / 2 + 1.4 * THETA0)]
     heard = EchoModel(roughness=0.6 * THETA0, facet_spacing=0.002)
     path, kind = _first(flat, tx, tx, heard)
     assert kind == EchoKind.ROUGH
     assert 2.0 / math.cos(0.4 * THETA0) - 0.005 < path < 2.0 / math.cos(0.6 * THETA0)
     path, kind = _first(flat, tx, tx, EchoModel(roughness=0.3 * THETA0, facet_spacing=0.002))
     assert kind != EchoKind.ROUGH
+
+
+def test_cone_beam_pattern_includes_its_half_beamwidth() -> None:
+    # "1 inside the half beamwidth": the edge itself is inside, as for the detector's cut-off
+    edge = math.cos(THETA0)
+    got = beam_pattern(np.array([edge, np.nextafter(edge, 0.0), 1.0, 0.0]), POLAROID, "cone")
+    assert got.tolist() == [1.0, 0.0, 1.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        EchoModel(roughness=0.2, facet_spacing=0.02),
+        EchoModel(mode="amplitude", roughness=0.2, facet_spacing=0.02, facet_echo="strip"),
+    ],
+    ids=["cone", "amplitude-strip"],
+)
+def test_rough_wall_echo_is_reciprocal_when_transmitter_and_receiver_swap(model) -> None:
+    # Helmholtz reciprocity: a facet's specular deviation (the bisector of the directions to
+    # T and R), its strip fraction (1/l_T + 1/l_R) and the two beam patterns' product are
+    # symmetric in T and R, so swapping them must give every reading again, bit for bit
+    env = Environment.from_wkt(["LINESTRING (-3 0, 3 0)"])
+    rng = np.random.default_rng(3)
+    m = 120
+    t = np.column_stack([rng.uniform(-1, 1, m), rng.uniform(0.5, 2.0, m)])
+    ang = rng.uniform(0, 2 * np.pi, m)
+    r = t + rng.uniform(0.2, 0.8, m)[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    r[:, 1] = np.abs(r[:, 1]) + 0.3  # both above the wall, facing down within 35 degrees
+    tp = np.column_stack([t, -np.pi / 2 + rng.uniform(-0.6, 0.6, m)])
+    rp = np.column_stack([r, -np.pi / 2 + rng.uniform(-0.6, 0.6, m)])
+    forth = trace(env, model, POLAROID, tp, rp)[0]
+    back = trace(env, model, POLAROID, rp, tp)[0]
+    heard = np.isfinite(forth.path)
+    assert 0.2 * m < heard.sum() < m  # some pairs hear the wall, not every one
+    assert np.array_equal(forth.path, back.path)
+    assert np.array_equal(forth.kind, back.kind)
+    assert (forth.kind == EchoKind.ROUGH).sum() > 0.1 * m  # many are facet echoes
