@@ -11,11 +11,12 @@ import warnings
 import numpy as np
 import pytest
 
+from sonarmap import grid
 from sonarmap.arcs import ArcSet
 from sonarmap.budget import BudgetError
 from sonarmap.doi import Rays
 from sonarmap.errors import GridError
-from sonarmap.grid import GridSpec, arc_cells, arc_cells_few, ray_cells, vote_grid
+from sonarmap.grid import GridSpec, RayCells, arc_cells, arc_cells_few, ray_cells, vote_grid
 
 
 @pytest.fixture(params=["0", "1"], ids=["numpy", "numba"])
@@ -240,3 +241,51 @@ def test_bounds_too_many_cells_tall_for_a_float_are_one_budget_error() -> None:
     # (math.ceil of an infinity would raise OverflowError).
     with pytest.raises(BudgetError, match="cells of 1e-310 m"):
         GridSpec.from_bounds((0.0, 0.0, 0.5e-310, 1.0), 1e-310)
+
+
+def test_ray_cells_copy_the_callers_writable_arrays_and_keep_read_only_ones() -> None:
+    # RayCells' documented rule: arrays are copied unless they are already read-only arrays
+    # of their type that own their data. So the caller's writable arrays stay the caller's
+    # (writable, and changing them changes nothing in the RayCells), and read-only ones are
+    # the RayCells' own arrays, without a copy.
+    flat, off = np.array([0, 4], dtype=np.int32), np.array([0, 1, 2], dtype=np.int64)
+    got = RayCells(flat=flat, offsets=off, shape=(3, 3))
+    assert flat.flags.writeable and off.flags.writeable
+    flat[0], off[1] = 8, 2
+    assert got.flat.tolist() == [0, 4] and got.offsets.tolist() == [0, 1, 2]
+    flat, off = np.array([0, 4], dtype=np.int32), np.array([0, 1, 2], dtype=np.int64)
+    flat.flags.writeable = off.flags.writeable = False
+    kept = RayCells(flat=flat, offsets=off, shape=(3, 3))
+    assert np.shares_memory(kept.flat, flat) and np.shares_memory(kept.offsets, off)
+
+
+def test_a_few_short_arcs_do_not_go_through_arc_cells_and_a_big_firing_does(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # arc_cells_few's documented hand-over: a firing whose candidate crossings fit in one
+    # chunk of arc_cells is done in its own pass; more go to arc_cells itself. Three arcs of
+    # a few cells each (about 20 candidate crossings) fit in the default chunk, not in one of
+    # 10; the cells are arc_cells' either way.
+    arcs = ArcSet.from_arrays(
+        tx_xy=[[0.5, 0.5], [1.5, 1.0], [2.0, 2.5]],
+        path=[2.0, 3.0, 2.4],
+        phi_lo=[0.1, 1.0, -2.0],
+        phi_hi=[0.9, 2.0, -1.2],
+    )
+    spec = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(6, 6))
+    whole = arc_cells(arcs, spec)
+    calls: list[int] = []
+    real = grid._arc_cells_arrays
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(grid, "_arc_cells_arrays", spy)
+    for chunk, handed_over in ((grid._CHUNK_CROSSINGS, False), (10, True)):
+        monkeypatch.setattr(grid, "_CHUNK_CROSSINGS", chunk)
+        calls.clear()
+        arc, row, col = arc_cells_few(arcs, spec)
+        assert bool(calls) == handed_over
+        assert np.array_equal(arc, whole.arc) and np.array_equal(row, whole.row)
+        assert np.array_equal(col, whole.col)
