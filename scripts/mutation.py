@@ -125,7 +125,16 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     ),
     "dm": (
         "plugins/sonarmap_plugins/dm.py",
-        ("tests/plugins/test_dm.py", "tests/plugins/test_dm_edges.py", EQ, ONLINE, PINNED, VALUES),
+        (
+            "tests/plugins/test_dm.py",
+            "tests/plugins/test_dm_edges.py",
+            "tests/plugins/test_dm_jit.py",
+            "tests/plugins/test_dm_chunks.py",
+            EQ,
+            ONLINE,
+            PINNED,
+            VALUES,
+        ),
     ),
     "mp": (
         "plugins/sonarmap_plugins/mp.py",

@@ -31,13 +31,15 @@ def test_online_dm_without_rays_holds_only_per_cell_memory(mode):
     alone, counted by hand: int32 votes and keepers (4 + 4 bytes a cell), the bool map (1),
     the int64 cell -> entries offsets (8 a cell, plus one), the rays' int64 offsets (the
     leading 0: 8 bytes) and, with the kernels, their bool scratch (1 a cell) and buffers.
-    A first reading adds its ray's cells and state, and its los key (3 float64)."""
+    A first reading adds its ray's cells and state, and its los key (3 float64). The mapper
+    adds its mask of changed cells on the bounded grid (bool, 1 byte a cell)."""
     mapper = _los_mapper(mode)
     state = mapper.state
     cells = SPEC.size
     fast = 0 if state._fast is None else cells + state._fast.nbytes
     assert (state._fast is not None) == (mode == "1" and _online_jit.enabled())
-    assert mapper.nbytes == (4 + 4 + 1) * cells + 8 * (cells + 1) + 8 + fast
+    assert state.nbytes == (4 + 4 + 1) * cells + 8 * (cells + 1) + 8 + fast
+    assert mapper.nbytes == state.nbytes + cells
     # one reading from (0.25, 0.25) facing +x: one los ray
     pose = [(0.25 - 0.2305, 0.25, 0.0)]  # transducer 1 is 0.2305 m ahead of the robot
     readings = sm.Readings.from_robot(sensors=SENSORS, t=[0.0], tx=[1], rx=[1], pose=pose,
