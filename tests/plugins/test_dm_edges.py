@@ -135,3 +135,94 @@ def test_online_dm_without_the_kernels_runs_numpy_code_only(monkeypatch):
     votes = vote_grid(sm.arcs_from_readings(readings), SPEC)
     rays = make_rays("fixed", spec=SPEC, angle=math.pi / 2)
     np.testing.assert_array_equal(mapper.map().grid, _brute_force_dm(votes, rays, 1, 5))
+
+
+@ENGINES
+def test_online_dm_reports_only_voted_cells_and_cells_on_its_maps(mode):
+    """An update reports the cells its arcs voted in and the cells whose keeping moved: each
+    is a voted cell or a cell on the map before or after (a cell no ray keeps and no arc
+    reaches is not reported). The first los firing has no rays to re-rank yet."""
+    readings = _readings()
+    with numba_mode(mode):
+        mapper = sm.online("dm", sensors=SENSORS, grid=SPEC, seed=0, threshold=1, doi="los")
+    outside = 0  # firings where some cell is neither voted nor on either map
+    mapper.changed  # noqa: B018 (starts the delta)
+    for k in range(3):
+        before_votes = mapper.map().layers["votes"].copy()
+        before = mapper.map().grid.copy()
+        mapper.update(readings.take([k]))
+        changes = mapper.changed  # (read after each update: this update's cells)
+        after = mapper.map()
+        allowed = (after.layers["votes"] != before_votes) | before | after.grid
+        reported = np.zeros(SPEC.shape, dtype=bool)
+        reported[changes.rows, changes.cols] = True
+        assert not (reported & ~allowed).any(), k
+        outside += int(not allowed[0, 0])
+    assert outside > 0  # so a stray report of cell (0, 0) would show
+
+
+def test_online_dm_entries_of_cells_are_their_ray_cells():
+    """``_entries_of`` (the numpy engine's cell -> ray-cell index, main part and unsorted
+    tail) gives, for any cells, every ray-cell entry on them and no other: checked cell by
+    cell (the last cell of the grid too) and for all cells at once."""
+    readings = _readings()
+    with numba_mode("0"):
+        mapper = sm.online("dm", sensors=SENSORS, grid=SPEC, seed=0, threshold=1, doi="los")
+    state = mapper.state
+    for k in range(len(readings)):
+        mapper.update(readings.take([k]))
+        assert state.entry.size > 0
+        for c in (0, SPEC.size // 2, SPEC.size - 1, *np.unique(state.entry)[:5].tolist()):
+            got = np.sort(state._entries_of(np.array([c], dtype=np.int64)))
+            np.testing.assert_array_equal(got, np.flatnonzero(state.entry == c))
+        every = np.sort(state._entries_of(np.arange(SPEC.size, dtype=np.int64)))
+        np.testing.assert_array_equal(every, np.arange(state.entry.size))
+
+
+@ENGINES
+def test_online_dm_keeps_and_drops_the_first_cell_of_the_grid(mode):
+    """Flat cell 0 (row 0, column 0) is a cell like any other: a reading from above facing
+    down, whose arc reaches the grid's corner, makes it column 0's maximum (kept), and two
+    readings whose arcs cross higher in column 0 move the maximum off it (dropped); the map
+    is the brute-force DM after each."""
+    down = -math.pi / 2  # transducer 1 is 0.2305 m ahead of the robot
+    poses = [(0.05, 0.35 + 0.2305, down), (0.05, 0.65 + 0.2305, down),
+             (0.05, 0.65 + 0.2305, down)]  # fmt: skip
+    readings = sm.Readings.from_robot(sensors=SENSORS, t=[0.0, 0.1, 0.2], tx=[1, 1, 1],
+                                      rx=[1, 1, 1], pose=poses, path=[0.6, 0.6, 0.6])  # fmt: skip
+    rays = make_rays("fixed", spec=SPEC, angle=math.pi / 2)
+    with numba_mode(mode):
+        mapper = sm.online("dm", sensors=SENSORS, grid=SPEC, seed=0, threshold=1, doi="fixed",
+                           angle=math.pi / 2)  # fmt: skip
+    corner = []
+    for k in range(3):
+        mapper.update(readings.take([k]))
+        votes = vote_grid(sm.arcs_from_readings(readings.take(list(range(k + 1)))), SPEC)
+        want = _brute_force_dm(votes, rays, 1, 0)
+        np.testing.assert_array_equal(mapper.map().grid, want)
+        corner.append(bool(want[0, 0]))
+    assert corner[0] and not corner[-1]
+
+
+def test_online_dm_finds_a_ray_of_one_cell_in_its_index_tail():
+    """A los ray of one cell (from the last column, facing out of the grid) added after the
+    first firing waits in the index's tail alone; an arc through that cell must still re-rank
+    it (the third arc reaches it 10 degrees off its axis, so the third los ray misses it): the
+    map is the brute-force DM of the los rays so far after each firing."""
+    poses = [(0.3 - 0.2305, 0.25, 0.0), (1.05 - 0.2305, 0.45, 0.0),
+             (0.65 - 0.2305, 0.3805, 0.0)]  # fmt: skip
+    readings = sm.Readings.from_robot(sensors=SENSORS, t=[0.0, 0.1, 0.2], tx=[1, 1, 1],
+                                      rx=[1, 1, 1], pose=poses, path=[0.8, 1.0, 0.8])  # fmt: skip
+    with numba_mode("0"):
+        mapper = sm.online("dm", sensors=SENSORS, grid=SPEC, seed=0, threshold=1, doi="los")
+    state = mapper.state
+    for k in range(3):
+        mapper.update(readings.take([k]))
+        so_far = readings.take(list(range(k + 1)))
+        votes = vote_grid(sm.arcs_from_readings(so_far), SPEC)
+        rays = make_rays("los", spec=SPEC, readings=so_far)
+        np.testing.assert_array_equal(mapper.map().grid, _brute_force_dm(votes, rays, 1, 0))
+        if k == 1:
+            assert state._tail.size == 1
+            assert state.entry[state._tail[0]] == 4 * SPEC.shape[1] + 10
+    assert mapper.map().grid[4, 10]
