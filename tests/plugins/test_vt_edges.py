@@ -114,3 +114,21 @@ def test_nbytes_is_the_vote_layer_plus_the_compiled_paths_stamps():
     fast = fast_mapper.state._fast
     assert fast is not None and fast.nbytes > 0
     assert fast_mapper.nbytes == fast_mapper.state.votes.nbytes + fast.nbytes + SPEC.size
+
+
+@ENGINES
+def test_a_firing_of_more_arcs_than_the_kernel_takes_is_voted_by_numpy(mode):
+    """The compiled path takes a firing of at most 64 arcs; a larger one (here 75 readings in
+    one update) goes to the numpy code, with the same votes and map as the batch build."""
+    base = _readings()
+    readings = sm.Readings.concatenate([base] * 5)
+    assert len(readings) > 64
+    want = _batch(readings, SPEC, 2)
+    mapper = _mapper(mode, 2, grid=SPEC)
+    if mode == "1" and _online_jit.enabled():
+        arcs = sm.arcs_from_readings(readings)
+        assert mapper.state._fast(arcs) is None  # (the numpy code decides this firing)
+    mapper.update(readings)
+    got = mapper.map()
+    assert np.array_equal(got.layers["votes"], want.layers["votes"])
+    assert np.array_equal(got.grid, want.grid)
