@@ -76,6 +76,20 @@ def room() -> Run:
     return run
 
 
+def method_on_room(name: str) -> tuple[ArcSet, Any, Any, Any]:
+    """``(arcs, method, config, context)`` of the method ``name`` on the stored room replica,
+    configured as the replica's scenario sets it; ``context.cold()`` gives a cold build."""
+    from sonarmap.compare import context_for
+    from sonarmap.methods import configure
+    from sonarmap.registry import load_registries
+
+    run = room()
+    arcs = arcs_from_readings(run.readings)
+    method = load_registries().methods[name]
+    config = configure(method, dict(run.methods.get(name, {})))
+    return arcs, method, config, context_for(run, arcs=arcs)
+
+
 @dataclass(frozen=True)
 class Tiled:
     """The room replica repeated ``k`` times, square-ish: fixed density, ``k`` x the work."""

@@ -19,7 +19,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from benchmarks._common import PAPER_ROOM_S, cpu_median, numba_engine, peak_rss_mb, room, table
+from benchmarks._common import (
+    PAPER_ROOM_S,
+    cpu_median,
+    method_on_room,
+    numba_engine,
+    peak_rss_mb,
+    table,
+)
 
 TITLE = "Goals 1 and 5: methods on `room`, cold and warm, against the paper (Table 7)"
 
@@ -38,16 +45,7 @@ def tasks(smoke: bool) -> list[dict[str, Any]]:
 
 
 def measure(task: dict[str, Any]) -> dict[str, Any]:
-    from sonarmap.arcs import arcs_from_readings
-    from sonarmap.compare import context_for
-    from sonarmap.methods import configure
-    from sonarmap.registry import load_registries
-
-    run = room()
-    arcs = arcs_from_readings(run.readings)
-    method = load_registries().methods[task["method"]]
-    config = configure(method, dict(run.methods.get(task["method"], {})))
-    context = context_for(run, arcs=arcs)
+    arcs, method, config, context = method_on_room(task["method"])
     reps = task["repeats"]
     with numba_engine(task.get("engine", "numpy")):
         cold = cpu_median(lambda: method.build(arcs, config, context=context.cold()), reps)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import PAPER_ROOM_S, numba_engine, peak_rss_mb, room, table
+from benchmarks._common import PAPER_ROOM_S, method_on_room, numba_engine, peak_rss_mb, table
 
 TITLE = "Goal 1 for TBF: `room`, numpy and numba alternated in one process"
 
@@ -30,16 +30,7 @@ def tasks(smoke: bool) -> list[dict[str, Any]]:
 
 
 def measure(task: dict[str, Any]) -> dict[str, Any]:
-    from sonarmap.arcs import arcs_from_readings
-    from sonarmap.compare import context_for
-    from sonarmap.methods import configure
-    from sonarmap.registry import load_registries
-
-    run = room()
-    arcs = arcs_from_readings(run.readings)
-    method = load_registries().methods[task["method"]]
-    config = configure(method, dict(run.methods.get(task["method"], {})))
-    context = context_for(run, arcs=arcs)
+    arcs, method, config, context = method_on_room(task["method"])
     times: dict[str, list[float]] = {e: [] for e in task["engines"]}
     for engine in task["engines"]:  # warm-up: imports, caches, numba's compiled code
         with numba_engine(engine):
