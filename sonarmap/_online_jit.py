@@ -64,7 +64,7 @@ def enabled() -> bool:
         ends=k.ends_and_amplitudes, extremes=k.extremes, cells=k.firing_cells,
         vt=k.vt_votes, dm=k.dm_votes, dm_rerank=k.dm_rerank, candidates=k.arcs_candidates,
         ratio=k.arcs_ratio, edges=k.arcs_edges, arc_ends=k.arcs_ends, select=k.arcs_select,
-        pm_angles=k.pm_angles, pm_marks=k.pm_marks, bu_add=k.bu_add, valid=k.arcs_valid,
+        pm_angles=k.pm_angles, pm_marks=k.pm_marks, valid=k.arcs_valid,
     )  # fmt: skip
     return True
 

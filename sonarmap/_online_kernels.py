@@ -27,7 +27,6 @@ __all__ = [
     "arcs_ratio",
     "arcs_select",
     "arcs_valid",
-    "bu_add",
     "dm_rerank",
     "dm_votes",
     "ends_and_amplitudes",
@@ -601,16 +600,3 @@ def pm_marks(
     for i in range(k):
         grid[rc[0, i] * cols + rc[1, i]] = True
     return k
-
-
-@_jit
-def bu_add(
-    flat_e: Any, te: Any, flat_o: Any, to: Any, log_e: Any, log_o: Any, stale: Any
-) -> None:  # fmt: skip
-    # BUOnline.update on a grid: the fixed-point log terms added to the cells' sums
-    # (integers: any order gives the same sums) and the updated cells marked stale.
-    for i in range(flat_e.shape[0]):
-        log_e[flat_e[i]] += te[i]
-        stale[flat_e[i]] = True
-    for i in range(flat_o.shape[0]):
-        log_o[flat_o[i]] += to[i]

@@ -54,7 +54,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 import sonarmap as sm
-from sonarmap import _online_jit
 from sonarmap.arcs import effective_half_beamwidth
 from sonarmap.firing import FiringArcs, take_arcs
 from sonarmap.mapper import Changes, OnlineContext, layer_spec
@@ -679,14 +678,13 @@ class BUOnline:
         self._p = None if spec is None else np.full(spec.size, 0.5)
         self._occupied = None if spec is None else np.zeros(spec.size, dtype=bool)
         self._stale = None if spec is None else np.zeros(spec.size, dtype=bool)
-        self._fast = spec is not None and _online_jit.enabled()  # compiled sums on a grid
-        # With FiringArcs' kernels too, the whole update in a few compiled calls
-        # (_bu_jit.OnlineSums); FiringArcs' half beams are bu's when every transducer has
-        # the one half beamwidth bu uses.
+        # With FiringArcs' kernels (numba), the whole update in a few compiled calls
+        # (_bu_jit.OnlineSums); FiringArcs' half beams are bu's, as every transducer has
+        # the one half beamwidth bu uses (sensors.half_beamwidth above refuses others).
         # On tiles, the same kernels give each update's terms on a frame around its arcs.
         self._sums = None
         self._tiles = False
-        if self._arcs.compiled and bool(np.all(sensors.half_beamwidths == self.half_beamwidth)):
+        if self._arcs.compiled:
             self._tiles = spec is None
             self._sums = _bu_jit.OnlineSums(
                 spec if spec is not None else self.canvas.box(0, 0, 1, 1), r_min=self.r_min,
@@ -712,12 +710,8 @@ class BUOnline:
             r_eps=float(self.config.r_eps), bistatic_sector=self.config.bistatic_sector,
         ):  # fmt: skip
             if isinstance(self.log_e, DenseLayer) and isinstance(self.log_o, DenseLayer):
-                if self._fast and self._stale is not None:  # the same sums, compiled
-                    _online_jit.KERNELS["bu_add"](flat_e, te, flat_o, to, self.log_e.values,
-                                                  self.log_o.values, self._stale)  # fmt: skip
-                else:
-                    np.add.at(self.log_e.values, flat_e, te)
-                    np.add.at(self.log_o.values, flat_o, to)
+                np.add.at(self.log_e.values, flat_e, te)
+                np.add.at(self.log_o.values, flat_o, to)
                 touched.append(flat_e)
             else:  # only the terms that change a sum: no tile is allocated for zeros
                 flat_e, te = flat_e[te != 0], te[te != 0]
@@ -728,7 +722,7 @@ class BUOnline:
                 self.log_o.add(ro + row0, co + col0, to)
                 touched += [flat_e, flat_o]
         flat = np.concatenate(touched) if touched else np.zeros(0, dtype=np.int64)
-        if self._stale is not None and not self._fast:
+        if self._stale is not None:
             self._stale[flat] = True
         rows, cols = np.divmod(flat, spec.shape[1])
         return Changes(rows=rows + row0, cols=cols + col0)
