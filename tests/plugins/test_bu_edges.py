@@ -210,3 +210,56 @@ def test_a_sector_may_be_wide_up_to_but_not_at_a_quarter_turn():
     for bad in (math.pi / 2, 0.0):
         with pytest.raises(ValueError, match="half_beamwidth"):
             list(bu.elfes_terms(arcs, SPEC, half_beamwidth=bad, r_min=0.05))
+
+
+def test_the_empty_region_includes_its_near_edge_at_r_min():
+    # eq. 1: p_E = 1 - ((delta - R_min) / (r - eps - R_min))**2 on R_min <= delta <= r - eps
+    # (closed): on the axis at delta = R_min exactly, p_E = 1, a certainty of emptiness, and
+    # one cell nearer gets no update. Dyadic cells and a heading of 0 make delta exact.
+    res = 0.125
+    spec = GridSpec(origin=(0.0, 0.0), resolution=res, shape=(8, 16))
+    arcs = sm.ArcSet.from_arrays(tx_xy=[[0.0625, 0.0625]], path=[2.5], phi_lo=[-0.3], phi_hi=[0.3])
+    assert float(arcs.tx_heading[0]) == 0.0
+    terms = {}
+    for flat_e, te, *_ in bu.elfes_terms(arcs, spec, half_beamwidth=0.3, r_min=0.5):
+        terms.update(zip(flat_e.tolist(), te.tolist()))
+    at_r_min = 4  # row 0, centre x = 0.5625 = 0.0625 + 0.5
+    assert terms[at_r_min] == min(terms.values()) < 0  # q_E = 1: the floor of log(1 - q)
+    assert terms.get(at_r_min - 1, 0) == 0
+
+
+def _one_firing():
+    return Readings.from_robot(sensors=SENSORS, t=[0.0, 0.0], tx=[0, 2], rx=[0, 2],
+                               pose=[(3.3, 2.2, 0.4)] * 2, path=[2.0, 1.6])  # fmt: skip
+
+
+def test_numpy_online_bu_on_tiles_reports_the_cells_it_changed():
+    # the tiles' frame starts away from the canvas origin, so its offset must be added back
+    with numba_mode("0"):
+        tiled = sm.online("bu", sensors=SENSORS, resolution=1 / 64, tile=32)
+    changes = tiled.state.update(_one_firing())
+    got = tiled.state.map()
+    row0, col0 = round(got.spec.origin[1] * 64), round(got.spec.origin[0] * 64)
+    assert row0 != 0 and col0 != 0  # the case this test is about
+    changed = set(zip((changes.rows - row0).tolist(), (changes.cols - col0).tolist()))
+    moved = np.nonzero(got.layers["occupancy"] != 0.5)  # after one firing from unknown
+    assert changed == set(zip(*(a.tolist() for a in moved)))
+
+
+def test_numpy_online_bu_whose_sectors_miss_the_grid_changes_no_cell():
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(10, 10))  # the robot is 2 m off
+    with numba_mode("0"):
+        mapper = sm.online("bu", sensors=SENSORS, grid=spec)
+    changes = mapper.state.update(_one_firing())
+    assert changes.rows.shape == (0,) and changes.cols.shape == (0,)
+    assert np.all(mapper.state.map().layers["occupancy"] == 0.5)
+
+
+def test_online_bu_memory_is_its_two_sums_and_on_a_grid_its_cached_probabilities():
+    spec = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(10, 10))
+    mapper = sm.online("bu", sensors=SENSORS, grid=spec)
+    assert mapper.state.nbytes == 100 * (8 + 8 + 8)  # int64 log sums twice, float64 p
+    tiled = sm.online("bu", sensors=SENSORS, resolution=1 / 64, tile=32)
+    tiled.state.update(_one_firing())
+    state = tiled.state
+    assert state.log_e.nbytes > 0 and state.nbytes == state.log_e.nbytes + state.log_o.nbytes
